@@ -1,0 +1,8 @@
+"""Policies: turn observations into raw joint torques (no safety logic)."""
+
+from policies.base import Policy, split_obs
+from policies.cartesian_tracking import CartesianTracking
+from policies.joint_pd import JointPD
+from policies.random_torque import RandomTorque
+
+__all__ = ["Policy", "CartesianTracking", "JointPD", "RandomTorque", "split_obs"]

@@ -1,0 +1,14 @@
+"""safe_hri_env: a torque-controlled LWR4 next to a human, and a QP safety filter."""
+
+from gymnasium.envs.registration import register
+
+from safe_hri_env.robot import LWR4_LIMITS, JointLimits
+
+__all__ = ["JointLimits", "LWR4_LIMITS"]
+__version__ = "0.1.0"
+
+register(
+    id="SafeHRI-PickPlace-v0",
+    entry_point="safe_hri_env.envs.pick_place:PickPlaceEnv",
+    max_episode_steps=2000,   # 20 s at the default frame_skip of 10
+)

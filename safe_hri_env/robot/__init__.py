@@ -1,0 +1,6 @@
+"""Robot model: Pinocchio dynamics, limits dataclass, LWR4 defaults."""
+
+from safe_hri_env.robot.limits import LWR4_LIMITS, JointLimits
+from safe_hri_env.robot.model import RobotModel
+
+__all__ = ["JointLimits", "LWR4_LIMITS", "RobotModel"]

@@ -1,0 +1,95 @@
+"""Joint limits record and the LWR4 defaults."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from safe_hri_env.exceptions import InvalidLimitsError
+
+_PAIRS = (("q_min", "q_max"), ("v_min", "v_max"), ("a_min", "a_max"),
+          ("j_min", "j_max"), ("tau_min", "tau_max"))
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per-joint limits, SI units, every field an array of shape (n,).
+
+    q_min, q_max: position [rad]; v_min, v_max: velocity [rad/s];
+    a_min, a_max: acceleration [rad/s^2]; j_min, j_max: jerk [rad/s^3];
+    tau_min, tau_max: joint torque [N m].
+
+    Each lower bound must be <= 0 <= its upper bound for v, a, j (rest must be
+    admissible) and q_min <= q_max. Values may be infinite, never NaN.
+    """
+
+    q_min: np.ndarray
+    q_max: np.ndarray
+    v_min: np.ndarray
+    v_max: np.ndarray
+    a_min: np.ndarray
+    a_max: np.ndarray
+    j_min: np.ndarray
+    j_max: np.ndarray
+    tau_min: np.ndarray
+    tau_max: np.ndarray
+
+    def __post_init__(self):
+        n = None
+        for f in fields(self):
+            arr = np.array(getattr(self, f.name), dtype=np.float64, ndmin=1)
+            if arr.ndim != 1:
+                raise InvalidLimitsError(f"{f.name} must be 1-D, got shape {arr.shape}")
+            if np.isnan(arr).any():
+                raise InvalidLimitsError(f"{f.name} contains NaN")
+            n = arr.shape[0] if n is None else n
+            if arr.shape[0] != n:
+                raise InvalidLimitsError(
+                    f"{f.name} has {arr.shape[0]} joints, expected {n}")
+            arr.setflags(write=False)
+            object.__setattr__(self, f.name, arr)
+        for lo, hi in _PAIRS:
+            if np.any(getattr(self, lo) > getattr(self, hi)):
+                raise InvalidLimitsError(f"{lo} > {hi} for some joint")
+        for lo, hi in _PAIRS[1:4]:
+            if np.any(getattr(self, lo) > 0) or np.any(getattr(self, hi) < 0):
+                raise InvalidLimitsError(f"[{lo}, {hi}] must contain 0 (rest must be admissible)")
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.q_min.shape[0]
+
+    def replace(self, **changes) -> "JointLimits":
+        """A copy with some fields replaced (validated again)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values.update(changes)
+        return JointLimits(**values)
+
+    def scaled(self, position_margin: float = 0.0) -> "JointLimits":
+        """A copy with the position range shrunk by `position_margin` [rad] at each end."""
+        return self.replace(q_min=self.q_min + position_margin, q_max=self.q_max - position_margin)
+
+    @classmethod
+    def symmetric(cls, q, v, a, j, tau) -> "JointLimits":
+        """Limits symmetric about zero: q in [-q, q], etc."""
+        q, v, a, j, tau = (np.asarray(x, dtype=np.float64) for x in (q, v, a, j, tau))
+        return cls(-q, q, -v, v, -a, a, -j, j, -tau, tau)
+
+
+_DEG = np.pi / 180.0
+
+#: KUKA LWR4 defaults. Position, velocity and torque from the KUKA figures in
+#: reference/lwr4_parameters.md. KUKA publishes no acceleration or jerk limits: we use
+#: the thesis' symmetric illustration values (|a| <= 100 rad/s^2 is well inside what
+#: the torque limits give at the test configurations, Appendix A) with a jerk limit of
+#: 2500 rad/s^3 (the thesis' "high jerk" actuator run), so that a 1 kHz policy is not
+#: crawling; the Chapter 2 reproduction uses the thesis' joint-0 values instead.
+LWR4_LIMITS = JointLimits.symmetric(
+    q=np.array([170, 120, 170, 120, 170, 120, 170]) * _DEG,
+    v=np.array([112.5, 112.5, 112.5, 112.5, 180, 112.5, 112.5]) * _DEG,
+    a=np.full(7, 100.0),
+    j=np.full(7, 2500.0),
+    tau=np.array([200.0, 200.0, 100.0, 100.0, 100.0, 30.0, 30.0]),
+)
