@@ -48,7 +48,7 @@ ARM_JOINTS = ("a1", "a2", "e1", "a3", "a4", "a5", "a6")
 ROBOT_BODIES = tuple(f"lwr_link_{i}" for i in range(1, 8)) + ("suction_cup",)
 DEFAULT_FRAME_SKIP = 10          # 10 ms control: what RL uses; 1 gives the thesis' 1 kHz
 DISTANCE_CAP = 10.0
-R_DOWN = np.diag([1.0, -1.0, -1.0])   # suction tip pointing down
+R_DOWN = np.diag([-1.0, 1.0, -1.0])   # suction tip pointing down, wrist yaw centred in its range
 _KEY_POINTS = ("head", "shoulder", "elbow", "hand")
 
 #: wall placement per scenario: (pos, quat) — O1 crosses segment 2–3, O2 stands beside it
@@ -63,7 +63,7 @@ def home_configuration(point: tuple = (0.50, -0.35, 0.125)) -> np.ndarray:
     """Joint configuration putting the suction tip at `point`, pointing down (damped IK)."""
     robot = RobotModel.lwr4()
     target = pin.SE3(R_DOWN, np.asarray(point, dtype=np.float64))
-    q = np.array([-0.6, -0.5, 0.0, 1.2, 0.0, -0.9, 0.0])
+    q = np.array([np.arctan2(point[1], point[0]), -0.5, 0.0, 1.2, 0.0, -0.9, 0.0])
     q_rest = q.copy()
     for _ in range(500):
         pose = robot.ee_pose(q)
@@ -236,7 +236,7 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         fromto = np.zeros(6)
         for g1 in self._robot_side_geoms():
             for g2 in self.human_geoms:
-                dist = mujoco.mj_geomDistance(m, d, int(g1), int(g2), 1.0, fromto)
+                dist = mujoco.mj_geomDistance(m, d, int(g1), int(g2), DISTANCE_CAP, fromto)
                 if dist < best[0]:
                     best = (dist, int(g1), int(g2), fromto.copy())
         dist, g1, g2, ft = best

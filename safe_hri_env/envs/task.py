@@ -31,7 +31,7 @@ class TaskConfig:
         [0.50, 0.35, 0.40],
         [0.50, 0.35, 0.125],
     ]))
-    peak_speed: float = 1.0
+    peak_speed: float = 0.85
     min_duration: float = 0.6
     reach_tolerance: float = 0.01
     dwell: float = 0.3

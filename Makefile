@@ -1,0 +1,27 @@
+# Two commands: `make demo` and `make test`. Each sets up .venv on first use.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+export MUJOCO_GL ?= egl
+
+.PHONY: demo test bench clean
+
+$(STAMP): pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	# CPU build of torch from the local wheel, before stable-baselines3 pulls a CUDA one
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e ".[rl,dev]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/safe-hri demo
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) scripts/bench_bounds.py
+
+clean:
+	rm -rf $(VENV) out

@@ -1,0 +1,58 @@
+"""Scripted policies: the thesis controller completes the task; SB3-style predict."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import safe_hri_env  # noqa: F401
+from policies import CartesianTracking, JointPD, RandomTorque
+
+
+def test_cartesian_tracking_completes_three_cycles_at_1khz():
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, max_episode_steps=20000)
+    policy = CartesianTracking(env)
+    obs, _ = env.reset(seed=0)
+    placements, max_err = 0, 0.0
+    for _ in range(12000):
+        action, state = policy.predict(obs, deterministic=True)
+        assert state is None
+        obs, _, _, _, info = env.step(action)
+        placements += info["is_success"]
+        max_err = max(max_err, float(np.linalg.norm(obs[14:17] - obs[20:23])))
+        assert not (info["q_limit_exceeded"] or info["v_limit_exceeded"] or info["tau_limit_exceeded"])
+    assert placements >= 3
+    assert max_err < 3e-3, f"max tracking error {max_err * 1000:.2f} mm"
+
+
+def test_predict_accepts_a_batch():
+    env = gym.make("SafeHRI-PickPlace-v0")
+    obs, _ = env.reset(seed=0)
+    for policy in (CartesianTracking(env), JointPD(env, obs[:7]), RandomTorque(env, seed=0)):
+        actions, _ = policy.predict(np.stack([obs, obs]))
+        assert actions.shape == (2, 7)
+        assert env.action_space.contains(actions[0])
+
+
+def test_random_torque_is_seeded_and_in_the_box():
+    env = gym.make("SafeHRI-PickPlace-v0")
+    obs, _ = env.reset(seed=0)
+    a = [RandomTorque(env, seed=4).predict(obs)[0] for _ in range(2)]
+    np.testing.assert_array_equal(a[0], a[1])
+    with pytest.raises(ValueError):
+        RandomTorque(env, scale=0.0)
+
+
+def test_joint_pd_holds_its_target():
+    # a light payload: the env compensates the arm's gravity only
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="free", payload=0.01)
+    obs, _ = env.reset(seed=0)
+    target = obs[:7] + 0.1
+    policy = JointPD(env, target, kp=200.0, kd=30.0)
+    for _ in range(300):
+        obs, *_ = env.step(policy.predict(obs)[0])
+    assert np.abs(obs[:7] - target).max() < 0.03
+
+
+def test_cartesian_tracking_rejects_other_envs():
+    with pytest.raises(TypeError):
+        CartesianTracking(gym.make("Pendulum-v1"))
