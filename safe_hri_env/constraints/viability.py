@@ -1,0 +1,387 @@
+r"""Viability-preserving bounds on the commanded joint acceleration (thesis Chapter 2).
+
+Discrete model (one control period ``dt``, acceleration held, see DESIGN.md)::
+
+    v+ = v + dt a,    q+ = q + dt v + c dt^2 a,    jerk = (a - a_prev) / dt.
+
+A command ``a`` is admitted when, after it, the joint can still come to rest inside every
+limit *without reversing* — the complete braking phase of §2.4.2.5 (jerk down, hold the
+deceleration, release it with the opposite jerk, (2.49)–(2.53)) — and when the velocity
+can be kept under its limit with jerk-limited release of the acceleration ((2.12)–(2.18)).
+
+How this differs from the thesis, and why:
+
+* The thesis enumerates the integer phase lengths (Algorithm 4) and keeps the *smallest*
+  bound over all of them, mixing profiles that do not end at rest. We compute instead the
+  exact discrete optimum: for a command ``x`` the shortest stop is the profile
+  ``d_i = max(x + i J-, A-, -J+ (tau - i)_+)`` (jerk-down ladder, deceleration hold,
+  release ladder that ends at rest at the real time ``tau``), see `_stop_sum`. Its stopping
+  position is convex and piecewise linear in ``x`` (it is the value of a parametric LP),
+  so a Newton iteration from the top of the jerk box converges from above, exactly, in a
+  few steps. No rounding of ``n19`` is needed, and the jerk limit holds exactly (the
+  thesis' discrete description overshoots it by 0.013 rad/s^3).
+* Algorithm 5 keeps a bound only if it lies within epsilon of the current command, which
+  drops constraints that are about to matter and admits commands from which a violation
+  is unavoidable. The correct combination is the intersection of all necessary
+  conditions: ``hi = min(a_max, a_prev + dt j_max, hi_velocity, hi_position)`` and the
+  mirror image for ``lo``; each condition is monotone in the command, and one braking
+  profile (the position one, whose first phase is the velocity one's) satisfies all of
+  them at once, so the intersection is itself viable.
+
+Internally the maths runs in "per-step velocity" units: ``d = dt a``, ``J = dt^2 j``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from safe_hri_env.robot.limits import JointLimits
+
+#: Infinite acceleration / jerk limits are replaced by these finite stand-ins [SI].
+A_CAP = 1e6
+J_CAP = 1e9
+
+
+# --------------------------------------------------------------------------- helpers
+def _g_inv(g: float) -> float:
+    """Inverse of G(s) = sum_{l>=1} (s - l)_+ for g >= 0 (smallest s >= 1)."""
+    if g <= 0.0:
+        return 1.0
+    n = int((1.0 + math.sqrt(1.0 + 8.0 * g)) * 0.5)
+    while n > 1 and n * (n - 1) * 0.5 > g:
+        n -= 1
+    while (n + 1) * n * 0.5 <= g:
+        n += 1
+    return n + (g - n * (n - 1) * 0.5) / n
+
+
+def _g(s: float) -> float:
+    """G(s) = sum_{l>=1} (s - l)_+."""
+    n = max(math.ceil(s) - 1, 0)
+    return n * s - n * (n + 1) * 0.5
+
+
+def _h_inv(g: float, r_a: float) -> float:
+    """Inverse of H(s) = sum_{l>=1} min((s - l)_+, r_a); H(s + 1) = H(s) + r_a for s >= r_a."""
+    g_ra = _g(r_a)
+    if g < g_ra:
+        return _g_inv(g)
+    k = math.floor((g - g_ra) / r_a)
+    return k + _g_inv(g - k * r_a)
+
+
+def _s1(n: int) -> float:
+    return n * (n + 1) * 0.5
+
+
+def _s2(n: int) -> float:
+    return n * (n + 1) * (2 * n + 1) / 6.0
+
+
+def _tail_sums(s: float, r_a: float, a_neg: float, j_pos: float):
+    """For the tail d_l = max(A-, -J+ (s - l)_+), l >= 1: (sum l d_l, uncapped count, sum of uncapped l)."""
+    m = max(math.ceil(s) - 1, 0)                      # last nonzero index
+    n_c = min(max(math.floor(s - r_a), 0), m) if r_a < math.inf else 0   # indices held at A-
+    s1 = _s1(m) - _s1(n_c)
+    r1 = a_neg * _s1(n_c) - j_pos * (s * s1 - (_s2(m) - _s2(n_c)))
+    return r1, m - n_c, s1
+
+
+def _stop_sum(x: float, v0: float, j_neg: float, j_pos: float, a_neg: float):
+    """Shortest stop without reversal after the command d_0 = x (per-step units).
+
+    Returns (S, dS/dx) with S = sum_{i>=1} v_i, so that the stop position is
+    q + dt ((1 - c) v0 + S); or None when no upward stop is needed (the joint never moves
+    toward the upper limit, or it is already braking so hard that it will reverse).
+    """
+    # (2.12)-(2.13): velocity peak while the acceleration is released at max jerk
+    v1 = v0 + x
+    n_pos = math.ceil(x / -j_neg) - 1 if x > 0.0 else 0  # indices i >= 1 with x + i J- > 0
+    v_peak = v1 + n_pos * x + j_neg * _s1(n_pos)
+    if v_peak <= 0.0:
+        return None
+    r_a = -a_neg / j_pos
+    p_a = max(math.floor((x - a_neg) / -j_neg), 0)       # jerk-down steps before reaching A-
+    # trapezoid: (2.49) jerk down to A-, hold, release
+    c_d = p_a * x + j_neg * _s1(p_a)
+    v_r = v1 + c_d
+    if v_r >= 0.0:
+        s = _h_inv(v_r / j_pos, r_a)
+        if -j_pos * s <= x + p_a * j_neg:                # release ladder stays under the D ladder
+            return _assemble(x, p_a, s, v_r, r_a, a_neg, j_neg, j_pos)
+    # triangle: the release starts before A- is reached; find the crossing index p.
+    # Indices with a positive D value always belong to the D block (E <= 0 there).
+    lo, hi = n_pos, max(p_a, n_pos)
+    def releases_at(p):
+        vr = v1 + p * x + j_neg * _s1(p)
+        if vr < 0.0:
+            return True, vr, 0.0
+        s_p = _g_inv(vr / j_pos)
+        return x + (p + 1) * j_neg <= -j_pos * (s_p - 1.0), vr, s_p
+    ok_lo, vr, s_p = releases_at(lo)
+    if not ok_lo:
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if releases_at(mid)[0]:
+                hi = mid
+            else:
+                lo = mid
+        p = hi
+        _, vr, s_p = releases_at(p)
+    else:
+        p = lo
+    if vr < 0.0 or -j_pos * s_p > x + p * j_neg + 1e-15 * (abs(x) + abs(j_neg)):
+        return None     # even releasing at once reverses: the joint is braking too hard
+    return _assemble(x, p, s_p, vr, math.inf, a_neg, j_neg, j_pos)
+
+
+def _assemble(x, p, s, v_r, r_a, a_neg, j_neg, j_pos):
+    r1, n_e, s1_unc = _tail_sums(s, r_a, a_neg, j_pos)
+    sum_id = x * _s1(p) + j_neg * _s2(p) + p * (-v_r) + r1     # sum_{i>=1} i d_i
+    l_bar = s1_unc / n_e if n_e > 0 else math.inf
+    m = max(math.ceil(s) - 1, 0)
+    # (jerk-down steps, hold steps, release steps): the thesis' (n15, n17, n19)
+    phases = (p, m - n_e, n_e)
+    return -sum_id, (p + 1) * (0.5 * p + l_bar), phases
+
+
+def _no_motion_boundary(v0: float, j_neg: float) -> float:
+    """Command x at which the velocity peak of the jerk-limited release is exactly 0 (v0 < 0)."""
+    if v0 >= 0.0:
+        return -v0
+    # v0 + (n + 1) x + J- S1(n) = 0 with n = ceil(x / -J-) - 1 positive ladder steps
+    n_est = max(int(math.sqrt(max(-2.0 * v0 / -j_neg, 0.0))) - 2, 0)
+    for n in range(n_est, n_est + 6):
+        x = (-v0 - j_neg * _s1(n)) / (n + 1)
+        if math.ceil(x / -j_neg) - 1 <= n:
+            return x
+    return (-v0 - j_neg * _s1(n_est + 5)) / (n_est + 6)
+
+
+def _reversal_boundary(v0: float, j_pos: float) -> float:
+    """Most negative command x <= 0 from which a release at max jerk still stops at v = 0.
+
+    Landing of the release ladder through d_0 = x: v0 + x = J+ G(-x / J+), G piecewise
+    linear with slope n = ceil(s) - 1, so x = -(v0 + J+ S1(n)) / (n + 1) on each piece.
+    """
+    n_est = max(int(math.sqrt(max(2.0 * v0 / j_pos, 0.0))) - 2, 0)
+    for n in range(n_est, n_est + 6):
+        x = -(v0 + j_pos * _s1(n)) / (n + 1)
+        if math.ceil(-x / j_pos) - 1 <= n:
+            return x
+    return -(v0 + j_pos * _s1(n_est + 5)) / (n_est + 6)
+
+
+def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
+                          j_neg: float, j_pos: float, a_neg: float) -> float:
+    """Largest x in [x_lo, x_hi] with stop-sum S(x) <= room, per-step units.
+
+    Where no upward stop is needed (`_stop_sum` returns None: the joint does not move up,
+    or brakes so hard it must reverse) x counts as admissible. S is increasing, convex and
+    piecewise linear on the rest, so Newton from the right converges from above; the
+    boundaries of the None regions are solved in closed form instead of bisected.
+    """
+    def excess(x):
+        res = _stop_sum(x, v0, j_neg, j_pos, a_neg)
+        if res is None:
+            return None, None
+        return res[0] - room, res[1]
+
+    e, slope = excess(x_hi)
+    if e is None or e <= 0.0:
+        return x_hi
+    a, b = x_lo, x_hi                     # a admissible (or the floor), b not
+    e_a, _ = excess(x_lo)
+    if e_a is not None and e_a > 0.0:
+        return x_lo                       # not viable any more: brake as hard as allowed
+    if e_a is None:
+        # the admissible side starts with a None region: move a to its boundary
+        for xb in (_no_motion_boundary(v0, j_neg), _reversal_boundary(v0, j_pos)):
+            if a < xb < b:
+                eb, _ = excess(xb)
+                if eb is None or eb <= 0.0:
+                    a = xb
+                else:
+                    b = xb
+    x = b
+    e, slope = excess(x)
+    for _ in range(60):
+        if e is None or b - a <= 1e-15 * max(1.0, abs(a), abs(b)):
+            break
+        step = e / slope if slope > 0.0 and math.isfinite(slope) else math.inf
+        x_new = x - step
+        if x_new <= a and math.isfinite(step):
+            break      # convexity: the tangent at b stays above 0 on (a, b], so a is the answer
+        if not (a < x_new < b):
+            x_new = 0.5 * (a + b)
+        e_new, s_new = excess(x_new)
+        if e_new is not None and e_new > 0.0:
+            b, x, e, slope = x_new, x_new, e_new, s_new
+        else:
+            a = x_new
+            if e_new is None or e_new > -1e-12 * max(1.0, abs(room)):
+                break
+    return a
+
+
+# --------------------------------------------------------------------------- public API
+def _as_arrays(q, v, a_prev, limits: JointLimits, dt: float, c: float):
+    q, v, a_prev = (np.asarray(x, dtype=np.float64) for x in (q, v, a_prev))
+    n = limits.n
+    for name, arr in (("q", q), ("v", v), ("a_prev", a_prev)):
+        if arr.shape != (n,):
+            raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} holds NaN or inf")
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"dt must be a positive finite time step [s], got {dt!r}")
+    if not 0.0 < c <= 1.0:
+        raise ValueError(f"c must be in (0, 1], got {c!r}")
+    return q, v, a_prev
+
+
+def naive_acceleration_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: float = 0.5):
+    """Thesis (2.11a)–(2.11d): each limit must hold at the next step only.
+
+    Args:
+        q, v, a_prev: joint position [rad], velocity [rad/s] and previous command [rad/s^2], shape (n,).
+        limits: the joint limits.
+        dt: control period [s]; c: position coefficient of the discrete model (DESIGN.md).
+
+    Returns:
+        (lo, hi) bounds on the commanded acceleration [rad/s^2], shape (n,).
+    """
+    q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
+    L = limits
+    with np.errstate(invalid="ignore"):
+        hi = np.minimum.reduce([
+            (L.q_max - q - dt * v) / (c * dt * dt),          # (2.11a)
+            (L.v_max - v) / dt,                              # (2.11b)
+            L.a_max,                                         # (2.11c)
+            a_prev + dt * L.j_max,                           # (2.11d)
+        ])
+        lo = np.maximum.reduce([
+            (L.q_min - q - dt * v) / (c * dt * dt),
+            (L.v_min - v) / dt,
+            L.a_min,
+            a_prev + dt * L.j_min,
+        ])
+    return lo, hi
+
+
+def velocity_upper_bound(v, v_max, j_min, dt):
+    """(2.14)–(2.15): largest command whose jerk-limited release keeps v <= v_max [rad/s^2].
+
+    min over n >= 1 of (v_max - v) / (n dt) - (n - 1) j_min dt / 2; the expression is convex
+    in n, so the integer minimiser is the floor or ceiling of n* = sqrt(2 (v_max - v) / (-j_min dt^2)).
+    The bound is exact: the velocity peak is the maximum over n of the partial sums.
+    """
+    finite = np.isfinite(v_max)
+    v_lim = np.where(finite, v_max, v)
+    room = np.maximum(v_lim - v, 0.0)
+    j = np.maximum(-j_min, 1e-300)
+    n_star = np.sqrt(2.0 * room / (j * dt * dt))
+    best = np.full(np.shape(v), np.inf)
+    for n in (np.floor(n_star), np.ceil(n_star)):
+        n = np.maximum(n, 1.0)
+        best = np.minimum(best, (v_lim - v) / (n * dt) + (n - 1.0) * j * dt / 2.0)
+    return np.where(finite, best, np.inf)
+
+
+_STACK_CACHE: dict = {}
+
+
+def _stacked_limits(lim: JointLimits):
+    """Limits of the upper side for [joints, mirrored joints], finite a/j (cached per object)."""
+    key = id(lim)
+    hit = _STACK_CACHE.get(key)
+    if hit is not None and hit[0] is lim:
+        return hit[1]
+    a_min, a_max = np.clip(lim.a_min, -A_CAP, A_CAP), np.clip(lim.a_max, -A_CAP, A_CAP)
+    j_min, j_max = np.clip(lim.j_min, -J_CAP, J_CAP), np.clip(lim.j_max, -J_CAP, J_CAP)
+    # lower side = the upper-side problem mirrored, q -> -q
+    stacked = (np.concatenate([lim.q_max, -lim.q_min]), np.concatenate([lim.v_max, -lim.v_min]),
+               np.concatenate([a_min, -a_max]), np.concatenate([a_max, -a_min]),
+               np.concatenate([j_min, -j_max]), np.concatenate([j_max, -j_min]))
+    if len(_STACK_CACHE) > 64:
+        _STACK_CACHE.clear()
+    _STACK_CACHE[key] = (lim, stacked)
+    return stacked
+
+
+def _upper_bounds(q, v, a_prev, q_max, v_max, a_min, a_max, j_min, j_max, dt, c):
+    """Upper bound for the side heading to q_max / v_max (arrays, finite a/j limits)."""
+    box_hi = np.minimum(a_max, a_prev + dt * j_max)                      # (2.11c), (2.11d)
+    box_lo = np.maximum(a_min, a_prev + dt * j_min)
+    hi = np.minimum(box_hi, velocity_upper_bound(v, v_max, j_min, dt))    # (2.18)
+    # position: complete braking (2.49)-(2.53), solved exactly only where it can matter;
+    # elsewhere a generous bound on the stopping distance shows it is inactive
+    room = q_max - q
+    x = np.maximum(hi, 0.0)
+    v_peak = np.maximum(v, 0.0) + dt * x + x * x / (-2.0 * j_min)
+    t_stop = (x - a_min) / -j_min + v_peak / -a_min - a_min / j_max + 4.0 * dt
+    near = ~(room > 2.0 * v_peak * t_stop + dt * np.abs(v) + 1e-12)
+    for k in np.flatnonzero(near):
+        T = dt
+        x_lo = T * box_lo[k]
+        x_hi = max(T * hi[k], x_lo)
+        room_steps = room[k] / T - (1.0 - c) * v[k]                       # (2.52) per-step units
+        x_pos = _position_upper_bound(x_hi, x_lo, room_steps, v[k],
+                                      T * T * j_min[k], T * T * j_max[k], T * a_min[k])
+        hi[k] = box_lo[k] if x_pos <= x_lo else min(hi[k], x_pos / T)
+    return hi
+
+
+def viable_acceleration_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: float = 0.5):
+    r"""Bounds on the commanded acceleration that keep every joint limit forever.
+
+    Velocity limits with jerk (2.12)–(2.18), position limits with deceleration and jerk
+    from the complete braking phase (2.49)–(2.54), and the acceleration and jerk boxes
+    (2.11c)–(2.11d), combined as the intersection (see the module docstring for why
+    Algorithm 5's epsilon rule is replaced). Asymmetric limits are supported; infinite
+    acceleration or jerk limits are replaced by A_CAP / J_CAP.
+
+    Args:
+        q, v, a_prev: joint position [rad], velocity [rad/s], previous command [rad/s^2], shape (n,).
+        limits: the joint limits (position, velocity, acceleration, jerk are used).
+        dt: control period [s].
+        c: position coefficient of the discrete model, q+ = q + dt v + c dt^2 a.
+
+    Returns:
+        (lo, hi) [rad/s^2], shape (n,). From a state inside the viability kernel lo <= hi;
+        if the state has left it, the bounds cross and the caller must relax.
+    """
+    q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
+    n = limits.n
+    up = _upper_bounds(np.concatenate([q, -q]), np.concatenate([v, -v]),
+                       np.concatenate([a_prev, -a_prev]), *_stacked_limits(limits), dt, c)
+    hi, lo = up[:n], -up[n:]
+    # a trajectory riding a corner of the kernel meets it to rounding: close such gaps
+    touch = (lo > hi) & (lo - hi <= 1e-9 * (1.0 + np.abs(lo)))
+    hi = np.where(touch, lo, hi)
+    return lo, hi
+
+
+def stop_position(q: float, v: float, a: float, dt: float, c: float,
+                  a_min: float, j_min: float, j_max: float) -> float:
+    """Position [rad] where the shortest non-reversing stop after command `a` ends (upper side).
+
+    Exposed for tests and plots; returns -inf when no upward stop is needed.
+    """
+    T = dt
+    res = _stop_sum(T * a, v, T * T * j_min, T * T * j_max, T * a_min)
+    if res is None:
+        return -math.inf
+    return q + T * ((1.0 - c) * v + res[0])
+
+
+def braking_phases(v: float, a: float, dt: float, a_min: float, j_min: float, j_max: float):
+    """(jerk-down, hold, release) step counts of the shortest stop after command `a` [rad/s^2].
+
+    The thesis' (n15, n17, n19) of (2.49), for the upper side; None if no stop is needed.
+    """
+    T = dt
+    res = _stop_sum(T * a, v, T * T * j_min, T * T * j_max, T * max(a_min, -A_CAP))
+    return None if res is None else res[2]
