@@ -92,9 +92,9 @@ def _tail_sums(s: float, r_a: float, a_neg: float, j_pos: float):
 def _stop_sum(x: float, v0: float, j_neg: float, j_pos: float, a_neg: float):
     """Shortest stop without reversal after the command d_0 = x (per-step units).
 
-    Returns (S, dS/dx) with S = sum_{i>=1} v_i, so that the stop position is
-    q + dt ((1 - c) v0 + S); or None when no upward stop is needed (the joint never moves
-    toward the upper limit, or it is already braking so hard that it will reverse).
+    Returns (S, dS/dx, phases) with S = sum_{i>=1} v_i, so that the stop position is
+    q + dt ((1 - c) v0 + S); or None when there is no such stop: the joint never moves
+    toward the upper limit, or it is already braking so hard that it must reverse.
     """
     # (2.12)-(2.13): velocity peak while the acceleration is released at max jerk
     v1 = v0 + x
@@ -105,21 +105,25 @@ def _stop_sum(x: float, v0: float, j_neg: float, j_pos: float, a_neg: float):
     r_a = -a_neg / j_pos
     p_a = max(math.floor((x - a_neg) / -j_neg), 0)       # jerk-down steps before reaching A-
     # trapezoid: (2.49) jerk down to A-, hold, release
+    tol = 1e-12 * (abs(x) + abs(v0) - j_neg + j_pos)       # ties are decided by rounding
     c_d = p_a * x + j_neg * _s1(p_a)
     v_r = v1 + c_d
-    if v_r >= 0.0:
+    if v_r >= -tol:
+        v_r = max(v_r, 0.0)
         s = _h_inv(v_r / j_pos, r_a)
-        if -j_pos * s <= x + p_a * j_neg:                # release ladder stays under the D ladder
+        if -j_pos * s <= x + p_a * j_neg + tol:          # release ladder stays under the D ladder
             return _assemble(x, p_a, s, v_r, r_a, a_neg, j_neg, j_pos)
     # triangle: the release starts before A- is reached; find the crossing index p.
     # Indices with a positive D value always belong to the D block (E <= 0 there).
     lo, hi = n_pos, max(p_a, n_pos)
+
     def releases_at(p):
         vr = v1 + p * x + j_neg * _s1(p)
-        if vr < 0.0:
+        if vr < -tol:
             return True, vr, 0.0
+        vr = max(vr, 0.0)
         s_p = _g_inv(vr / j_pos)
-        return x + (p + 1) * j_neg <= -j_pos * (s_p - 1.0), vr, s_p
+        return x + (p + 1) * j_neg <= -j_pos * (s_p - 1.0) + tol, vr, s_p
     ok_lo, vr, s_p = releases_at(lo)
     if not ok_lo:
         while hi - lo > 1:
@@ -132,7 +136,7 @@ def _stop_sum(x: float, v0: float, j_neg: float, j_pos: float, a_neg: float):
         _, vr, s_p = releases_at(p)
     else:
         p = lo
-    if vr < 0.0 or -j_pos * s_p > x + p * j_neg + 1e-15 * (abs(x) + abs(j_neg)):
+    if vr < 0.0 or -j_pos * s_p > x + p * j_neg + tol:
         return None     # even releasing at once reverses: the joint is braking too hard
     return _assemble(x, p, s_p, vr, math.inf, a_neg, j_neg, j_pos)
 
@@ -174,41 +178,91 @@ def _reversal_boundary(v0: float, j_pos: float) -> float:
     return -(v0 + j_pos * _s1(n_est + 5)) / (n_est + 6)
 
 
-def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
-                          j_neg: float, j_pos: float, a_neg: float) -> float:
-    """Largest x in [x_lo, x_hi] with stop-sum S(x) <= room, per-step units.
+def _hard_brake_peak(x: float, v0: float, j_neg: float, a_neg: float, c: float) -> float:
+    """Highest displacement / dt when braking as hard as possible after command x (may reverse).
 
-    Where no upward stop is needed (`_stop_sum` returns None: the joint does not move up,
-    or brakes so hard it must reverse) x counts as admissible. S is increasing, convex and
-    piecewise linear on the rest, so Newton from the right converges from above; the
-    boundaries of the None regions are solved in closed form instead of bisected.
+    Accelerations d_0 = x, d_i = max(x + i J-, A-): the peak of the full kernel, used only
+    where a stop without reversal does not exist.
     """
+    n = int(min(1e6, math.ceil(max(v0 + max(x, 0.0) * (1 + x / -j_neg), 0.0) / -a_neg
+                               + (max(x, 0.0) - a_neg) / -j_neg) + 3))
+    d = np.maximum(x + np.arange(n) * j_neg, a_neg)
+    d[0] = x
+    v = v0 + np.concatenate([[0.0], np.cumsum(d)])
+    incr = (1.0 - c) * v[:-1] + c * v[1:]
+    pos = incr > 0.0
+    k = n if pos.all() else int(np.argmin(pos))
+    return float(np.sum(incr[:k]))
+
+
+def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
+                          j_neg: float, j_pos: float, a_neg: float, c: float) -> float:
+    """Largest x in [x_lo, x_hi] whose stop stays within `room` (displacement / dt), per-step units.
+
+    Where a stop without reversal exists, its position S(x) is increasing, convex and
+    piecewise linear: Newton from the right converges from above, exactly. Where none
+    exists (the joint does not move up, or brakes so hard it must reverse) the test is the
+    full kernel's: the peak of the hardest braking. The boundaries between the two regimes
+    are solved in closed form; the feasible set is an interval [x_lo, x*].
+    """
+    offset = (1.0 - c) * v0
+
     def excess(x):
         res = _stop_sum(x, v0, j_neg, j_pos, a_neg)
         if res is None:
-            return None, None
-        return res[0] - room, res[1]
+            return _hard_brake_peak(x, v0, j_neg, a_neg, c) - (room + offset), None
+        return res[0] + offset - (room + offset), res[1]
 
     e, slope = excess(x_hi)
-    if e is None or e <= 0.0:
+    if e <= 0.0:
         return x_hi
-    a, b = x_lo, x_hi                     # a admissible (or the floor), b not
-    e_a, _ = excess(x_lo)
-    if e_a is not None and e_a > 0.0:
-        return x_lo                       # not viable any more: brake as hard as allowed
-    if e_a is None:
-        # the admissible side starts with a None region: move a to its boundary
+    e_a, slope_a = excess(x_lo)
+    if e_a > 0.0:
+        # no command stops without reversing inside the room: the joint will bounce anyway,
+        # so the full kernel's test (peak of the hardest braking) decides
+        def peak_ok(x):
+            return _hard_brake_peak(x, v0, j_neg, a_neg, c) <= room + offset
+        if not peak_ok(x_lo):
+            return x_lo                   # not viable any more: brake as hard as allowed
+        a, b = x_lo, x_hi
+        if peak_ok(b):
+            return b
+        for _ in range(200):
+            mid = 0.5 * (a + b)
+            a, b = (mid, b) if peak_ok(mid) else (a, mid)
+            if b - a <= 1e-14 * max(1.0, abs(a)):
+                break
+        return a
+    a, b = x_lo, x_hi                     # a admissible, b not
+    if slope_a is None:
+        # a lies where no stop without reversal exists: step to that region's boundary
         for xb in (_no_motion_boundary(v0, j_neg), _reversal_boundary(v0, j_pos)):
-            if a < xb < b:
-                eb, _ = excess(xb)
-                if eb is None or eb <= 0.0:
-                    a = xb
+            if not a < xb < b:
+                continue
+            eb, sb = excess(xb)
+            if sb is None:
+                continue
+            if eb <= 0.0:
+                a = xb
+                continue
+            # the stop at the boundary overshoots: the answer lies in the reversing regime
+            scale = 1e-12 * max(abs(xb), -j_neg)
+            if excess(xb - scale)[0] <= 0.0:
+                return xb - scale
+            b = xb - scale
+            for _ in range(200):
+                mid = 0.5 * (a + b)
+                if excess(mid)[0] <= 0.0:
+                    a = mid
                 else:
-                    b = xb
+                    b = mid
+                if b - a <= 1e-14 * max(1.0, abs(a)):
+                    break
+            return a
     x = b
     e, slope = excess(x)
     for _ in range(60):
-        if e is None or b - a <= 1e-15 * max(1.0, abs(a), abs(b)):
+        if slope is None or b - a <= 1e-15 * max(1.0, abs(a), abs(b)):
             break
         step = e / slope if slope > 0.0 and math.isfinite(slope) else math.inf
         x_new = x - step
@@ -217,11 +271,11 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
         if not (a < x_new < b):
             x_new = 0.5 * (a + b)
         e_new, s_new = excess(x_new)
-        if e_new is not None and e_new > 0.0:
+        if e_new > 0.0:
             b, x, e, slope = x_new, x_new, e_new, s_new
         else:
             a = x_new
-            if e_new is None or e_new > -1e-12 * max(1.0, abs(room)):
+            if s_new is None or e_new > -1e-12 * max(1.0, abs(room)):
                 break
     return a
 
@@ -329,7 +383,7 @@ def _upper_bounds(q, v, a_prev, q_max, v_max, a_min, a_max, j_min, j_max, dt, c)
         x_hi = max(T * hi[k], x_lo)
         room_steps = room[k] / T - (1.0 - c) * v[k]                       # (2.52) per-step units
         x_pos = _position_upper_bound(x_hi, x_lo, room_steps, v[k],
-                                      T * T * j_min[k], T * T * j_max[k], T * a_min[k])
+                                      T * T * j_min[k], T * T * j_max[k], T * a_min[k], c)
         hi[k] = box_lo[k] if x_pos <= x_lo else min(hi[k], x_pos / T)
     return hi
 
