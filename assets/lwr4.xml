@@ -5,7 +5,10 @@
      included by scene.xml. -->
 <mujoco model="lwr4">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.001" integrator="Euler"/>
+  <!-- eulerdamp off: damping is explicit, so tau = M a + b (b with D v) holds over a step -->
+  <option timestep="0.001" integrator="Euler">
+    <flag eulerdamp="disable"/>
+  </option>
   <default>
     <default class="lwr">
       <joint type="hinge" limited="true" actuatorfrclimited="true" actuatorgravcomp="true"/>

@@ -7,7 +7,9 @@
      not collide with itself. -->
 <mujoco model="safe_hri_pick_place">
   <include file="lwr4.xml"/>
-  <option timestep="0.001" integrator="Euler" cone="elliptic"/>
+  <option timestep="0.001" integrator="Euler" cone="elliptic">
+    <flag eulerdamp="disable"/>
+  </option>
   <visual>
     <global offwidth="640" offheight="480"/>
     <quality shadowsize="2048"/>

@@ -206,18 +206,22 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
     are solved in closed form; the feasible set is an interval [x_lo, x*].
     """
     offset = (1.0 - c) * v0
+    tol = 1e-12 * (1.0 + abs(room))      # Newton stops within ~1e-15 rad at 1 ms
 
     def excess(x):
         res = _stop_sum(x, v0, j_neg, j_pos, a_neg)
         if res is None:
             return _hard_brake_peak(x, v0, j_neg, a_neg, c) - (room + offset), None
-        return res[0] + offset - (room + offset), res[1]
+        return res[0] - room, res[1]
 
     e, slope = excess(x_hi)
     if e <= 0.0:
         return x_hi
     e_a, slope_a = excess(x_lo)
-    if e_a > 0.0:
+    if slope_a is not None and e_a <= 1e-9 * (1.0 + abs(room)):
+        if e_a > 0.0:
+            return x_lo     # riding the boundary at the bottom of the box: rounding only
+    elif e_a > 0.0:
         # no command stops without reversing inside the room: the joint will bounce anyway,
         # so the full kernel's test (peak of the hardest braking) decides
         def peak_ok(x):
@@ -235,27 +239,20 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
         return a
     a, b = x_lo, x_hi                     # a admissible, b not
     if slope_a is None:
-        # a lies where no stop without reversal exists: step to that region's boundary
+        # a lies where no stop without reversal exists: step to that region's boundaries
+        # (no upward motion | must reverse | ordinary stop, in this order along x)
+        at_edge = False
         for xb in (_no_motion_boundary(v0, j_neg), _reversal_boundary(v0, j_pos)):
-            if not a < xb < b:
-                continue
-            eb, sb = excess(xb)
-            if sb is None:
-                continue
-            if eb <= 0.0:
-                a = xb
-                continue
-            # the stop at the boundary overshoots: the answer lies in the reversing regime
-            scale = 1e-12 * max(abs(xb), -j_neg)
-            if excess(xb - scale)[0] <= 0.0:
-                return xb - scale
-            b = xb - scale
+            if a < xb < b:
+                if excess(xb)[0] <= 0.0:
+                    a, at_edge = xb, True
+                else:
+                    b = xb
+        if not at_edge:
+            # the answer lies inside the reversing regime: plain bisection (rare)
             for _ in range(200):
                 mid = 0.5 * (a + b)
-                if excess(mid)[0] <= 0.0:
-                    a = mid
-                else:
-                    b = mid
+                a, b = (mid, b) if excess(mid)[0] <= 0.0 else (a, mid)
                 if b - a <= 1e-14 * max(1.0, abs(a)):
                     break
             return a
@@ -275,7 +272,7 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
             b, x, e, slope = x_new, x_new, e_new, s_new
         else:
             a = x_new
-            if s_new is None or e_new > -1e-12 * max(1.0, abs(room)):
+            if s_new is None or e_new > -tol:
                 break
     return a
 
@@ -373,6 +370,7 @@ def _upper_bounds(q, v, a_prev, q_max, v_max, a_min, a_max, j_min, j_max, dt, c)
     # position: complete braking (2.49)-(2.53), solved exactly only where it can matter;
     # elsewhere a generous bound on the stopping distance shows it is inactive
     room = q_max - q
+    room = np.where(room > -1e-9, np.maximum(room, 0.0), room)   # rounding at the limit is not a violation
     x = np.maximum(hi, 0.0)
     v_peak = np.maximum(v, 0.0) + dt * x + x * x / (-2.0 * j_min)
     t_stop = (x - a_min) / -j_min + v_peak / -a_min - a_min / j_max + 4.0 * dt
