@@ -55,7 +55,7 @@ def test_point_jacobian_and_jdot_v_match_mujoco(models):
         # Jdot v by finite differences of J(q) v along the motion of the same material point
         q2 = q + h * v
         d.qpos[:] = q2
-        mujoco.mj_kinematics(m, d)
+        mujoco.mj_fwdPosition(m, d)          # kinematics and cdof, which mj_jac reads
         point2 = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ local
         jacp2 = np.zeros((3, 7))
         mujoco.mj_jac(m, d, jacp2, None, point2, bid)
