@@ -3,6 +3,7 @@
 from policies.base import Policy, split_obs
 from policies.cartesian_tracking import CartesianTracking
 from policies.joint_pd import JointPD
+from policies.limit_seeker import LimitSeeker
 from policies.random_torque import RandomTorque
 
-__all__ = ["Policy", "CartesianTracking", "JointPD", "RandomTorque", "split_obs"]
+__all__ = ["Policy", "CartesianTracking", "JointPD", "LimitSeeker", "RandomTorque", "split_obs"]

@@ -3,8 +3,9 @@
 from gymnasium.envs.registration import register
 
 from safe_hri_env.robot import LWR4_LIMITS, JointLimits
+from safe_hri_env.wrappers import SafetyFilter
 
-__all__ = ["JointLimits", "LWR4_LIMITS"]
+__all__ = ["JointLimits", "LWR4_LIMITS", "SafetyFilter"]
 __version__ = "0.1.0"
 
 register(

@@ -337,6 +337,21 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
                                              or np.any(requested > lim.tau_max + 1e-9))
         return out
 
+    # -- what the safety filter is handed ------------------------------------------------
+    def safety_interface(self) -> dict:
+        """Static facts for a filter: actuated joints (action order) and the arm's MJCF."""
+        return {"joint_names": ARM_JOINTS, "mjcf": str(asset_path("lwr4.xml"))}
+
+    def safety_state(self) -> dict:
+        """The small state record a filter needs this step (no MuJoCo internals).
+
+        q, v: arm joint state; bias_offset: torque the env adds to the action (gravity
+        compensation of the arm) [N m]; grasped: payload held.
+        """
+        return {"q": self.q, "v": self.v, "grasped": self.grasped,
+                "bias_offset": self.data.qfrc_gravcomp[self.qvel_idx].copy()
+                if self.gravity_compensation else np.zeros(7)}
+
     # -- gym API ---------------------------------------------------------------------
     def _validate_action(self, action) -> np.ndarray:
         a = np.asarray(action, dtype=np.float64)
@@ -350,6 +365,9 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         a = self._validate_action(action)
         self._apply_human(self.data.time)
         self.do_simulation(a, self.frame_skip)
+        # bring kinematics, gravity compensation and contacts to the new state (mj_step
+        # leaves them at the state before integration)
+        mujoco.mj_forward(self.model, self.data)
         event = self.task.update(self.ee_pos, self.dt)
         if event == "release":
             self._set_grasp(False)

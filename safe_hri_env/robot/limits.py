@@ -81,15 +81,17 @@ class JointLimits:
 _DEG = np.pi / 180.0
 
 #: KUKA LWR4 defaults. Position, velocity and torque from the KUKA figures in
-#: reference/lwr4_parameters.md. KUKA publishes no acceleration or jerk limits: we use
-#: the thesis' symmetric illustration values (|a| <= 100 rad/s^2 is well inside what
-#: the torque limits give at the test configurations, Appendix A) with a jerk limit of
-#: 2500 rad/s^3 (the thesis' "high jerk" actuator run), so that a 1 kHz policy is not
-#: crawling; the Chapter 2 reproduction uses the thesis' joint-0 values instead.
+#: reference/lwr4_parameters.md. KUKA publishes no acceleration or jerk limits; following
+#: thesis Appendix A, the acceleration limit is what the torque limits can always produce:
+#: the largest uniform |a| with sum_j max|M_ij| |a| + max|b_i| <= tau_max_i over sampled
+#: configurations, 5 kg payload and half the velocity limits (see
+#: `safe_hri_env.robot.capabilities.uniform_acceleration_capability`, and its test) gives
+#: about 5.3 rad/s^2; we use 5. Jerk 250 rad/s^3 reaches that acceleration in 20 ms.
+#: The Chapter 2 reproduction uses the thesis' joint-0 values instead.
 LWR4_LIMITS = JointLimits.symmetric(
     q=np.array([170, 120, 170, 120, 170, 120, 170]) * _DEG,
     v=np.array([112.5, 112.5, 112.5, 112.5, 180, 112.5, 112.5]) * _DEG,
-    a=np.full(7, 100.0),
-    j=np.full(7, 2500.0),
+    a=np.full(7, 5.0),
+    j=np.full(7, 250.0),
     tau=np.array([200.0, 200.0, 100.0, 100.0, 100.0, 30.0, 30.0]),
 )

@@ -1,0 +1,287 @@
+r"""The filter core: ``certify(state, raw_torque) -> (torque, report)``, independent of Gymnasium.
+
+QP, thesis (2.6)–(2.7) with the objective a safety filter needs: stay as close as possible
+to the raw torque in the metric of the robot's inertia (Gauss' principle of least
+constraint, the change of kinetic-energy-like acceleration)::
+
+    min_tau  (tau - tau_raw)^T M^-1 (tau - tau_raw)
+    s.t.     tau_min <= tau <= tau_max                     (torque limits, hard)
+             lo <= M^-1 (tau - b) <= hi                    (viability, §2.5)
+             G [tau; a] <= h, a = M^-1 (tau - b)           (constraint objects)
+
+The acceleration ``a`` is eliminated through the dynamics (2.7), so the solver sees 7
+variables. Weighting by M^-1 makes the correction cheapest along heavy directions, i.e.
+the filter prefers to change the motion of light links.
+
+Never crashing an episode, in a fixed priority:
+
+1. the raw torque satisfies every row: returned unchanged, no solve ("fast path");
+2. strict QP; constraint objects marked ``soft`` carry a slack with a large penalty;
+3. if infeasible, the viability bounds get slacks too (penalty 1e8): ``status="relaxed"``;
+   torque limits stay hard, they are physical;
+4. if the solver fails anyway: a braking torque, ``status="fallback"``: the acceleration
+   in [lo, hi] closest to stopping within one step, clipped to the torque limits.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import qpsolvers
+
+from safe_hri_env.constraints.base import Constraint, ConstraintObject
+from safe_hri_env.constraints.viability import viable_acceleration_bounds
+from safe_hri_env.robot.limits import JointLimits
+
+logger = logging.getLogger(__name__)
+
+VIABILITY_SLACK_WEIGHT = 1e6
+_DENSE_SOLVERS = {"daqp", "quadprog", "proxqp", "cvxopt", "qpoases", "qpalm"}
+
+
+@dataclass
+class FilterState:
+    """What the filter needs to know about the robot this step.
+
+    q, v: actuated joint positions [rad] and velocities [rad/s]; dt: control period [s];
+    c: position coefficient of the discrete model (DESIGN.md); bias_offset: torque the
+    environment adds to the action (gravity compensation) [N m], so that
+    ``action = tau - bias_offset``; extra: anything constraint objects need (hazards,
+    contact flag, task reference).
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    dt: float
+    c: float
+    bias_offset: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+    tau_bounds: tuple | None = None      # (lo, hi) [N m] tighter than the limits this step
+
+
+@dataclass
+class FilterReport:
+    """What the filter did this step (`info["safety"]`)."""
+
+    raw_action: np.ndarray
+    action: np.ndarray
+    intervened: bool
+    status: str                      # "optimal" | "relaxed" | "fallback"
+    active: list
+    solve_time: float                # [s], 0 on the fast path
+    correction: float                # |action - raw_action| [N m]
+    accel_bounds: tuple
+    slack: float = 0.0
+    duals: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {
+            "raw_action": self.raw_action, "action": self.action, "intervened": self.intervened,
+            "status": self.status, "active": self.active, "solve_time": self.solve_time,
+            "correction": self.correction, "accel_lo": self.accel_bounds[0],
+            "accel_hi": self.accel_bounds[1], "slack": self.slack, "duals": self.duals,
+        }
+
+
+class NoSolutionFound(RuntimeError):
+    """The solver returned no solution; carries the problem for inspection."""
+
+    def __init__(self, problem: qpsolvers.Problem, solver: str):
+        super().__init__(f"{solver} found no solution")
+        self.problem, self.solver = problem, solver
+
+
+class FilterCore:
+    """Projects raw torques onto the safe set.
+
+    Args:
+        dynamics: callable (q, v, *full_state) -> (M, b), torque-space model of one step.
+        limits: the joint limits in force (torque limits are the total joint torque).
+        constraints: constraint objects adding rows on x = [tau; a].
+        solver: a qpsolvers backend ("daqp" is the fastest exact one measured here).
+        eps: regularisation added to the QP Hessian.
+        tol: feasibility tolerance of the fast path and of the row checks.
+    """
+
+    def __init__(self, dynamics, limits: JointLimits, constraints=(), solver: str = "daqp",
+                 eps: float = 1e-9, tol: float = 1e-9):
+        if solver not in qpsolvers.available_solvers:
+            raise ValueError(f"solver {solver!r} is not installed; available: {qpsolvers.available_solvers}")
+        self.dynamics, self.limits, self.solver = dynamics, limits, solver
+        self.constraints = list(constraints)
+        for con in self.constraints:
+            if not isinstance(con, ConstraintObject):
+                raise TypeError(f"{con!r} is not a ConstraintObject")
+        self.eps, self.tol = eps, tol
+        self.backup_solver = next((s for s in ("clarabel", "proxqp") if s in qpsolvers.available_solvers
+                                   and s != solver), None)
+        self.a_prev = np.zeros(limits.n)
+        self.counts = {"steps": 0, "intervened": 0, "relaxed": 0, "fallback": 0, "retries": 0}
+        self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
+
+    def reset(self) -> None:
+        self.a_prev = np.zeros(self.limits.n)
+        self.counts = dict.fromkeys(self.counts, 0)
+
+    # -- building blocks --------------------------------------------------------------
+    def rows(self, state: FilterState, M, b):
+        """Stacked rows of the constraint objects in tau-space: (G_tau, h, soft mask, names, weights)."""
+        n = self.limits.n
+        Gs, hs, soft, names, weights = [], [], [], [], []
+        Minv = None
+        for con in self.constraints:
+            row = con.compute(state, M, b)
+            if row.inactive:
+                continue
+            if Minv is None:
+                Minv = np.linalg.inv(M)
+            G_tau, G_a = row.G[:, :n], row.G[:, n:]
+            # a = M^-1 (tau - b): G_tau tau + G_a M^-1 tau <= h + G_a M^-1 b
+            Gs.append(G_tau + G_a @ Minv)
+            hs.append(row.h + G_a @ (Minv @ b))
+            soft += [con.soft] * row.h.shape[0]
+            names += [con.name] * row.h.shape[0]
+            weights += [con.slack_weight] * row.h.shape[0]
+        if not Gs:
+            return np.zeros((0, n)), np.zeros(0), np.zeros(0, bool), [], np.zeros(0)
+        return np.vstack(Gs), np.concatenate(hs), np.array(soft), names, np.array(weights)
+
+    def build_qp(self, tau_raw, M, b, lo, hi, G, h, soft, weights, relax_viability: bool,
+                 tau_lo=None, tau_hi=None) -> qpsolvers.Problem:
+        """The QP as an inspectable qpsolvers.Problem on z = [tau, slacks]."""
+        n = self.limits.n
+        Minv = np.linalg.inv(M)
+        Minv = 0.5 * (Minv + Minv.T)
+        n_s_rows = int(soft.sum())
+        n_s_via = 2 * n if relax_viability else 0
+        nz = n + n_s_rows + n_s_via
+        P = np.zeros((nz, nz))
+        P[:n, :n] = 2.0 * Minv + self.eps * np.eye(n)
+        q = np.zeros(nz)
+        q[:n] = -2.0 * Minv @ tau_raw
+        # viability rows: lo <= Minv (tau - b) <= hi
+        Gv = np.vstack([Minv, -Minv])
+        hv = np.concatenate([hi + Minv @ b, -(lo + Minv @ b)])
+        keep = np.isfinite(hv)
+        Gv, hv = Gv[keep], hv[keep]
+        blocks_G = [np.hstack([Gv, np.zeros((Gv.shape[0], nz - n))])]
+        blocks_h = [hv]
+        if relax_viability:
+            S = -np.eye(2 * n)[keep]
+            blocks_G[0][:, n + n_s_rows:] = S
+            P[n + n_s_rows:, n + n_s_rows:] = 2.0 * VIABILITY_SLACK_WEIGHT * np.eye(n_s_via)
+        if G.shape[0]:
+            Gz = np.zeros((G.shape[0], nz))
+            Gz[:, :n] = G
+            Gz[np.flatnonzero(soft), n + np.arange(n_s_rows)] = -1.0
+            blocks_G.append(Gz)
+            blocks_h.append(h)
+            P[n:n + n_s_rows, n:n + n_s_rows] = 2.0 * np.diag(weights[soft])
+        tau_lo = self.limits.tau_min if tau_lo is None else tau_lo
+        tau_hi = self.limits.tau_max if tau_hi is None else tau_hi
+        lb = np.concatenate([tau_lo, np.zeros(nz - n)])
+        ub = np.concatenate([tau_hi, np.full(nz - n, 1e6)])    # finite: some solvers reject inf
+        return qpsolvers.Problem(P, q, np.vstack(blocks_G), np.concatenate(blocks_h), lb=lb, ub=ub)
+
+    def _solve(self, problem: qpsolvers.Problem) -> np.ndarray:
+        """Primary solver; on failure the robust interior-point backup (counted as a retry)."""
+        for solver in (self.solver, self.backup_solver):
+            if solver is None:
+                continue
+            sol = qpsolvers.solve_problem(problem, solver=solver)
+            if sol.found and sol.x is not None and np.all(np.isfinite(sol.x)):
+                return sol.x
+            if solver == self.solver and self.backup_solver is not None:
+                self.counts["retries"] += 1
+        raise NoSolutionFound(problem, self.solver)
+
+    # -- the one call --------------------------------------------------------------------
+    def certify(self, state: FilterState, raw_torque: np.ndarray):
+        """(safe total torque [N m], FilterReport) for the raw total torque."""
+        t0 = time.perf_counter()
+        L = self.limits
+        tau_lo, tau_hi = state.tau_bounds if state.tau_bounds is not None else (L.tau_min, L.tau_max)
+        M, b = self.dynamics(state.q, state.v, *state.extra.get("full_state", ()))
+        t1 = time.perf_counter()
+        lo, hi = viable_acceleration_bounds(state.q, state.v, self.a_prev, L, state.dt, state.c)
+        t2 = time.perf_counter()
+        G, h, soft, names, weights = self.rows(state, M, b)
+        self.counts["steps"] += 1
+        a_raw = np.linalg.solve(M, raw_torque - b)
+        tol = self.tol
+        ok_tau = np.all(raw_torque >= tau_lo - tol) and np.all(raw_torque <= tau_hi + tol)
+        ok_a = np.all(a_raw >= lo - tol * (1 + np.abs(lo))) and np.all(a_raw <= hi + tol * (1 + np.abs(hi)))
+        ok_rows = G.shape[0] == 0 or np.all(G @ raw_torque <= h + tol * (1 + np.abs(h)))
+        self.timing["dynamics"] += t1 - t0
+        self.timing["bounds"] += t2 - t1
+        if ok_tau and ok_a and ok_rows and lo_le_hi(lo, hi):
+            self.a_prev = a_raw
+            return raw_torque, FilterReport(raw_torque, raw_torque, False, "optimal", [], 0.0, 0.0, (lo, hi))
+        status = "optimal"
+        relax = not lo_le_hi(lo, hi)
+        t3 = time.perf_counter()
+        tau = None
+        for attempt in ((False, True) if not relax else (True,)):
+            problem = self.build_qp(raw_torque, M, b, lo, hi, G, h, soft, weights, attempt, tau_lo, tau_hi)
+            t4 = time.perf_counter()
+            self.timing["build"] += t4 - t3
+            try:
+                z = self._solve(problem)
+                tau = np.clip(z[:L.n], tau_lo, tau_hi)
+                slack = float(np.sum(np.abs(z[L.n:]))) if z.shape[0] > L.n else 0.0
+                if attempt:
+                    status = "relaxed"
+                elif slack > 1e-9:
+                    status = "relaxed"
+                break
+            except NoSolutionFound:
+                t3 = time.perf_counter()
+                continue
+            finally:
+                self.timing["solve"] += time.perf_counter() - t4
+        if tau is None:
+            status, slack = "fallback", 0.0
+            a_stop = self.braking_acceleration(state)
+            tau = np.clip(M @ a_stop + b, tau_lo, tau_hi)
+            logger.warning("filter fallback: solver %s failed, braking", self.solver)
+        if status == "relaxed":
+            self.counts["relaxed"] += 1
+        elif status == "fallback":
+            self.counts["fallback"] += 1
+        self.counts["intervened"] += 1
+        a_cmd = np.linalg.solve(M, tau - b)
+        self.a_prev = a_cmd
+        active = self._active(a_cmd, tau, lo, hi, G, h, names)
+        solve_time = time.perf_counter() - t3
+        return tau, FilterReport(raw_torque, tau, True, status, active, solve_time,
+                                 float(np.linalg.norm(tau - raw_torque)), (lo, hi), slack)
+
+    def braking_acceleration(self, state: FilterState) -> np.ndarray:
+        """Fallback command: decelerate as hard as the acceleration and jerk limits allow."""
+        L = self.limits
+        lo = np.maximum(L.a_min, self.a_prev + state.dt * L.j_min)
+        hi = np.minimum(L.a_max, self.a_prev + state.dt * L.j_max)
+        return np.clip(-state.v / state.dt, lo, np.maximum(lo, hi))
+
+    def _active(self, a, tau, lo, hi, G, h, names, rtol=1e-6):
+        L = self.limits
+        act = []
+        for k in range(L.n):
+            if abs(a[k] - hi[k]) <= rtol * (1 + abs(hi[k])):
+                act.append(f"viability_hi[{k}]")
+            if abs(a[k] - lo[k]) <= rtol * (1 + abs(lo[k])):
+                act.append(f"viability_lo[{k}]")
+            if abs(tau[k] - L.tau_max[k]) <= rtol * (1 + abs(L.tau_max[k])) or \
+                    abs(tau[k] - L.tau_min[k]) <= rtol * (1 + abs(L.tau_min[k])):
+                act.append(f"torque[{k}]")
+        if G.shape[0]:
+            for r in np.flatnonzero(G @ tau >= h - rtol * (1 + np.abs(h))):
+                act.append(names[r])
+        return act
+
+
+def lo_le_hi(lo, hi) -> bool:
+    return bool(np.all(lo <= hi))

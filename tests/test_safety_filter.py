@@ -1,0 +1,106 @@
+"""SafetyFilter on SafeHRI-PickPlace-v0: rows satisfied, pass-through, closed-loop limits.
+
+The closed-loop guarantees are measured in the simulator under the conditions the filter's
+model is exact for: no payload and no contact with the world (the payload mismatch is
+measured separately and is still open work, see the README).
+"""
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import safe_hri_env  # noqa: F401
+from policies import LimitSeeker, RandomTorque
+from safe_hri_env import SafetyFilter
+
+
+def model_exact_env(frame_skip=1):
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip,
+                                payload=0.01, max_episode_steps=10**7))
+    env.reset(seed=0)
+    base = env.unwrapped
+    base._set_grasp(False)
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return env
+
+
+def test_safe_action_passes_through_unchanged():
+    env = model_exact_env()
+    obs = env.unwrapped._get_obs()
+    for _ in range(20):
+        obs, _, _, _, info = env.step(np.zeros(7))
+        s = info["safety"]
+        assert s["intervened"] is False and s["status"] == "optimal"
+        np.testing.assert_array_equal(s["action"], s["raw_action"])
+
+
+def test_every_filtered_action_satisfies_every_row():
+    env = model_exact_env()
+    policy = RandomTorque(env, seed=1)
+    obs = env.unwrapped._get_obs()
+    for _ in range(400):
+        state = env.filter_state()
+        M, b = env.core.dynamics(state.q, state.v)
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        s = info["safety"]
+        tau = s["action"] + state.bias_offset
+        lo_t, hi_t = state.tau_bounds
+        assert np.all(tau >= lo_t - 1e-7) and np.all(tau <= hi_t + 1e-7)
+        a = np.linalg.solve(M, tau - b)
+        assert np.all(a >= s["accel_lo"] - 1e-7) and np.all(a <= s["accel_hi"] + 1e-7)
+        assert s["status"] == "optimal"
+
+
+@pytest.mark.parametrize("policy_cls", [RandomTorque, LimitSeeker])
+def test_closed_loop_never_exceeds_a_limit_in_the_simulator(policy_cls):
+    env = model_exact_env(frame_skip=1)
+    policy = policy_cls(env, seed=0)
+    L = env.limits
+    base = env.unwrapped
+    obs = base._get_obs()
+    dt = base.dt
+    v_prev, a_prev = base.v, None
+    worst = dict(q=0.0, v=0.0, tau=0.0, j=0.0)
+    for _ in range(20_000):
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        q, v = base.q, base.v
+        a = (v - v_prev) / dt
+        v_prev = v
+        if a_prev is not None:
+            jerk = (a - a_prev) / dt
+            worst["j"] = max(worst["j"], np.max(jerk / L.j_max), np.max(jerk / L.j_min))
+        a_prev = a
+        tau = base.data.qfrc_actuator[base.qvel_idx]
+        worst["q"] = max(worst["q"], np.max(q - L.q_max), np.max(L.q_min - q))
+        worst["v"] = max(worst["v"], np.max(v - L.v_max), np.max(L.v_min - v))
+        worst["tau"] = max(worst["tau"], np.max(tau - L.tau_max), np.max(L.tau_min - tau))
+        assert not info["tau_limit_exceeded"]
+    assert worst["q"] <= 1e-6 and worst["v"] <= 1e-6, worst
+    assert worst["tau"] <= 1e-9, worst
+    # measured jerk / limit; double differences of simulated velocities and the 1e-6
+    # Pinocchio/MuJoCo agreement on the light wrist links leave ~1e-3 of the limit
+    assert worst["j"] <= 1.0 + 2e-3, worst
+    assert env.counts["fallback"] == 0
+
+
+def test_bad_actions():
+    env = model_exact_env()
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(np.full(7, np.nan))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3))
+    braking = SafetyFilter(gym.make("SafeHRI-PickPlace-v0"), on_invalid="brake")
+    braking.reset(seed=0)
+    _, _, _, _, info = braking.step(np.full(7, np.inf))
+    assert info["safety"]["status"] == "fallback"
+
+
+def test_rejects_non_box_action_spaces():
+    with pytest.raises(TypeError, match="Box"):
+        SafetyFilter(gym.make("CartPole-v1"))
+
+
+def test_limits_in_force_are_exposed():
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0"), position_margin=0.05)
+    np.testing.assert_allclose(env.limits.q_max, env.unwrapped.limits.q_max - 0.05)
