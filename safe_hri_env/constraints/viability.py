@@ -45,6 +45,8 @@ J_CAP = 1e9
 
 
 # --------------------------------------------------------------------------- helpers
+_NO_UPWARD_MOTION = "no upward motion"     # _stop_sum's answer when v_i <= 0 for all i >= 1
+
 def _g_inv(g: float) -> float:
     """Inverse of G(s) = sum_{l>=1} (s - l)_+ for g >= 0 (smallest s >= 1)."""
     if g <= 0.0:
@@ -101,7 +103,7 @@ def _stop_sum(x: float, v0: float, j_neg: float, j_pos: float, a_neg: float):
     n_pos = math.ceil(x / -j_neg) - 1 if x > 0.0 else 0  # indices i >= 1 with x + i J- > 0
     v_peak = v1 + n_pos * x + j_neg * _s1(n_pos)
     if v_peak <= 0.0:
-        return None
+        return _NO_UPWARD_MOTION
     r_a = -a_neg / j_pos
     p_a = max(math.floor((x - a_neg) / -j_neg), 0)       # jerk-down steps before reaching A-
     # trapezoid: (2.49) jerk down to A-, hold, release
@@ -210,6 +212,8 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
 
     def excess(x):
         res = _stop_sum(x, v0, j_neg, j_pos, a_neg)
+        if res is _NO_UPWARD_MOTION:      # only the first step can still move up
+            return max(0.0, (1.0 - c) * v0 + c * (v0 + x)) - (room + offset), None
         if res is None:
             return _hard_brake_peak(x, v0, j_neg, a_neg, c) - (room + offset), None
         return res[0] - room, res[1]
@@ -284,8 +288,10 @@ def _as_arrays(q, v, a_prev, limits: JointLimits, dt: float, c: float):
     for name, arr in (("q", q), ("v", v), ("a_prev", a_prev)):
         if arr.shape != (n,):
             raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} holds NaN or inf")
+    if not math.isfinite(float(q.sum() + v.sum() + a_prev.sum())):
+        for name, arr in (("q", q), ("v", v), ("a_prev", a_prev)):
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} holds NaN or inf")
     if not (np.isfinite(dt) and dt > 0.0):
         raise ValueError(f"dt must be a positive finite time step [s], got {dt!r}")
     if not 0.0 < c <= 1.0:
@@ -424,7 +430,7 @@ def stop_position(q: float, v: float, a: float, dt: float, c: float,
     """
     T = dt
     res = _stop_sum(T * a, v, T * T * j_min, T * T * j_max, T * a_min)
-    if res is None:
+    if res is None or res is _NO_UPWARD_MOTION:
         return -math.inf
     return q + T * ((1.0 - c) * v + res[0])
 
@@ -436,4 +442,4 @@ def braking_phases(v: float, a: float, dt: float, a_min: float, j_min: float, j_
     """
     T = dt
     res = _stop_sum(T * a, v, T * T * j_min, T * T * j_max, T * max(a_min, -A_CAP))
-    return None if res is None else res[2]
+    return None if res is None or res is _NO_UPWARD_MOTION else res[2]

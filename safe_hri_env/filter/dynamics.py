@@ -2,9 +2,15 @@
 
 `PinocchioDynamics` builds the model from the env's MJCF (the default for our env);
 `MujocoDynamics` reads MuJoCo itself, for models Pinocchio cannot load. Both return the
-torque-space model ``tau = M a + b`` that holds over one MuJoCo step: with the Euler
-integrator and its implicit damping enabled, MuJoCo integrates ``(M + h D) a = ...``, so
-``h D`` is added to M.
+torque-space model of one *control period* of n physics substeps with the torque held:
+``tau = M_eff a + b_eff`` where ``a = (v+ - v) / T`` is the period's mean acceleration.
+Joint damping D acts inside the period, so with ``u = tau - b0`` (b0: gravity, Coriolis,
+frozen over the period) each substep is ``v <- A v + B u`` with
+``A = I - h M^-1 D, B = h M^-1`` (explicit damping) or
+``A = I - h (M + h D)^-1 D, B = h (M + h D)^-1`` (MuJoCo Euler's implicit damping);
+over n substeps ``v+ = Phi v + Gamma u``, ``Phi = A^n``, ``Gamma = sum_k A^k B``, hence
+``M_eff = T Gamma^-1`` and ``b_eff = b0 - Gamma^-1 (Phi - I) v``. For n = 1 and explicit
+damping this is the usual ``tau = M a + b0 + D v``.
 """
 
 from __future__ import annotations
@@ -14,23 +20,41 @@ import numpy as np
 import pinocchio as pin
 
 
-def _implicit_damping(model: mujoco.MjModel, dofs: np.ndarray) -> np.ndarray:
+def implicit_damping(model: mujoco.MjModel) -> bool:
+    """True when MuJoCo integrates joint damping implicitly (Euler with eulerdamp on)."""
     euler = int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_EULER)
-    eulerdamp_on = not (int(model.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP))
-    if euler and eulerdamp_on:
-        return model.opt.timestep * model.dof_damping[dofs]
-    return np.zeros(len(dofs))
+    return euler and not (int(model.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP))
+
+
+def period_model(M, b0, D, v, h: float, n: int, implicit: bool):
+    """(M_eff, b_eff) of a control period of n substeps of length h [s]; see the module doc."""
+    k = M.shape[0]
+    Dm = np.diag(D)
+    if not np.any(D) or (n == 1 and not implicit):
+        return M, b0 + D * v
+    Mi = np.linalg.inv(M + h * Dm) if implicit else np.linalg.inv(M)
+    A = np.eye(k) - h * Mi @ Dm
+    B = h * Mi
+    Phi, Gamma, Ak = np.eye(k), np.zeros((k, k)), np.eye(k)
+    for _ in range(n):
+        Gamma = Gamma + Ak @ B
+        Ak = A @ Ak
+    Phi = Ak
+    T = n * h
+    Ginv = np.linalg.inv(Gamma)
+    return T * Ginv, b0 - Ginv @ ((Phi - np.eye(k)) @ v)
 
 
 class MujocoDynamics:
     """M and b of the actuated dofs from a private MjData copy of the env's model."""
 
-    def __init__(self, model: mujoco.MjModel, dofs: np.ndarray, qpos_adr: np.ndarray):
+    def __init__(self, model: mujoco.MjModel, dofs: np.ndarray, qpos_adr: np.ndarray, substeps: int = 1):
         self.model = model
         self.data = mujoco.MjData(model)
         self.dofs, self.qpos_adr = np.asarray(dofs), np.asarray(qpos_adr)
         self._full = np.zeros((model.nv, model.nv))
-        self._hd = np.diag(_implicit_damping(model, self.dofs))
+        self._damping = model.dof_damping[self.dofs].copy()
+        self._h, self._n, self._implicit = model.opt.timestep, int(substeps), implicit_damping(model)
 
     def __call__(self, q, v, qpos_full=None, qvel_full=None):
         d = self.data
@@ -43,9 +67,10 @@ class MujocoDynamics:
         mujoco.mj_fwdVelocity(self.model, d)
         mujoco.mj_fullM(self.model, d, self._full)
         idx = np.ix_(self.dofs, self.dofs)
-        M = self._full[idx] + self._hd
-        b = d.qfrc_bias[self.dofs] - d.qfrc_passive[self.dofs]
-        return M, b
+        M = self._full[idx]
+        # passive = -D v + springs...: keep what is not damping in b0
+        b0 = d.qfrc_bias[self.dofs] - d.qfrc_passive[self.dofs] - self._damping * v
+        return period_model(M, b0, self._damping, v, self._h, self._n, self._implicit)
 
 
 class PinocchioDynamics:
@@ -56,7 +81,7 @@ class PinocchioDynamics:
     """
 
     def __init__(self, mjcf_path: str, joint_names: list[str], mj_model: mujoco.MjModel | None = None,
-                 gravity_compensated: np.ndarray | None = None):
+                 substeps: int = 1):
         try:
             self.model = pin.buildModelFromMJCF(str(mjcf_path))
         except Exception as exc:  # pinocchio raises plain std exceptions
@@ -71,10 +96,9 @@ class PinocchioDynamics:
         self._q = pin.neutral(self.model)
         self._v = np.zeros(self.model.nv)
         self._damping = np.array(self.model.damping)[self.idx_v]
-        self._hd = np.zeros(len(joint_names))
-        if mj_model is not None:
-            dofs = np.array([mj_model.joint(j).dofadr[0] for j in joint_names])
-            self._hd = _implicit_damping(mj_model, dofs)
+        self._n = int(substeps)
+        self._h = mj_model.opt.timestep if mj_model is not None else 0.0
+        self._implicit = implicit_damping(mj_model) if mj_model is not None else False
 
     def __call__(self, q, v, qpos_full=None, qvel_full=None):
         self._q[self.idx_q] = q
@@ -83,4 +107,4 @@ class PinocchioDynamics:
         M = np.triu(M) + np.triu(M, 1).T
         b = pin.rnea(self.model, self.data, self._q, self._v, np.zeros(self.model.nv))
         iv = np.ix_(self.idx_v, self.idx_v)
-        return M[iv] + np.diag(self._hd), b[self.idx_v] + self._damping * v
+        return period_model(M[iv], b[self.idx_v], self._damping, v, self._h, self._n, self._implicit)

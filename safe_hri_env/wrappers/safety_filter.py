@@ -39,8 +39,9 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             model (joint ranges, actuator ctrlrange x gear) plus `v_max`, `a_max`, `j_max`.
         solver: qpsolvers backend; "daqp" is the fastest exact one measured here
             (scripts/bench_filter.py), "clarabel" stays supported.
-        dynamics: "auto" (Pinocchio from the env's MJCF, MuJoCo if Pinocchio cannot load
-            it), "pinocchio" or "mujoco".
+        dynamics: "auto" (Pinocchio for SafeHRI envs, whose MJCF it reproduces to 1e-6;
+            MuJoCo's own model for other envs, where Pinocchio may read inertias
+            differently, e.g. Pusher's inertiafromgeom), "pinocchio" or "mujoco".
         v_max, a_max, j_max: symmetric velocity [rad/s], acceleration [rad/s^2] and jerk
             [rad/s^3] limits for envs that carry none (scalars or per joint).
         position_margin: shrink the position range by this much [rad] at both ends, to
@@ -124,16 +125,18 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
     def _make_dynamics(self, base, kind):
         m = base.model
-        if kind in ("auto", "pinocchio") and self._mjcf is not None:
+        if kind == "auto":
+            kind = "pinocchio" if self._native else "mujoco"
+        if kind == "pinocchio" and self._mjcf is not None:
             try:
-                return PinocchioDynamics(self._mjcf, self.joint_names, m)
+                return PinocchioDynamics(self._mjcf, self.joint_names, m, substeps=base.frame_skip)
             except ValueError:
                 if kind == "pinocchio":
                     raise
                 logger.info("Pinocchio cannot load %s; using MuJoCo dynamics", self._mjcf)
         elif kind == "pinocchio":
             raise ValueError("no MJCF path known for this env; use dynamics='mujoco'")
-        return MujocoDynamics(m, self.dof_adr, self.qpos_adr)
+        return MujocoDynamics(m, self.dof_adr, self.qpos_adr, substeps=base.frame_skip)
 
     # -- state ------------------------------------------------------------------------------
     def filter_state(self) -> FilterState:
@@ -205,7 +208,16 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.last_report = None
         return self.env.reset(seed=seed, options=options)
 
+    def __reduce__(self):
+        # rebuild from the (picklable, EzPickle) inner env and the constructor arguments,
+        # so subprocess vector envs can ship the wrapper
+        return (_rebuild, (self.env, self._saved_kwargs))
+
     @property
     def counts(self) -> dict:
         """Steps, interventions, relaxed and fallback counts since the last reset."""
         return dict(self.core.counts)
+
+
+def _rebuild(env, kwargs):
+    return SafetyFilter(env, **kwargs)
