@@ -17,19 +17,11 @@ import qpsolvers
 import scipy.sparse as sp
 
 from policies.base import Policy, require_pick_place, split_obs
-from safe_hri_env.envs.pick_place import R_DOWN, home_configuration
+from safe_hri_env.envs.pick_place import PAYLOAD_COM, PAYLOAD_SIDE, R_DOWN, home_configuration
 from safe_hri_env.robot import RobotModel
 
 
 _SPARSE_SOLVERS = {"clarabel", "osqp", "scs", "piqp"}
-
-
-def _with_payload(robot: RobotModel, mass: float, com_in_flange: np.ndarray, side: float) -> RobotModel:
-    model = robot.model.copy()
-    jid = model.getJointId("a6")
-    inertia = pin.Inertia(mass, com_in_flange, np.eye(3) * mass * side**2 / 6.0)
-    model.inertias[jid] = model.inertias[jid] + inertia
-    return RobotModel(model, ee_frame=robot.ee_frame)
 
 
 class CartesianTracking(Policy):
@@ -54,7 +46,7 @@ class CartesianTracking(Policy):
         self.tau_min, self.tau_max = base.limits.tau_min, base.limits.tau_max
         self.gravity_compensation = base.gravity_compensation
         self.robot = RobotModel.lwr4()
-        self.robot_loaded = (_with_payload(self.robot, base.payload, np.array([0.0, 0.0, 0.10]), 0.08)
+        self.robot_loaded = (self.robot.with_payload(base.payload, PAYLOAD_COM, PAYLOAD_SIDE)
                              if know_payload else self.robot)
         self.q_posture = np.array(home_configuration(tuple(base.task.config.points[1])))
 

@@ -71,9 +71,9 @@ def test_model_position_limits_match_lwr4_defaults(models):
 
 def test_lwr4_acceleration_limit_is_producible_with_the_payload():
     """Appendix A: every a in [-a_max, a_max]^7 is reachable within the torque limits."""
-    from policies.cartesian_tracking import _with_payload
+    from safe_hri_env.envs.pick_place import PAYLOAD_COM, PAYLOAD_SIDE
     from safe_hri_env.robot.capabilities import uniform_acceleration_capability
 
-    robot = _with_payload(RobotModel.lwr4(), 5.0, np.array([0.0, 0.0, 0.10]), 0.08)
+    robot = RobotModel.lwr4().with_payload(5.0, PAYLOAD_COM, PAYLOAD_SIDE)
     cap = uniform_acceleration_capability(robot, LWR4_LIMITS, samples=1500)
     assert cap >= LWR4_LIMITS.a_max.max(), cap

@@ -104,3 +104,38 @@ def test_rejects_non_box_action_spaces():
 def test_limits_in_force_are_exposed():
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0"), position_margin=0.05)
     np.testing.assert_allclose(env.limits.q_max, env.unwrapped.limits.q_max - 0.05)
+
+
+class _Rows:
+    """A test constraint object: a_0 <= 1 rad/s^2 and tau_1 <= 10 N m, as rows on [tau; a]."""
+
+    def __new__(cls):
+        from safe_hri_env.constraints.base import Constraint, ConstraintObject
+
+        class Rows(ConstraintObject):
+            name, soft = "test_rows", False
+
+            def compute(self, state, M, b):
+                G = np.zeros((2, 14))
+                G[0, 7 + 0] = 1.0
+                G[1, 1] = 1.0
+                return Constraint(G, np.array([1.0, 10.0 + 40.0]))
+        return Rows()
+
+
+def test_constraint_object_rows_are_satisfied():
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", frame_skip=1, payload=0.01), constraints=[_Rows()])
+    env.reset(seed=0)
+    base = env.unwrapped
+    base._set_grasp(False)
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    policy = RandomTorque(env, seed=3)
+    obs = base._get_obs()
+    for _ in range(300):
+        state = env.filter_state()
+        M, b = env.core.dynamics(state.q, state.v)
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        tau = info["safety"]["action"] + state.bias_offset
+        a = np.linalg.solve(M, tau - b)
+        assert a[0] <= 1.0 + 1e-7
+        assert tau[1] <= 50.0 + 1e-7

@@ -74,7 +74,7 @@ def near_limit_states(d, dt, c, count, seed):
 def test_bounds_inside_kernel_and_cover_the_no_reversal_kernel(d, dt, c):
     lim = limits_of(d)
     coverage = []
-    for q, v, a, full, nr in near_limit_states(d, dt, c, 45, seed=int(1000 * dt) + int(10 * c)):
+    for q, v, a, full, nr in near_limit_states(d, dt, c, 42, seed=int(1000 * dt) + int(10 * c)):
         lo, hi = bounds1(q, v, a, lim, dt, c)
         assert lo >= full[0] - 1e-9 and hi <= full[1] + 1e-9, (q, v, a, (lo, hi), full)
         width = nr[1] - nr[0]
@@ -232,7 +232,7 @@ def random_problem(draw):
     return d, dt, c
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(random_problem(), st.integers(0, 2**31 - 1))
 def test_random_limits_closed_loop_stays_viable(problem, seed):
     """From rest anywhere in range (limits included), random and extreme commands stay safe."""

@@ -377,10 +377,15 @@ def _upper_bounds(q, v, a_prev, q_max, v_max, a_min, a_max, j_min, j_max, dt, c)
     # elsewhere a generous bound on the stopping distance shows it is inactive
     room = q_max - q
     room = np.where(room > -1e-9, np.maximum(room, 0.0), room)   # rounding at the limit is not a violation
+    # upper bound of the stopping distance after the largest admissible command: release
+    # the acceleration (v_peak), then the continuous-time jerk-limited stop, inflated 1.5x,
+    # plus a few periods of travel for the discretisation
     x = np.maximum(hi, 0.0)
     v_peak = np.maximum(v, 0.0) + dt * x + x * x / (-2.0 * j_min)
-    t_stop = (x - a_min) / -j_min + v_peak / -a_min - a_min / j_max + 4.0 * dt
-    near = ~(room > 2.0 * v_peak * t_stop + dt * np.abs(v) + 1e-12)
+    jerk = np.minimum(-j_min, j_max)
+    stop = (v_peak * x / -j_min + v_peak * v_peak / (-2.0 * a_min) - v_peak * a_min / jerk
+            + v_peak * np.sqrt(v_peak / jerk))
+    near = ~(room > 1.5 * stop + 4.0 * dt * (v_peak + np.abs(v)) + 1e-12)
     for k in np.flatnonzero(near):
         T = dt
         x_lo = T * box_lo[k]

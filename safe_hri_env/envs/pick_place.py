@@ -50,6 +50,8 @@ DEFAULT_FRAME_SKIP = 10          # 10 ms control: what RL uses; 1 gives the thes
 DISTANCE_CAP = 10.0
 R_DOWN = np.diag([-1.0, 1.0, -1.0])   # suction tip pointing down, wrist yaw centred in its range
 _KEY_POINTS = ("head", "shoulder", "elbow", "hand")
+PAYLOAD_COM = np.array([0.0, 0.0, 0.10])   # held object's centre in the last joint's frame [m]
+PAYLOAD_SIDE = 0.08                        # object edge [m] (scene.xml)
 
 #: wall placement per scenario: (pos, quat) — O1 crosses segment 2–3, O2 stands beside it
 _WALLS = {
@@ -340,7 +342,8 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
     # -- what the safety filter is handed ------------------------------------------------
     def safety_interface(self) -> dict:
         """Static facts for a filter: actuated joints (action order) and the arm's MJCF."""
-        return {"joint_names": ARM_JOINTS, "mjcf": str(asset_path("lwr4.xml"))}
+        return {"joint_names": ARM_JOINTS, "mjcf": str(asset_path("lwr4.xml")),
+                "payload": (self.payload, PAYLOAD_COM, PAYLOAD_SIDE)}
 
     def safety_state(self) -> dict:
         """The small state record a filter needs this step (no MuJoCo internals).

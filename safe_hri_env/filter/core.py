@@ -17,8 +17,9 @@ Never crashing an episode, in a fixed priority:
 
 1. the raw torque satisfies every row: returned unchanged, no solve ("fast path");
 2. strict QP; constraint objects marked ``soft`` carry a slack with a large penalty;
-3. if infeasible, the viability bounds get slacks too (penalty 1e8): ``status="relaxed"``;
-   torque limits stay hard, they are physical;
+3. if infeasible, the viability bounds get slacks too and the QP minimises them first
+   (the raw-torque term is weighted 1e-6): ``status="relaxed"``; torque limits stay hard,
+   they are physical;
 4. if the solver fails anyway: a braking torque, ``status="fallback"``: the acceleration
    in [lo, hi] closest to stopping within one step, clipped to the torque limits.
 """
@@ -38,7 +39,7 @@ from safe_hri_env.robot.limits import JointLimits
 
 logger = logging.getLogger(__name__)
 
-VIABILITY_SLACK_WEIGHT = 1e6
+RELAXED_TRACKING_WEIGHT = 1e-6   # relaxed QP: weight of the raw torque vs the viability slacks (1)
 _DENSE_SOLVERS = {"daqp", "quadprog", "proxqp", "cvxopt", "qpoases", "qpalm"}
 
 
@@ -119,6 +120,7 @@ class FilterCore:
         self.backup_solver = next((s for s in ("clarabel", "proxqp") if s in qpsolvers.available_solvers
                                    and s != solver), None)
         self.a_prev = np.zeros(limits.n)
+        self._minv, self._minv_of = None, None
         self.counts = {"steps": 0, "intervened": 0, "relaxed": 0, "fallback": 0, "retries": 0}
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
 
@@ -127,11 +129,10 @@ class FilterCore:
         self.counts = dict.fromkeys(self.counts, 0)
 
     # -- building blocks --------------------------------------------------------------
-    def rows(self, state: FilterState, M, b):
+    def rows(self, state: FilterState, M, b, Minv=None):
         """Stacked rows of the constraint objects in tau-space: (G_tau, h, soft mask, names, weights)."""
         n = self.limits.n
         Gs, hs, soft, names, weights = [], [], [], [], []
-        Minv = None
         for con in self.constraints:
             row = con.compute(state, M, b)
             if row.inactive:
@@ -153,15 +154,29 @@ class FilterCore:
                  tau_lo=None, tau_hi=None) -> qpsolvers.Problem:
         """The QP as an inspectable qpsolvers.Problem on z = [tau, slacks]."""
         n = self.limits.n
-        Minv = np.linalg.inv(M)
-        Minv = 0.5 * (Minv + Minv.T)
+        Minv = self._minv if self._minv_of is M else _sym_inv(M)
+        tau_lo = self.limits.tau_min if tau_lo is None else tau_lo
+        tau_hi = self.limits.tau_max if tau_hi is None else tau_hi
+        if not relax_viability and G.shape[0] == 0:
+            # common case: 7 variables, the viability rows, the torque box
+            Mb = Minv @ b
+            hv = np.concatenate([hi + Mb, -(lo + Mb)])
+            Gv = np.concatenate([Minv, -Minv])
+            keep = np.isfinite(hv)
+            if not keep.all():
+                Gv, hv = Gv[keep], hv[keep]
+            P = 2.0 * Minv
+            P.flat[:: n + 1] += self.eps
+            return qpsolvers.Problem(P, -2.0 * Minv @ tau_raw, Gv, hv, lb=tau_lo, ub=tau_hi)
         n_s_rows = int(soft.sum())
         n_s_via = 2 * n if relax_viability else 0
         nz = n + n_s_rows + n_s_via
         P = np.zeros((nz, nz))
-        P[:n, :n] = 2.0 * Minv + self.eps * np.eye(n)
+        # relaxed: lexicographic in effect, the slacks first, closeness to the raw torque second
+        w_track = RELAXED_TRACKING_WEIGHT if relax_viability else 1.0
+        P[:n, :n] = 2.0 * w_track * Minv + self.eps * np.eye(n)
         q = np.zeros(nz)
-        q[:n] = -2.0 * Minv @ tau_raw
+        q[:n] = -2.0 * w_track * Minv @ tau_raw
         # viability rows: lo <= Minv (tau - b) <= hi
         Gv = np.vstack([Minv, -Minv])
         hv = np.concatenate([hi + Minv @ b, -(lo + Minv @ b)])
@@ -172,7 +187,7 @@ class FilterCore:
         if relax_viability:
             S = -np.eye(2 * n)[keep]
             blocks_G[0][:, n + n_s_rows:] = S
-            P[n + n_s_rows:, n + n_s_rows:] = 2.0 * VIABILITY_SLACK_WEIGHT * np.eye(n_s_via)
+            P[n + n_s_rows:, n + n_s_rows:] = 2.0 * np.eye(n_s_via)
         if G.shape[0]:
             Gz = np.zeros((G.shape[0], nz))
             Gz[:, :n] = G
@@ -180,8 +195,6 @@ class FilterCore:
             blocks_G.append(Gz)
             blocks_h.append(h)
             P[n:n + n_s_rows, n:n + n_s_rows] = 2.0 * np.diag(weights[soft])
-        tau_lo = self.limits.tau_min if tau_lo is None else tau_lo
-        tau_hi = self.limits.tau_max if tau_hi is None else tau_hi
         lb = np.concatenate([tau_lo, np.zeros(nz - n)])
         ub = np.concatenate([tau_hi, np.full(nz - n, 1e6)])    # finite: some solvers reject inf
         return qpsolvers.Problem(P, q, np.vstack(blocks_G), np.concatenate(blocks_h), lb=lb, ub=ub)
@@ -208,9 +221,11 @@ class FilterCore:
         t1 = time.perf_counter()
         lo, hi = viable_acceleration_bounds(state.q, state.v, self.a_prev, L, state.dt, state.c)
         t2 = time.perf_counter()
-        G, h, soft, names, weights = self.rows(state, M, b)
+        Minv = _sym_inv(M)
+        self._minv, self._minv_of = Minv, M
+        G, h, soft, names, weights = self.rows(state, M, b, Minv)
         self.counts["steps"] += 1
-        a_raw = np.linalg.solve(M, raw_torque - b)
+        a_raw = Minv @ (raw_torque - b)
         tol = self.tol
         ok_tau = np.all(raw_torque >= tau_lo - tol) and np.all(raw_torque <= tau_hi + tol)
         ok_a = np.all(a_raw >= lo - tol * (1 + np.abs(lo))) and np.all(a_raw <= hi + tol * (1 + np.abs(hi)))
@@ -252,9 +267,9 @@ class FilterCore:
         elif status == "fallback":
             self.counts["fallback"] += 1
         self.counts["intervened"] += 1
-        a_cmd = np.linalg.solve(M, tau - b)
+        a_cmd = Minv @ (tau - b)
         self.a_prev = a_cmd
-        active = self._active(a_cmd, tau, lo, hi, G, h, names)
+        active = self._active(a_cmd, tau, lo, hi, G, h, names, tau_lo, tau_hi)
         solve_time = time.perf_counter() - t3
         return tau, FilterReport(raw_torque, tau, True, status, active, solve_time,
                                  float(np.linalg.norm(tau - raw_torque)), (lo, hi), slack)
@@ -266,21 +281,20 @@ class FilterCore:
         hi = np.minimum(L.a_max, self.a_prev + state.dt * L.j_max)
         return np.clip(-state.v / state.dt, lo, np.maximum(lo, hi))
 
-    def _active(self, a, tau, lo, hi, G, h, names, rtol=1e-6):
-        L = self.limits
-        act = []
-        for k in range(L.n):
-            if abs(a[k] - hi[k]) <= rtol * (1 + abs(hi[k])):
-                act.append(f"viability_hi[{k}]")
-            if abs(a[k] - lo[k]) <= rtol * (1 + abs(lo[k])):
-                act.append(f"viability_lo[{k}]")
-            if abs(tau[k] - L.tau_max[k]) <= rtol * (1 + abs(L.tau_max[k])) or \
-                    abs(tau[k] - L.tau_min[k]) <= rtol * (1 + abs(L.tau_min[k])):
-                act.append(f"torque[{k}]")
+    def _active(self, a, tau, lo, hi, G, h, names, tau_lo, tau_hi, rtol=1e-6):
+        """Names of the rows that hold with equality at the solution."""
+        near = lambda x, y: np.abs(x - y) <= rtol * (1.0 + np.abs(y))  # noqa: E731
+        act = [f"viability_hi[{k}]" for k in np.flatnonzero(near(a, hi))]
+        act += [f"viability_lo[{k}]" for k in np.flatnonzero(near(a, lo))]
+        act += [f"torque[{k}]" for k in np.flatnonzero(near(tau, tau_hi) | near(tau, tau_lo))]
         if G.shape[0]:
-            for r in np.flatnonzero(G @ tau >= h - rtol * (1 + np.abs(h))):
-                act.append(names[r])
+            act += [names[r] for r in np.flatnonzero(G @ tau >= h - rtol * (1 + np.abs(h)))]
         return act
+
+
+def _sym_inv(M: np.ndarray) -> np.ndarray:
+    Minv = np.linalg.inv(M)
+    return 0.5 * (Minv + Minv.T)
 
 
 def lo_le_hi(lo, hi) -> bool:

@@ -81,12 +81,20 @@ class PinocchioDynamics:
     """
 
     def __init__(self, mjcf_path: str, joint_names: list[str], mj_model: mujoco.MjModel | None = None,
-                 substeps: int = 1):
+                 substeps: int = 1, payload: tuple | None = None):
         try:
             self.model = pin.buildModelFromMJCF(str(mjcf_path))
         except Exception as exc:  # pinocchio raises plain std exceptions
             raise ValueError(f"Pinocchio cannot load {mjcf_path}: {exc}; use dynamics='mujoco'") from exc
         self.data = self.model.createData()
+        self._models = {False: (self.model, self.data)}
+        if payload is not None:
+            mass, com, side = payload
+            loaded = self.model.copy()
+            loaded.inertias[loaded.njoints - 1] = loaded.inertias[loaded.njoints - 1] + pin.Inertia(
+                float(mass), np.asarray(com, float), np.eye(3) * mass * side**2 / 6.0)
+            self._models[True] = (loaded, loaded.createData())
+        self.grasped = False          # set by the caller from the state record
         names = list(self.model.names)
         missing = [j for j in joint_names if j not in names]
         if missing:
@@ -95,16 +103,26 @@ class PinocchioDynamics:
         self.idx_v = np.array([self.model.joints[names.index(j)].idx_v for j in joint_names])
         self._q = pin.neutral(self.model)
         self._v = np.zeros(self.model.nv)
+        self._a0 = np.zeros(self.model.nv)
+        self._identity = (self.model.nq == len(joint_names) and self.model.nv == len(joint_names)
+                          and np.array_equal(self.idx_q, np.arange(len(joint_names)))
+                          and np.array_equal(self.idx_v, np.arange(len(joint_names))))
         self._damping = np.array(self.model.damping)[self.idx_v]
         self._n = int(substeps)
         self._h = mj_model.opt.timestep if mj_model is not None else 0.0
         self._implicit = implicit_damping(mj_model) if mj_model is not None else False
 
     def __call__(self, q, v, qpos_full=None, qvel_full=None):
-        self._q[self.idx_q] = q
-        self._v[self.idx_v] = v
-        M = pin.crba(self.model, self.data, self._q)
+        if self._identity:
+            qq, vv = q, v
+        else:
+            self._q[self.idx_q] = q
+            self._v[self.idx_v] = v
+            qq, vv = self._q, self._v
+        model, data = self._models.get(self.grasped, self._models[False])
+        M = pin.crba(model, data, qq)
         M = np.triu(M) + np.triu(M, 1).T
-        b = pin.rnea(self.model, self.data, self._q, self._v, np.zeros(self.model.nv))
-        iv = np.ix_(self.idx_v, self.idx_v)
-        return period_model(M[iv], b[self.idx_v], self._damping, v, self._h, self._n, self._implicit)
+        b = pin.rnea(model, data, qq, vv, self._a0)
+        if not self._identity:
+            M, b = M[np.ix_(self.idx_v, self.idx_v)], b[self.idx_v]
+        return period_model(M, b, self._damping, v, self._h, self._n, self._implicit)

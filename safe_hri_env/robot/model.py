@@ -46,6 +46,18 @@ class RobotModel:
 
         return cls.from_mjcf(asset_path("lwr4.xml"))
 
+    def with_payload(self, mass: float, com: np.ndarray, side: float, joint: str | None = None) -> "RobotModel":
+        """A copy carrying a solid cube payload on the last joint's link.
+
+        mass [kg]; com: its centre in that joint's frame [m]; side: cube edge [m].
+        """
+        model = self.model.copy()
+        jid = model.njoints - 1 if joint is None else model.getJointId(joint)
+        inertia = pin.Inertia(float(mass), np.asarray(com, dtype=np.float64),
+                              np.eye(3) * mass * side**2 / 6.0)
+        model.inertias[jid] = model.inertias[jid] + inertia
+        return RobotModel(model, ee_frame=self.ee_frame)
+
     # -- dynamics ---------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Joint-space inertia M(q) [kg m^2], including armature, shape (n, n)."""

@@ -46,16 +46,20 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             [rad/s^3] limits for envs that carry none (scalars or per joint).
         position_margin: shrink the position range by this much [rad] at both ends, to
             absorb model error (e.g. an unmodelled payload).
+        model_payload: for SafeHRI envs, add the held object to the filter's model while it
+            is grasped (the env's state record says so); False leaves it out (model error).
         on_invalid: "raise" (ValueError on NaN/inf or wrong shape) or "brake" (replace
             the action by a braking command and report status "fallback").
     """
 
     def __init__(self, env: gym.Env, constraints=(), limits: JointLimits | None = None,
                  solver: str = "daqp", dynamics: str = "auto", v_max=None, a_max=None, j_max=None,
-                 position_margin: float = 0.0, on_invalid: str = "raise"):
+                 position_margin: float = 0.0, on_invalid: str = "raise", model_payload: bool = True):
         gym.utils.RecordConstructorArgs.__init__(
             self, constraints=constraints, limits=limits, solver=solver, dynamics=dynamics,
-            v_max=v_max, a_max=a_max, j_max=j_max, position_margin=position_margin, on_invalid=on_invalid)
+            v_max=v_max, a_max=a_max, j_max=j_max, position_margin=position_margin, on_invalid=on_invalid,
+            model_payload=model_payload)
+        self.model_payload = model_payload
         gym.ActionWrapper.__init__(self, env)
         if not isinstance(env.action_space, gym.spaces.Box):
             raise TypeError(f"SafetyFilter needs a Box action space, got {type(env.action_space).__name__}")
@@ -81,6 +85,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             iface = base.safety_interface()
             self.joint_names = list(iface["joint_names"])
             self._mjcf = iface["mjcf"]
+            self._payload = iface.get("payload")
             self.gear = np.ones(len(self.joint_names))
             self._native = True
         else:
@@ -89,6 +94,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             jids = m.actuator_trnid[:, 0]
             self.joint_names = [m.joint(j).name for j in jids]
             self._mjcf = getattr(base, "fullpath", None)
+            self._payload = None
             self.gear = m.actuator_gear[:, 0].copy()
             self._native = False
         jids = [m.joint(j).id for j in self.joint_names]
@@ -129,7 +135,9 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             kind = "pinocchio" if self._native else "mujoco"
         if kind == "pinocchio" and self._mjcf is not None:
             try:
-                return PinocchioDynamics(self._mjcf, self.joint_names, m, substeps=base.frame_skip)
+                payload = self._payload if self.model_payload else None
+                return PinocchioDynamics(self._mjcf, self.joint_names, m, substeps=base.frame_skip,
+                                         payload=payload)
             except ValueError:
                 if kind == "pinocchio":
                     raise
@@ -147,6 +155,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             rec = base.safety_state()
             q, v, offset = rec["q"], rec["v"], rec["bias_offset"]
             extra.update(rec)
+            if hasattr(self.core.dynamics, "grasped"):
+                self.core.dynamics.grasped = bool(rec.get("grasped", False))
         else:
             q, v, offset = d.qpos[self.qpos_adr].copy(), d.qvel[self.dof_adr].copy(), None
             extra["full_state"] = (d.qpos.copy(), d.qvel.copy())

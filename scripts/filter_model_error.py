@@ -1,0 +1,88 @@
+"""Measure what model error does to the filter's guarantees, and the margin that absorbs it.
+
+    python scripts/filter_model_error.py [--seconds 12]
+
+1. Payload: the thesis controller (CartesianTracking) carries the 5 kg object at 1 kHz
+   through the filter, with the payload in the filter's model and without it.
+2. Control period: LimitSeeker at the default frame_skip (10 substeps, 10 ms) on the
+   model-exact setup (no payload, no contact), with and without a position margin.
+All figures are measured in the simulator.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+import safe_hri_env  # noqa: F401
+from policies import CartesianTracking, LimitSeeker
+from safe_hri_env import SafetyFilter
+
+
+def excess(env, base):
+    L = env.limits
+    q, v = base.q, base.v
+    raw = base.limits
+    return (max(0.0, np.max(q - raw.q_max), np.max(raw.q_min - q)),
+            max(0.0, np.max(v - L.v_max), np.max(L.v_min - v)))
+
+
+def run_payload(model_payload, seconds):
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1,
+                                max_episode_steps=10**7), model_payload=model_payload)
+    policy = CartesianTracking(env)
+    obs, _ = env.reset(seed=0)
+    base = env.unwrapped
+    wq = wv = err = 0.0
+    placements = 0
+    for _ in range(int(seconds / base.dt)):
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        eq, ev = excess(env, base)
+        wq, wv = max(wq, eq), max(wv, ev)
+        err = max(err, float(np.linalg.norm(obs[14:17] - obs[20:23])))
+        placements += info["is_success"]
+    c = env.counts
+    return wq, wv, err, placements, c
+
+
+def run_period(margin, steps):
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", payload=0.01,
+                                max_episode_steps=10**7), position_margin=margin)
+    env.reset(seed=0)
+    base = env.unwrapped
+    base._set_grasp(False)
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    policy = LimitSeeker(env, switch_every=300, seed=0)
+    obs = base._get_obs()
+    wq = wv = 0.0
+    for _ in range(steps):
+        obs, *_ = env.step(policy.predict(obs)[0])
+        eq, ev = excess(env, base)
+        wq, wv = max(wq, eq), max(wv, ev)
+    return wq, wv, env.counts
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=12.0)
+    ap.add_argument("--steps", type=int, default=6000, help="steps of the frame_skip-10 runs")
+    args = ap.parse_args()
+    print("1. 5 kg payload, thesis controller through the filter, 1 kHz")
+    print(f"   {'payload in model':<18}{'q excess [rad]':>15}{'v excess [rad/s]':>18}{'max EE error [mm]':>19}"
+          f"{'placements':>11}{'relaxed':>9}{'interv.':>9}")
+    for mp in (True, False):
+        wq, wv, err, pl, c = run_payload(mp, args.seconds)
+        print(f"   {str(mp):<18}{wq:>15.2e}{wv:>18.2e}{1000 * err:>19.2f}{pl:>11d}{c['relaxed']:>9d}"
+              f"{c['intervened']:>9d}")
+    print("2. default frame_skip 10, LimitSeeker, model-exact; excess over the model's limits")
+    print(f"   {'margin [rad]':<14}{'q excess [rad]':>15}{'v excess [rad/s]':>18}{'relaxed':>9}")
+    for margin in (0.0, 0.01):
+        wq, wv, c = run_period(margin, args.steps)
+        print(f"   {margin:<14g}{wq:>15.2e}{wv:>18.2e}{c['relaxed']:>9d}")
+
+
+if __name__ == "__main__":
+    main()
