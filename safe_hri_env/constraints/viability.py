@@ -350,47 +350,75 @@ def velocity_upper_bound(v, v_max, j_min, dt):
 _STACK_CACHE: dict = {}
 
 
-def _stacked_limits(lim: JointLimits):
-    """Limits of the upper side for [joints, mirrored joints], finite a/j (cached per object)."""
+def _stacked_limits(lim: JointLimits) -> dict:
+    """Upper-side limits for [joints, mirrored joints] and derived constants (cached per object).
+
+    The lower side is the upper-side problem mirrored, q -> -q.
+    """
     key = id(lim)
     hit = _STACK_CACHE.get(key)
     if hit is not None and hit[0] is lim:
         return hit[1]
     a_min, a_max = np.clip(lim.a_min, -A_CAP, A_CAP), np.clip(lim.a_max, -A_CAP, A_CAP)
     j_min, j_max = np.clip(lim.j_min, -J_CAP, J_CAP), np.clip(lim.j_max, -J_CAP, J_CAP)
-    # lower side = the upper-side problem mirrored, q -> -q
-    stacked = (np.concatenate([lim.q_max, -lim.q_min]), np.concatenate([lim.v_max, -lim.v_min]),
-               np.concatenate([a_min, -a_max]), np.concatenate([a_max, -a_min]),
-               np.concatenate([j_min, -j_max]), np.concatenate([j_max, -j_min]))
+    S = {
+        "q_max": np.concatenate([lim.q_max, -lim.q_min]),
+        "v_max": np.concatenate([lim.v_max, -lim.v_min]),
+        "a_min": np.concatenate([a_min, -a_max]), "a_max": np.concatenate([a_max, -a_min]),
+        "j_min": np.concatenate([j_min, -j_max]), "j_max": np.concatenate([j_max, -j_min]),
+    }
+    S["v_finite"] = bool(np.all(np.isfinite(S["v_max"])))
+    S["jn"] = np.maximum(-S["j_min"], 1e-300)                  # |j_min| of the upper side
+    S["jerk"] = np.minimum(S["jn"], S["j_max"])
+    S["inv_jn"] = 1.0 / S["jn"]
+    S["inv_2an"] = 1.0 / (-2.0 * S["a_min"])
+    S["an_over_jerk"] = -S["a_min"] / S["jerk"]
+    S["inv_jerk"] = 1.0 / S["jerk"]
     if len(_STACK_CACHE) > 64:
         _STACK_CACHE.clear()
-    _STACK_CACHE[key] = (lim, stacked)
-    return stacked
+    _STACK_CACHE[key] = (lim, S)
+    return S
 
 
-def _upper_bounds(q, v, a_prev, q_max, v_max, a_min, a_max, j_min, j_max, dt, c):
-    """Upper bound for the side heading to q_max / v_max (arrays, finite a/j limits)."""
-    box_hi = np.minimum(a_max, a_prev + dt * j_max)                      # (2.11c), (2.11d)
-    box_lo = np.maximum(a_min, a_prev + dt * j_min)
-    hi = np.minimum(box_hi, velocity_upper_bound(v, v_max, j_min, dt))    # (2.18)
+def _velocity_bound_fast(v, S, dt):
+    """`velocity_upper_bound` on the stacked sides, with cached constants (finite v limits)."""
+    room = S["v_max"] - v
+    n = np.floor(np.sqrt(np.maximum(room, 0.0) * (2.0 / dt / dt) * S["inv_jn"]))
+    n = np.maximum(n, 1.0)
+    half_jdt = S["jn"] * (0.5 * dt)
+    rd = room / dt
+    return np.minimum(rd / n + (n - 1.0) * half_jdt, rd / (n + 1.0) + n * half_jdt)   # (2.14)
+
+
+def _upper_bounds(q, v, a_prev, S, dt, c):
+    """Upper bound for the side heading to q_max / v_max (stacked arrays, finite a/j limits)."""
+    hi = np.minimum(S["a_max"], a_prev + dt * S["j_max"])                 # (2.11c), (2.11d)
+    box_lo = np.maximum(S["a_min"], a_prev + dt * S["j_min"])
+    if S["v_finite"]:
+        hi = np.minimum(hi, _velocity_bound_fast(v, S, dt))               # (2.18)
+    else:
+        hi = np.minimum(hi, velocity_upper_bound(v, S["v_max"], S["j_min"], dt))
     # position: complete braking (2.49)-(2.53), solved exactly only where it can matter;
-    # elsewhere a generous bound on the stopping distance shows it is inactive
-    room = q_max - q
-    room = np.where(room > -1e-9, np.maximum(room, 0.0), room)   # rounding at the limit is not a violation
-    # upper bound of the stopping distance after the largest admissible command: release
-    # the acceleration (v_peak), then the continuous-time jerk-limited stop, inflated 1.5x,
+    # elsewhere an upper bound of the stopping distance shows it is inactive: release the
+    # acceleration (v_peak), then the continuous-time jerk-limited stop, inflated 1.5x,
     # plus a few periods of travel for the discretisation
+    room = S["q_max"] - q
     x = np.maximum(hi, 0.0)
-    v_peak = np.maximum(v, 0.0) + dt * x + x * x / (-2.0 * j_min)
-    jerk = np.minimum(-j_min, j_max)
-    stop = (v_peak * x / -j_min + v_peak * v_peak / (-2.0 * a_min) - v_peak * a_min / jerk
-            + v_peak * np.sqrt(v_peak / jerk))
-    near = ~(room > 1.5 * stop + 4.0 * dt * (v_peak + np.abs(v)) + 1e-12)
+    v_peak = np.maximum(v, 0.0) + x * (dt + 0.5 * x * S["inv_jn"])
+    stop = v_peak * (x * S["inv_jn"] + v_peak * S["inv_2an"] + S["an_over_jerk"]
+                     + np.sqrt(v_peak * S["inv_jerk"]))
+    near = room <= 1.5 * stop + 4.0 * dt * (v_peak + np.abs(v)) + 1e-12
+    if not near.any():
+        return hi
+    j_min, j_max, a_min = S["j_min"], S["j_max"], S["a_min"]
     for k in np.flatnonzero(near):
         T = dt
+        rk = room[k]
+        if -1e-9 < rk < 0.0:
+            rk = 0.0                      # rounding at the limit is not a violation
         x_lo = T * box_lo[k]
         x_hi = max(T * hi[k], x_lo)
-        room_steps = room[k] / T - (1.0 - c) * v[k]                       # (2.52) per-step units
+        room_steps = rk / T - (1.0 - c) * v[k]                            # (2.52) per-step units
         x_pos = _position_upper_bound(x_hi, x_lo, room_steps, v[k],
                                       T * T * j_min[k], T * T * j_max[k], T * a_min[k], c)
         hi[k] = box_lo[k] if x_pos <= x_lo else min(hi[k], x_pos / T)
@@ -419,7 +447,7 @@ def viable_acceleration_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: 
     q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
     n = limits.n
     up = _upper_bounds(np.concatenate([q, -q]), np.concatenate([v, -v]),
-                       np.concatenate([a_prev, -a_prev]), *_stacked_limits(limits), dt, c)
+                       np.concatenate([a_prev, -a_prev]), _stacked_limits(limits), dt, c)
     hi, lo = up[:n], -up[n:]
     # a trajectory riding a corner of the kernel meets it to rounding: close such gaps
     touch = (lo > hi) & (lo - hi <= 1e-9 * (1.0 + np.abs(lo)))

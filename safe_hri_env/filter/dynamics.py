@@ -104,6 +104,7 @@ class PinocchioDynamics:
         self._q = pin.neutral(self.model)
         self._v = np.zeros(self.model.nv)
         self._a0 = np.zeros(self.model.nv)
+        self._lower = np.tril_indices(self.model.nv, -1)
         self._identity = (self.model.nq == len(joint_names) and self.model.nv == len(joint_names)
                           and np.array_equal(self.idx_q, np.arange(len(joint_names)))
                           and np.array_equal(self.idx_v, np.arange(len(joint_names))))
@@ -120,8 +121,8 @@ class PinocchioDynamics:
             self._v[self.idx_v] = v
             qq, vv = self._q, self._v
         model, data = self._models.get(self.grasped, self._models[False])
-        M = pin.crba(model, data, qq)
-        M = np.triu(M) + np.triu(M, 1).T
+        M = pin.crba(model, data, qq).copy()
+        M[self._lower] = M.T[self._lower]         # crba fills the upper triangle
         b = pin.rnea(model, data, qq, vv, self._a0)
         if not self._identity:
             M, b = M[np.ix_(self.idx_v, self.idx_v)], b[self.idx_v]
