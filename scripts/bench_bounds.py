@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from peer_methods import enumeration_sizes, thesis_enumeration_bounds
+from peer_methods import enumeration_sizes, thesis_enumeration_bounds, thesis_enumeration_direct
 from safe_hri_env import LWR4_LIMITS, JointLimits
 from safe_hri_env.constraints import naive_acceleration_bounds, viable_acceleration_bounds
 
@@ -61,6 +61,7 @@ def main():
     ap.add_argument("--steps", type=int, default=3000, help="closed-loop steps recorded")
     ap.add_argument("--enum-states", type=int, default=60, help="states timed with the enumeration")
     ap.add_argument("--dt", type=float, default=0.001)
+    ap.add_argument("--direct-states", type=int, default=3, help="states timed with the loop version")
     args = ap.parse_args()
     lim = thesis_limits() if args.limits == "thesis" else LWR4_LIMITS
     dt, c = args.dt, 1.0                       # MuJoCo semi-implicit Euler at frame_skip 1
@@ -71,6 +72,12 @@ def main():
     t_naive = time_calls(naive_acceleration_bounds, states, lim, dt, c, repeat=3)
     t_ours_sub = time_calls(viable_acceleration_bounds, sub, lim, dt, c, repeat=3)
     t_enum = time_calls(thesis_enumeration_bounds, sub, lim, dt, c, repeat=1)
+    direct_states = sub[: args.direct_states]
+    t_direct = time_calls(thesis_enumeration_direct, direct_states, lim, dt, c, repeat=1) if direct_states else np.nan
+    t_ours_direct = time_calls(viable_acceleration_bounds, direct_states, lim, dt, c, repeat=3) if direct_states else np.nan
+    for qq, vv, aa in direct_states:   # the loops and the numpy version are the same method
+        np.testing.assert_allclose(thesis_enumeration_direct(qq, vv, aa, lim, dt, c),
+                                   thesis_enumeration_bounds(qq, vv, aa, lim, dt, c), rtol=1e-9, atol=1e-9)
     # bound differences where the position bound is active
     diffs = []
     for q, v, a in sub:
@@ -90,7 +97,9 @@ def main():
     print(f"{'viable_acceleration_bounds':<34}{t_ours * 1e6:>20.1f}")
     print(f"{'  same, on the enumeration states':<34}{t_ours_sub * 1e6:>20.1f}")
     print(f"{'thesis Algorithm 4 (numpy)':<34}{t_enum * 1e6:>20.1f}")
-    print(f"ratio enumeration / ours (same states): {t_enum / t_ours_sub:.0f}x")
+    print(f"{'thesis Algorithm 4, direct loops':<34}{t_direct * 1e6:>20.1f}   ({len(direct_states)} states)")
+    print(f"ratio enumeration (numpy) / ours (same states): {t_enum / t_ours_sub:.0f}x")
+    print(f"ratio enumeration (direct loops) / ours (same states): {t_direct / t_ours_direct:.0f}x")
     print(f"share of a 1 kHz step (1000 us): {t_ours * 1e3:.1%} on average")
     if diffs:
         print(f"where the position bound is active ({len(diffs)} bounds): largest |enum - ours| = "

@@ -78,3 +78,39 @@ def thesis_enumeration_bounds(q, v, a_prev, lim, dt, c=0.5):
     lo = -np.array([_enum_upper(-q[k], -v[k], -a_prev[k], -lim.q_min[k], -lim.a_max[k], -lim.a_min[k],
                                 -lim.j_max[k], -lim.j_min[k], dt, c, N1[k], N2[k]) for k in range(lim.n)])
     return lo, hi
+
+
+def thesis_enumeration_direct(q, v, a_prev, lim, dt, c=0.5):
+    """Algorithm 4 as written: two nested loops per joint and side (same maths as above)."""
+    N1, N2 = enumeration_sizes(lim, dt)
+    out_hi, out_lo = np.empty(lim.n), np.empty(lim.n)
+    for k in range(lim.n):
+        for side, store in ((1.0, out_hi), (-1.0, out_lo)):
+            if side > 0:
+                qq, vv, qm, am, aM, jm, jM = q[k], v[k], lim.q_max[k], lim.a_min[k], lim.a_max[k], lim.j_min[k], lim.j_max[k]
+            else:
+                qq, vv, qm, am, aM, jm, jM = -q[k], -v[k], -lim.q_min[k], -lim.a_max[k], -lim.a_min[k], -lim.j_max[k], -lim.j_min[k]
+            T = dt
+            n19 = -am / (jM * T)
+            k19 = int(np.floor(n19))
+            frac = n19 - k19
+            best = aM
+            for n15 in range(1, int(N1[k]) + 1):
+                for n17 in range(0, int(N2[k]) + 1):
+                    total = 1 + n15 + n17 + k19 + (frac > 0)
+                    W = total - 1 + c
+                    s0 = (n15 + 1) * W - n15 * (n15 + 1) / 2
+                    s1 = W * n15 * (n15 + 1) / 2 - n15 * (n15 + 1) * (2 * n15 + 1) / 6
+                    i0 = n15 + 1
+                    hold = am * (n17 * W - n17 * (2 * i0 + n17 - 1) / 2)
+                    C = W - (i0 + n17 - 1)
+                    s1k, s2k = k19 * (k19 + 1) / 2, k19 * (k19 + 1) * (2 * k19 + 1) / 6
+                    rel = am * C * k19 - am * s1k + T * jM * C * s1k - T * jM * s2k
+                    if frac > 0:
+                        rel += (am + (k19 + frac) * T * jM) * frac * (W - (i0 + n17 + k19))
+                    free = qq + total * T * vv + T * T * (T * jm * s1 + hold + rel)
+                    f = (qm - free) / (T * T * s0)
+                    if f <= best:
+                        best = f
+            store[k] = best if side > 0 else -best
+    return out_lo, out_hi
