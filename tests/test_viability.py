@@ -263,3 +263,22 @@ def test_rest_is_always_admissible(problem):
     for q in (d["q_min"], d["q_max"], 0.5 * (d["q_min"] + d["q_max"])):
         lo, hi = bounds1(q, 0.0, 0.0, lim, dt, c)
         assert lo <= 1e-12 and hi >= -1e-12
+
+
+def test_stop_position_of_the_bound_is_the_limit():
+    """Where the position bound is active, commanding it stops exactly at q_max ((2.52) = q_max)."""
+    from safe_hri_env.constraints import stop_position
+
+    lim = limits_of(THESIS)
+    dt, c, a_prev = 0.01, 1.0, -2.0
+    box = (max(THESIS["a_min"], a_prev + dt * THESIS["j_min"]), min(THESIS["a_max"], a_prev + dt * THESIS["j_max"]))
+    active = 0
+    for q in np.linspace(2.40, 2.45, 200):       # where the bound passes through the jerk box
+        lo, hi = bounds1(q, 1.0, a_prev, lim, dt, c)
+        args = (dt, c, THESIS["a_min"], THESIS["j_min"], THESIS["j_max"])
+        stoppable = stop_position(q, 1.0, box[0], *args) <= THESIS["q_max"]   # else: bounce regime
+        if stoppable and box[0] + 1e-6 < hi < box[1] - 1e-6:
+            active += 1
+            assert stop_position(q, 1.0, hi, *args) == pytest.approx(THESIS["q_max"], abs=1e-9)
+            assert stop_position(q, 1.0, hi + 1e-6, *args) > THESIS["q_max"]
+    assert active > 5

@@ -40,7 +40,6 @@ from safe_hri_env.robot.limits import JointLimits
 logger = logging.getLogger(__name__)
 
 RELAXED_TRACKING_WEIGHT = 1e-6   # relaxed QP: weight of the raw torque vs the viability slacks (1)
-_DENSE_SOLVERS = {"daqp", "quadprog", "proxqp", "cvxopt", "qpoases", "qpalm"}
 
 
 @dataclass
