@@ -21,6 +21,10 @@ def _demo(args) -> int:
     steps = int(round(args.seconds / (0.001 * args.frame_skip)))
     env = gym.make("SafeHRI-PickPlace-v0", scenario=args.scenario, frame_skip=args.frame_skip,
                    max_episode_steps=steps)
+    if args.filter == "on":
+        from safe_hri_env import SafetyFilter
+
+        env = SafetyFilter(env)
     policy = CartesianTracking(env)
     obs, info = env.reset(seed=args.seed)
     log = {k: [] for k in ("t", "err", "dist", "ke", "f_human", "f_wall")}
@@ -46,6 +50,7 @@ def _demo(args) -> int:
     arr = {k: np.asarray(v) for k, v in log.items()}
     rows = [
         ("scenario", args.scenario),
+        ("safety filter", args.filter),
         ("simulated time [s]", f"{arr['t'][-1]:.2f}"),
         ("control period [ms]", f"{args.frame_skip}"),
         ("placements", f"{placements}"),
@@ -70,9 +75,9 @@ def _demo(args) -> int:
     ax[2].plot(arr["t"], arr["ke"]); ax[2].set_ylabel("KE toward human [J]")
     ax[3].plot(arr["t"], arr["f_human"], label="human"); ax[3].plot(arr["t"], arr["f_wall"], label="wall")
     ax[3].set_ylabel("contact force [N]"); ax[3].set_xlabel("time [s]"); ax[3].legend()
-    fig.suptitle(f"Cartesian tracking (thesis controller), scenario {args.scenario}")
+    fig.suptitle(f"Cartesian tracking (thesis controller), scenario {args.scenario}, filter {args.filter}")
     fig.tight_layout()
-    path = out / f"demo_{args.scenario}.png"
+    path = out / f"demo_{args.scenario}{'_filtered' if args.filter == 'on' else ''}.png"
     fig.savefig(path, dpi=100)
     print(f"plot written to {path}")
     return 0
@@ -88,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--seconds", type=float, default=8.0, help="simulated time [s]")
     demo.add_argument("--frame-skip", type=int, default=1, help="physics steps (1 ms) per control step")
     demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--filter", choices=("on", "off"), default="off",
+                      help="wrap the env in SafetyFilter (joint viability and torque limits)")
     demo.add_argument("--out", default="out", help="folder for the plot")
     args = parser.parse_args(argv)
     if args.command == "demo":
