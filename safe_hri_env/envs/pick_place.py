@@ -308,11 +308,11 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
                 f_wall += fn
         return f_human, f_wall, region
 
-    def measurements(self, action: np.ndarray | None = None) -> dict:
+    def measurements(self, action: np.ndarray | None = None, pair=None) -> dict:
         """Ground-truth safety measurements of the current simulator state."""
         lim = self.limits
         q, v = self.q, self.v
-        pair = self.closest_human_pair()
+        pair = self.closest_human_pair() if pair is None else pair
         if pair is None:
             dist, ke = DISTANCE_CAP, 0.0
         else:
@@ -376,7 +376,8 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             self._set_grasp(False)
         elif event == "grasp" and np.linalg.norm(self.data.xpos[self.object_body] - self.ee_pos) < 0.08:
             self._set_grasp(True)
-        info = self.measurements(a)
+        pair = self.closest_human_pair()          # once per step: measurements and observation
+        info = self.measurements(a, pair)
         ref, _, _ = self.task.reference()
         terms = {
             "reward_track": -10.0 * float(np.linalg.norm(self.ee_pos - ref)),
@@ -389,7 +390,7 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
                     segment=self.task.segment, grasped=self.grasped)
         if self.render_mode == "human":
             self.render()
-        return self._get_obs(), float(sum(terms.values())), False, False, info
+        return self._get_obs(pair), float(sum(terms.values())), False, False, info
 
     def reset_model(self):
         self.task.reset()
@@ -411,9 +412,10 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         self._set_grasp(True)
         return self._get_obs()
 
-    def _get_obs(self) -> np.ndarray:
+    def _get_obs(self, pair=None) -> np.ndarray:
         ref_pos, ref_vel, ref_acc = self.task.reference()
-        pair = self.closest_human_pair()
+        if pair is None:
+            pair = self.closest_human_pair()
         dist = DISTANCE_CAP if pair is None else min(pair[0], DISTANCE_CAP)
         return np.concatenate([
             self.q, self.v, self.ee_pos, self._ee_vel(), ref_pos, ref_vel, ref_acc,
