@@ -56,7 +56,7 @@ def _strategy_upper(q, v, q_max, dt, c, accel_after, rate):
     return lo
 
 
-def _both_sides(q, v, limits, dt, c, make):
+def _both_sides(q, v, limits, make):
     """(lo, hi) from an upper-side builder `make(q, v, q_max, a_min, j_min, j_max)`, mirrored."""
     hi = np.array([make(q[k], v[k], limits.q_max[k], limits.a_min[k], limits.j_min[k], limits.j_max[k])
                    for k in range(limits.n)])
@@ -72,7 +72,7 @@ def deceleration_position_bounds(q, v, a_prev, limits: JointLimits, dt: float, c
     def make(qk, vk, q_max, a_min, j_min, j_max):
         return _strategy_upper(qk, vk, q_max, dt, c, lambda x, i: np.full(i.shape, a_min),
                                lambda x: (abs(vk) + dt * abs(x)) / (dt * -a_min) + 2)
-    return _both_sides(q, v, limits, dt, c, make)
+    return _both_sides(q, v, limits, make)
 
 
 def jerk_position_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: float = 0.5):
@@ -84,7 +84,7 @@ def jerk_position_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: float 
             t = abs(x) / -j_min + np.sqrt(2 * (abs(vk) + dt * abs(x)) / -j_min)
             return t / dt
         return _strategy_upper(qk, vk, q_max, dt, c, lambda x, i: x + i * dt * j_min, rate)
-    return _both_sides(q, v, limits, dt, c, make)
+    return _both_sides(q, v, limits, make)
 
 
 def jerk_deceleration_position_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: float = 0.5):
@@ -96,7 +96,7 @@ def jerk_deceleration_position_bounds(q, v, a_prev, limits: JointLimits, dt: flo
             return ((abs(x) - a_min) / -j_min + (abs(vk) + dt * abs(x)) / -a_min) / dt + 2
         return _strategy_upper(qk, vk, q_max, dt, c,
                                lambda x, i: np.maximum(x + i * dt * j_min, a_min), rate)
-    return _both_sides(q, v, limits, dt, c, make)
+    return _both_sides(q, v, limits, make)
 
 
 def _free(limits: JointLimits, keep_deceleration: bool) -> JointLimits:
