@@ -84,10 +84,6 @@ class CartesianTracking(Policy):
         if tau is None:   # cannot happen for a box-constrained strictly convex QP; stay safe
             tau = np.clip(b, self.tau_min, self.tau_max)
         if self.gravity_compensation:
-            tau = tau - robot_gravity(self.robot, q)
+            tau = tau - self.robot.gravity(q)   # the env's compensation: the arm alone
         return np.clip(tau, self.action_space.low, self.action_space.high)
 
-
-def robot_gravity(robot: RobotModel, q: np.ndarray) -> np.ndarray:
-    """The env's built-in compensation: gravity torque of the arm alone (no payload)."""
-    return robot.gravity(q)

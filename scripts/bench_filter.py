@@ -20,7 +20,6 @@ import numpy as np
 import qpsolvers
 
 import safe_hri_env  # noqa: F401
-from policies import RandomTorque
 from safe_hri_env import SafetyFilter
 
 

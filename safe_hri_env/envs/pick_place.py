@@ -49,7 +49,6 @@ ROBOT_BODIES = tuple(f"lwr_link_{i}" for i in range(1, 8)) + ("suction_cup",)
 DEFAULT_FRAME_SKIP = 10          # 10 ms control: what RL uses; 1 gives the thesis' 1 kHz
 DISTANCE_CAP = 10.0
 R_DOWN = np.diag([-1.0, 1.0, -1.0])   # suction tip pointing down, wrist yaw centred in its range
-_KEY_POINTS = ("head", "shoulder", "elbow", "hand")
 PAYLOAD_COM = np.array([0.0, 0.0, 0.10])   # held object's centre in the last joint's frame [m]
 PAYLOAD_SIDE = 0.08                        # object edge [m] (scene.xml)
 

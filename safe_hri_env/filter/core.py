@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import qpsolvers
 
-from safe_hri_env.constraints.base import Constraint, ConstraintObject
+from safe_hri_env.constraints.base import ConstraintObject
 from safe_hri_env.constraints.viability import viable_acceleration_bounds
 from safe_hri_env.robot.limits import JointLimits
 
@@ -75,14 +75,13 @@ class FilterReport:
     correction: float                # |action - raw_action| [N m]
     accel_bounds: tuple
     slack: float = 0.0
-    duals: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return {
             "raw_action": self.raw_action, "action": self.action, "intervened": self.intervened,
             "status": self.status, "active": self.active, "solve_time": self.solve_time,
             "correction": self.correction, "accel_lo": self.accel_bounds[0],
-            "accel_hi": self.accel_bounds[1], "slack": self.slack, "duals": self.duals,
+            "accel_hi": self.accel_bounds[1], "slack": self.slack,
         }
 
 
