@@ -5,7 +5,8 @@
 1. Payload: the thesis controller (CartesianTracking) carries the 5 kg object at 1 kHz
    through the filter, with the payload in the filter's model and without it.
 2. Control period: LimitSeeker at the default frame_skip (10 substeps, 10 ms) on the
-   model-exact setup (no payload, no contact), with and without a position margin.
+   model-exact setup (no payload, no contact): the frozen period model against the one
+   anchored on a rollout, with and without margins.
 All figures are measured in the simulator.
 """
 
@@ -48,9 +49,10 @@ def run_payload(model_payload, seconds):
     return wq, wv, err, placements, c
 
 
-def run_period(margin, steps):
+def run_period(anchor, margin, v_margin, steps):
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", payload=0.01,
-                                max_episode_steps=10**7), position_margin=margin)
+                                max_episode_steps=10**7), position_margin=margin, velocity_margin=v_margin)
+    env.core.anchor = anchor
     env.reset(seed=0)
     base = env.unwrapped
     base._set_grasp(False)
@@ -78,10 +80,12 @@ def main():
         print(f"   {str(mp):<18}{wq:>15.2e}{wv:>18.2e}{1000 * err:>19.2f}{pl:>11d}{c['relaxed']:>9d}"
               f"{c['intervened']:>9d}")
     print("2. default frame_skip 10, LimitSeeker, model-exact; excess over the model's limits")
-    print(f"   {'margin [rad]':<14}{'q excess [rad]':>15}{'v excess [rad/s]':>18}{'relaxed':>9}")
-    for margin in (0.0, 0.01):
-        wq, wv, c = run_period(margin, args.steps)
-        print(f"   {margin:<14g}{wq:>15.2e}{wv:>18.2e}{c['relaxed']:>9d}")
+    print(f"   {'period model':<14}{'margins [rad, rad/s]':<22}{'q excess [rad]':>15}{'v excess [rad/s]':>18}"
+          f"{'relaxed':>9}")
+    for anchor, margin, v_margin in ((False, 0.0, 0.0), (False, 0.01, 0.0), (True, 0.0, 0.0), (True, 1e-3, 1e-3)):
+        wq, wv, c = run_period(anchor, margin, v_margin, args.steps)
+        label = "anchored" if anchor else "frozen"
+        print(f"   {label:<14}{f'{margin:g}, {v_margin:g}':<22}{wq:>15.2e}{wv:>18.2e}{c['relaxed']:>9d}")
 
 
 if __name__ == "__main__":

@@ -139,3 +139,48 @@ def test_constraint_object_rows_are_satisfied():
         a = np.linalg.solve(M, tau - b)
         assert a[0] <= 1.0 + 1e-7
         assert tau[1] <= 50.0 + 1e-7
+
+
+def _prediction_error(anchor: bool, steps: int = 300) -> float:
+    """Worst |measured - predicted| mean acceleration over a period [rad/s^2], frame_skip 10."""
+    env = model_exact_env(frame_skip=10)
+    env.core.anchor = anchor
+    base = env.unwrapped
+    policy = LimitSeeker(env, switch_every=40, seed=2)
+    obs = base._get_obs()
+    worst = 0.0
+    for _ in range(steps):
+        v0 = base.v
+        obs, *_ = env.step(policy.predict(obs)[0])
+        measured = (base.v - v0) / base.dt
+        worst = max(worst, float(np.max(np.abs(measured - env.core.a_prev))))
+    return worst
+
+
+def test_anchored_period_model_predicts_the_simulator():
+    # frame_skip 10: dynamics anchored on a rollout of the last torque, with the exact
+    # Jacobian, predict the period's mean acceleration; the frozen model does not
+    anchored, frozen = _prediction_error(True), _prediction_error(False)
+    assert anchored < 0.02, anchored
+    assert frozen > 5 * anchored, (frozen, anchored)
+
+
+def test_default_frame_skip_with_small_margins_never_exceeds_the_true_limits():
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", payload=0.01,
+                                max_episode_steps=10**7), position_margin=1e-3, velocity_margin=1e-3)
+    env.reset(seed=0)
+    base = env.unwrapped
+    base._set_grasp(False)
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    L = base.limits                       # the true limits, not the filter's shrunk ones
+    policy = LimitSeeker(env, switch_every=300, seed=0)
+    obs = base._get_obs()
+    worst_q = worst_v = 0.0
+    for _ in range(4000):
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        q, v = base.q, base.v
+        worst_q = max(worst_q, np.max(q - L.q_max), np.max(L.q_min - q))
+        worst_v = max(worst_v, np.max(v - L.v_max), np.max(L.v_min - v))
+        assert not info["tau_limit_exceeded"]
+    assert worst_q <= 0.0 and worst_v <= 0.0, (worst_q, worst_v)
+    assert env.counts["fallback"] == 0

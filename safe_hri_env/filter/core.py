@@ -17,10 +17,15 @@ Never crashing an episode, in a fixed priority:
 
 1. the raw torque satisfies every row: returned unchanged, no solve ("fast path");
 2. strict QP; constraint objects marked ``soft`` carry a slack with a large penalty;
-3. if infeasible, the viability bounds get slacks too and the QP minimises them first
+3. if the viability bounds cross (the state has left the kernel by model error), they are
+   recomputed for the crossing joints without the jerk limit: smoothness yields before
+   position and velocity do; ``status="relaxed"``. (Dropping the acceleration limit too
+   was tried and is unsound: the braking plan then counts on decelerations the torques
+   cannot give, and the arm runs away);
+4. if still infeasible, the viability bounds get slacks too and the QP minimises them first
    (the raw-torque term is weighted 1e-6): ``status="relaxed"``; torque limits stay hard,
    they are physical;
-4. if the solver fails anyway: a braking torque, ``status="fallback"``: the acceleration
+5. if the solver fails anyway: a braking torque, ``status="fallback"``: the acceleration
    in [lo, hi] closest to stopping within one step, clipped to the torque limits.
 """
 
@@ -118,12 +123,18 @@ class FilterCore:
         self.backup_solver = next((s for s in ("clarabel", "proxqp") if s in qpsolvers.available_solvers
                                    and s != solver), None)
         self.a_prev = np.zeros(limits.n)
+        self.tau_prev = None           # last total torque applied: the dynamics' anchor
+        self.anchor = getattr(dynamics, "supports_anchor", False)
         self._minv, self._minv_of = None, None
-        self.counts = {"steps": 0, "intervened": 0, "relaxed": 0, "fallback": 0, "retries": 0}
+        self.counts = {"steps": 0, "intervened": 0, "relaxed": 0, "fallback": 0, "retries": 0,
+                       "jerk_relaxed": 0}
+        inf = np.full(limits.n, np.inf)
+        self._no_jerk_limits = limits.replace(j_min=-inf, j_max=inf)
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
 
     def reset(self) -> None:
         self.a_prev = np.zeros(self.limits.n)
+        self.tau_prev = None
         self.counts = dict.fromkeys(self.counts, 0)
 
     # -- building blocks --------------------------------------------------------------
@@ -152,7 +163,8 @@ class FilterCore:
                  tau_lo=None, tau_hi=None) -> qpsolvers.Problem:
         """The QP as an inspectable qpsolvers.Problem on z = [tau, slacks]."""
         n = self.limits.n
-        Minv = self._minv if self._minv_of is M else _sym_inv(M)
+        Minv = self._minv if self._minv_of is M else np.linalg.inv(M)
+        W = 0.5 * (Minv + Minv.T)      # the metric; Minv itself maps torque to acceleration
         tau_lo = self.limits.tau_min if tau_lo is None else tau_lo
         tau_hi = self.limits.tau_max if tau_hi is None else tau_hi
         if not relax_viability and G.shape[0] == 0:
@@ -163,18 +175,18 @@ class FilterCore:
             keep = np.isfinite(hv)
             if not keep.all():
                 Gv, hv = Gv[keep], hv[keep]
-            P = 2.0 * Minv
+            P = 2.0 * W
             P.flat[:: n + 1] += self.eps
-            return qpsolvers.Problem(P, -2.0 * Minv @ tau_raw, Gv, hv, lb=tau_lo, ub=tau_hi)
+            return qpsolvers.Problem(P, -2.0 * W @ tau_raw, Gv, hv, lb=tau_lo, ub=tau_hi)
         n_s_rows = int(soft.sum())
         n_s_via = 2 * n if relax_viability else 0
         nz = n + n_s_rows + n_s_via
         P = np.zeros((nz, nz))
         # relaxed: lexicographic in effect, the slacks first, closeness to the raw torque second
         w_track = RELAXED_TRACKING_WEIGHT if relax_viability else 1.0
-        P[:n, :n] = 2.0 * w_track * Minv + self.eps * np.eye(n)
+        P[:n, :n] = 2.0 * w_track * W + self.eps * np.eye(n)
         q = np.zeros(nz)
-        q[:n] = -2.0 * w_track * Minv @ tau_raw
+        q[:n] = -2.0 * w_track * W @ tau_raw
         # viability rows: lo <= Minv (tau - b) <= hi
         Gv = np.vstack([Minv, -Minv])
         hv = np.concatenate([hi + Minv @ b, -(lo + Minv @ b)])
@@ -215,11 +227,19 @@ class FilterCore:
         t0 = time.perf_counter()
         L = self.limits
         tau_lo, tau_hi = state.tau_bounds if state.tau_bounds is not None else (L.tau_min, L.tau_max)
-        M, b = self.dynamics(state.q, state.v, *state.extra.get("full_state", ()))
+        if self.anchor and self.tau_prev is not None:
+            M, b = self.dynamics(state.q, state.v, *state.extra.get("full_state", (None, None)),
+                                 tau_nom=self.tau_prev)
+        else:
+            M, b = self.dynamics(state.q, state.v, *state.extra.get("full_state", ()))
         t1 = time.perf_counter()
         lo, hi = viable_acceleration_bounds(state.q, state.v, self.a_prev, L, state.dt, state.c)
+        bounds_relaxed = False
+        if not lo_le_hi(lo, hi):
+            lo, hi = self._relax_bounds(state, lo, hi)
+            bounds_relaxed = True
         t2 = time.perf_counter()
-        Minv = _sym_inv(M)
+        Minv = np.linalg.inv(M)
         self._minv, self._minv_of = Minv, M
         G, h, soft, names, weights = self.rows(state, M, b, Minv)
         self.counts["steps"] += 1
@@ -230,10 +250,10 @@ class FilterCore:
         ok_rows = G.shape[0] == 0 or np.all(G @ raw_torque <= h + tol * (1 + np.abs(h)))
         self.timing["dynamics"] += t1 - t0
         self.timing["bounds"] += t2 - t1
-        if ok_tau and ok_a and ok_rows and lo_le_hi(lo, hi):
-            self.a_prev = a_raw
+        if ok_tau and ok_a and ok_rows and lo_le_hi(lo, hi) and not bounds_relaxed:
+            self.a_prev, self.tau_prev = a_raw, raw_torque
             return raw_torque, FilterReport(raw_torque, raw_torque, False, "optimal", [], 0.0, 0.0, (lo, hi))
-        status = "optimal"
+        status = "relaxed" if bounds_relaxed else "optimal"
         relax = not lo_le_hi(lo, hi)
         t3 = time.perf_counter()
         tau = None
@@ -266,11 +286,19 @@ class FilterCore:
             self.counts["fallback"] += 1
         self.counts["intervened"] += 1
         a_cmd = Minv @ (tau - b)
-        self.a_prev = a_cmd
+        self.a_prev, self.tau_prev = a_cmd, tau
         active = self._active(a_cmd, tau, lo, hi, G, h, names, tau_lo, tau_hi)
         solve_time = time.perf_counter() - t3
         return tau, FilterReport(raw_torque, tau, True, status, active, solve_time,
                                  float(np.linalg.norm(tau - raw_torque)), (lo, hi), slack)
+
+    def _relax_bounds(self, state: FilterState, lo, hi):
+        """Crossed bounds: recompute them without the jerk limit on the crossing joints."""
+        bad = lo > hi
+        lo2, hi2 = viable_acceleration_bounds(state.q, state.v, self.a_prev, self._no_jerk_limits,
+                                              state.dt, state.c)
+        self.counts["jerk_relaxed"] += 1
+        return np.where(bad, lo2, lo), np.where(bad, hi2, hi)
 
     def braking_acceleration(self, state: FilterState) -> np.ndarray:
         """Fallback command: decelerate as hard as the acceleration and jerk limits allow."""
@@ -288,11 +316,6 @@ class FilterCore:
         if G.shape[0]:
             act += [names[r] for r in np.flatnonzero(G @ tau >= h - rtol * (1 + np.abs(h)))]
         return act
-
-
-def _sym_inv(M: np.ndarray) -> np.ndarray:
-    Minv = np.linalg.inv(M)
-    return 0.5 * (Minv + Minv.T)
 
 
 def lo_le_hi(lo, hi) -> bool:

@@ -11,6 +11,16 @@ frozen over the period) each substep is ``v <- A v + B u`` with
 over n substeps ``v+ = Phi v + Gamma u``, ``Phi = A^n``, ``Gamma = sum_k A^k B``, hence
 ``M_eff = T Gamma^-1`` and ``b_eff = b0 - Gamma^-1 (Phi - I) v``. For n = 1 and explicit
 damping this is the usual ``tau = M a + b0 + D v``.
+
+Over a long period (frame_skip 10 = 10 ms) the frozen b0 and M mispredict the mean
+acceleration by up to 0.5 rad/s^2 (Coriolis and gravity-compensation changes while the arm
+moves at 2 rad/s), enough to leave the viability kernel. Given a nominal torque
+``tau_nom`` (the filter passes the last one it applied), `PinocchioDynamics` therefore *anchors*
+the affine model on a rollout: the n substeps are integrated with ``tau_nom`` held, the
+rollout's mean acceleration ``a_nom`` is exact for ``tau_nom``, and
+``b_eff = tau_nom - M_eff a_nom`` with the slope ``M_eff`` the inverse of the rollout's exact
+Jacobian (ABA derivatives carried through the substeps). The error left is second order
+in ``tau - tau_nom``: 2e-3 rad/s^2 against 0.5 frozen (tests/test_safety_filter.py).
 """
 
 from __future__ import annotations
@@ -48,6 +58,8 @@ def period_model(M, b0, D, v, h: float, n: int, implicit: bool):
 class MujocoDynamics:
     """M and b of the actuated dofs from a private MjData copy of the env's model."""
 
+    supports_anchor = False
+
     def __init__(self, model: mujoco.MjModel, dofs: np.ndarray, qpos_adr: np.ndarray, substeps: int = 1):
         self.model = model
         self.data = mujoco.MjData(model)
@@ -56,7 +68,7 @@ class MujocoDynamics:
         self._damping = model.dof_damping[self.dofs].copy()
         self._h, self._n, self._implicit = model.opt.timestep, int(substeps), implicit_damping(model)
 
-    def __call__(self, q, v, qpos_full=None, qvel_full=None):
+    def __call__(self, q, v, qpos_full=None, qvel_full=None, tau_nom=None):
         d = self.data
         if qpos_full is not None:
             d.qpos[:] = qpos_full
@@ -70,6 +82,9 @@ class MujocoDynamics:
         M = self._full[idx]
         # passive = -D v + springs...: keep what is not damping in b0
         b0 = d.qfrc_bias[self.dofs] - d.qfrc_passive[self.dofs] - self._damping * v
+        # no anchoring here (supports_anchor is False): anchoring on a MuJoCo rollout, with a
+        # finite-difference slope, was measured *worse* on Pusher-v5 (0.019 rad past the
+        # range vs 0 frozen), likely through contacts inside the rollout; tau_nom is ignored
         return period_model(M, b0, self._damping, v, self._h, self._n, self._implicit)
 
 
@@ -80,8 +95,10 @@ class PinocchioDynamics:
     env's values (passed per call) when given, else at zero.
     """
 
+    supports_anchor = True
+
     def __init__(self, mjcf_path: str, joint_names: list[str], mj_model: mujoco.MjModel | None = None,
-                 substeps: int = 1, payload: tuple | None = None):
+                 substeps: int = 1, payload: tuple | None = None, gravity_compensation: bool = False):
         try:
             self.model = pin.buildModelFromMJCF(str(mjcf_path))
         except Exception as exc:  # pinocchio raises plain std exceptions
@@ -112,8 +129,10 @@ class PinocchioDynamics:
         self._n = int(substeps)
         self._h = mj_model.opt.timestep if mj_model is not None else 0.0
         self._implicit = implicit_damping(mj_model) if mj_model is not None else False
+        # the env adds gravity compensation of the *unloaded* arm at every substep
+        self.gravity_compensation = bool(gravity_compensation)
 
-    def __call__(self, q, v, qpos_full=None, qvel_full=None):
+    def __call__(self, q, v, qpos_full=None, qvel_full=None, tau_nom=None):
         if self._identity:
             qq, vv = q, v
         else:
@@ -126,4 +145,49 @@ class PinocchioDynamics:
         b = pin.rnea(model, data, qq, vv, self._a0)
         if not self._identity:
             M, b = M[np.ix_(self.idx_v, self.idx_v)], b[self.idx_v]
-        return period_model(M, b, self._damping, v, self._h, self._n, self._implicit)
+        M_eff, b_eff = period_model(M, b, self._damping, v, self._h, self._n, self._implicit)
+        if tau_nom is None or self._n == 1 or not self._identity:
+            return M_eff, b_eff
+        a_nom, jac = self._rollout(model, data, np.asarray(q, float), np.asarray(v, float), tau_nom, M)
+        if jac is not None:
+            M_eff = np.linalg.inv(jac)     # not symmetric: Coriolis and damping act in the period
+        return M_eff, tau_nom - M_eff @ a_nom
+
+    def _rollout(self, model, data, q, v, tau_nom, M0):
+        """Mean acceleration [rad/s^2] of n substeps of MuJoCo's Euler with tau_nom held, and
+        (explicit damping) its exact Jacobian in tau_nom, or None.
+
+        The sensitivities ``S_q = dq_i/dtau``, ``S_v = dv_i/dtau`` are carried through the
+        substeps with Pinocchio's analytical ABA derivatives:
+        ``da = A_q S_q + A_v S_v + M^-1 (I + G_q S_q - D S_v)`` (G_q: the gravity
+        compensation's derivative).
+        """
+        h, D = self._h, self._damping
+        arm, arm_data = self._models[False]
+        gc = self.gravity_compensation
+        g0 = pin.computeGeneralizedGravity(arm, arm_data, q).copy() if gc else None
+        qi, vi = q.copy(), v.copy()
+        k = q.shape[0]
+        Sq, Sv = np.zeros((k, k)), np.zeros((k, k))
+        eye = np.eye(k)
+        lower = self._lower
+        for i in range(self._n):
+            tau = tau_nom if g0 is None else tau_nom + pin.computeGeneralizedGravity(arm, arm_data, qi) - g0
+            if self._implicit:
+                Mi = M0 if i == 0 else pin.crba(model, data, qi)
+                Mi = np.triu(Mi) + np.triu(Mi, 1).T
+                bi = pin.rnea(model, data, qi, vi, self._a0)
+                vi = vi + h * np.linalg.solve(Mi + h * np.diag(D), tau - bi - D * vi)
+            else:
+                Aq, Av, Minv = pin.computeABADerivatives(model, data, qi, vi, tau - D * vi)
+                ai = data.ddq
+                Minv[lower] = Minv.T[lower]            # Pinocchio fills the upper triangle
+                dtau = eye - D[:, None] * Sv
+                if gc:
+                    dtau += pin.computeGeneralizedGravityDerivatives(arm, arm_data, qi) @ Sq
+                Sv += h * (Aq @ Sq + Av @ Sv + Minv @ dtau)
+                Sq += h * Sv
+                vi = vi + h * ai
+            qi = qi + h * vi
+        T = self._n * h
+        return (vi - v) / T, (None if self._implicit else Sv / T)

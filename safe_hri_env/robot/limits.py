@@ -67,9 +67,13 @@ class JointLimits:
         values.update(changes)
         return JointLimits(**values)
 
-    def scaled(self, position_margin: float = 0.0) -> "JointLimits":
-        """A copy with the position range shrunk by `position_margin` [rad] at each end."""
-        return self.replace(q_min=self.q_min + position_margin, q_max=self.q_max - position_margin)
+    def scaled(self, position_margin: float = 0.0, velocity_margin: float = 0.0) -> "JointLimits":
+        """A copy with the position range shrunk by `position_margin` [rad] and the velocity
+        range by `velocity_margin` [rad/s] at each end."""
+        if position_margin < 0 or velocity_margin < 0:
+            raise InvalidLimitsError("margins must be >= 0")
+        return self.replace(q_min=self.q_min + position_margin, q_max=self.q_max - position_margin,
+                            v_min=self.v_min + velocity_margin, v_max=self.v_max - velocity_margin)
 
     @classmethod
     def symmetric(cls, q, v, a, j, tau) -> "JointLimits":

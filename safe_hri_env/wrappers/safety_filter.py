@@ -46,6 +46,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             [rad/s^3] limits for envs that carry none (scalars or per joint).
         position_margin: shrink the position range by this much [rad] at both ends, to
             absorb model error (e.g. an unmodelled payload).
+        velocity_margin: shrink the velocity range by this much [rad/s] at both ends.
         model_payload: for SafeHRI envs, add the held object to the filter's model while it
             is grasped (the env's state record says so); False leaves it out (model error).
         on_invalid: "raise" (ValueError on NaN/inf or wrong shape) or "brake" (replace
@@ -54,10 +55,12 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
     def __init__(self, env: gym.Env, constraints=(), limits: JointLimits | None = None,
                  solver: str = "daqp", dynamics: str = "auto", v_max=None, a_max=None, j_max=None,
-                 position_margin: float = 0.0, on_invalid: str = "raise", model_payload: bool = True):
+                 position_margin: float = 0.0, velocity_margin: float = 0.0, on_invalid: str = "raise",
+                 model_payload: bool = True):
         gym.utils.RecordConstructorArgs.__init__(
             self, constraints=constraints, limits=limits, solver=solver, dynamics=dynamics,
-            v_max=v_max, a_max=a_max, j_max=j_max, position_margin=position_margin, on_invalid=on_invalid,
+            v_max=v_max, a_max=a_max, j_max=j_max, position_margin=position_margin,
+            velocity_margin=velocity_margin, on_invalid=on_invalid,
             model_payload=model_payload)
         self.model_payload = model_payload
         gym.ActionWrapper.__init__(self, env)
@@ -73,7 +76,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.on_invalid = on_invalid
         self._base = base
         self._setup_joints(base)
-        self.limits = self._resolve_limits(base, limits, v_max, a_max, j_max, position_margin)
+        self.limits = self._resolve_limits(base, limits, v_max, a_max, j_max, position_margin,
+                                           velocity_margin)
         self._dyn_kind = dynamics
         self.core = FilterCore(self._make_dynamics(base, dynamics), self.limits, constraints, solver)
         self.last_report = None
@@ -107,7 +111,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if self.action_space.shape != (n,):
             raise TypeError(f"action space {self.action_space.shape} does not match {n} actuated joints")
 
-    def _resolve_limits(self, base, limits, v_max, a_max, j_max, margin) -> JointLimits:
+    def _resolve_limits(self, base, limits, v_max, a_max, j_max, margin, v_margin) -> JointLimits:
         m = base.model
         n = len(self.joint_names)
         if limits is None and self._native:
@@ -127,7 +131,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
                                  -full(j_max), full(j_max), np.minimum(t1, t2), np.maximum(t1, t2))
         if limits.n != n:
             raise ValueError(f"limits have {limits.n} joints, the env actuates {n}")
-        return limits.scaled(margin) if margin else limits
+        return limits.scaled(margin, v_margin) if (margin or v_margin) else limits
 
     def _make_dynamics(self, base, kind):
         m = base.model
@@ -137,7 +141,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             try:
                 payload = self._payload if self.model_payload else None
                 return PinocchioDynamics(self._mjcf, self.joint_names, m, substeps=base.frame_skip,
-                                         payload=payload)
+                                         payload=payload,
+                                         gravity_compensation=bool(getattr(base, "gravity_compensation", False)))
             except ValueError:
                 if kind == "pinocchio":
                     raise
@@ -196,7 +201,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             _, report = self.core.certify(state, tau_raw)
             M, b = self.core.dynamics(state.q, state.v, *state.extra.get("full_state", ()))
             tau = np.clip(M @ self.core.braking_acceleration(state) + b, *state.tau_bounds)
-            self.core.a_prev = np.linalg.solve(M, tau - b)
+            self.core.a_prev, self.core.tau_prev = np.linalg.solve(M, tau - b), tau
             report.status, report.raw_action, report.action, report.intervened = "fallback", np.full(a.shape, np.nan), tau, True
             self.core.counts["fallback"] += 1
         else:
