@@ -2,10 +2,19 @@
 
 from gymnasium.envs.registration import register
 
+from safe_hri_env.constraints import (
+    EnergyProfileLimit,
+    InteractionPhases,
+    KineticEnergyLimit,
+    PotentialEnergyLimit,
+    record_energy_profile,
+)
 from safe_hri_env.robot import LWR4_LIMITS, JointLimits
+from safe_hri_env.robot.momentum_observer import MomentumObserver
 from safe_hri_env.wrappers import SafetyFilter
 
-__all__ = ["JointLimits", "LWR4_LIMITS", "SafetyFilter"]
+__all__ = ["JointLimits", "LWR4_LIMITS", "SafetyFilter", "KineticEnergyLimit", "PotentialEnergyLimit",
+           "EnergyProfileLimit", "InteractionPhases", "MomentumObserver", "record_energy_profile"]
 __version__ = "0.1.0"
 
 register(

@@ -11,3 +11,7 @@ class InvalidLimitsError(SafeHRIError, ValueError):
 
 class InvalidActionError(SafeHRIError, ValueError):
     """An action has the wrong shape or holds NaN/inf."""
+
+
+class InvalidConstraintError(SafeHRIError, ValueError):
+    """A constraint object was given parameters outside their meaning (negative energy, ...)."""

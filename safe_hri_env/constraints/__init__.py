@@ -7,6 +7,18 @@ from safe_hri_env.constraints.intermediate import (
     jerk_position_bounds,
     two_jerk_position_bounds,
 )
+from safe_hri_env.constraints.energy_profile_limit import (
+    EnergyProfile,
+    EnergyProfileLimit,
+    record_energy_profile,
+)
+from safe_hri_env.constraints.interaction_phases import InteractionPhases
+from safe_hri_env.constraints.kinetic_energy_limit import (
+    KineticEnergyLimit,
+    braking_force_slope,
+    estimate_braking_force,
+)
+from safe_hri_env.constraints.potential_energy_limit import PotentialEnergyLimit
 from safe_hri_env.constraints.viability import (
     braking_phases,
     naive_acceleration_bounds,
@@ -16,6 +28,14 @@ from safe_hri_env.constraints.viability import (
 )
 
 __all__ = [
+    "KineticEnergyLimit",
+    "PotentialEnergyLimit",
+    "EnergyProfileLimit",
+    "EnergyProfile",
+    "record_energy_profile",
+    "InteractionPhases",
+    "braking_force_slope",
+    "estimate_braking_force",
     "naive_acceleration_bounds",
     "viable_acceleration_bounds",
     "velocity_upper_bound",

@@ -122,6 +122,7 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         self._setup_scenario()
         self.human_motion = human_mod.CROSSING if scenario == "human_crossing" else None
         self.robot_model = RobotModel.lwr4()
+        self._pairs = None
 
     # -- setup --------------------------------------------------------------------
     def _setup_indices(self) -> None:
@@ -198,6 +199,7 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             m.eq_data[self.grasp_eq, 6:10] = rel_quat
             m.eq_data[self.grasp_eq, 10] = 1.0
         d.eq_active[self.grasp_eq] = 1 if active else 0
+        self._pairs = None             # the robot side changed
 
     def _apply_human(self, t: float) -> None:
         d = self.data
@@ -228,22 +230,55 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             return np.append(self.robot_geoms, self.object_geom)
         return self.robot_geoms
 
-    def closest_human_pair(self):
+    def closest_pairs(self, max_distance: float = DISTANCE_CAP) -> list:
+        """Closest pair per robot body and obstacle kind ("human", "wall") [m, within cap].
+
+        Returns a list of (distance, robot geom, other geom, robot point, other point, kind),
+        at most one per (robot body, kind); the held object counts as part of the cup.
+        """
+        m, d = self.model, self.data
+        others = []
+        if self.has_human:
+            others += [(int(g), "human") for g in self.human_geoms]
+        if self.scenario in _WALLS:
+            others.append((int(self.wall_geom), "wall"))
+        best = {}
+        fromto = np.zeros(6)
+        for g1 in self._robot_side_geoms():
+            body = self.cup_body if g1 == self.object_geom else int(m.geom_bodyid[g1])
+            for g2, kind in others:
+                dist = mujoco.mj_geomDistance(m, d, int(g1), g2, max_distance, fromto)
+                key = (body, kind)
+                if dist < max_distance and (key not in best or dist < best[key][0]):
+                    best[key] = (dist, int(g1), g2, fromto[:3].copy(), fromto[3:].copy(), kind)
+        return list(best.values())
+
+    def closest_human_pair(self, pairs=None):
         """(distance [m], robot geom, human geom, robot point, human point) or None."""
         if not self.has_human:
             return None
-        m, d = self.model, self.data
-        best = (np.inf, -1, -1, None)
-        fromto = np.zeros(6)
-        for g1 in self._robot_side_geoms():
-            for g2 in self.human_geoms:
-                dist = mujoco.mj_geomDistance(m, d, int(g1), int(g2), DISTANCE_CAP, fromto)
-                if dist < best[0]:
-                    best = (dist, int(g1), int(g2), fromto.copy())
-        dist, g1, g2, ft = best
-        if g1 < 0:
+        pairs = self.closest_pairs() if pairs is None else pairs
+        human = [p for p in pairs if p[5] == "human"]
+        if not human:
             return None
-        return dist, g1, g2, ft[:3], ft[3:]
+        return min(human, key=lambda p: p[0])[:5]
+
+    def _hazards(self, pairs) -> list:
+        """The filter's view of the close pairs: names and points, no MuJoCo ids."""
+        m = self.model
+        out = []
+        for dist, g1, g2, p_r, p_o, kind in pairs:
+            body = self.cup_body if g1 == self.object_geom else int(m.geom_bodyid[g1])
+            n = p_o - p_r
+            nn = np.linalg.norm(n)
+            if nn < 1e-9:          # touching or penetrating: from the robot body's centre instead
+                n = p_o - self.data.xpos[body]
+                nn = np.linalg.norm(n)
+            normal = n / nn if nn > 1e-12 else np.zeros(3)
+            region = self.geom_region.get(g2, "obstacle")
+            out.append({"body": m.body(body).name, "point": p_r, "other": p_o, "normal": normal,
+                        "distance": float(dist), "kind": kind, "region": region})
+        return out
 
     def effective_mass_matrix(self) -> np.ndarray:
         """Arm inertia (7x7) including the held object when grasped [kg m^2]."""
@@ -348,11 +383,24 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         """The small state record a filter needs this step (no MuJoCo internals).
 
         q, v: arm joint state; bias_offset: torque the env adds to the action (gravity
-        compensation of the arm) [N m]; grasped: payload held.
+        compensation of the arm) [N m]; grasped: payload held; hazards: closest pair per
+        robot body and obstacle (body name, robot point, other point, unit normal robot ->
+        obstacle, distance [m], kind, ISO/TS 15066 region); ee: end-effector point [m];
+        reference: task reference (X*, Xd*, Xdd*); contact: the robot touches the human or
+        the wall (the simulator's contacts); task_phase: (direction, segment, time in the
+        segment [s]) of the repetitive task; time [s].
         """
+        if self._pairs is None:
+            self._pairs = self.closest_pairs()
+        f_human, f_wall, _ = self.contact_forces()
+        ref = self.task.reference()
         return {"q": self.q, "v": self.v, "grasped": self.grasped,
                 "bias_offset": self.data.qfrc_gravcomp[self.qvel_idx].copy()
-                if self.gravity_compensation else np.zeros(7)}
+                if self.gravity_compensation else np.zeros(7),
+                "hazards": self._hazards(self._pairs), "ee": self.ee_pos, "ee_body": "suction_cup",
+                "reference": ref, "contact": bool(f_human > 0.0 or f_wall > 0.0),
+                "task_phase": (bool(self.task.forward), int(self.task.segment), float(self.task.t_segment)),
+                "time": float(self.data.time)}
 
     # -- gym API ---------------------------------------------------------------------
     def _validate_action(self, action) -> np.ndarray:
@@ -375,7 +423,8 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             self._set_grasp(False)
         elif event == "grasp" and np.linalg.norm(self.data.xpos[self.object_body] - self.ee_pos) < 0.08:
             self._set_grasp(True)
-        pair = self.closest_human_pair()          # once per step: measurements and observation
+        self._pairs = self.closest_pairs()        # once per step: measurements, observation, filter
+        pair = self.closest_human_pair(self._pairs)
         info = self.measurements(a, pair)
         ref, _, _ = self.task.reference()
         terms = {
@@ -409,6 +458,7 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         self._apply_human(0.0)
         mujoco.mj_forward(self.model, d)
         self._set_grasp(True)
+        self._pairs = None
         return self._get_obs()
 
     def _get_obs(self, pair=None) -> np.ndarray:

@@ -22,9 +22,14 @@ Never crashing an episode, in a fixed priority:
    position and velocity do; ``status="relaxed"``. (Dropping the acceleration limit too
    was tried and is unsound: the braking plan then counts on decelerations the torques
    cannot give, and the arm runs away);
-4. if still infeasible, the viability bounds get slacks too and the QP minimises them first
-   (the raw-torque term is weighted 1e-6): ``status="relaxed"``; torque limits stay hard,
-   they are physical;
+4. if still infeasible, the viability bounds get slacks and a QP without the energy rows
+   minimises them first (the raw-torque term is weighted 1e-6); the bounds are widened
+   exactly to that solution and the QP is solved again with the energy rows as soft rows:
+   ``status="relaxed"``. Torque limits stay hard (physical), articular viability outranks
+   energy (whose rows are soft everywhere, slack penalty ``slack_weight``);
+   when an energy row needs slack, the jerk limit is dropped for that step if that
+   removes or shrinks the slack (thesis §3.7: jerk and energy rows can be incompatible),
+   counted in ``counts["jerk_dropped"]``;
 5. if the solver fails anyway: a braking torque, ``status="fallback"``: the acceleration
    in [lo, hi] closest to stopping within one step, clipped to the torque limits.
 """
@@ -80,13 +85,14 @@ class FilterReport:
     correction: float                # |action - raw_action| [N m]
     accel_bounds: tuple
     slack: float = 0.0
+    jerk_dropped: bool = False       # the jerk limit was dropped for an energy row this step
 
     def as_dict(self) -> dict:
         return {
             "raw_action": self.raw_action, "action": self.action, "intervened": self.intervened,
             "status": self.status, "active": self.active, "solve_time": self.solve_time,
             "correction": self.correction, "accel_lo": self.accel_bounds[0],
-            "accel_hi": self.accel_bounds[1], "slack": self.slack,
+            "accel_hi": self.accel_bounds[1], "slack": self.slack, "jerk_dropped": self.jerk_dropped,
         }
 
 
@@ -120,14 +126,16 @@ class FilterCore:
             if not isinstance(con, ConstraintObject):
                 raise TypeError(f"{con!r} is not a ConstraintObject")
         self.eps, self.tol = eps, tol
-        self.backup_solver = next((s for s in ("clarabel", "proxqp") if s in qpsolvers.available_solvers
-                                   and s != solver), None)
+        # backups, in order: a dense active-set method (robust on the relaxed QPs with many
+        # slacks, where DAQP was seen to fail), then an interior point
+        self.backup_solvers = [s for s in ("quadprog", "clarabel", "proxqp")
+                               if s in qpsolvers.available_solvers and s != solver]
         self.a_prev = np.zeros(limits.n)
         self.tau_prev = None           # last total torque applied: the dynamics' anchor
         self.anchor = getattr(dynamics, "supports_anchor", False)
         self._minv, self._minv_of = None, None
         self.counts = {"steps": 0, "intervened": 0, "relaxed": 0, "fallback": 0, "retries": 0,
-                       "jerk_relaxed": 0}
+                       "jerk_relaxed": 0, "jerk_dropped": 0}
         inf = np.full(limits.n, np.inf)
         self._no_jerk_limits = limits.replace(j_min=-inf, j_max=inf)
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
@@ -135,6 +143,9 @@ class FilterCore:
     def reset(self) -> None:
         self.a_prev = np.zeros(self.limits.n)
         self.tau_prev = None
+        for con in self.constraints:
+            if hasattr(con, "reset"):
+                con.reset()
         self.counts = dict.fromkeys(self.counts, 0)
 
     # -- building blocks --------------------------------------------------------------
@@ -210,15 +221,17 @@ class FilterCore:
         return qpsolvers.Problem(P, q, np.vstack(blocks_G), np.concatenate(blocks_h), lb=lb, ub=ub)
 
     def _solve(self, problem: qpsolvers.Problem) -> np.ndarray:
-        """Primary solver; on failure the robust interior-point backup (counted as a retry)."""
-        for solver in (self.solver, self.backup_solver):
-            if solver is None:
+        """Primary solver; on failure the backups in turn (each counted as a retry)."""
+        for i, solver in enumerate([self.solver] + self.backup_solvers):
+            if i:
+                self.counts["retries"] += 1
+            try:
+                sol = qpsolvers.solve_problem(problem, solver=solver)
+            except Exception as exc:         # a backend error is a failed solve, not a crash
+                logger.debug("%s raised %s", solver, exc)
                 continue
-            sol = qpsolvers.solve_problem(problem, solver=solver)
             if sol.found and sol.x is not None and np.all(np.isfinite(sol.x)):
                 return sol.x
-            if solver == self.solver and self.backup_solver is not None:
-                self.counts["retries"] += 1
         raise NoSolutionFound(problem, self.solver)
 
     # -- the one call --------------------------------------------------------------------
@@ -241,6 +254,7 @@ class FilterCore:
         t2 = time.perf_counter()
         Minv = np.linalg.inv(M)
         self._minv, self._minv_of = Minv, M
+        state.extra["a_prev"], state.extra["tau_prev"] = self.a_prev, self.tau_prev
         G, h, soft, names, weights = self.rows(state, M, b, Minv)
         self.counts["steps"] += 1
         a_raw = Minv @ (raw_torque - b)
@@ -257,24 +271,59 @@ class FilterCore:
         relax = not lo_le_hi(lo, hi)
         t3 = time.perf_counter()
         tau = None
-        for attempt in ((False, True) if not relax else (True,)):
-            problem = self.build_qp(raw_torque, M, b, lo, hi, G, h, soft, weights, attempt, tau_lo, tau_hi)
-            t4 = time.perf_counter()
-            self.timing["build"] += t4 - t3
+        slack = 0.0
+        if not relax:
             try:
+                problem = self.build_qp(raw_torque, M, b, lo, hi, G, h, soft, weights, False, tau_lo, tau_hi)
+                t4 = time.perf_counter()
+                self.timing["build"] += t4 - t3
                 z = self._solve(problem)
+                self.timing["solve"] += time.perf_counter() - t4
                 tau = np.clip(z[:L.n], tau_lo, tau_hi)
                 slack = float(np.sum(np.abs(z[L.n:]))) if z.shape[0] > L.n else 0.0
-                if attempt:
+                if slack > 1e-9:
                     status = "relaxed"
-                elif slack > 1e-9:
-                    status = "relaxed"
-                break
             except NoSolutionFound:
-                t3 = time.perf_counter()
-                continue
+                tau = None
+        if tau is None:
+            # viability cannot hold within the torque limits: (a) the smallest violation of
+            # the viability bounds, energy rows left out; (b) the bounds widened exactly to
+            # that, the energy rows back in as soft rows — viability outranks energy
+            status = "relaxed"
+            try:
+                t4 = time.perf_counter()
+                z = self._solve(self.build_qp(raw_torque, M, b, lo, hi, np.zeros((0, L.n)), np.zeros(0),
+                                              np.zeros(0, bool), np.zeros(0), True, tau_lo, tau_hi))
+                tau = np.clip(z[:L.n], tau_lo, tau_hi)
+                a1 = Minv @ (tau - b)
+                lo, hi = np.minimum(lo, a1), np.maximum(hi, a1)
+                slack = float(np.sum(np.abs(z[L.n:])))
+                if G.shape[0]:
+                    z2 = self._solve(self.build_qp(raw_torque, M, b, lo, hi, G, h, soft, weights, False,
+                                                   tau_lo, tau_hi))
+                    tau = np.clip(z2[:L.n], tau_lo, tau_hi)
+                    slack += float(np.sum(np.abs(z2[L.n:])))
+            except NoSolutionFound:
+                pass
             finally:
                 self.timing["solve"] += time.perf_counter() - t4
+        jerk_dropped = False
+        if tau is not None and status == "relaxed" and not relax and G.shape[0]:
+            # an energy row needed slack: drop the jerk limit, as the thesis does, but only
+            # now that it is needed, and keep the result only if it satisfies more
+            lo_j, hi_j = viable_acceleration_bounds(state.q, state.v, self.a_prev, self._no_jerk_limits,
+                                                    state.dt, state.c)
+            try:
+                z = self._solve(self.build_qp(raw_torque, M, b, lo_j, hi_j, G, h, soft, weights, False,
+                                              tau_lo, tau_hi))
+                slack_j = float(np.sum(np.abs(z[L.n:])))
+                if slack_j < slack - 1e-9:
+                    tau, slack, lo, hi, jerk_dropped = np.clip(z[:L.n], tau_lo, tau_hi), slack_j, lo_j, hi_j, True
+                    self.counts["jerk_dropped"] += 1
+                    if slack <= 1e-9 and not bounds_relaxed:
+                        status = "optimal"
+            except NoSolutionFound:
+                pass
         if tau is None:
             status, slack = "fallback", 0.0
             a_stop = self.braking_acceleration(state)
@@ -290,7 +339,7 @@ class FilterCore:
         active = self._active(a_cmd, tau, lo, hi, G, h, names, tau_lo, tau_hi)
         solve_time = time.perf_counter() - t3
         return tau, FilterReport(raw_torque, tau, True, status, active, solve_time,
-                                 float(np.linalg.norm(tau - raw_torque)), (lo, hi), slack)
+                                 float(np.linalg.norm(tau - raw_torque)), (lo, hi), slack, jerk_dropped)
 
     def _relax_bounds(self, state: FilterState, lo, hi):
         """Crossed bounds: recompute them without the jerk limit on the crossing joints."""

@@ -216,6 +216,9 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         obs, reward, terminated, truncated, info = self.env.step(self.action(action))
         info = dict(info)
         info["safety"] = self.last_report.as_dict()
+        for con in self.core.constraints:
+            if hasattr(con, "report"):
+                info["safety"].update(con.report())
         return obs, reward, terminated, truncated, info
 
     def reset(self, *, seed=None, options=None):

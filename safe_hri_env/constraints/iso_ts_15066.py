@@ -1,0 +1,65 @@
+"""Body-region limits of ISO/TS 15066:2016 (Annex A), as named constants.
+
+Source: ISO/TS 15066:2016 "Robots and robotic devices — Collaborative robots", Annex A,
+Table A.2 (maximum permissible quasi-static contact force per body region) and Table A.3
+(maximum permissible energy transfer for transient contact, derived there as F^2 / (2 k)
+with the region's effective spring constant k). The thesis quotes the hand's figures
+(0.49 J, 140 N); the other values are the commonly reproduced figures of those tables —
+check them against the standard itself before relying on them for a real cell.
+Regions are those of the scene's human (`safe_hri_env.envs.human.REGIONS`).
+"""
+
+from __future__ import annotations
+
+#: Table A.3: maximum transferred energy in a transient contact [J]
+TRANSFERRED_ENERGY_LIMIT = {
+    "skull": 0.13,
+    "face": 0.11,
+    "neck": 0.12,
+    "back": 2.5,
+    "chest": 1.6,
+    "abdomen": 2.4,
+    "pelvis": 2.6,
+    "upper_arm": 1.5,
+    "lower_arm": 1.3,
+    "hand": 0.49,
+    "thigh": 1.9,
+    "lower_leg": 0.52,
+}
+
+#: Table A.2: maximum permissible quasi-static contact force [N]
+QUASI_STATIC_FORCE_LIMIT = {
+    "skull": 130.0,
+    "face": 65.0,
+    "neck": 150.0,
+    "back": 210.0,
+    "chest": 140.0,
+    "abdomen": 110.0,
+    "pelvis": 180.0,
+    "upper_arm": 150.0,
+    "lower_arm": 160.0,
+    "hand": 140.0,
+    "thigh": 220.0,
+    "lower_leg": 130.0,
+}
+
+#: transient contact may reach twice the quasi-static force, except on the head and neck
+TRANSIENT_FACTOR = {region: (1.0 if region in ("skull", "face", "neck") else 2.0)
+                    for region in QUASI_STATIC_FORCE_LIMIT}
+
+
+def energy_limit(region: str) -> float:
+    """Transferred-energy limit [J] of a body region; ValueError names unknown regions."""
+    try:
+        return TRANSFERRED_ENERGY_LIMIT[region]
+    except KeyError:
+        raise ValueError(f"unknown body region {region!r}; known: {sorted(TRANSFERRED_ENERGY_LIMIT)}") from None
+
+
+def force_limit(region: str, transient: bool = False) -> float:
+    """Permissible contact force [N] of a body region (quasi-static, or transient)."""
+    try:
+        f = QUASI_STATIC_FORCE_LIMIT[region]
+    except KeyError:
+        raise ValueError(f"unknown body region {region!r}; known: {sorted(QUASI_STATIC_FORCE_LIMIT)}") from None
+    return f * (TRANSIENT_FACTOR[region] if transient else 1.0)

@@ -1,0 +1,204 @@
+r"""`KineticEnergyLimit`: kinetic energy toward the human bounded by distance (thesis §3.3.1).
+
+Signed kinetic energy of a robot point P toward an obstacle along the unit normal n (P to
+the obstacle), (3.21): ``S_c = 1/2 sign(v_n) m_eq v_n^2`` with ``v_n = n^T J_P v`` and
+``m_eq = 1 / (n^T J_P M^-1 J_P^T n)``. The limit, (3.15)–(3.17), (3.22)::
+
+    E_lim(d) = max(E_safe + K (d - d_safe), E_min)   for d <= d_max  (working and safe zones)
+    E_lim(d) = E_c,max                     for d >  d_max     (no row if E_c,max is inf)
+
+Two formulations, both linear in the decision variable x = [tau; a]:
+
+* ``"velocity"`` (3.43): the next-step energy with ``v_n+ = n^T J_P (v + T a)``. Since
+  ``S(v) = 1/2 m v |v|`` is strictly increasing, ``S(v_n+) <= E_lim`` is exactly
+  ``v_n+ <= sign(E_lim) sqrt(2 |E_lim| / m_eq)``: one linear row, and no sign estimate
+  (3.44) is needed — the signed form already lets the point move away freely.
+* ``"injected"`` (3.45)–(3.46): the measured energy plus the potential energy injected
+  this step, ``E_c,k + m_eq Xdd_n Dx_n <= E_lim``, with ``Xdd_n = n^T (J_P a + J_dot_P v)``
+  and the step's displacement ``Dx_n = v_n T + 1/2 Xdd_n,meas T^2`` (3.39), where the
+  measured acceleration is the one commanded last step.
+
+The thesis bounds the end effector only; here every robot body within d_max of an obstacle
+gets one row per close pair (the env's hazards), each with its own m_eq along its normal.
+E_safe may be a number [J] or ``"iso"``: the ISO/TS 15066 transferred-energy limit of the
+body region of each pair (`iso_ts_15066.TRANSFERRED_ENERGY_LIMIT`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from safe_hri_env.constraints.base import Constraint, ConstraintObject
+from safe_hri_env.constraints.iso_ts_15066 import energy_limit
+from safe_hri_env.constraints.operational import (PointKinematics, equivalent_mass, robot_of,
+                                                  symmetric_inverse)
+from safe_hri_env.exceptions import InvalidConstraintError
+
+FORMULATIONS = ("velocity", "injected")
+
+
+class KineticEnergyLimit(ConstraintObject):
+    """Bound the signed kinetic energy of every close robot body toward the human.
+
+    Args:
+        e_safe: energy allowed at d <= d_safe [J], or "iso" for the ISO/TS 15066 value of
+            the body region of each pair.
+        k: slope K of the limit in the working zone, an equivalent braking force [N] (3.17).
+        d_safe: distance [m] below which the energy is at most e_safe.
+        d_max: distance [m] beyond which the limit is e_c_max.
+        e_c_max: energy allowed beyond d_max [J]; inf (default) drops those rows.
+        e_min: floor of the limit [J]. The linear law goes negative below
+            d_safe - e_safe / k, which with the signed energy demands that the point *retreat*
+            at a speed; a filter that forces motion toward nothing fights the viability
+            bounds when the human stands still next to the arm. 0 (default): the point may
+            stop there; -inf: the thesis' law as written.
+        formulation: "velocity" (3.43) or "injected" (3.45).
+        kinds: hazard kinds bounded ("human"; add "wall" for the thesis' wall scenarios).
+        bodies: robot bodies bounded (None: all; ("suction_cup",) is the thesis' end effector).
+        distance_filter: time constant [s] of a first-order filter on each pair's distance
+            (0: raw distance, as the thesis feeds it).
+        slack_weight: penalty of the rows' slack when the QP must relax them.
+    """
+
+    name = "kinetic_energy"
+    soft = True
+
+    def __init__(self, e_safe=0.05, k: float = 50.0, d_safe: float = 0.10, d_max: float = 0.30,
+                 e_c_max: float = math.inf, e_min: float = 0.0, formulation: str = "velocity", kinds=("human",),
+                 bodies=None, distance_filter: float = 0.0, slack_weight: float = 1e6):
+        if isinstance(e_safe, str):
+            if e_safe != "iso":
+                raise InvalidConstraintError(f"e_safe must be a number [J] or 'iso', got {e_safe!r}")
+        elif not (math.isfinite(e_safe) and e_safe >= 0.0):
+            raise InvalidConstraintError(f"e_safe must be finite and >= 0 [J], got {e_safe!r}")
+        if not (math.isfinite(k) and k >= 0.0):
+            raise InvalidConstraintError(f"k must be finite and >= 0 [N], got {k!r}")
+        if not (0.0 <= d_safe <= d_max):
+            raise InvalidConstraintError(f"need 0 <= d_safe <= d_max [m], got {d_safe!r}, {d_max!r}")
+        if formulation not in FORMULATIONS:
+            raise InvalidConstraintError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
+        if distance_filter < 0.0:
+            raise InvalidConstraintError("distance_filter must be >= 0 [s]")
+        self.e_safe, self.k, self.d_safe, self.d_max = e_safe, float(k), float(d_safe), float(d_max)
+        self.e_c_max, self.e_min, self.formulation = float(e_c_max), float(e_min), formulation
+        self.kinds, self.bodies = tuple(kinds), None if bodies is None else tuple(bodies)
+        self.distance_filter, self.slack_weight = float(distance_filter), float(slack_weight)
+        self._robots: dict = {}
+        self._filtered: dict = {}
+        self.last: list = []          # per row: body, region, distance, E_lim, energy now [J]
+
+    def reset(self) -> None:
+        self._filtered.clear()
+        self.last = []
+
+    def limit(self, d: float, region: str = "hand") -> float:
+        """E_lim(d) [J], (3.17)/(3.22)."""
+        e_safe = energy_limit(region) if self.e_safe == "iso" else self.e_safe
+        if d > self.d_max:
+            return self.e_c_max
+        return max(e_safe + self.k * (d - self.d_safe), self.e_min)
+
+    def _distance(self, key, d: float, dt: float) -> float:
+        if self.distance_filter <= 0.0:
+            return d
+        prev = self._filtered.get(key, d)
+        alpha = dt / (self.distance_filter + dt)
+        val = prev + alpha * (d - prev)
+        self._filtered[key] = val
+        return val
+
+    def pairs(self, state):
+        """The hazards this limit bounds in the current state."""
+        out = []
+        for hz in state.extra.get("hazards", ()):
+            if hz["kind"] not in self.kinds or (self.bodies is not None and hz["body"] not in self.bodies):
+                continue
+            if not np.any(hz["normal"]):
+                continue
+            out.append(hz)
+        return out
+
+    def compute(self, state, M, b) -> Constraint:
+        n = state.q.shape[0]
+        rows, rhs, self.last = [], [], []
+        hazards = self.pairs(state)
+        if not hazards:
+            return Constraint.empty(n)
+        kin = PointKinematics(robot_of(state, self._robots), state.q, state.v)
+        Minv = symmetric_inverse(M)
+        T = state.dt
+        a_prev = state.extra.get("a_prev", np.zeros(n))
+        for hz in hazards:
+            d = self._distance((hz["body"], hz["kind"]), hz["distance"], T)
+            e_lim = self.limit(d, hz["region"] if hz["kind"] == "human" else "hand")
+            if not math.isfinite(e_lim):
+                continue
+            Jn = hz["normal"] @ kin.jacobian(hz["body"], hz["point"])
+            m_eq = equivalent_mass(Jn, Minv)
+            if not math.isfinite(m_eq):
+                continue
+            vn = float(Jn @ state.v)
+            e_now = 0.5 * m_eq * vn * abs(vn)                         # (3.21)
+            if self.formulation == "velocity":
+                # (3.43): S(v_n+) <= E_lim  <=>  v_n + T Jn a <= sign(E) sqrt(2|E|/m_eq)
+                u = math.copysign(math.sqrt(2.0 * abs(e_lim) / m_eq), e_lim)
+                rows.append(T * Jn)
+                rhs.append(u - vn)
+            else:
+                # (3.45)-(3.46): E_c,k + m_eq (Jn a + n.Jdv) Dx_n <= E_lim, Dx_n from (3.39)
+                jdv = float(hz["normal"] @ kin.jdot_v(hz["body"], hz["point"]))
+                dx = vn * T + 0.5 * (float(Jn @ a_prev) + jdv) * T * T
+                if abs(dx) < 1e-12:
+                    continue
+                rows.append(m_eq * dx * Jn)
+                rhs.append(e_lim - e_now - m_eq * dx * jdv)
+            self.last.append({"body": hz["body"], "region": hz["region"], "kind": hz["kind"],
+                              "distance": d, "limit": e_lim, "energy": e_now, "m_eq": m_eq,
+                              "point": hz["point"], "normal": hz["normal"]})
+        if not rows:
+            return Constraint.empty(n)
+        G = np.zeros((len(rows), 2 * n))
+        G[:, n:] = np.array(rows)
+        return Constraint(G, np.array(rhs))
+
+
+def braking_force_slope(Jn: np.ndarray, tau_min: np.ndarray, tau_max: np.ndarray,
+                        tau_bias: np.ndarray | None = None) -> float:
+    """Largest equivalent braking force K [N] the torques can apply along a direction, (3.19)–(3.20).
+
+    max K s.t. tau = -Jn^T K (+ tau_bias) within [tau_min, tau_max]: an LP in one variable,
+    solved in closed form. Jn: 1 x n Jacobian row of the point along the direction toward
+    the obstacle (braking pushes the other way); tau_bias: torque already committed
+    (e.g. gravity) [N m].
+    """
+    Jn = np.asarray(Jn, float)
+    bias = np.zeros_like(Jn) if tau_bias is None else np.asarray(tau_bias, float)
+    if np.any(bias < tau_min) or np.any(bias > tau_max):
+        return 0.0
+    k = math.inf
+    for j, c in enumerate(-Jn):
+        if c > 1e-12:
+            k = min(k, (tau_max[j] - bias[j]) / c)
+        elif c < -1e-12:
+            k = min(k, (tau_min[j] - bias[j]) / c)
+    return k
+
+
+def estimate_braking_force(robot, configurations, directions, body: str, point_fn,
+                           tau_min, tau_max, gravity: bool = False) -> dict:
+    """K over a set of configurations (3.19)–(3.20): its minimum (guaranteed) and mean [N].
+
+    configurations: iterable of q; directions: matching unit normals toward the obstacle;
+    point_fn(q) -> world point of `body` to brake; gravity: reserve the gravity torque.
+    The thesis uses one average K over the workspace (§3.3.1); the minimum is the guarantee.
+    """
+    ks = []
+    for q, n in zip(configurations, directions):
+        kin = PointKinematics(robot, np.asarray(q, float), np.zeros(len(q)))
+        Jn = np.asarray(n, float) @ kin.jacobian(body, point_fn(q))
+        bias = robot.gravity(np.asarray(q, float)) if gravity else None
+        ks.append(braking_force_slope(Jn, tau_min, tau_max, bias))
+    ks = np.array(ks)
+    return {"min": float(ks.min()), "mean": float(ks.mean()), "samples": ks}

@@ -1,0 +1,95 @@
+r"""`PotentialEnergyLimit`: the controller's potential energy in contact (thesis (3.47)–(3.50)).
+
+Along each Cartesian axis e_i, the potential energy the controller holds against the task
+reference X* is the work of its force over the tracking error::
+
+    S_i = m_i Xdd_i (X*_i - X_i),   m_i = 1 / (e_i^T J M^-1 J^T e_i),   Xdd_i = e_i^T (J a + J_dot v)
+
+at the end effector. |S_i| <= E_i (3.50), the absolute and decoupled form, caps the force
+the controller may exert toward X* at E_i / |X*_i - X_i|: the harder the human pushes the
+arm away from its reference, the less force it gets — the arm yields, in both directions.
+Both rows are linear in a. E_i = 0 makes the axis fully compliant; inf leaves it free.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from safe_hri_env.constraints.base import Constraint, ConstraintObject
+from safe_hri_env.constraints.operational import PointKinematics, robot_of, symmetric_inverse
+from safe_hri_env.exceptions import InvalidConstraintError
+
+
+def _axis_energy(e, name: str) -> np.ndarray:
+    arr = np.broadcast_to(np.asarray(e, float), (3,)).copy()
+    if np.any(np.isnan(arr)) or np.any(arr < 0.0):
+        raise InvalidConstraintError(f"{name} must be >= 0 per axis [J], got {e!r}")
+    return arr
+
+
+def axis_terms(state, M, robots: dict):
+    """(J (3 x n), J_dot v (3,), m_axis (3,), error X* - X (3,)) at the end effector."""
+    rec = state.extra
+    kin = PointKinematics(robot_of(state, robots), state.q, state.v)
+    body, point = rec.get("ee_body", "suction_cup"), rec["ee"]
+    J, jdv = kin.jacobian(body, point), kin.jdot_v(body, point)
+    Minv = symmetric_inverse(M)
+    inv = np.einsum("ij,jk,ik->i", J, Minv, J)            # e_i^T J M^-1 J^T e_i
+    m_axis = np.where(inv > 1e-12, 1.0 / np.maximum(inv, 1e-12), 0.0)
+    err = np.asarray(rec["reference"][0], float) - np.asarray(point, float)
+    return J, jdv, m_axis, err
+
+
+def absolute_axis_rows(J, jdv, m_axis, err, bound, n: int) -> Constraint:
+    """Rows of |m_i err_i (J_i a + jdv_i)| <= bound_i for the finite bounds, on x = [tau; a]."""
+    rows, rhs = [], []
+    for i in range(3):
+        if not math.isfinite(bound[i]):
+            continue
+        c = m_axis[i] * err[i]
+        if abs(c) < 1e-15:
+            continue           # no error along the axis: S_i = 0 whatever the command
+        for sgn in (1.0, -1.0):
+            rows.append(sgn * c * J[i])
+            rhs.append(bound[i] - sgn * c * jdv[i])
+    if not rows:
+        return Constraint.empty(n)
+    G = np.zeros((len(rows), 2 * n))
+    G[:, n:] = np.array(rows)
+    return Constraint(G, np.array(rhs))
+
+
+class PotentialEnergyLimit(ConstraintObject):
+    """|S_i| <= E_i per axis at the end effector, against the task reference X* (3.50).
+
+    Args:
+        e_safe: (E_x, E_y, E_z) [J], or one value for all axes; inf leaves an axis free.
+        slack_weight: penalty of the rows' slack when the QP must relax them.
+
+    Always active on its own; inside `InteractionPhases` only during contact (§3.4).
+    Needs a state record with ``ee`` and ``reference`` (SafeHRI envs); inactive otherwise.
+    """
+
+    name = "potential_energy"
+    soft = True
+
+    def __init__(self, e_safe=(0.1, math.inf, math.inf), slack_weight: float = 1e6):
+        self.e_safe = _axis_energy(e_safe, "e_safe")
+        self.slack_weight = float(slack_weight)
+        self._robots: dict = {}
+        self.last: dict = {}
+
+    def energy(self, state, M, a) -> np.ndarray:
+        """S_i [J] for the joint acceleration `a` (for reports and tests)."""
+        J, jdv, m_axis, err = axis_terms(state, M, self._robots)
+        return m_axis * err * (J @ a + jdv)
+
+    def compute(self, state, M, b) -> Constraint:
+        n = state.q.shape[0]
+        if "reference" not in state.extra or "ee" not in state.extra:
+            return Constraint.empty(n)
+        J, jdv, m_axis, err = axis_terms(state, M, self._robots)
+        self.last = {"error": err, "m_axis": m_axis, "bound": self.e_safe}
+        return absolute_axis_rows(J, jdv, m_axis, err, self.e_safe, n)

@@ -1,0 +1,168 @@
+"""Energy constraints (thesis Chapters 3-4): rows exact on the filter's model, closed loop in
+the simulator (ground truth), the braking-force LP, the momentum observer, distance noise."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+import safe_hri_env  # noqa: F401
+from policies import CartesianTracking, RandomTorque
+from safe_hri_env import KineticEnergyLimit, MomentumObserver, PotentialEnergyLimit, SafetyFilter
+from safe_hri_env.constraints import braking_force_slope
+from safe_hri_env.constraints.iso_ts_15066 import energy_limit, force_limit
+from safe_hri_env.constraints.operational import PointKinematics, equivalent_mass, symmetric_inverse
+from safe_hri_env.evaluation import run
+from safe_hri_env.exceptions import InvalidConstraintError
+
+
+def test_iso_table_and_bad_parameters():
+    assert energy_limit("hand") == 0.49 and force_limit("hand") == 140.0
+    with pytest.raises(ValueError, match="unknown body region"):
+        energy_limit("tail")
+    with pytest.raises(InvalidConstraintError, match="e_safe"):
+        KineticEnergyLimit(e_safe=-1.0)
+    with pytest.raises(InvalidConstraintError, match="formulation"):
+        KineticEnergyLimit(formulation="magic")
+    with pytest.raises(InvalidConstraintError, match="d_safe"):
+        KineticEnergyLimit(d_safe=0.5, d_max=0.3)
+    with pytest.raises(InvalidConstraintError):
+        PotentialEnergyLimit(e_safe=(0.1, -1.0, 0.0))
+
+
+def _human_near_arm(env, gap=0.12):
+    """Put the human's right hand `gap` [m] in front of the end effector."""
+    base = env.unwrapped
+    ee = base.ee_pos
+    base.human_motion = None
+    d = base.data
+    d.mocap_pos[base.arm_mocap] = ee + np.array([gap + 0.045, 0.0, 0.6])
+    d.mocap_pos[base.human_mocap] = d.mocap_pos[base.arm_mocap] - (0.0, -0.22, 0.42)
+    d.mocap_quat[base.arm_mocap] = (1.0, 0.0, 0.0, 0.0)
+    import mujoco
+    mujoco.mj_forward(base.model, d)
+    base._pairs = None
+    base.has_human = True
+
+
+@pytest.mark.parametrize("formulation", ["velocity", "injected"])
+def test_kinetic_energy_rows_hold_for_every_filtered_action(formulation):
+    ke = KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30, formulation=formulation)
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1), constraints=[ke])
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    checked = 0
+    for trial in range(30):
+        _human_near_arm(env, gap=rng.uniform(0.05, 0.28))
+        state = env.filter_state()
+        state.v = rng.uniform(-0.5, 0.5, 7)
+        M, b = env.core.dynamics(state.q, state.v)
+        raw = b + M @ rng.uniform(-5, 5, 7)
+        tau, report = env.core.certify(state, raw)
+        a = np.linalg.solve(M, tau - b)
+        kin = PointKinematics(env.unwrapped.robot_model, state.q, state.v)
+        Minv = symmetric_inverse(M)
+        for hz in list(ke.last):
+            row = hz
+            if report.slack > 1e-9:
+                continue
+            Jn = hz["normal"] @ kin.jacobian(hz["body"], hz["point"])
+            m_eq = equivalent_mass(Jn, Minv)
+            if formulation == "velocity":
+                v1 = float(Jn @ (state.v + state.dt * a))
+                s_next = 0.5 * m_eq * v1 * abs(v1)                           # (3.43)
+            else:
+                jdv = float(hz["normal"] @ kin.jdot_v(hz["body"], hz["point"]))
+                vn = float(Jn @ state.v)
+                dx = vn * state.dt + 0.5 * jdv * state.dt ** 2               # a_prev = 0 here
+                s_next = 0.5 * m_eq * vn * abs(vn) + m_eq * (Jn @ a + jdv) * dx   # (3.45)
+            assert s_next <= row["limit"] + 1e-7 * (1 + abs(row["limit"])), (s_next, row)
+            checked += 1
+        env.core.reset()
+    assert checked > 30
+
+
+def test_potential_energy_rows_hold():
+    pe = PotentialEnergyLimit(e_safe=(0.01, 0.0, 0.02))
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", frame_skip=1), constraints=[pe])
+    env.reset(seed=0)
+    base = env.unwrapped
+    policy = RandomTorque(env, seed=4)
+    obs = base._get_obs()
+    for _ in range(200):
+        state = env.filter_state()
+        M, b = env.core.dynamics(state.q, state.v)
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        if info["safety"]["slack"] > 1e-9:
+            continue
+        a = np.linalg.solve(M, info["safety"]["action"] + state.bias_offset - b)
+        s = pe.energy(state, M, a)
+        assert np.all(np.abs(s) <= pe.e_safe + 1e-7), s
+
+
+def test_braking_force_slope_matches_the_lp():
+    rng = np.random.default_rng(1)
+    lo, hi = -np.array([200, 200, 100, 100, 100, 30, 30.0]), np.array([200, 200, 100, 100, 100, 30, 30.0])
+    for _ in range(20):
+        Jn = rng.normal(size=7)
+        bias = rng.uniform(-10, 10, 7)
+        # (3.19)-(3.20): max K s.t. tau = -Jn^T K + bias in [lo, hi]
+        res = linprog(-1.0, A_ub=np.concatenate([-Jn, Jn])[:, None],
+                      b_ub=np.concatenate([hi - bias, bias - lo]), bounds=[(0, None)])
+        assert math.isclose(braking_force_slope(Jn, lo, hi, bias), res.x[0], rel_tol=1e-9)
+
+
+def test_kinetic_energy_limit_holds_in_the_simulator_and_cuts_the_impact():
+    seconds = 6.0      # the unconstrained arm hits the human's hand at 4.3 s
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7)
+    free, free_sum = run(env, CartesianTracking(env), seconds)
+    assert free_sum["peak_force"] > 100.0 and free_sum["ke_at_impact"] > 0.5
+    ke = KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30)
+    fenv = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1,
+                                 max_episode_steps=10**7), constraints=[ke])
+    series, summary = run(fenv, CartesianTracking(fenv), seconds, limit=ke.limit)
+    zone = series["distance"] <= ke.d_max
+    excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
+    # tolerance: the limit law assumes the distance closes by the robot's motion; the human's
+    # own approach can outrun the K slope by up to about E_safe (README, Issue 5 notes)
+    assert excess.max() <= ke.e_safe, excess.max()
+    assert summary["ke_at_impact"] <= 0.1 * free_sum["ke_at_impact"]
+    assert summary["filter_fallback"] == 0
+
+
+def test_distance_noise_never_crashes_and_chattering_is_reported():
+    figs = {}
+    for tc in (0.0, 0.02):
+        ke = KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30, distance_filter=tc)
+        env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1,
+                                    max_episode_steps=10**7), constraints=[ke])
+        _, summary = run(env, CartesianTracking(env), 5.0, distance_noise=0.01)
+        assert summary["filter_fallback"] == 0
+        figs[tc] = summary["torque_variation"]
+    assert all(np.isfinite(v) for v in figs.values())
+
+
+def test_momentum_observer_detects_the_wall_from_joint_signals_only():
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="wall", frame_skip=1, max_episode_steps=10**7)
+    base = env.unwrapped
+    policy = CartesianTracking(env)
+    obs, _ = env.reset(seed=0)
+    obs_ = MomentumObserver(gain=50.0, threshold=8.0,
+                            loaded=base.robot_model.with_payload(base.payload, *base.safety_interface()["payload"][1:]))
+    detected_free, first_contact, first_detect = False, None, None
+    for k in range(1800):
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        tau = base.data.qfrc_actuator[base.qvel_idx]
+        obs_.update(base.q, base.v, tau, base.dt, base.grasped)
+        touching = info["contact_force_wall"] > 0.0
+        if touching and first_contact is None:
+            first_contact = k
+        if obs_.contact and first_detect is None:
+            first_detect = k
+        if first_contact is None and obs_.contact:
+            detected_free = True
+    assert first_contact is not None
+    assert not detected_free, "false alarm in free motion"
+    assert first_detect is not None and first_detect - first_contact <= 50, (first_contact, first_detect)
