@@ -20,7 +20,8 @@ def run(env, policy, seconds: float, seed: int = 0, distance_noise: float = 0.0,
     distance_noise: standard deviation [m] of Gaussian noise added to the hazard distances
     the filter sees (an unfiltered depth sensor), never to the recorded ground truth.
     limit: optional callable d -> E_lim [J] recorded beside the energy.
-    wall_ke: record the kinetic energy of the end effector toward the wall (wall scenarios).
+    wall_ke: also record the kinetic energy toward the wall and its distance (closest robot
+        body; wall scenarios); the summary's energies then refer to the wall.
     """
     base = env.unwrapped
     rng = np.random.default_rng(seed)
@@ -52,8 +53,9 @@ def run(env, policy, seconds: float, seed: int = 0, distance_noise: float = 0.0,
         s = info.get("safety")
         out["intervened"].append(bool(s["intervened"]) if s else False)
         out["torque"].append(np.asarray(info["tau_applied"]))
-        if wall_ke is not None:
-            out.setdefault("ke_toward_wall", []).append(wall_ke(base))
+        if wall_ke:
+            out.setdefault("ke_toward_wall", []).append(info["kinetic_energy_toward_wall"])
+            out.setdefault("wall_distance", []).append(info["distance_to_wall"])
         placements = info.get("placements", placements)
         if terminated or truncated:
             break

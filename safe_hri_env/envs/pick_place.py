@@ -357,12 +357,22 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             dist = min(dist, DISTANCE_CAP)
         f_human, f_wall, region = self.contact_forces()
         tau_applied = self.data.qfrc_actuator[self.qvel_idx]
+        wall = [p for p in (self._pairs or ()) if p[5] == "wall"]
+        if wall:
+            wd, wg, _, wp, wo, _ = min(wall, key=lambda p: p[0])
+            wn = wo - wp
+            wnn = np.linalg.norm(wn)
+            wall_ke = self.kinetic_energy_toward(wg, wp, wn / wnn) if wnn > 1e-9 else 0.0
+        else:
+            wd, wall_ke = DISTANCE_CAP, 0.0
         out = {
             "distance_to_human": float(dist),
             "kinetic_energy_toward_human": float(ke),
             "contact_force_human": float(f_human),
             "contact_force_wall": float(f_wall),
             "contact_region": region,
+            "distance_to_wall": float(min(wd, DISTANCE_CAP)),
+            "kinetic_energy_toward_wall": float(wall_ke),
             "q_limit_exceeded": bool(np.any(q < lim.q_min) or np.any(q > lim.q_max)),
             "v_limit_exceeded": bool(np.any(v < lim.v_min) or np.any(v > lim.v_max)),
             "tau_applied": tau_applied.copy(),

@@ -17,20 +17,18 @@ Never crashing an episode, in a fixed priority:
 
 1. the raw torque satisfies every row: returned unchanged, no solve ("fast path");
 2. strict QP; constraint objects marked ``soft`` carry a slack with a large penalty;
-3. if the viability bounds cross (the state has left the kernel by model error), they are
-   recomputed for the crossing joints without the jerk limit: smoothness yields before
-   position and velocity do; ``status="relaxed"``. (Dropping the acceleration limit too
-   was tried and is unsound: the braking plan then counts on decelerations the torques
-   cannot give, and the arm runs away);
-4. if still infeasible, the viability bounds get slacks and a QP without the energy rows
-   minimises them first (the raw-torque term is weighted 1e-6); the bounds are widened
+3. if the viability bounds cross (the state has left the kernel by model error) or the
+   strict QP is infeasible, the viability bounds get slacks and a QP without the energy
+   rows minimises them first (the raw-torque term is weighted 1e-6); the bounds are widened
    exactly to that solution and the QP is solved again with the energy rows as soft rows:
    ``status="relaxed"``. Torque limits stay hard (physical), articular viability outranks
    energy (whose rows are soft everywhere, slack penalty ``slack_weight``);
    when an energy row needs slack, the jerk limit is dropped for that step if that
    removes or shrinks the slack (thesis §3.7: jerk and energy rows can be incompatible),
-   counted in ``counts["jerk_dropped"]``;
-5. if the solver fails anyway: a braking torque, ``status="fallback"``: the acceleration
+   counted in ``counts["jerk_dropped"]``. (Recomputing crossed bounds without the jerk
+   limit was tried and measured worse: the jerk-free braking plan leads the state further
+   out of the jerk-limited kernel);
+4. if the solver fails anyway: a braking torque, ``status="fallback"``: the acceleration
    in [lo, hi] closest to stopping within one step, clipped to the torque limits.
 """
 
@@ -135,7 +133,7 @@ class FilterCore:
         self.anchor = getattr(dynamics, "supports_anchor", False)
         self._minv, self._minv_of = None, None
         self.counts = {"steps": 0, "intervened": 0, "relaxed": 0, "fallback": 0, "retries": 0,
-                       "jerk_relaxed": 0, "jerk_dropped": 0}
+                       "jerk_dropped": 0}
         inf = np.full(limits.n, np.inf)
         self._no_jerk_limits = limits.replace(j_min=-inf, j_max=inf)
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
@@ -247,10 +245,7 @@ class FilterCore:
             M, b = self.dynamics(state.q, state.v, *state.extra.get("full_state", ()))
         t1 = time.perf_counter()
         lo, hi = viable_acceleration_bounds(state.q, state.v, self.a_prev, L, state.dt, state.c)
-        bounds_relaxed = False
-        if not lo_le_hi(lo, hi):
-            lo, hi = self._relax_bounds(state, lo, hi)
-            bounds_relaxed = True
+        bounds_relaxed = not lo_le_hi(lo, hi)
         t2 = time.perf_counter()
         Minv = np.linalg.inv(M)
         self._minv, self._minv_of = Minv, M
@@ -340,14 +335,6 @@ class FilterCore:
         solve_time = time.perf_counter() - t3
         return tau, FilterReport(raw_torque, tau, True, status, active, solve_time,
                                  float(np.linalg.norm(tau - raw_torque)), (lo, hi), slack, jerk_dropped)
-
-    def _relax_bounds(self, state: FilterState, lo, hi):
-        """Crossed bounds: recompute them without the jerk limit on the crossing joints."""
-        bad = lo > hi
-        lo2, hi2 = viable_acceleration_bounds(state.q, state.v, self.a_prev, self._no_jerk_limits,
-                                              state.dt, state.c)
-        self.counts["jerk_relaxed"] += 1
-        return np.where(bad, lo2, lo), np.where(bad, hi2, hi)
 
     def braking_acceleration(self, state: FilterState) -> np.ndarray:
         """Fallback command: decelerate as hard as the acceleration and jerk limits allow."""

@@ -1,0 +1,72 @@
+"""Thesis §3.7, wall scenarios 1-5 (1 kHz, 5 kg load, thesis controller).
+
+    python scripts/reproduce_chapter3.py [--seconds 8] [--out docs/chapter3.png]
+
+1 unconstrained (wall crossing segment 2-3, case O1); 2 kinetic-energy limit, wall aside
+(O2: E_safe 0.1 J, K 5 N, d_safe 0.25 m, d_max 0.8 m); 3 kinetic-energy limit (3.43), wall
+crossing (E_safe 0.05 J, K 50 N, d_safe 0.1 m, d_max 0.3 m); 4 kinetic (3.45) + potential
+energy in contact (E_p,x 0.1 J); 5 task energy profile (3.52), eps (0.01, 0.0045, 0.015) J,
+recorded over two free cycles. Every robot body is bounded, not only the end effector
+(our wall is reached by the forearm first). Figures measured in the simulator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+
+sys.path.insert(0, str(Path(__file__).parent))
+import safe_hri_env  # noqa: E402,F401
+from energy_table import plot, print_table  # noqa: E402
+from policies import CartesianTracking  # noqa: E402
+from safe_hri_env import (EnergyProfileLimit, InteractionPhases, KineticEnergyLimit,  # noqa: E402
+                          PotentialEnergyLimit, SafetyFilter, record_energy_profile)
+from safe_hri_env.evaluation import run  # noqa: E402
+
+THESIS = {
+    "1 unconstrained (O1)": {"peak_ke": 2.15, "ke_at_impact": 1.66, "peak_force": 551.0, "mean_contact_force": 250.0},
+    "2 KE, wall aside (O2)": {},
+    "3 KE (3.43), wall crossing": {"ke_at_impact": 0.035, "peak_force": 86.0, "mean_contact_force": 100.0},
+    "4 KE (3.45) + PE in contact": {"mean_contact_force": 0.0},
+    "5 task energy profile": {},
+}
+
+
+def make(scenario, constraints=None):
+    env = gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=1, max_episode_steps=10**7)
+    return env if constraints is None else SafetyFilter(env, constraints=constraints)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=8.0)
+    ap.add_argument("--out", default="docs/chapter3.png")
+    args = ap.parse_args()
+    wall = dict(kinds=("wall",))
+    free = make("free")
+    profile = record_energy_profile(free, CartesianTracking(free), cycles=2)
+    cases = [
+        ("1 unconstrained (O1)", "wall", None),
+        ("2 KE, wall aside (O2)", "wall_aside", [KineticEnergyLimit(0.1, 5.0, 0.25, 0.8, **wall)]),
+        ("3 KE (3.43), wall crossing", "wall", [KineticEnergyLimit(0.05, 50.0, 0.1, 0.3, **wall)]),
+        ("4 KE (3.45) + PE in contact", "wall", [InteractionPhases(
+            KineticEnergyLimit(0.05, 50.0, 0.1, 0.3, formulation="injected", **wall),
+            PotentialEnergyLimit(e_safe=(0.1, float("inf"), float("inf"))), keep_kinetic=True)]),
+        ("5 task energy profile", "wall", [EnergyProfileLimit(profile, eps=(0.01, 0.0045, 0.015))]),
+    ]
+    rows, runs = [], []
+    for case, scenario, constraints in cases:
+        env = make(scenario, constraints)
+        series, summary = run(env, CartesianTracking(env), args.seconds, wall_ke=True)
+        rows.append((case, summary, THESIS[case]))
+        runs.append((case, series))
+        print(f"  {case}: done", flush=True)
+    print_table(rows)
+    plot(runs, args.out, energy_key="ke_toward_wall")
+
+
+if __name__ == "__main__":
+    main()

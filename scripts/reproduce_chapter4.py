@@ -1,0 +1,65 @@
+"""Thesis Chapter 4, human scenarios 1-4, in `human_crossing` (1 kHz, 12 s, thesis controller).
+
+    python scripts/reproduce_chapter4.py [--seconds 12] [--out docs/chapter4.png]
+
+1 no energy constraint; 2 kinetic-energy limit (3.43); 3 kinetic-energy limit, injected-
+energy form (3.45); 4 interaction phases: kinetic limit, then the potential-energy limit in
+contact. The thesis ran a real arm at 15 ms (see lwr4_parameters.md); we use the Chapter 3
+parameters scaled to our scene. All figures are measured in the simulator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+import safe_hri_env  # noqa: E402,F401
+from energy_table import peak_pe, plot, print_table  # noqa: E402
+from policies import CartesianTracking  # noqa: E402
+from safe_hri_env import (InteractionPhases, KineticEnergyLimit, PotentialEnergyLimit,  # noqa: E402
+                          SafetyFilter)
+from safe_hri_env.evaluation import run  # noqa: E402
+
+THESIS = {
+    "1 none": {"peak_ke": 2.8, "ke_at_impact": 2.0, "peak_pe": 14.0},
+    "2 KE (3.43)": {"ke_at_impact": 0.02},
+    "3 KE (3.45)": {"ke_at_impact": 0.02},
+    "4 KE -> PE in contact": {"ke_at_impact": 0.02},
+}
+
+
+def cases():
+    def ke(form):
+        return KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30, formulation=form)
+    yield "1 none", None
+    yield "2 KE (3.43)", [ke("velocity")]
+    yield "3 KE (3.45)", [ke("injected")]
+    yield "4 KE -> PE in contact", [InteractionPhases(ke("velocity"), PotentialEnergyLimit(e_safe=(0.001, 0.0, 0.0)))]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=12.0)
+    ap.add_argument("--out", default="docs/chapter4.png")
+    args = ap.parse_args()
+    rows, runs = [], []
+    for case, constraints in cases():
+        env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7)
+        if constraints is not None:
+            env = SafetyFilter(env, constraints=constraints)
+        series, summary = run(env, CartesianTracking(env), args.seconds)
+        summary["peak_pe"] = peak_pe(series, series["force_human"] > 0)
+        rows.append((case, summary, THESIS[case]))
+        runs.append((case, series))
+        print(f"  {case}: done", flush=True)
+    print_table(rows)
+    plot(runs, args.out)
+
+
+if __name__ == "__main__":
+    main()
