@@ -16,7 +16,8 @@ the filter prefers to change the motion of light links.
 Never crashing an episode, in a fixed priority:
 
 1. the raw torque satisfies every row: returned unchanged, no solve ("fast path");
-2. strict QP; constraint objects marked ``soft`` carry a slack with a large penalty;
+2. strict QP; constraint objects marked ``soft`` carry a slack with an exact (L1) penalty
+   ``slack_weight * s`` (plus a small quadratic term), so they hold whenever they can;
 3. if the viability bounds cross (the state has left the kernel by model error) or the
    strict QP is infeasible, the viability bounds get slacks and a QP without the energy
    rows minimises them first (the raw-torque term is weighted 1e-6); the bounds are widened
@@ -48,6 +49,7 @@ from safe_hri_env.robot.limits import JointLimits
 logger = logging.getLogger(__name__)
 
 RELAXED_TRACKING_WEIGHT = 1e-6   # relaxed QP: weight of the raw torque vs the viability slacks (1)
+SOFT_SLACK_CURVATURE = 1.0       # small quadratic term on the soft-row slacks (strict convexity)
 
 
 @dataclass
@@ -213,7 +215,10 @@ class FilterCore:
             Gz[np.flatnonzero(soft), n + np.arange(n_s_rows)] = -1.0
             blocks_G.append(Gz)
             blocks_h.append(h)
-            P[n:n + n_s_rows, n:n + n_s_rows] = 2.0 * np.diag(weights[soft])
+            # exact (L1) penalty: a soft row is met whenever it can be; a quadratic penalty
+            # alone lets a small slack buy tracking and "relaxes" feasible rows
+            P[n:n + n_s_rows, n:n + n_s_rows] = 2.0 * SOFT_SLACK_CURVATURE * np.eye(n_s_rows)
+            q[n:n + n_s_rows] = weights[soft]
         lb = np.concatenate([tau_lo, np.zeros(nz - n)])
         ub = np.concatenate([tau_hi, np.full(nz - n, 1e6)])    # finite: some solvers reject inf
         return qpsolvers.Problem(P, q, np.vstack(blocks_G), np.concatenate(blocks_h), lb=lb, ub=ub)
@@ -238,11 +243,8 @@ class FilterCore:
         t0 = time.perf_counter()
         L = self.limits
         tau_lo, tau_hi = state.tau_bounds if state.tau_bounds is not None else (L.tau_min, L.tau_max)
-        if self.anchor and self.tau_prev is not None:
-            M, b = self.dynamics(state.q, state.v, *state.extra.get("full_state", (None, None)),
-                                 tau_nom=self.tau_prev)
-        else:
-            M, b = self.dynamics(state.q, state.v, *state.extra.get("full_state", ()))
+        anchor = {"tau_nom": self.tau_prev} if self.anchor and self.tau_prev is not None else {}
+        M, b = self.dynamics(state.q, state.v, *state.extra.get("full_state", ()), **anchor)
         t1 = time.perf_counter()
         lo, hi = viable_acceleration_bounds(state.q, state.v, self.a_prev, L, state.dt, state.c)
         bounds_relaxed = not lo_le_hi(lo, hi)
@@ -259,34 +261,34 @@ class FilterCore:
         ok_rows = G.shape[0] == 0 or np.all(G @ raw_torque <= h + tol * (1 + np.abs(h)))
         self.timing["dynamics"] += t1 - t0
         self.timing["bounds"] += t2 - t1
-        if ok_tau and ok_a and ok_rows and lo_le_hi(lo, hi) and not bounds_relaxed:
+        if ok_tau and ok_a and ok_rows and not bounds_relaxed:
             self.a_prev, self.tau_prev = a_raw, raw_torque
             return raw_torque, FilterReport(raw_torque, raw_torque, False, "optimal", [], 0.0, 0.0, (lo, hi))
-        status = "relaxed" if bounds_relaxed else "optimal"
-        relax = not lo_le_hi(lo, hi)
-        t3 = time.perf_counter()
+        status = "optimal"
+        t3 = t4 = time.perf_counter()
         tau = None
         slack = 0.0
-        if not relax:
+        energy_slack = False          # the strict QP held viability but an energy row needed slack
+        if not bounds_relaxed:
             try:
                 problem = self.build_qp(raw_torque, M, b, lo, hi, G, h, soft, weights, False, tau_lo, tau_hi)
                 t4 = time.perf_counter()
                 self.timing["build"] += t4 - t3
                 z = self._solve(problem)
-                self.timing["solve"] += time.perf_counter() - t4
                 tau = np.clip(z[:L.n], tau_lo, tau_hi)
-                slack = float(np.sum(np.abs(z[L.n:]))) if z.shape[0] > L.n else 0.0
-                if slack > 1e-9:
-                    status = "relaxed"
+                slack = float(np.sum(np.abs(z[L.n:])))
+                energy_slack = slack > 1e-9
             except NoSolutionFound:
                 tau = None
+            finally:
+                self.timing["solve"] += time.perf_counter() - t4
         if tau is None:
             # viability cannot hold within the torque limits: (a) the smallest violation of
             # the viability bounds, energy rows left out; (b) the bounds widened exactly to
             # that, the energy rows back in as soft rows — viability outranks energy
             status = "relaxed"
+            t4 = time.perf_counter()
             try:
-                t4 = time.perf_counter()
                 z = self._solve(self.build_qp(raw_torque, M, b, lo, hi, np.zeros((0, L.n)), np.zeros(0),
                                               np.zeros(0, bool), np.zeros(0), True, tau_lo, tau_hi))
                 tau = np.clip(z[:L.n], tau_lo, tau_hi)
@@ -303,9 +305,9 @@ class FilterCore:
             finally:
                 self.timing["solve"] += time.perf_counter() - t4
         jerk_dropped = False
-        if tau is not None and status == "relaxed" and not relax and G.shape[0]:
-            # an energy row needed slack: drop the jerk limit, as the thesis does, but only
-            # now that it is needed, and keep the result only if it satisfies more
+        if energy_slack:
+            # drop the jerk limit, as the thesis does, but only now that it is needed, and
+            # keep the result only if it satisfies the energy rows better
             lo_j, hi_j = viable_acceleration_bounds(state.q, state.v, self.a_prev, self._no_jerk_limits,
                                                     state.dt, state.c)
             try:
@@ -315,10 +317,10 @@ class FilterCore:
                 if slack_j < slack - 1e-9:
                     tau, slack, lo, hi, jerk_dropped = np.clip(z[:L.n], tau_lo, tau_hi), slack_j, lo_j, hi_j, True
                     self.counts["jerk_dropped"] += 1
-                    if slack <= 1e-9 and not bounds_relaxed:
-                        status = "optimal"
             except NoSolutionFound:
                 pass
+        if status == "optimal" and slack > 1e-9:
+            status = "relaxed"
         if tau is None:
             status, slack = "fallback", 0.0
             a_stop = self.braking_acceleration(state)

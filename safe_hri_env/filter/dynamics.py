@@ -68,7 +68,7 @@ class MujocoDynamics:
         self._damping = model.dof_damping[self.dofs].copy()
         self._h, self._n, self._implicit = model.opt.timestep, int(substeps), implicit_damping(model)
 
-    def __call__(self, q, v, qpos_full=None, qvel_full=None, tau_nom=None):
+    def __call__(self, q, v, qpos_full=None, qvel_full=None):
         d = self.data
         if qpos_full is not None:
             d.qpos[:] = qpos_full
@@ -84,7 +84,7 @@ class MujocoDynamics:
         b0 = d.qfrc_bias[self.dofs] - d.qfrc_passive[self.dofs] - self._damping * v
         # no anchoring here (supports_anchor is False): anchoring on a MuJoCo rollout, with a
         # finite-difference slope, was measured *worse* on Pusher-v5 (0.019 rad past the
-        # range vs 0 frozen), likely through contacts inside the rollout; tau_nom is ignored
+        # range vs 0 frozen), likely through contacts inside the rollout
         return period_model(M, b0, self._damping, v, self._h, self._n, self._implicit)
 
 
