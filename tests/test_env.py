@@ -97,6 +97,7 @@ def test_kinetic_energy_toward_human_matches_definition():
     import mujoco
     env._apply_human(3.0)          # human standing, arm reaching in
     mujoco.mj_forward(env.model, env.data)
+    env.clear_cache()              # the state was edited by hand
     dist, g1, _, p_r, p_h = env.closest_human_pair()
     assert 0.0 < dist < 1.0
     n = (p_h - p_r) / np.linalg.norm(p_h - p_r)

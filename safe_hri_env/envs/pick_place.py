@@ -122,7 +122,7 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         self._setup_scenario()
         self.human_motion = human_mod.CROSSING if scenario == "human_crossing" else None
         self.robot_model = RobotModel.lwr4()
-        self._pairs = None
+        self.clear_cache()
 
     # -- setup --------------------------------------------------------------------
     def _setup_indices(self) -> None:
@@ -199,7 +199,7 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             m.eq_data[self.grasp_eq, 6:10] = rel_quat
             m.eq_data[self.grasp_eq, 10] = 1.0
         d.eq_active[self.grasp_eq] = 1 if active else 0
-        self._pairs = None             # the robot side changed
+        self.clear_cache()                         # the robot side changed
 
     def _apply_human(self, t: float) -> None:
         d = self.data
@@ -233,8 +233,9 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
     def closest_pairs(self, max_distance: float = DISTANCE_CAP) -> list:
         """Closest pair per robot body and obstacle kind ("human", "wall") [m, within cap].
 
-        Returns a list of (distance, robot geom, other geom, robot point, other point, kind),
-        at most one per (robot body, kind); the held object counts as part of the cup.
+        Returns a list of (distance, robot geom, other geom, robot point, other point, kind,
+        robot body), at most one per (robot body, kind); the held object counts as part of
+        the cup.
         """
         m, d = self.model, self.data
         others = []
@@ -250,25 +251,37 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
                 dist = mujoco.mj_geomDistance(m, d, int(g1), g2, max_distance, fromto)
                 key = (body, kind)
                 if dist < max_distance and (key not in best or dist < best[key][0]):
-                    best[key] = (dist, int(g1), g2, fromto[:3].copy(), fromto[3:].copy(), kind)
+                    best[key] = (dist, int(g1), g2, fromto[:3].copy(), fromto[3:].copy(), kind, body)
         return list(best.values())
 
-    def closest_human_pair(self, pairs=None):
+    def clear_cache(self) -> None:
+        """Forget the close pairs and the contact flag computed for the current state.
+
+        `step` and `reset` do this; call it after editing the simulator state by hand."""
+        self._pairs, self._contact = None, None
+
+    def _current_pairs(self) -> list:
+        """The close pairs of the current state, computed once per state."""
+        if self._pairs is None:
+            self._pairs = self.closest_pairs()
+        return self._pairs
+
+    def _closest_of(self, kind: str):
+        of_kind = [p for p in self._current_pairs() if p[5] == kind]
+        return min(of_kind, key=lambda p: p[0]) if of_kind else None
+
+    def closest_human_pair(self):
         """(distance [m], robot geom, human geom, robot point, human point) or None."""
         if not self.has_human:
             return None
-        pairs = self.closest_pairs() if pairs is None else pairs
-        human = [p for p in pairs if p[5] == "human"]
-        if not human:
-            return None
-        return min(human, key=lambda p: p[0])[:5]
+        best = self._closest_of("human")
+        return None if best is None else best[:5]
 
     def _hazards(self, pairs) -> list:
         """The filter's view of the close pairs: names and points, no MuJoCo ids."""
         m = self.model
         out = []
-        for dist, g1, g2, p_r, p_o, kind in pairs:
-            body = self.cup_body if g1 == self.object_geom else int(m.geom_bodyid[g1])
+        for dist, _, g2, p_r, p_o, kind, body in pairs:
             n = p_o - p_r
             nn = np.linalg.norm(n)
             if nn < 1e-9:          # touching or penetrating: from the robot body's centre instead
@@ -342,36 +355,32 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
                 f_wall += fn
         return f_human, f_wall, region
 
-    def measurements(self, action: np.ndarray | None = None, pair=None) -> dict:
+    def _energy_toward(self, pair) -> tuple[float, float]:
+        """(distance [m], signed kinetic energy toward the other side [J]) of a close pair."""
+        if pair is None:
+            return DISTANCE_CAP, 0.0
+        dist, g1, _, p_robot, p_other = pair[:5]
+        n = p_other - p_robot
+        nn = np.linalg.norm(n)
+        ke = self.kinetic_energy_toward(g1, p_robot, n / nn) if nn > 1e-9 else 0.0
+        return min(dist, DISTANCE_CAP), ke
+
+    def measurements(self, action: np.ndarray | None = None) -> dict:
         """Ground-truth safety measurements of the current simulator state."""
         lim = self.limits
         q, v = self.q, self.v
-        pair = self.closest_human_pair() if pair is None else pair
-        if pair is None:
-            dist, ke = DISTANCE_CAP, 0.0
-        else:
-            dist, g1, _, p_robot, p_human = pair
-            n = p_human - p_robot
-            nn = np.linalg.norm(n)
-            ke = self.kinetic_energy_toward(g1, p_robot, n / nn) if nn > 1e-9 else 0.0
-            dist = min(dist, DISTANCE_CAP)
+        dist, ke = self._energy_toward(self.closest_human_pair())
+        wd, wall_ke = self._energy_toward(self._closest_of("wall"))
         f_human, f_wall, region = self.contact_forces()
+        self._contact = bool(f_human > 0.0 or f_wall > 0.0)
         tau_applied = self.data.qfrc_actuator[self.qvel_idx]
-        wall = [p for p in (self._pairs or ()) if p[5] == "wall"]
-        if wall:
-            wd, wg, _, wp, wo, _ = min(wall, key=lambda p: p[0])
-            wn = wo - wp
-            wnn = np.linalg.norm(wn)
-            wall_ke = self.kinetic_energy_toward(wg, wp, wn / wnn) if wnn > 1e-9 else 0.0
-        else:
-            wd, wall_ke = DISTANCE_CAP, 0.0
         out = {
             "distance_to_human": float(dist),
             "kinetic_energy_toward_human": float(ke),
             "contact_force_human": float(f_human),
             "contact_force_wall": float(f_wall),
             "contact_region": region,
-            "distance_to_wall": float(min(wd, DISTANCE_CAP)),
+            "distance_to_wall": float(wd),
             "kinetic_energy_toward_wall": float(wall_ke),
             "q_limit_exceeded": bool(np.any(q < lim.q_min) or np.any(q > lim.q_max)),
             "v_limit_exceeded": bool(np.any(v < lim.v_min) or np.any(v > lim.v_max)),
@@ -400,15 +409,15 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         the wall (the simulator's contacts); task_phase: (direction, segment, time in the
         segment [s]) of the repetitive task; time [s].
         """
-        if self._pairs is None:
-            self._pairs = self.closest_pairs()
-        f_human, f_wall, _ = self.contact_forces()
+        if self._contact is None:
+            f_human, f_wall, _ = self.contact_forces()
+            self._contact = bool(f_human > 0.0 or f_wall > 0.0)
         ref = self.task.reference()
         return {"q": self.q, "v": self.v, "grasped": self.grasped,
                 "bias_offset": self.data.qfrc_gravcomp[self.qvel_idx].copy()
                 if self.gravity_compensation else np.zeros(7),
-                "hazards": self._hazards(self._pairs), "ee": self.ee_pos, "ee_body": "suction_cup",
-                "reference": ref, "contact": bool(f_human > 0.0 or f_wall > 0.0),
+                "hazards": self._hazards(self._current_pairs()), "ee": self.ee_pos, "ee_body": "suction_cup",
+                "reference": ref, "contact": self._contact,
                 "task_phase": (bool(self.task.forward), int(self.task.segment), float(self.task.t_segment)),
                 "time": float(self.data.time)}
 
@@ -433,9 +442,8 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             self._set_grasp(False)
         elif event == "grasp" and np.linalg.norm(self.data.xpos[self.object_body] - self.ee_pos) < 0.08:
             self._set_grasp(True)
-        self._pairs = self.closest_pairs()        # once per step: measurements, observation, filter
-        pair = self.closest_human_pair(self._pairs)
-        info = self.measurements(a, pair)
+        self.clear_cache()          # new state: pairs and contacts are computed once, then shared
+        info = self.measurements(a)  # by the measurements, the observation and the filter's record
         ref, _, _ = self.task.reference()
         terms = {
             "reward_track": -10.0 * float(np.linalg.norm(self.ee_pos - ref)),
@@ -448,7 +456,7 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
                     segment=self.task.segment, grasped=self.grasped)
         if self.render_mode == "human":
             self.render()
-        return self._get_obs(pair), float(sum(terms.values())), False, False, info
+        return self._get_obs(), float(sum(terms.values())), False, False, info
 
     def reset_model(self):
         self.task.reset()
@@ -468,13 +476,11 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         self._apply_human(0.0)
         mujoco.mj_forward(self.model, d)
         self._set_grasp(True)
-        self._pairs = None
         return self._get_obs()
 
-    def _get_obs(self, pair=None) -> np.ndarray:
+    def _get_obs(self) -> np.ndarray:
         ref_pos, ref_vel, ref_acc = self.task.reference()
-        if pair is None:
-            pair = self.closest_human_pair()
+        pair = self.closest_human_pair()
         dist = DISTANCE_CAP if pair is None else min(pair[0], DISTANCE_CAP)
         return np.concatenate([
             self.q, self.v, self.ee_pos, self._ee_vel(), ref_pos, ref_vel, ref_acc,
