@@ -19,7 +19,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from safe_hri_env.constraints.base import Constraint, ConstraintObject
-from safe_hri_env.constraints.potential_energy_limit import _axis_energy, absolute_axis_rows, axis_terms
+from safe_hri_env.constraints.operational import PointKinematics
+from safe_hri_env.constraints.potential_energy_limit import (absolute_axis_rows, axis_energies, axis_terms,
+                                                             axis_terms_at)
 from safe_hri_env.exceptions import InvalidConstraintError
 
 
@@ -77,9 +79,8 @@ class EnergyProfileLimit(ConstraintObject):
     def __init__(self, profile: EnergyProfile, eps=0.01, window: float = 0.02, slack_weight: float = 1e6):
         if not isinstance(profile, EnergyProfile):
             raise InvalidConstraintError(f"profile must be an EnergyProfile, got {type(profile).__name__}")
-        self.profile, self.eps, self.window = profile, _axis_energy(eps, "eps"), float(window)
+        self.profile, self.eps, self.window = profile, axis_energies(eps, "eps"), float(window)
         self.slack_weight = float(slack_weight)
-        self._robots: dict = {}
         self.last: dict = {}
 
     def compute(self, state, M, b) -> Constraint:
@@ -87,35 +88,37 @@ class EnergyProfileLimit(ConstraintObject):
         rec = state.extra
         if "reference" not in rec or "task_phase" not in rec:
             return Constraint.empty(n)
-        J, jdv, m_axis, err = axis_terms(state, M, self._robots)
+        J, jdv, m_axis, err = axis_terms(state, M)
         bound = self.profile(rec["task_phase"], self.window) + self.eps
         self.last = {"bound": bound, "error": err}
         return absolute_axis_rows(J, jdv, m_axis, err, bound, n)
 
 
+def measured_task_energy(base, rec: dict, v_next: np.ndarray) -> np.ndarray:
+    """S_i [J] per axis (3.28) of the step from the state record `rec` (taken before the
+    step) to the joint velocity `v_next`, measured in the simulator: the executed
+    acceleration and the env's own mass matrix (including the held object)."""
+    q, v = rec["q"], rec["v"]
+    a = (v_next - v) / base.dt
+    kin = PointKinematics(base.robot_model, q, v)
+    J, jdv, m_axis, err = axis_terms_at(kin, np.linalg.inv(base.effective_mass_matrix()),
+                                        rec["ee_body"], rec["ee"], rec["reference"][0])
+    return m_axis * err * (J @ a + jdv)
+
+
 def record_energy_profile(env, policy, cycles: int = 2, max_steps: int = 200_000) -> EnergyProfile:
     """Run `policy` on `env` (a SafeHRI PickPlace env, possibly wrapped) in free motion for
     `cycles` placements and record the envelope of the task energy (3.28), measured in the
-    simulator (the executed acceleration, the env's own mass matrix). Resets the env."""
+    simulator (`measured_task_energy`). Resets the env."""
     base = env.unwrapped
     if not hasattr(base, "safety_state"):
         raise TypeError("record_energy_profile needs a SafeHRI PickPlace env")
     obs, _ = env.reset()
     profile = EnergyProfile(dt=base.dt)
-    from safe_hri_env.constraints.operational import PointKinematics
-    robot = base.robot_model
     for _ in range(max_steps):
         rec = base.safety_state()
-        q, v = rec["q"], rec["v"]
         obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
-        a = (base.v - v) / base.dt
-        kin = PointKinematics(robot, q, v)
-        J, jdv = kin.jacobian(rec["ee_body"], rec["ee"]), kin.jdot_v(rec["ee_body"], rec["ee"])
-        M = base.effective_mass_matrix()     # at the new state: close enough for m_i
-        inv = np.einsum("ij,jk,ik->i", J, np.linalg.inv(M), J)
-        m_axis = 1.0 / np.maximum(inv, 1e-12)
-        err = np.asarray(rec["reference"][0]) - rec["ee"]
-        profile.add(rec["task_phase"], m_axis * err * (J @ a + jdv))       # (3.28)
+        profile.add(rec["task_phase"], measured_task_energy(base, rec, base.v))
         if info.get("placements", 0) >= cycles or terminated or truncated:
             break
     return profile

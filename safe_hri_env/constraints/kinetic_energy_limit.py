@@ -32,8 +32,7 @@ import numpy as np
 
 from safe_hri_env.constraints.base import Constraint, ConstraintObject
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit
-from safe_hri_env.constraints.operational import (PointKinematics, equivalent_mass, robot_of,
-                                                  symmetric_inverse)
+from safe_hri_env.constraints.operational import PointKinematics, equivalent_mass, state_terms
 from safe_hri_env.exceptions import InvalidConstraintError
 
 FORMULATIONS = ("velocity", "injected")
@@ -77,6 +76,8 @@ class KineticEnergyLimit(ConstraintObject):
             raise InvalidConstraintError(f"k must be finite and >= 0 [N], got {k!r}")
         if not (0.0 <= d_safe <= d_max):
             raise InvalidConstraintError(f"need 0 <= d_safe <= d_max [m], got {d_safe!r}, {d_max!r}")
+        if e_safe == "iso" and any(kind != "human" for kind in kinds):
+            raise InvalidConstraintError("e_safe='iso' needs a body region: use it with kinds=('human',)")
         if formulation not in FORMULATIONS:
             raise InvalidConstraintError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
         if distance_filter < 0.0:
@@ -85,7 +86,6 @@ class KineticEnergyLimit(ConstraintObject):
         self.e_c_max, self.e_min, self.formulation = float(e_c_max), float(e_min), formulation
         self.kinds, self.bodies = tuple(kinds), None if bodies is None else tuple(bodies)
         self.distance_filter, self.slack_weight = float(distance_filter), float(slack_weight)
-        self._robots: dict = {}
         self._filtered: dict = {}
         self.last: list = []          # per row: body, region, distance, E_lim, energy now [J]
 
@@ -94,7 +94,7 @@ class KineticEnergyLimit(ConstraintObject):
         self.last = []
 
     def limit(self, d: float, region: str = "hand") -> float:
-        """E_lim(d) [J], (3.17)/(3.22)."""
+        """E_lim(d) [J], (3.17)/(3.22); `region` matters only with e_safe="iso"."""
         e_safe = energy_limit(region) if self.e_safe == "iso" else self.e_safe
         if d > self.d_max:
             return self.e_c_max
@@ -126,13 +126,12 @@ class KineticEnergyLimit(ConstraintObject):
         hazards = self.pairs(state)
         if not hazards:
             return Constraint.empty(n)
-        kin = PointKinematics(robot_of(state, self._robots), state.q, state.v)
-        Minv = symmetric_inverse(M)
+        kin, Minv = state_terms(state, M)
         T = state.dt
         a_prev = state.extra.get("a_prev", np.zeros(n))
         for hz in hazards:
             d = self._distance((hz["body"], hz["kind"]), hz["distance"], T)
-            e_lim = self.limit(d, hz["region"] if hz["kind"] == "human" else "hand")
+            e_lim = self.limit(d, hz["region"])
             if not math.isfinite(e_lim):
                 continue
             Jn = hz["normal"] @ kin.jacobian(hz["body"], hz["point"])

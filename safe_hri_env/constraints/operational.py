@@ -52,13 +52,27 @@ def symmetric_inverse(M: np.ndarray) -> np.ndarray:
     return 0.5 * (Minv + Minv.T)
 
 
-def robot_of(state, cache: dict) -> RobotModel:
-    """The Pinocchio robot of a state record (its MJCF), built once per path."""
-    path = state.extra.get("mjcf")
-    key = path or "lwr4"
-    if key not in cache:
-        cache[key] = RobotModel.from_mjcf(path) if path else RobotModel.lwr4()
-    return cache[key]
+_ROBOTS: dict = {}
+
+
+def robot_of(state) -> RobotModel:
+    """The Pinocchio robot of a state record (its MJCF, default the LWR4), built once per path."""
+    key = state.extra.get("mjcf") or "lwr4"
+    if key not in _ROBOTS:
+        _ROBOTS[key] = RobotModel.from_mjcf(key) if key != "lwr4" else RobotModel.lwr4()
+    return _ROBOTS[key]
+
+
+def state_terms(state, M: np.ndarray):
+    """(PointKinematics, symmetric M^-1) of a filter state, computed once per state and M
+    and shared by every energy constraint of the step (kept in ``state.extra``)."""
+    cached = state.extra.get("_operational")
+    if cached is not None and cached[0] is M:
+        return cached[1], cached[2]
+    kin = PointKinematics(robot_of(state), state.q, state.v)
+    Minv = symmetric_inverse(M)
+    state.extra["_operational"] = (M, kin, Minv)
+    return kin, Minv
 
 
 def _skew(p: np.ndarray) -> np.ndarray:

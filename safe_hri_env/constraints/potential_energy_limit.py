@@ -18,28 +18,32 @@ import math
 import numpy as np
 
 from safe_hri_env.constraints.base import Constraint, ConstraintObject
-from safe_hri_env.constraints.operational import PointKinematics, robot_of, symmetric_inverse
+from safe_hri_env.constraints.operational import state_terms
 from safe_hri_env.exceptions import InvalidConstraintError
 
 
-def _axis_energy(e, name: str) -> np.ndarray:
+def axis_energies(e, name: str) -> np.ndarray:
+    """Validated per-axis energies [J], shape (3,), from one value or (x, y, z)."""
     arr = np.broadcast_to(np.asarray(e, float), (3,)).copy()
     if np.any(np.isnan(arr)) or np.any(arr < 0.0):
         raise InvalidConstraintError(f"{name} must be >= 0 per axis [J], got {e!r}")
     return arr
 
 
-def axis_terms(state, M, robots: dict):
-    """(J (3 x n), J_dot v (3,), m_axis (3,), error X* - X (3,)) at the end effector."""
-    rec = state.extra
-    kin = PointKinematics(robot_of(state, robots), state.q, state.v)
-    body, point = rec.get("ee_body", "suction_cup"), rec["ee"]
+def axis_terms_at(kin, Minv, body: str, point, reference):
+    """(J (3 x n), J_dot v (3,), m_i (3,), error X* - X (3,)) at a point of link `body`."""
     J, jdv = kin.jacobian(body, point), kin.jdot_v(body, point)
-    Minv = symmetric_inverse(M)
     inv = np.einsum("ij,jk,ik->i", J, Minv, J)            # e_i^T J M^-1 J^T e_i
     m_axis = np.where(inv > 1e-12, 1.0 / np.maximum(inv, 1e-12), 0.0)
-    err = np.asarray(rec["reference"][0], float) - np.asarray(point, float)
+    err = np.asarray(reference, float) - np.asarray(point, float)
     return J, jdv, m_axis, err
+
+
+def axis_terms(state, M):
+    """`axis_terms_at` for the end effector of a filter state, against the task reference."""
+    kin, Minv = state_terms(state, M)
+    rec = state.extra
+    return axis_terms_at(kin, Minv, rec.get("ee_body", "suction_cup"), rec["ee"], rec["reference"][0])
 
 
 def absolute_axis_rows(J, jdv, m_axis, err, bound, n: int) -> Constraint:
@@ -76,20 +80,19 @@ class PotentialEnergyLimit(ConstraintObject):
     soft = True
 
     def __init__(self, e_safe=(0.1, math.inf, math.inf), slack_weight: float = 1e6):
-        self.e_safe = _axis_energy(e_safe, "e_safe")
+        self.e_safe = axis_energies(e_safe, "e_safe")
         self.slack_weight = float(slack_weight)
-        self._robots: dict = {}
         self.last: dict = {}
 
     def energy(self, state, M, a) -> np.ndarray:
         """S_i [J] for the joint acceleration `a` (for reports and tests)."""
-        J, jdv, m_axis, err = axis_terms(state, M, self._robots)
-        return m_axis * err * (J @ a + jdv)
+        J, jdv, m_axis, err = axis_terms(state, M)
+        return m_axis * err * (J @ a + jdv)                  # (3.48)
 
     def compute(self, state, M, b) -> Constraint:
         n = state.q.shape[0]
         if "reference" not in state.extra or "ee" not in state.extra:
             return Constraint.empty(n)
-        J, jdv, m_axis, err = axis_terms(state, M, self._robots)
+        J, jdv, m_axis, err = axis_terms(state, M)
         self.last = {"error": err, "m_axis": m_axis, "bound": self.e_safe}
         return absolute_axis_rows(J, jdv, m_axis, err, self.e_safe, n)
