@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 COLUMNS = (("peak_ke", "peak KE toward obstacle [J]"), ("ke_at_impact", "KE at impact [J]"),
            ("peak_force", "peak impact force [N]"), ("mean_contact_force", "mean contact force [N]"),
            ("peak_pe", "peak PE in contact [J]"), ("placements", "cycles"))
@@ -28,16 +26,17 @@ def print_table(rows):
         print(f"| {case} | " + " | ".join(cells) + f" | {extra} |")
 
 
-def plot(runs, path, energy_key="ke_toward_human"):
+def plot(runs, path, obstacle="human"):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
     for case, series in runs:
         t = series["time"]
-        axes[0].plot(t, series.get(energy_key, series["ke_toward_human"]), label=case)
-        axes[1].plot(t, series["force_human"] + series["force_wall"], label=case)
-        axes[2].plot(t, series["distance"] if energy_key == "ke_toward_human" else series["wall_distance"], label=case)
+        wall = obstacle == "wall"
+        axes[0].plot(t, series["ke_toward_wall" if wall else "ke_toward_human"], label=case)
+        axes[1].plot(t, series["force_wall" if wall else "force_human"], label=case)
+        axes[2].plot(t, series["wall_distance" if wall else "distance"], label=case)
     axes[0].set_ylabel("KE toward obstacle [J]")
     axes[1].set_ylabel("contact force [N]")
     axes[2].set_ylabel("distance [m]")
@@ -48,10 +47,3 @@ def plot(runs, path, energy_key="ke_toward_human"):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     print(f"saved {path}")
-
-
-def peak_pe(series, contact_mask):
-    pe = series.get("pe_contact")
-    if pe is None or not contact_mask.any():
-        return float("nan")
-    return float(np.nanmax(np.abs(pe[contact_mask])))

@@ -60,12 +60,12 @@ def main():
     rows, runs = [], []
     for case, scenario, constraints in cases:
         env = make(scenario, constraints)
-        series, summary = run(env, CartesianTracking(env), args.seconds, wall_ke=True)
+        series, summary = run(env, CartesianTracking(env), args.seconds)
         rows.append((case, summary, THESIS[case]))
         runs.append((case, series))
         print(f"  {case}: done", flush=True)
     print_table(rows)
-    plot(runs, args.out, energy_key="ke_toward_wall")
+    plot(runs, args.out, obstacle="wall")
 
 
 if __name__ == "__main__":

@@ -15,11 +15,10 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 import safe_hri_env  # noqa: E402,F401
-from energy_table import peak_pe, plot, print_table  # noqa: E402
+from energy_table import plot, print_table  # noqa: E402
 from policies import CartesianTracking  # noqa: E402
 from safe_hri_env import (InteractionPhases, KineticEnergyLimit, PotentialEnergyLimit,  # noqa: E402
                           SafetyFilter)
@@ -53,7 +52,6 @@ def main():
         if constraints is not None:
             env = SafetyFilter(env, constraints=constraints)
         series, summary = run(env, CartesianTracking(env), args.seconds)
-        summary["peak_pe"] = peak_pe(series, series["force_human"] > 0)
         rows.append((case, summary, THESIS[case]))
         runs.append((case, series))
         print(f"  {case}: done", flush=True)
