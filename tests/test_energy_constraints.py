@@ -4,14 +4,19 @@ the simulator (ground truth), the braking-force LP, the momentum observer, dista
 import math
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 from scipy.optimize import linprog
 
 import safe_hri_env  # noqa: F401
+from filter_steps import steps_with_model
 from policies import CartesianTracking, RandomTorque
-from safe_hri_env import KineticEnergyLimit, MomentumObserver, PotentialEnergyLimit, SafetyFilter
-from safe_hri_env.constraints import braking_force_slope
+from safe_hri_env import (InteractionPhases, KineticEnergyLimit, MomentumObserver, PotentialEnergyLimit,
+                          SafetyFilter)
+from safe_hri_env.constraints import braking_force_slope, estimate_braking_force
+from safe_hri_env.envs.pick_place import PAYLOAD_COM, PAYLOAD_SIDE
+from safe_hri_env.filter import FilterState
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit, force_limit
 from safe_hri_env.constraints.operational import PointKinematics, equivalent_mass, symmetric_inverse
 from safe_hri_env.evaluation import run
@@ -41,10 +46,8 @@ def _human_near_arm(env, gap=0.12):
     d.mocap_pos[base.arm_mocap] = ee + np.array([gap + 0.045, 0.0, 0.6])
     d.mocap_pos[base.human_mocap] = d.mocap_pos[base.arm_mocap] - (0.0, -0.22, 0.42)
     d.mocap_quat[base.arm_mocap] = (1.0, 0.0, 0.0, 0.0)
-    import mujoco
     mujoco.mj_forward(base.model, d)
-    base._pairs = None
-    base.has_human = True
+    base.clear_cache()
 
 
 @pytest.mark.parametrize("formulation", ["velocity", "injected"])
@@ -53,7 +56,7 @@ def test_kinetic_energy_rows_hold_for_every_filtered_action(formulation):
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1), constraints=[ke])
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    checked = 0
+    checked = shaped = 0
     for trial in range(30):
         _human_near_arm(env, gap=rng.uniform(0.05, 0.28))
         state = env.filter_state()
@@ -61,6 +64,7 @@ def test_kinetic_energy_rows_hold_for_every_filtered_action(formulation):
         M, b = env.core.dynamics(state.q, state.v)
         raw = b + M @ rng.uniform(-5, 5, 7)
         tau, report = env.core.certify(state, raw)
+        shaped += "kinetic_energy" in report.active
         a = np.linalg.solve(M, tau - b)
         kin = PointKinematics(env.unwrapped.robot_model, state.q, state.v)
         Minv = symmetric_inverse(M)
@@ -82,24 +86,49 @@ def test_kinetic_energy_rows_hold_for_every_filtered_action(formulation):
             checked += 1
         env.core.reset()
     assert checked > 30
+    assert shaped > 0, "no KE row ever shaped an action: the check would prove nothing"
 
 
 def test_potential_energy_rows_hold():
-    pe = PotentialEnergyLimit(e_safe=(0.01, 0.0, 0.02))
+    pe = PotentialEnergyLimit(e_safe=(0.01, 0.005, 0.02))
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", frame_skip=1), constraints=[pe])
     env.reset(seed=0)
-    base = env.unwrapped
-    policy = RandomTorque(env, seed=4)
-    obs = base._get_obs()
-    for _ in range(200):
-        state = env.filter_state()
-        M, b = env.core.dynamics(state.q, state.v)
-        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+    checked = shaped = 0
+    for state, M, b, info in steps_with_model(env, RandomTorque(env, seed=4), 200):
         if info["safety"]["slack"] > 1e-9:
             continue
         a = np.linalg.solve(M, info["safety"]["action"] + state.bias_offset - b)
         s = pe.energy(state, M, a)
         assert np.all(np.abs(s) <= pe.e_safe + 1e-7), s
+        checked += 1
+        shaped += "potential_energy" in info["safety"]["active"]
+    assert checked == 200 and shaped > 0, (checked, shaped)
+
+
+def test_interaction_phases_switch_rows_with_contact():
+    ke = KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30)
+    pe = PotentialEnergyLimit(e_safe=(0.1, 0.0, 0.0))
+    phases = InteractionPhases(ke, pe, release_time=0.003)
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1))
+    env.reset(seed=0)
+    _human_near_arm(env, gap=0.15)
+    rec = env.filter_state()
+    M, b = env.core.dynamics(rec.q, rec.v)
+    rec.extra["reference"] = (rec.extra["ee"] + (0.02, 0.01, 0.0), np.zeros(3), np.zeros(3))
+    n_ke = ke.compute(rec, M, b).h.shape[0]
+    n_pe = pe.compute(rec, M, b).h.shape[0]
+    assert n_ke > 0 and n_pe == 4       # x and y have an error: two rows each, z none
+    seen = []
+    for contact in (False, True, True, False, False, False, False, False):
+        state = FilterState(rec.q, rec.v, rec.dt, rec.c, rec.bias_offset, dict(rec.extra, contact=contact))
+        rows = phases.compute(state, M, b).h.shape[0]
+        seen.append((phases.phase, rows))
+    phases_seen = [p for p, _ in seen]
+    assert phases_seen[:4] == ["approach", "contact", "contact", "release"]
+    assert phases_seen[-1] == "approach"
+    assert dict(seen)["contact"] == n_pe and dict(seen)["approach"] == n_ke == dict(seen)["release"]
+    with pytest.raises(InvalidConstraintError, match="detector"):
+        InteractionPhases(ke, pe, detector="telepathy")
 
 
 def test_braking_force_slope_matches_the_lp():
@@ -112,6 +141,22 @@ def test_braking_force_slope_matches_the_lp():
         res = linprog(-1.0, A_ub=np.concatenate([-Jn, Jn])[:, None],
                       b_ub=np.concatenate([hi - bias, bias - lo]), bounds=[(0, None)])
         assert math.isclose(braking_force_slope(Jn, lo, hi, bias), res.x[0], rel_tol=1e-9)
+
+
+def test_estimated_braking_force_is_the_slope_over_the_samples():
+    env = gym.make("SafeHRI-PickPlace-v0")
+    env.reset(seed=0)
+    robot = env.unwrapped.robot_model
+    L = env.unwrapped.limits
+    rng = np.random.default_rng(2)
+    qs = [env.unwrapped.q + rng.uniform(-0.3, 0.3, 7) for _ in range(5)]
+    normals = [np.array([1.0, 0.0, 0.0])] * 5
+    point = lambda q: robot.ee_pose(q).translation  # noqa: E731
+    est = estimate_braking_force(robot, qs, normals, "ee", point, L.tau_min, L.tau_max)
+    by_hand = [braking_force_slope(n @ robot.point_jacobian(q, robot.joint_id_of_body("ee"), point(q)),
+                                   L.tau_min, L.tau_max) for q, n in zip(qs, normals)]
+    np.testing.assert_allclose(est["samples"], by_hand, rtol=1e-9)
+    assert est["min"] == min(by_hand) and est["min"] <= est["mean"]
 
 
 def test_kinetic_energy_limit_holds_in_the_simulator_and_cuts_the_impact():
@@ -132,16 +177,16 @@ def test_kinetic_energy_limit_holds_in_the_simulator_and_cuts_the_impact():
     assert summary["filter_fallback"] == 0
 
 
-def test_distance_noise_never_crashes_and_chattering_is_reported():
-    figs = {}
-    for tc in (0.0, 0.02):
-        ke = KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30, distance_filter=tc)
-        env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1,
-                                    max_episode_steps=10**7), constraints=[ke])
-        _, summary = run(env, CartesianTracking(env), 5.0, distance_noise=0.01)
-        assert summary["filter_fallback"] == 0
-        figs[tc] = summary["torque_variation"]
-    assert all(np.isfinite(v) for v in figs.values())
+def test_distance_noise_never_crashes_the_filter():
+    # sigma = 1 cm on every hazard distance, raw (the chattering figures with and without a
+    # distance filter: scripts/distance_noise.py)
+    ke = KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30)
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1,
+                                max_episode_steps=10**7), constraints=[ke])
+    series, summary = run(env, CartesianTracking(env), 5.0, distance_noise=0.01)
+    assert series["time"].shape[0] == 5000              # no crash, the whole run
+    assert summary["filter_fallback"] == 0
+    assert np.all(np.isfinite(series["torque"]))
 
 
 def test_momentum_observer_detects_the_wall_from_joint_signals_only():
@@ -150,7 +195,7 @@ def test_momentum_observer_detects_the_wall_from_joint_signals_only():
     policy = CartesianTracking(env)
     obs, _ = env.reset(seed=0)
     obs_ = MomentumObserver(gain=50.0, threshold=8.0,
-                            loaded=base.robot_model.with_payload(base.payload, *base.safety_interface()["payload"][1:]))
+                            loaded=base.robot_model.with_payload(base.payload, PAYLOAD_COM, PAYLOAD_SIDE))
     detected_free, first_contact, first_detect = False, None, None
     for k in range(1800):
         obs, _, _, _, info = env.step(policy.predict(obs)[0])

@@ -12,12 +12,14 @@ import pytest
 
 import safe_hri_env  # noqa: F401
 from policies import LimitSeeker, RandomTorque
+from filter_steps import steps_with_model
 from safe_hri_env import SafetyFilter
 
 
-def model_exact_env(frame_skip=1):
+def model_exact_env(frame_skip=1, **filter_kwargs):
+    """Filtered `free` env where the filter's model is exact: no payload, no contacts."""
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip,
-                                payload=0.01, max_episode_steps=10**7))
+                                payload=0.01, max_episode_steps=10**7), **filter_kwargs)
     env.reset(seed=0)
     base = env.unwrapped
     base._set_grasp(False)
@@ -37,12 +39,7 @@ def test_safe_action_passes_through_unchanged():
 
 def test_every_filtered_action_satisfies_every_row():
     env = model_exact_env()
-    policy = RandomTorque(env, seed=1)
-    obs = env.unwrapped._get_obs()
-    for _ in range(400):
-        state = env.filter_state()
-        M, b = env.core.dynamics(state.q, state.v)
-        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+    for state, M, b, info in steps_with_model(env, RandomTorque(env, seed=1), 400):
         s = info["safety"]
         tau = s["action"] + state.bias_offset
         lo_t, hi_t = state.tau_bounds
@@ -124,21 +121,15 @@ class _Rows:
 
 
 def test_constraint_object_rows_are_satisfied():
-    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", frame_skip=1, payload=0.01), constraints=[_Rows()])
-    env.reset(seed=0)
-    base = env.unwrapped
-    base._set_grasp(False)
-    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-    policy = RandomTorque(env, seed=3)
-    obs = base._get_obs()
-    for _ in range(300):
-        state = env.filter_state()
-        M, b = env.core.dynamics(state.q, state.v)
-        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+    env = model_exact_env(constraints=[_Rows()])
+    bound = 0
+    for state, M, b, info in steps_with_model(env, RandomTorque(env, seed=3), 300):
         tau = info["safety"]["action"] + state.bias_offset
         a = np.linalg.solve(M, tau - b)
         assert a[0] <= 1.0 + 1e-7
         assert tau[1] <= 50.0 + 1e-7
+        bound += "test_rows" in info["safety"]["active"]
+    assert bound > 0, "the rows never shaped an action: the test would prove nothing"
 
 
 def _prediction_error(anchor: bool, steps: int = 300) -> float:
@@ -166,12 +157,8 @@ def test_anchored_period_model_predicts_the_simulator():
 
 
 def test_default_frame_skip_with_small_margins_never_exceeds_the_true_limits():
-    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", payload=0.01,
-                                max_episode_steps=10**7), position_margin=1e-3, velocity_margin=1e-3)
-    env.reset(seed=0)
+    env = model_exact_env(frame_skip=10, position_margin=1e-3, velocity_margin=1e-3)
     base = env.unwrapped
-    base._set_grasp(False)
-    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     L = base.limits                       # the true limits, not the filter's shrunk ones
     policy = LimitSeeker(env, switch_every=300, seed=0)
     obs = base._get_obs()
