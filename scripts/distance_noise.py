@@ -25,7 +25,7 @@ def main():
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--sigma", type=float, default=0.01)
     args = ap.parse_args()
-    print(f"| distances | noise [m] | chattering [N m/step] | max KE over limit [J] | relaxed | fallback |")
+    print("| distances | noise [m] | chattering [N m/step] | max KE over limit [J] | relaxed | fallback |")
     print("|---|---|---|---|---|---|")
     for label, sigma, tc in (("noiseless", 0.0, 0.0), ("raw", args.sigma, 0.0),
                              ("filtered 20 ms", args.sigma, 0.02), ("filtered 50 ms", args.sigma, 0.05)):

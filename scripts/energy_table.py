@@ -17,12 +17,12 @@ def fmt(x):
 
 def print_table(rows):
     """rows: list of (case, ours dict, thesis dict)."""
-    head = f"| case | " + " | ".join(f"{label} ours / thesis" for _, label in COLUMNS) + " | filter steps relaxed/fallback |"
+    head = "| case | " + " | ".join(f"{label} ours / thesis" for _, label in COLUMNS) + " | filter steps relaxed/fallback/jerk dropped |"
     print(head)
     print("|" + "---|" * (len(COLUMNS) + 2))
     for case, ours, thesis in rows:
         cells = [f"{fmt(ours.get(k))} / {fmt(thesis.get(k))}" for k, _ in COLUMNS]
-        extra = f"{ours.get('filter_relaxed', '-')}/{ours.get('filter_fallback', '-')}"
+        extra = "/".join(str(ours.get(f"filter_{k}", "-")) for k in ("relaxed", "fallback", "jerk_dropped"))
         print(f"| {case} | " + " | ".join(cells) + f" | {extra} |")
 
 

@@ -47,7 +47,10 @@ def axis_terms(state, M):
 
 
 def absolute_axis_rows(J, jdv, m_axis, err, bound, n: int) -> Constraint:
-    """Rows of |m_i err_i (J_i a + jdv_i)| <= bound_i for the finite bounds, on x = [tau; a]."""
+    """Rows of |m_i err_i (J_i a + jdv_i)| <= bound_i for the finite bounds, on x = [tau; a].
+
+    (3.50) with bound = E_psafe, (3.52) with bound = profile + eps: both signs of each axis.
+    """
     rows, rhs = [], []
     for i in range(3):
         if not math.isfinite(bound[i]):

@@ -70,6 +70,7 @@ class PickPlaceTask:
         self.t_segment = 0.0
         self.dwell_left = 0.0
         self.placements = 0
+        self._reference = None
         self._set_segment()
 
     @property
@@ -84,6 +85,7 @@ class PickPlaceTask:
         # a minimum-jerk profile peaks at 1.875 * dist / duration
         self.duration = max(self.config.min_duration, 1.875 * dist / self.config.peak_speed)
         self.t_segment = 0.0
+        self._reference = None
 
     @property
     def pick_point(self) -> np.ndarray:
@@ -94,10 +96,17 @@ class PickPlaceTask:
         return self.waypoints[-1]
 
     def reference(self):
-        """(X*, Xd*, Xdd*) of the current segment at the current time."""
-        if self.dwell_left > 0.0:
-            return self.start.copy(), np.zeros(3), np.zeros(3)
-        return min_jerk(self.start, self.end, self.duration, self.t_segment)
+        """(X*, Xd*, Xdd*) of the current segment at the current time (read-only arrays,
+        computed once per `update`: the env, its observation and the filter share them)."""
+        if self._reference is None:
+            if self.dwell_left > 0.0:
+                ref = (self.start.copy(), np.zeros(3), np.zeros(3))
+            else:
+                ref = min_jerk(self.start, self.end, self.duration, self.t_segment)
+            for arr in ref:
+                arr.setflags(write=False)
+            self._reference = ref
+        return self._reference
 
     def update(self, ee_pos: np.ndarray, dt: float) -> str | None:
         """Advance by dt [s] given the measured end-effector position.
@@ -105,6 +114,7 @@ class PickPlaceTask:
         Returns "release" when the object must be released at the goal, "grasp" when it
         must be grasped for the next carry, else None.
         """
+        self._reference = None
         if self.dwell_left > 0.0:
             self.dwell_left -= dt
             if self.dwell_left <= 0.0:

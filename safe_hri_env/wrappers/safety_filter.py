@@ -81,6 +81,11 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self._dyn_kind = dynamics
         self.core = FilterCore(self._make_dynamics(base, dynamics), self.limits, constraints, solver)
         self.last_report = None
+        # constant per env: the action box as torques (the motors also saturate the total
+        # torque) and the discrete model's position coefficient
+        t1, t2 = self.action_space.low * self.gear, self.action_space.high * self.gear
+        self._act_tau = (np.minimum(t1, t2), np.maximum(t1, t2))
+        self._c = discrete_c(base.model, base.frame_skip)
 
     # -- setup ----------------------------------------------------------------------
     def _setup_joints(self, base) -> None:
@@ -165,13 +170,11 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         else:
             q, v, offset = d.qpos[self.qpos_adr].copy(), d.qvel[self.dof_adr].copy(), None
             extra["full_state"] = (d.qpos.copy(), d.qvel.copy())
-        # the action box maps to torques too; the motors also saturate the total torque
-        t1, t2 = self.action_space.low * self.gear, self.action_space.high * self.gear
-        act_lo, act_hi = np.minimum(t1, t2), np.maximum(t1, t2)
+        act_lo, act_hi = self._act_tau
         if offset is not None:
             act_lo, act_hi = act_lo + offset, act_hi + offset
         tau_bounds = (np.maximum(self.limits.tau_min, act_lo), np.minimum(self.limits.tau_max, act_hi))
-        return FilterState(q, v, base.dt, discrete_c(base.model, base.frame_skip), offset, extra, tau_bounds)
+        return FilterState(q, v, base.dt, self._c, offset, extra, tau_bounds)
 
     def _to_torque(self, action, state):
         tau = action * self.gear
