@@ -11,9 +11,9 @@ from safe_hri_env.constraints import (
 )
 from safe_hri_env.robot import LWR4_LIMITS, JointLimits
 from safe_hri_env.robot.momentum_observer import MomentumObserver
-from safe_hri_env.wrappers import SafetyFilter
+from safe_hri_env.wrappers import SafetyFilter, SafetyMetrics
 
-__all__ = ["JointLimits", "LWR4_LIMITS", "SafetyFilter", "KineticEnergyLimit", "PotentialEnergyLimit",
+__all__ = ["JointLimits", "LWR4_LIMITS", "SafetyFilter", "SafetyMetrics", "KineticEnergyLimit", "PotentialEnergyLimit",
            "EnergyProfileLimit", "InteractionPhases", "MomentumObserver", "record_energy_profile"]
 __version__ = "0.1.0"
 
@@ -21,4 +21,10 @@ register(
     id="SafeHRI-PickPlace-v0",
     entry_point="safe_hri_env.envs.pick_place:PickPlaceEnv",
     max_episode_steps=2000,   # 20 s at the default frame_skip of 10
+)
+
+register(
+    id="SafeHRI-Reach-v0",
+    entry_point="safe_hri_env.envs.reach:ReachEnv",
+    max_episode_steps=400,    # 4 s at the default frame_skip of 10
 )

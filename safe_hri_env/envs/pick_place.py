@@ -330,12 +330,15 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         return 0.5 * vn * abs(vn) / inv_meq   # (3.21)
 
     def contact_forces(self):
-        """(total robot-human normal force [N], robot-wall force [N], region of the largest)."""
+        """(total robot-human normal force [N], robot-wall force [N], region of the largest).
+
+        The per-region sums of the last call are kept in `region_forces` [N]."""
         m, d = self.model, self.data
         robot = set(self._robot_side_geoms().tolist())
         f6 = np.zeros(6)
         f_human = f_wall = 0.0
         region, f_best = "none", 0.0
+        self.region_forces = by_region = {}
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
@@ -349,8 +352,10 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             fn = abs(f6[0])
             if other in self.geom_region:
                 f_human += fn
+                r = self.geom_region[other]
+                by_region[r] = by_region.get(r, 0.0) + fn
                 if fn > f_best:
-                    region, f_best = self.geom_region[other], fn
+                    region, f_best = r, fn
             elif other == self.wall_geom:
                 f_wall += fn
         return f_human, f_wall, region
@@ -369,7 +374,8 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         """Ground-truth safety measurements of the current simulator state."""
         lim = self.limits
         q, v = self.q, self.v
-        dist, ke = self._energy_toward(self.closest_human_pair())
+        human = self._closest_of("human") if self.has_human else None
+        dist, ke = self._energy_toward(human)
         wd, wall_ke = self._energy_toward(self._closest_of("wall"))
         f_human, f_wall, region = self.contact_forces()
         self._contact = bool(f_human > 0.0 or f_wall > 0.0)
@@ -380,6 +386,8 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             "contact_force_human": float(f_human),
             "contact_force_wall": float(f_wall),
             "contact_region": region,
+            "contact_force_by_region": dict(self.region_forces),
+            "closest_region": "none" if human is None else self.geom_region[human[2]],
             "distance_to_wall": float(wd),
             "kinetic_energy_toward_wall": float(wall_ke),
             "q_limit_exceeded": bool(np.any(q < lim.q_min) or np.any(q > lim.q_max)),
@@ -412,14 +420,21 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         if self._contact is None:
             f_human, f_wall, _ = self.contact_forces()
             self._contact = bool(f_human > 0.0 or f_wall > 0.0)
-        ref = self.task.reference()
+        ref = self.reference()
         return {"q": self.q, "v": self.v, "grasped": self.grasped,
                 "bias_offset": self.data.qfrc_gravcomp[self.qvel_idx].copy()
                 if self.gravity_compensation else np.zeros(7),
                 "hazards": self._hazards(self._current_pairs()), "ee": self.ee_pos, "ee_body": "suction_cup",
                 "reference": ref, "contact": self._contact,
-                "task_phase": (bool(self.task.forward), int(self.task.segment), float(self.task.t_segment)),
-                "time": float(self.data.time)}
+                "task_phase": self.task_phase(), "time": float(self.data.time)}
+
+    def reference(self):
+        """Task reference (X*, Xd*, Xdd*) of the current step [m, m/s, m/s^2]."""
+        return self.task.reference()
+
+    def task_phase(self) -> tuple:
+        """(direction, segment, time in the segment [s]) of the repetitive task."""
+        return (bool(self.task.forward), int(self.task.segment), float(self.task.t_segment))
 
     # -- gym API ---------------------------------------------------------------------
     def _validate_action(self, action) -> np.ndarray:
