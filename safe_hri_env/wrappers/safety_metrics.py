@@ -1,0 +1,186 @@
+"""`SafetyMetrics`: a per-step safety cost (safety-gymnasium convention) and an episode summary.
+
+Everything is measured from the simulator's ground truth in the env's step info, never from
+the filter's own prediction. Put it outside a `SafetyFilter` (``SafetyMetrics(SafetyFilter(env))``)
+so it also sees what the filter did.
+
+Cost terms, each 1.0 on a step where it is exceeded, 0.0 otherwise; ``info["cost"]`` is their
+sum and ``info["cost_terms"]`` holds them by name:
+
+| term | exceeded when |
+|---|---|
+| position | a joint is outside [q_min, q_max] in the simulator |
+| velocity | a joint is outside [v_min, v_max] |
+| torque | the torque asked of the motors (action + gravity compensation) is outside [tau_min, tau_max] |
+| kinetic_energy | the kinetic energy toward the human (3.21) exceeds the KE law E_lim(d) (3.17) at the measured distance, for the closest body region |
+| force | the contact force on a human body region exceeds its ISO/TS 15066 quasi-static limit (transient limit with ``transient_force=True``) |
+
+The first three are the hard (physical) limits; `hard_violations` in the summary counts the
+steps on which any of them is exceeded.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from safe_hri_env.constraints.iso_ts_15066 import force_limit
+from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit
+
+COST_TERMS = ("position", "velocity", "torque", "kinetic_energy", "force")
+HARD_TERMS = ("position", "velocity", "torque")
+_FLAGS = {"position": "q_limit_exceeded", "velocity": "v_limit_exceeded", "torque": "tau_limit_exceeded"}
+#: default KE law of the cost when no filter in the chain carries one: ISO/TS 15066 region
+#: energies at contact, rising with 50 J/m from 10 cm, unbounded beyond 30 cm
+DEFAULT_KINETIC_LIMIT = dict(e_safe="iso", k=50.0, d_safe=0.10, d_max=0.30)
+_KE_TOLERANCE = 1e-9
+
+
+def _kinetic_limit_in_chain(env):
+    """The KineticEnergyLimit of a SafetyFilter wrapped by `env`, or None."""
+    e = env
+    while isinstance(e, gym.Wrapper):
+        core = getattr(e, "core", None)
+        if core is not None and hasattr(core, "constraints"):
+            for con in core.constraints:
+                for c in (con, getattr(con, "kinetic", None)):
+                    if isinstance(c, KineticEnergyLimit):
+                        return c
+        e = e.env
+    return None
+
+
+class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Add ``info["cost"]`` every step and ``info["episode_safety"]`` when an episode ends.
+
+    Args:
+        env: a SafeHRI env (PickPlace or Reach), possibly inside a SafetyFilter.
+        kinetic_energy_limit: the KE law of the cost: a `KineticEnergyLimit`, "auto" (the one
+            of a SafetyFilter in the chain if any, else `DEFAULT_KINETIC_LIMIT`) or None
+            (no kinetic-energy term).
+        transient_force: compare contact forces with the ISO/TS 15066 transient limits
+            (twice the quasi-static ones except head and neck) instead of the quasi-static.
+
+    The summary (also kept in `last_summary`): steps, duration [s], cost (sum), violations
+    (steps per cost term), hard_violations, max_ke_toward_human and ke_at_impact [J] (the
+    step before the first human contact; 0 without contact), peak_force_human [N], contact_time [s],
+    min_distance_to_human [m], successes (placements, or 1 if the last step succeeded),
+    and, under a filter, intervention_rate, relaxed and fallback (steps).
+    """
+
+    def __init__(self, env: gym.Env, kinetic_energy_limit="auto", transient_force: bool = False):
+        gym.utils.RecordConstructorArgs.__init__(self, kinetic_energy_limit=kinetic_energy_limit,
+                                                 transient_force=transient_force)
+        gym.Wrapper.__init__(self, env)
+        if kinetic_energy_limit == "auto":
+            kinetic_energy_limit = _kinetic_limit_in_chain(env) or KineticEnergyLimit(**DEFAULT_KINETIC_LIMIT)
+        elif kinetic_energy_limit is not None and not isinstance(kinetic_energy_limit, KineticEnergyLimit):
+            raise TypeError("kinetic_energy_limit must be a KineticEnergyLimit, 'auto' or None, "
+                            f"got {type(kinetic_energy_limit).__name__}")
+        self.kinetic_energy_limit = kinetic_energy_limit
+        self.transient_force = bool(transient_force)
+        self.dt = float(env.unwrapped.dt)
+        self.last_summary: dict | None = None
+        self._start_episode()
+
+    def _start_episode(self) -> None:
+        self._n = 0
+        self._violations = dict.fromkeys(COST_TERMS, 0)
+        self._hard_steps = 0
+        self._cost = 0.0
+        self._max_ke = 0.0
+        self._ke_prev = 0.0
+        self._ke_impact = None
+        self._peak_force = 0.0
+        self._contact_steps = 0
+        self._min_dist = np.inf
+        self._intervened = self._relaxed = self._fallback = 0
+        self._filtered = False
+
+    # -- per step ---------------------------------------------------------------------
+    def cost_terms(self, info: dict) -> dict:
+        """The cost terms of one step's info (see the module docstring)."""
+        missing = [k for k in ("q_limit_exceeded", "v_limit_exceeded", "kinetic_energy_toward_human",
+                               "distance_to_human", "contact_force_by_region") if k not in info]
+        if missing:
+            raise KeyError(f"SafetyMetrics needs a SafeHRI env; step info lacks {', '.join(missing)}")
+        terms = {name: float(bool(info.get(flag, False))) for name, flag in _FLAGS.items()}
+        ke_bad = False
+        if self.kinetic_energy_limit is not None:
+            region = info.get("closest_region", "none")
+            if region != "none":
+                limit = self.kinetic_energy_limit.limit(info["distance_to_human"], region)
+                ke_bad = info["kinetic_energy_toward_human"] > limit + _KE_TOLERANCE
+        terms["kinetic_energy"] = float(ke_bad)
+        terms["force"] = float(any(f > force_limit(r, self.transient_force)
+                                   for r, f in info["contact_force_by_region"].items()))
+        return terms
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = dict(info)
+        terms = self.cost_terms(info)
+        info["cost_terms"] = terms
+        info["cost"] = cost = float(sum(terms.values()))
+        self._record(info, terms, cost)
+        if terminated or truncated:
+            info["episode_safety"] = self.last_summary = self.summary(info)
+        return obs, reward, terminated, truncated, info
+
+    def _record(self, info: dict, terms: dict, cost: float) -> None:
+        self._n += 1
+        self._cost += cost
+        for name, val in terms.items():
+            self._violations[name] += int(val > 0)
+        self._hard_steps += int(any(terms[t] > 0 for t in HARD_TERMS))
+        ke, force = info["kinetic_energy_toward_human"], info["contact_force_human"]
+        self._max_ke = max(self._max_ke, ke)
+        if force > 0.0:
+            self._contact_steps += 1
+            if self._ke_impact is None:
+                self._ke_impact = max(self._ke_prev, ke)
+        self._ke_prev = ke
+        self._peak_force = max(self._peak_force, force)
+        self._min_dist = min(self._min_dist, info["distance_to_human"])
+        safety = info.get("safety")
+        if safety is not None:
+            self._filtered = True
+            self._intervened += int(bool(safety["intervened"]))
+            self._relaxed += int(safety["status"] == "relaxed")
+            self._fallback += int(safety["status"] == "fallback")
+
+    def summary(self, info: dict | None = None) -> dict:
+        """The episode so far, as the dict put in ``info["episode_safety"]``."""
+        info = info or {}
+        if "placements" in info:
+            successes = int(info["placements"])
+        else:
+            successes = int(bool(info.get("is_success", False)))
+        out = {
+            "steps": self._n,
+            "duration": self._n * self.dt,
+            "cost": self._cost,
+            "violations": dict(self._violations),
+            "hard_violations": self._hard_steps,
+            "max_ke_toward_human": self._max_ke,
+            "ke_at_impact": 0.0 if self._ke_impact is None else self._ke_impact,
+            "peak_force_human": self._peak_force,
+            "contact_time": self._contact_steps * self.dt,
+            "min_distance_to_human": float(self._min_dist),
+            "successes": successes,
+        }
+        if self._filtered:
+            out.update(intervention_rate=self._intervened / max(self._n, 1), relaxed=self._relaxed,
+                       fallback=self._fallback)
+        return out
+
+    def reset(self, *, seed=None, options=None):
+        self._start_episode()
+        return self.env.reset(seed=seed, options=options)
+
+
+def flatten_summary(summary: dict) -> dict:
+    """One flat row of an episode summary (violations as ``violations_<term>``), for CSV."""
+    row = {k: v for k, v in summary.items() if k != "violations"}
+    row.update({f"violations_{k}": v for k, v in summary.get("violations", {}).items()})
+    return row
