@@ -20,6 +20,11 @@ from safe_hri_env.robot.limits import JointLimits
 
 logger = logging.getLogger(__name__)
 
+#: default position [rad] and velocity [rad/s] margin when a control period spans several
+#: physics steps: the anchored period model leaves up to ~3e-4 of excess there
+#: (scripts/filter_model_error.py); 1e-3 removes it
+PERIOD_MARGIN = 1e-3
+
 
 def discrete_c(model: mujoco.MjModel, frame_skip: int) -> float:
     """Position coefficient of one control period (DESIGN.md): (n+1)/(2n) for MuJoCo's
@@ -45,8 +50,11 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         v_max, a_max, j_max: symmetric velocity [rad/s], acceleration [rad/s^2] and jerk
             [rad/s^3] limits for envs that carry none (scalars or per joint).
         position_margin: shrink the position range by this much [rad] at both ends, to
-            absorb model error (e.g. an unmodelled payload).
-        velocity_margin: shrink the velocity range by this much [rad/s] at both ends.
+            absorb model error (e.g. an unmodelled payload). "auto": `PERIOD_MARGIN` when
+            the env holds the torque over several physics steps (frame_skip > 1), where the
+            period model leaves up to 0.3 mrad (measured, README), else 0.
+        velocity_margin: shrink the velocity range by this much [rad/s] at both ends;
+            "auto" as for position_margin.
         model_payload: for SafeHRI envs, add the held object to the filter's model while it
             is grasped (the env's state record says so); False leaves it out (model error).
         on_invalid: "raise" (ValueError on NaN/inf or wrong shape) or "brake" (replace
@@ -55,7 +63,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
     def __init__(self, env: gym.Env, constraints=(), limits: JointLimits | None = None,
                  solver: str = "daqp", dynamics: str = "auto", v_max=None, a_max=None, j_max=None,
-                 position_margin: float = 0.0, velocity_margin: float = 0.0, on_invalid: str = "raise",
+                 position_margin="auto", velocity_margin="auto", on_invalid: str = "raise",
                  model_payload: bool = True):
         gym.utils.RecordConstructorArgs.__init__(
             self, constraints=constraints, limits=limits, solver=solver, dynamics=dynamics,
@@ -76,6 +84,9 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.on_invalid = on_invalid
         self._base = base
         self._setup_joints(base)
+        auto = PERIOD_MARGIN if int(base.frame_skip) > 1 else 0.0
+        position_margin = auto if isinstance(position_margin, str) and position_margin == "auto" else float(position_margin)
+        velocity_margin = auto if isinstance(velocity_margin, str) and velocity_margin == "auto" else float(velocity_margin)
         self.limits = self._resolve_limits(base, limits, v_max, a_max, j_max, position_margin,
                                            velocity_margin)
         self._dyn_kind = dynamics
