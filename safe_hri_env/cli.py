@@ -83,6 +83,58 @@ def _demo(args) -> int:
     return 0
 
 
+def _evaluate(args) -> int:
+    from safe_hri_env.evaluation import ENVS, evaluate, format_table
+
+    env_id = ENVS.get(args.env, args.env)
+    if args.policy.endswith(".zip") and args.env is None:
+        from policies.sb3 import load_run_config
+
+        env_id = load_run_config(args.policy).get("env_id", ENVS["reach"])
+    env_id = env_id or ENVS["pickplace"]
+    filters = ("off", "on") if args.filter == "both" else (args.filter,)
+    results, files = evaluate(args.policy, env_id, args.scenario, filters, args.episodes, args.seed, args.out,
+                              energy=args.energy, seconds=args.seconds, frame_skip=args.frame_skip,
+                              video=args.video, progress=not args.no_progress)
+    print(f"{args.policy} on {env_id}" + (f", scenario {args.scenario}" if args.scenario else "")
+          + f", {args.episodes} episode(s) per setting, seeds {args.seed}..{args.seed + args.episodes - 1}")
+    print(format_table({f"filter {k}": v for k, v in results.items()}))
+    for f in files:
+        print(f"wrote {f}")
+    return 0
+
+
+def _train(args) -> int:
+    import dataclasses
+    import json
+
+    from safe_hri_env.training import TrainConfig, train
+
+    if args.config:
+        config = TrainConfig.from_json(args.config)
+    else:
+        config = TrainConfig()
+    overrides = {"algo": args.algo, "env_id": args.env, "timesteps": args.timesteps, "n_envs": args.n_envs,
+                 "seed": args.seed, "out": args.out, "action_scale": args.action_scale,
+                 "checkpoint_every": args.checkpoint_every}
+    if args.filter is not None:
+        overrides["filter"] = args.filter == "on"
+    if args.energy:
+        overrides["energy"] = True
+    if args.hyperparams:
+        overrides["hyperparams"] = json.loads(args.hyperparams)
+    config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
+    if config.env_id in ("reach", "pickplace"):
+        from safe_hri_env.evaluation import ENVS
+
+        config = dataclasses.replace(config, env_id=ENVS[config.env_id])
+    print(f"training {config.algo} on {config.env_id}, filter {'on' if config.filter else 'off'}, "
+          f"{config.timesteps} steps, {config.n_envs} envs -> {config.out}")
+    train(config, progress_bar=not args.no_progress)
+    print(f"model saved to {config.out}/model.zip; TensorBoard: tensorboard --logdir {config.out}/tb")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="safe-hri", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -96,9 +148,52 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--filter", choices=("on", "off"), default="off",
                       help="wrap the env in SafetyFilter (joint viability and torque limits)")
     demo.add_argument("--out", default="out", help="folder for the plot")
+
+    ev = sub.add_parser("evaluate", help="run a policy for N episodes, with and without the filter, "
+                                         "and report task and safety metrics")
+    ev.add_argument("--policy", default="scripted",
+                    help="scripted | random | aggressive | PATH.zip (a model saved by `safe-hri train`)")
+    ev.add_argument("--env", default=None,
+                    help="pickplace | reach | an env id (default: pickplace, or the model's training env)")
+    ev.add_argument("--scenario", default=None, help="env scenario (default: the env's own)")
+    ev.add_argument("--filter", choices=("on", "off", "both"), default="both",
+                    help="run with the SafetyFilter, without, or both side by side (default)")
+    ev.add_argument("--energy", action="store_true",
+                    help="add the ISO/TS 15066 kinetic-energy limit to the filter")
+    ev.add_argument("--episodes", type=int, default=3)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--seconds", type=float, default=None, help="episode length [s] (default: the env's)")
+    ev.add_argument("--frame-skip", type=int, default=None, help="physics steps per control step")
+    ev.add_argument("--video", action="store_true", help="render the first episode of each setting to MP4")
+    ev.add_argument("--out", default="out/evaluate", help="folder for CSV, JSON, plots, videos")
+    ev.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    tr = sub.add_parser("train", help="train an SB3 agent (PPO or SAC), with or without the filter")
+    tr.add_argument("--config", default=None, help="a config.json (e.g. from an earlier run) to start from")
+    tr.add_argument("--algo", choices=("ppo", "sac"), default=None)
+    tr.add_argument("--env", default=None, help="reach | pickplace | an env id (default reach)")
+    tr.add_argument("--filter", choices=("on", "off"), default=None, help="default on")
+    tr.add_argument("--energy", action="store_true", help="add the ISO kinetic-energy limit to the filter")
+    tr.add_argument("--timesteps", type=int, default=None)
+    tr.add_argument("--n-envs", type=int, default=None, help="subprocess workers (default 2)")
+    tr.add_argument("--seed", type=int, default=None)
+    tr.add_argument("--action-scale", type=float, default=None,
+                    help="fraction of the torque box the agent's [-1, 1] maps to (default 0.2)")
+    tr.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints")
+    tr.add_argument("--hyperparams", default=None, help='JSON overrides, e.g. \'{"learning_rate": 1e-4}\'')
+    tr.add_argument("--out", default=None, help="run folder (default runs/reach)")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     args = parser.parse_args(argv)
-    if args.command == "demo":
-        return _demo(args)
+    try:
+        if args.command == "demo":
+            return _demo(args)
+        if args.command == "evaluate":
+            return _evaluate(args)
+        if args.command == "train":
+            return _train(args)
+    except (ValueError, FileNotFoundError, TypeError) as exc:
+        parser.exit(2, f"safe-hri {args.command}: error: {exc}\n")
     return 2
 
 

@@ -1,0 +1,82 @@
+"""A saved stable-baselines3 model as a policy on the torque action space."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from policies.base import Policy
+from safe_hri_env.training import to_torque
+
+
+def load_run_config(path) -> dict:
+    """The config.json saved beside a model by ``safe-hri train`` ({} when there is none)."""
+    cfg = Path(path).with_name("config.json")
+    return json.loads(cfg.read_text()) if cfg.exists() else {}
+
+
+class SB3Policy(Policy):
+    """Act with a PPO or SAC model saved by ``safe-hri train`` (or any SB3 model on [-1, 1]).
+
+    Observations are normalised with the run's vecnormalize.pkl when it lies beside the
+    model. The model acts on [-1, 1] (training used `NormalizedTorque`); this policy maps its
+    actions to the env's torque box the same way, so it is used on the plain (or filtered)
+    env like the scripted policies.
+
+    Args:
+        env: the env the policy acts in (its action space gives the torque box).
+        path: the model's .zip file.
+        algo: "ppo" or "sac"; default: from the run's config.json, else tried in turn.
+        action_scale: fraction of the torque box [-1, 1] maps to; default: from the run's
+            config.json, else 1.
+    """
+
+    def __init__(self, env, path, algo: str | None = None, action_scale: float | None = None):
+        super().__init__(env)
+        from stable_baselines3 import PPO, SAC
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no model file {path}")
+        algos = {"ppo": PPO, "sac": SAC}
+        config = load_run_config(path)
+        algo = algo or config.get("algo")
+        self.action_scale = float(action_scale or config.get("action_scale", 1.0))
+        if algo is not None and algo not in algos:
+            raise ValueError(f"unknown algo {algo!r}; valid: ppo, sac")
+        errors = []
+        for name in ([algo] if algo else list(algos)):
+            try:
+                self.model = algos[name].load(path, device="cpu")
+                self.algo = name
+                break
+            except (ValueError, KeyError, RuntimeError) as exc:   # not that algorithm's archive
+                errors.append(f"{name}: {exc}")
+        else:
+            raise ValueError(f"{path} is not a PPO or SAC model ({'; '.join(errors)})")
+        shape = self.model.action_space.shape
+        if shape != self.action_space.shape:
+            raise ValueError(f"model acts on shape {shape}, the env on {self.action_space.shape}")
+        stats = path.with_name("vecnormalize.pkl")
+        self.obs_normalizer = None
+        if stats.exists():            # the observation statistics of training (VecNormalize)
+            import pickle
+
+            with open(stats, "rb") as fh:
+                self.obs_normalizer = pickle.load(fh)
+        obs_shape = self.model.observation_space.shape
+        if obs_shape != env.observation_space.shape:
+            raise ValueError(f"model observes shape {obs_shape}, the env gives {env.observation_space.shape}")
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        if self.obs_normalizer is not None:
+            observation = self.obs_normalizer.normalize_obs(np.asarray(observation, dtype=np.float64))
+        action, state = self.model.predict(observation, state=state, episode_start=episode_start,
+                                           deterministic=deterministic)
+        low, high = self.action_space.low, self.action_space.high
+        return to_torque(action, (low + high) / 2.0, (high - low) / 2.0, self.action_scale), state
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.predict(obs)[0]

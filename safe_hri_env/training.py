@@ -1,0 +1,284 @@
+"""Train stable-baselines3 agents (PPO, SAC) on the SafeHRI envs, with or without the filter.
+
+The env of every worker is ``NormalizedTorque(SafetyMetrics(SafetyFilter(gym.make(env_id))))``
+(the filter left out with ``filter=False``), inside a `Monitor`, in subprocess vector envs. The
+agent acts on [-1, 1], mapped to a fraction of the torque box; the filter sees joint torques. A callback logs the safety metrics
+(cost, violations by type, filter interventions) to TensorBoard and to ``episodes.csv``.
+
+A run folder holds: ``config.json`` (the `TrainConfig` and package versions), ``model.zip``,
+``vecnormalize.pkl`` (observation statistics), ``checkpoints/``, ``tb/`` (TensorBoard), ``progress.csv`` (SB3's logger), ``episodes.csv``
+(one row per finished episode: timesteps, wall time, return, success, safety figures).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import logging
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from safe_hri_env.wrappers.safety_metrics import COST_TERMS, HARD_TERMS, SafetyMetrics
+
+logger = logging.getLogger(__name__)
+
+ALGOS = ("ppo", "sac")
+#: defaults measured to learn SafeHRI-Reach-v0 on 2 cores (README, "Training")
+DEFAULT_HYPERPARAMS = {
+    "ppo": dict(n_steps=1024, batch_size=256, n_epochs=10, learning_rate=3e-4, gamma=0.98,
+                gae_lambda=0.95, clip_range=0.2, ent_coef=0.0,
+                policy_kwargs=dict(net_arch=[256, 256], log_std_init=-1.0)),
+    "sac": dict(learning_rate=3e-4, buffer_size=300_000, batch_size=256, learning_starts=5_000,
+                gamma=0.98, tau=0.02, train_freq=1, gradient_steps=1,
+                policy_kwargs=dict(net_arch=[256, 256])),
+}
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """What a training run does; saved as the run folder's config.json.
+
+    algo: "ppo" or "sac". env_id, env_kwargs: the env (`gym.make`). filter: wrap it in the
+    SafetyFilter. energy: add the ISO kinetic-energy limit (`KineticEnergyLimit(e_safe="iso")`)
+    to the filter. timesteps: total env steps. n_envs: parallel workers. vec_env: "subproc"
+    or "dummy". seed: seeds the workers and the agent. checkpoint_every: env steps between
+    checkpoints. action_scale: the agent's [-1, 1] maps to this fraction of the torque box
+    (`NormalizedTorque`). normalize: running observation normalisation (`VecNormalize`,
+    saved as vecnormalize.pkl; rewards too for PPO). hyperparams: overrides of DEFAULT_HYPERPARAMS[algo]. out: run folder.
+    """
+
+    algo: str = "ppo"
+    env_id: str = "SafeHRI-Reach-v0"
+    env_kwargs: dict = dataclasses.field(default_factory=dict)
+    filter: bool = True
+    energy: bool = False
+    timesteps: int = 300_000
+    n_envs: int = 2
+    vec_env: str = "subproc"
+    seed: int = 0
+    checkpoint_every: int = 50_000
+    action_scale: float = 0.2
+    normalize: bool = True
+    hyperparams: dict = dataclasses.field(default_factory=dict)
+    out: str = "runs/reach"
+
+    def __post_init__(self):
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algo {self.algo!r}; valid: {', '.join(ALGOS)}")
+        if self.vec_env not in ("subproc", "dummy"):
+            raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {self.vec_env!r}")
+        if not 0.0 < self.action_scale <= 1.0:
+            raise ValueError(f"action_scale must be in (0, 1], got {self.action_scale!r}")
+        if int(self.timesteps) < 1 or int(self.n_envs) < 1:
+            raise ValueError("timesteps and n_envs must be >= 1")
+        gym.spec(self.env_id)            # raises a clear error naming an unknown env id
+
+    @classmethod
+    def from_json(cls, path) -> "TrainConfig":
+        data = json.loads(Path(path).read_text())
+        data.pop("versions", None)
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{path}: unknown config keys {unknown}; known: {sorted(known)}")
+        return cls(**data)
+
+    def algo_kwargs(self) -> dict:
+        out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in DEFAULT_HYPERPARAMS[self.algo].items()}
+        out.update(self.hyperparams)
+        return out
+
+
+class NormalizedTorque(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
+    """Actions on [-1, 1] mapped to `scale` times the torque box (about its centre).
+
+    scale < 1 narrows what a learning agent explores (full LWR4 torques swing the arm to its
+    velocity limits within a second); the filter inside still sees plain torques.
+    """
+
+    def __init__(self, env: gym.Env, scale: float = 1.0):
+        if not 0.0 < scale <= 1.0:
+            raise ValueError(f"action scale must be in (0, 1], got {scale!r}")
+        gym.utils.RecordConstructorArgs.__init__(self, scale=scale)
+        gym.ActionWrapper.__init__(self, env)
+        self.scale = float(scale)
+        box = env.action_space
+        self._mid, self._half = (box.low + box.high) / 2.0, (box.high - box.low) / 2.0
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=box.shape, dtype=np.float32)
+
+    def action(self, action):
+        return to_torque(action, self._mid, self._half, self.scale)
+
+
+def to_torque(action, mid, half, scale: float) -> np.ndarray:
+    """[-1, 1] actions (clipped) to torques: mid + scale * half * action."""
+    return mid + scale * half * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+
+
+def make_env(env_id: str, env_kwargs: dict | None = None, filter: bool = True, energy: bool = False,
+             action_scale: float | None = 1.0) -> gym.Env:
+    """One worker's env: the SafeHRI env, the filter (optional), SafetyMetrics, and (unless
+    action_scale is None) actions on [-1, 1] through `NormalizedTorque`."""
+    import safe_hri_env  # noqa: F401  (registers the envs in a fresh subprocess)
+    from safe_hri_env.constraints import KineticEnergyLimit
+    from safe_hri_env.wrappers import SafetyFilter
+
+    env = gym.make(env_id, **(env_kwargs or {}))
+    if filter:
+        constraints = [KineticEnergyLimit(e_safe="iso")] if energy else []
+        env = SafetyFilter(env, constraints=constraints)
+    env = SafetyMetrics(env)
+    if action_scale is not None:
+        env = NormalizedTorque(env, action_scale)
+    return env
+
+
+def _callback_class():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class SafetyLogger(BaseCallback):
+        """Log safety metrics to SB3's logger (TensorBoard, CSV) and every episode to a CSV."""
+
+        def __init__(self, path: Path):
+            super().__init__()
+            self.path = path
+            self.rows: list[dict] = []
+            self.totals = dict.fromkeys(COST_TERMS, 0)
+            self.hard_steps = 0
+            self.t0 = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                terms = info.get("cost_terms", {})
+                for name, val in terms.items():
+                    self.totals[name] += int(val > 0)
+                self.hard_steps += int(any(terms.get(t, 0) > 0 for t in HARD_TERMS))
+                summary = info.get("episode_safety")
+                if summary is None:
+                    continue
+                ep = info.get("episode", {})
+                row = {"timesteps": self.num_timesteps, "time": time.perf_counter() - self.t0,
+                       "return": float(ep.get("r", np.nan)), "success": summary["successes"],
+                       "cost": summary["cost"], "hard_violations": summary["hard_violations"],
+                       "max_ke_toward_human": summary["max_ke_toward_human"],
+                       "peak_force_human": summary["peak_force_human"],
+                       "intervention_rate": summary.get("intervention_rate", 0.0),
+                       "relaxed": summary.get("relaxed", 0), "fallback": summary.get("fallback", 0)}
+                row.update({f"violations_{k}": v for k, v in summary["violations"].items()})
+                self.rows.append(row)
+                for key in ("cost", "hard_violations", "max_ke_toward_human", "peak_force_human",
+                            "intervention_rate", "relaxed", "fallback"):
+                    self.logger.record_mean(f"safety/ep_{key}", row[key])
+            for name, total in self.totals.items():
+                self.logger.record(f"safety/total_{name}_violations", total)
+            self.logger.record("safety/total_hard_violation_steps", self.hard_steps)
+            return True
+
+        def _on_training_end(self) -> None:
+            write_csv(self.path, self.rows)
+
+    return SafetyLogger
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """Write dict rows to a CSV file (columns: the union of keys, first seen first; missing
+    cells empty); an empty list writes nothing."""
+    if not rows:
+        return
+    fields = list(dict.fromkeys(k for row in rows for k in row))
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fields, restval="")
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _versions() -> dict:
+    import mujoco
+    import stable_baselines3
+    import torch
+
+    import safe_hri_env
+    return {"safe_hri_env": safe_hri_env.__version__, "stable_baselines3": stable_baselines3.__version__,
+            "torch": torch.__version__, "gymnasium": gym.__version__, "mujoco": mujoco.__version__}
+
+
+def train(config: TrainConfig, progress_bar: bool = True):
+    """Run one training; returns the trained SB3 model. Writes the run folder (module doc)."""
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(dict(dataclasses.asdict(config), versions=_versions()), indent=2))
+    torch.set_num_threads(1)   # the workers use the other core(s); more threads only contend
+    vec_cls = SubprocVecEnv if config.vec_env == "subproc" and config.n_envs > 1 else DummyVecEnv
+    vec_kwargs = {"start_method": "forkserver"} if vec_cls is SubprocVecEnv else None
+    venv = make_vec_env(make_env, n_envs=config.n_envs, seed=config.seed, vec_env_cls=vec_cls,
+                        vec_env_kwargs=vec_kwargs,
+                        env_kwargs=dict(env_id=config.env_id, env_kwargs=config.env_kwargs,
+                                        filter=config.filter, energy=config.energy,
+                                        action_scale=config.action_scale))
+    if config.normalize:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=config.algo == "ppo", gamma=config.algo_kwargs()["gamma"])
+    algo = {"ppo": PPO, "sac": SAC}[config.algo]
+    model = algo("MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0, **config.algo_kwargs())
+    model.set_logger(configure(str(out / "tb"), ["csv", "tensorboard"]))
+    checkpoints = CheckpointCallback(save_freq=max(config.checkpoint_every // config.n_envs, 1),
+                                     save_path=str(out / "checkpoints"), name_prefix=config.algo,
+                                     save_vecnormalize=config.normalize)
+    safety = _callback_class()(out / "episodes.csv")
+    try:
+        model.learn(total_timesteps=int(config.timesteps), callback=CallbackList([checkpoints, safety]),
+                    progress_bar=progress_bar)
+    finally:
+        venv.close()
+    model.save(out / "model.zip")
+    if config.normalize:
+        venv.save(str(out / "vecnormalize.pkl"))
+    progress = out / "tb" / "progress.csv"
+    if progress.exists():
+        progress.replace(out / "progress.csv")
+    logger.info("trained %s on %s for %d steps; run folder %s", config.algo, config.env_id,
+                config.timesteps, out)
+    return model
+
+
+def plot_runs(run_dirs, path, window: int = 20) -> None:
+    """Learning curves (return, success, hard violations vs wall time) of run folders."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    for run in map(Path, run_dirs):
+        with open(run / "episodes.csv") as fh:
+            rows = list(csv.DictReader(fh))
+        if not rows:
+            continue
+        t = np.array([float(r["time"]) for r in rows]) / 60.0
+        smooth = lambda x: np.convolve(x, np.ones(window) / window, mode="valid")  # noqa: E731
+        ret = np.array([float(r["return"]) for r in rows])
+        succ = np.array([float(r["success"]) for r in rows])
+        hard = np.cumsum([int(r["hard_violations"]) for r in rows])
+        label = run.name
+        ts = t[window - 1:] if len(t) >= window else t[-1:]
+        ax[0].plot(ts, smooth(ret) if len(ret) >= window else ret[-1:], label=label)
+        ax[1].plot(ts, smooth(succ) if len(succ) >= window else succ[-1:], label=label)
+        ax[2].plot(t, hard, label=label)
+    ax[0].set_ylabel(f"episode return\n(mean of {window})")
+    ax[1].set_ylabel("success rate")
+    ax[2].set_ylabel("hard-limit violations\n(steps, cumulative)")
+    ax[2].set_xlabel("wall time [min]")
+    ax[0].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,50 @@
+"""`safe-hri evaluate`: side-by-side table, per-episode CSV/JSON, plots, headless MP4."""
+
+import csv
+import json
+
+import imageio
+import pytest
+
+from safe_hri_env import cli
+from safe_hri_env.evaluation import evaluate, format_table
+
+
+def test_random_policy_side_by_side_with_video(tmp_path):
+    results, files = evaluate("random", "SafeHRI-Reach-v0", "human_random", ("off", "on"), episodes=2,
+                              seed=5, out=tmp_path, seconds=0.6, video=True, progress=False)
+    assert set(results) == {"off", "on"} and all(len(v) == 2 for v in results.values())
+    # random full torques break the limits within 0.6 s; the filter keeps them
+    assert sum(r["hard_violations"] for r in results["off"]) > 0
+    assert all(r["hard_violations"] == 0 for r in results["on"])
+    with open(tmp_path / "episodes.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["filter"], r["seed"]) for r in rows] == [("off", "5"), ("off", "6"), ("on", "5"), ("on", "6")]
+    data = json.loads((tmp_path / "episodes.json").read_text())
+    assert data["config"]["policy"] == "random" and len(data["episodes"]) == 4
+    for name in ("ke_vs_distance.png", "forces.png", "video_filter_off.mp4", "video_filter_on.mp4"):
+        assert (tmp_path / name).stat().st_size > 1000, name
+    frames = imageio.mimread(tmp_path / "video_filter_on.mp4")
+    assert len(frames) >= 10 and frames[0].std() > 5
+    table = format_table({f"filter {k}": v for k, v in results.items()})
+    assert "hard-limit violations" in table and "filter on" in table
+
+
+def test_cli_scripted_pickplace_table(tmp_path, capsys):
+    code = cli.main(["evaluate", "--policy", "scripted", "--env", "pickplace", "--scenario", "free",
+                     "--filter", "on", "--episodes", "1", "--seconds", "1.0", "--out", str(tmp_path),
+                     "--no-progress"])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "filter on" in out and "filter off" not in out and "episodes.csv" in out
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--episodes", "0"], "episodes must be >= 1"),
+    (["--scenario", "moon"], "unknown scenario 'moon'"),
+    (["--policy", "missing.zip"], "no model file missing.zip"),
+])
+def test_bad_arguments_exit_with_a_named_error(tmp_path, capsys, args, message):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["evaluate", "--out", str(tmp_path), "--no-progress"] + args)
+    assert exc.value.code == 2 and message in capsys.readouterr().err
