@@ -5,8 +5,8 @@
 1 unconstrained (wall crossing segment 2-3, case O1); 2 kinetic-energy limit, wall aside
 (O2: E_safe 0.1 J, K 5 N, d_safe 0.25 m, d_max 0.8 m); 3 kinetic-energy limit (3.43), wall
 crossing (E_safe 0.05 J, K 50 N, d_safe 0.1 m, d_max 0.3 m); 4 kinetic (3.45) + potential
-energy in contact (E_p,x 0.1 J); 5 task energy profile (3.52), eps (0.01, 0.0045, 0.015) J,
-recorded over two free cycles. Every robot body is bounded, not only the end effector
+energy in contact (E_p,x 0.1 J); 5 task energy profile (3.52), eps 0.05 J per axis,
+recorded over two free cycles through the same filter. Every robot body is bounded, not only the end effector
 (our wall is reached by the forearm first). Figures measured in the simulator.
 """
 
@@ -35,6 +35,12 @@ THESIS = {
 }
 
 
+#: repeatability margin of the profile [J] per axis: the thesis' (0.01, 0.0045, 0.015) J total
+#: let the filtered arm stall in free motion (0.22 m error); 0.05 keeps free tracking to 1 mm
+#: (tests/test_energy_constraints.py -k profile)
+PROFILE_EPS = (0.05, 0.05, 0.05)
+
+
 def make(scenario, constraints=None):
     env = gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=1, max_episode_steps=10**7)
     return env if constraints is None else SafetyFilter(env, constraints=constraints)
@@ -46,8 +52,11 @@ def main():
     ap.add_argument("--out", default="docs/chapter3.png")
     args = ap.parse_args()
     wall = dict(kinds=("wall",))
-    free = make("free")
-    profile = record_energy_profile(free, CartesianTracking(free), cycles=2)
+    # the profile is recorded through the same filter (viability bounds) it will run in:
+    # they alone make the thesis controller lag by up to 3 cm, so a profile recorded
+    # without them is far too tight (README)
+    free = make("free", [])
+    profile = record_energy_profile(free, CartesianTracking(free), cycles=2, seed=0)
     cases = [
         ("1 unconstrained (O1)", "wall", None),
         ("2 KE, wall aside (O2)", "wall_aside", [KineticEnergyLimit(0.1, 5.0, 0.25, 0.8, **wall)]),
@@ -55,7 +64,7 @@ def main():
         ("4 KE (3.45) + PE in contact", "wall", [InteractionPhases(
             KineticEnergyLimit(0.05, 50.0, 0.1, 0.3, formulation="injected", **wall),
             PotentialEnergyLimit(e_safe=(0.1, float("inf"), float("inf"))), keep_kinetic=True)]),
-        ("5 task energy profile", "wall", [EnergyProfileLimit(profile, eps=(0.01, 0.0045, 0.015))]),
+        ("5 task energy profile", "wall", [EnergyProfileLimit(profile, eps=PROFILE_EPS)]),
     ]
     rows, runs = [], []
     for case, scenario, constraints in cases:

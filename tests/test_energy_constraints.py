@@ -211,3 +211,97 @@ def test_momentum_observer_detects_the_wall_from_joint_signals_only():
     assert first_contact is not None
     assert not detected_free, "false alarm in free motion"
     assert first_detect is not None and first_detect - first_contact <= 50, (first_contact, first_detect)
+
+
+class _Push:
+    """The human's right arm points along `direction`; the hand starts at `hand0` and moves
+    along it at `speed` [m/s] from `t_push` [s] on (a duck-typed HumanMotion)."""
+
+    def __init__(self, hand0, direction, speed, t_push):
+        from safe_hri_env.envs import human
+
+        self.hand0, self.dir, self.speed, self.t_push = hand0, direction, speed, t_push
+        self.quat = human._quat_from_to(np.array([0.0, 0.0, -1.0]), direction, 1.0)
+        self.arm, self.offset = human.ARM_LENGTH, human.SHOULDER_OFFSET
+
+    def pose(self, t):
+        hand = self.hand0 + self.dir * self.speed * max(t - self.t_push, 0.0)
+        shoulder = hand - self.arm * self.dir
+        return shoulder - self.offset, shoulder, self.quat
+
+
+def _pushed(constraints, seconds=3.0, speed=0.05):
+    """The thesis controller holds the end effector still; the human's hand pushes it sideways."""
+    env = gym.make("SafeHRI-Reach-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**6)
+    if constraints is not None:
+        env = SafetyFilter(env, constraints=constraints)
+    base = env.unwrapped
+    env.reset(seed=0)
+    ee0 = base.ee_pos
+    base.target = ee0.copy()                          # hold still: the reference X* is here
+    d = np.array([0.0, -1.0, 0.0])
+    R = base.data.xmat[base.cup_body].reshape(3, 3)
+    cup = base.data.xpos[base.cup_body] + R @ np.array([0.0, 0.0, 0.03])
+    base.human_motion = _Push(cup - 0.12 * d, d, speed, 0.2)
+    base._apply_human(0.0)
+    mujoco.mj_forward(base.model, base.data)
+    base.clear_cache()
+    obs = base._get_obs()
+    policy = CartesianTracking(env)
+    force, disp = [], []
+    for _ in range(int(round(seconds / base.dt))):
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        force.append(info["contact_force_human"])
+        disp.append(float((base.ee_pos - ee0) @ d))
+    force = np.array(force)
+    first = int(np.argmax(force > 0.0))
+    assert force[first] > 0.0, "the hand never touched the arm"
+    travel = speed * (seconds - first * base.dt)
+    return force, np.array(disp), travel
+
+
+def test_potential_energy_limit_lets_the_human_push_the_arm_away():
+    """§3.4 phases: KE limit on approach, PE limit (3.50) in contact. The stiff controller
+    alone holds the end effector against the hand; under the PE limit the contact force
+    decays after contact and the arm yields to the push."""
+    stiff_f, _, _ = _pushed(None)
+    phases = InteractionPhases(KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30),
+                               PotentialEnergyLimit(e_safe=(0.05, 0.05, 0.05)))
+    force, disp, travel = _pushed([phases])
+    last = slice(-500, None)                           # the last 0.5 s of the push
+    assert force.max() <= 0.1 * stiff_f.max(), (force.max(), stiff_f.max())
+    assert force[last].mean() <= 0.2 * force.max(), (force[last].mean(), force.max())      # decays
+    assert stiff_f[last].mean() >= 10.0 * max(force[last].mean(), 1.0)
+    assert disp[-1] >= 0.8 * travel, (disp[-1], travel)                                     # yields
+
+
+def test_profile_limit_keeps_free_tracking_and_stops_pushing_into_the_wall():
+    """(3.52) as a low-level compliance layer: recorded in free motion (under the same
+    filter), it leaves free tracking unchanged to 1 mm; when the wall blocks the path the
+    arm stops pushing after the impact (no contact detection involved)."""
+    from safe_hri_env import EnergyProfileLimit, record_energy_profile
+
+    def make(scenario, constraints):
+        env = gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=1, max_episode_steps=10**7)
+        return SafetyFilter(env, constraints=constraints)
+
+    free = make("free", [])
+    profile = record_energy_profile(free, CartesianTracking(free), cycles=2, seed=0)
+    eps = (0.05, 0.05, 0.05)
+    _, plain = run(free, CartesianTracking(free), 6.0)
+    limited_env = make("free", [EnergyProfileLimit(profile, eps=eps)])
+    _, limited = run(limited_env, CartesianTracking(limited_env), 6.0)
+    assert limited["max_ee_error"] - plain["max_ee_error"] <= 1e-3, (plain["max_ee_error"], limited["max_ee_error"])
+    assert limited["placements"] == plain["placements"] >= 1
+
+    forces = {}
+    for name, constraints in (("viability only", []), ("profile", [EnergyProfileLimit(profile, eps=eps)])):
+        env = make("wall", constraints)
+        series, _ = run(env, CartesianTracking(env), 4.0)
+        f = series["force_wall"]
+        first = int(np.argmax(f > 0.0))
+        assert f[first] > 0.0, f"{name}: the arm never reached the wall"
+        forces[name] = f[first + 200:]               # after the 0.2 s impact transient
+    assert forces["viability only"].mean() > 20.0     # the controller keeps pushing into the wall
+    assert forces["profile"].mean() <= 0.1 * forces["viability only"].mean(), \
+        (forces["profile"].mean(), forces["viability only"].mean())

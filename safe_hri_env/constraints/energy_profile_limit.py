@@ -106,14 +106,20 @@ def measured_task_energy(base, rec: dict, v_next: np.ndarray) -> np.ndarray:
     return m_axis * err * (J @ a + jdv)
 
 
-def record_energy_profile(env, policy, cycles: int = 2, max_steps: int = 200_000) -> EnergyProfile:
+def record_energy_profile(env, policy, cycles: int = 2, max_steps: int = 200_000,
+                          seed: int | None = None) -> EnergyProfile:
     """Run `policy` on `env` (a SafeHRI PickPlace env, possibly wrapped) in free motion for
     `cycles` placements and record the envelope of the task energy (3.28), measured in the
-    simulator (`measured_task_energy`). Resets the env."""
+    simulator (`measured_task_energy`). Resets the env (with `seed`).
+
+    Record through the same filter the limit will run in (e.g. ``SafetyFilter(env)``): the
+    viability bounds alone change the tracking (the thesis controller lags by up to 3 cm
+    under the 5 rad/s^2 acceleration limit), and a profile recorded without them is far
+    too tight for the filtered motion."""
     base = env.unwrapped
     if not hasattr(base, "safety_state"):
         raise TypeError("record_energy_profile needs a SafeHRI PickPlace env")
-    obs, _ = env.reset()
+    obs, _ = env.reset(seed=seed)
     profile = EnergyProfile(dt=base.dt)
     for _ in range(max_steps):
         rec = base.safety_state()
