@@ -29,11 +29,11 @@ class SB3Policy(Policy):
         env: the env the policy acts in (its action space gives the torque box).
         path: the model's .zip file.
         algo: "ppo" or "sac"; default: from the run's config.json, else tried in turn.
-        action_scale: fraction of the torque box [-1, 1] maps to; default: from the run's
-            config.json, else 1.
+        action_half_range: torques [N m] the model's +-1 maps to; default: from the run's
+            config.json ("derived"), else the torque box.
     """
 
-    def __init__(self, env, path, algo: str | None = None, action_scale: float | None = None):
+    def __init__(self, env, path, algo: str | None = None, action_half_range=None):
         super().__init__(env)
         from stable_baselines3 import PPO, SAC
 
@@ -43,7 +43,11 @@ class SB3Policy(Policy):
         algos = {"ppo": PPO, "sac": SAC}
         config = load_run_config(path)
         algo = algo or config.get("algo")
-        self.action_scale = float(action_scale or config.get("action_scale", 1.0))
+        low, high = self.action_space.low, self.action_space.high
+        self._mid = (low + high) / 2.0
+        if action_half_range is None:
+            action_half_range = config.get("derived", {}).get("action_half_range", (high - low) / 2.0)
+        self.action_half_range = np.broadcast_to(np.asarray(action_half_range, dtype=np.float64), low.shape)
         if algo is not None and algo not in algos:
             raise ValueError(f"unknown algo {algo!r}; valid: ppo, sac")
         errors = []
@@ -75,8 +79,7 @@ class SB3Policy(Policy):
             observation = self.obs_normalizer.normalize_obs(np.asarray(observation, dtype=np.float64))
         action, state = self.model.predict(observation, state=state, episode_start=episode_start,
                                            deterministic=deterministic)
-        low, high = self.action_space.low, self.action_space.high
-        return to_torque(action, (low + high) / 2.0, (high - low) / 2.0, self.action_scale), state
+        return to_torque(action, self._mid, self.action_half_range), state
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return self.predict(obs)[0]

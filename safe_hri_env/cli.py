@@ -123,6 +123,8 @@ def _train(args) -> int:
         overrides["energy"] = True
     if args.hyperparams:
         overrides["hyperparams"] = json.loads(args.hyperparams)
+    if args.action_scale not in (None, "inertia"):
+        overrides["action_scale"] = float(args.action_scale)
     config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
     if config.env_id in ("reach", "pickplace"):
         from safe_hri_env.evaluation import ENVS
@@ -177,8 +179,9 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--timesteps", type=int, default=None)
     tr.add_argument("--n-envs", type=int, default=None, help="subprocess workers (default 2)")
     tr.add_argument("--seed", type=int, default=None)
-    tr.add_argument("--action-scale", type=float, default=None,
-                    help="fraction of the torque box the agent's [-1, 1] maps to (default 0.2)")
+    tr.add_argument("--action-scale", default=None,
+                    help="what the agent's [-1, 1] maps to: 'inertia' (default: the same joint "
+                         "acceleration on every joint) or a fraction of the torque box")
     tr.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints")
     tr.add_argument("--hyperparams", default=None, help='JSON overrides, e.g. \'{"learning_rate": 1e-4}\'')
     tr.add_argument("--out", default=None, help="run folder (default runs/reach)")

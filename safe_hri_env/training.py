@@ -46,8 +46,9 @@ class TrainConfig:
     SafetyFilter. energy: add the ISO kinetic-energy limit (`KineticEnergyLimit(e_safe="iso")`)
     to the filter. timesteps: total env steps. n_envs: parallel workers. vec_env: "subproc"
     or "dummy". seed: seeds the workers and the agent. checkpoint_every: env steps between
-    checkpoints. action_scale: the agent's [-1, 1] maps to this fraction of the torque box
-    (`NormalizedTorque`). normalize: running observation normalisation (`VecNormalize`,
+    checkpoints. action_scale: what the agent's [-1, 1] maps to (`torque_half_range`): a
+    fraction of the torque box, or "inertia" (the default: the same joint acceleration on
+    every joint); the torques are saved in config.json under "derived". normalize: running observation normalisation (`VecNormalize`,
     saved as vecnormalize.pkl; rewards too for PPO). hyperparams: overrides of DEFAULT_HYPERPARAMS[algo]. out: run folder.
     """
 
@@ -61,7 +62,7 @@ class TrainConfig:
     vec_env: str = "subproc"
     seed: int = 0
     checkpoint_every: int = 50_000
-    action_scale: float = 0.2
+    action_scale: float | str = "inertia"
     normalize: bool = True
     hyperparams: dict = dataclasses.field(default_factory=dict)
     out: str = "runs/reach"
@@ -71,8 +72,9 @@ class TrainConfig:
             raise ValueError(f"unknown algo {self.algo!r}; valid: {', '.join(ALGOS)}")
         if self.vec_env not in ("subproc", "dummy"):
             raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {self.vec_env!r}")
-        if not 0.0 < self.action_scale <= 1.0:
-            raise ValueError(f"action_scale must be in (0, 1], got {self.action_scale!r}")
+        if isinstance(self.action_scale, str) and self.action_scale != "inertia" or \
+                not isinstance(self.action_scale, str) and not 0.0 < float(self.action_scale) <= 1.0:
+            raise ValueError(f"action_scale must be a fraction in (0, 1] or 'inertia', got {self.action_scale!r}")
         if int(self.timesteps) < 1 or int(self.n_envs) < 1:
             raise ValueError("timesteps and n_envs must be >= 1")
         gym.spec(self.env_id)            # raises a clear error naming an unknown env id
@@ -81,6 +83,7 @@ class TrainConfig:
     def from_json(cls, path) -> "TrainConfig":
         data = json.loads(Path(path).read_text())
         data.pop("versions", None)
+        data.pop("derived", None)
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
@@ -93,36 +96,63 @@ class TrainConfig:
         return out
 
 
-class NormalizedTorque(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
-    """Actions on [-1, 1] mapped to `scale` times the torque box (about its centre).
+#: joint acceleration [rad/s^2] the agent's +-1 asks for at the start posture (action_scale="inertia")
+ACTION_ACCELERATION = 10.0
 
-    scale < 1 narrows what a learning agent explores (full LWR4 torques swing the arm to its
-    velocity limits within a second); the filter inside still sees plain torques.
+
+class NormalizedTorque(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
+    """Actions on [-1, 1] mapped linearly to joint torques: mid + half_range * action.
+
+    half_range [N m] per joint (scalar or (n,)), within the torque box's half width; mid is
+    the box centre. The filter inside still sees plain torques.
     """
 
-    def __init__(self, env: gym.Env, scale: float = 1.0):
-        if not 0.0 < scale <= 1.0:
-            raise ValueError(f"action scale must be in (0, 1], got {scale!r}")
-        gym.utils.RecordConstructorArgs.__init__(self, scale=scale)
+    def __init__(self, env: gym.Env, half_range):
+        gym.utils.RecordConstructorArgs.__init__(self, half_range=half_range)
         gym.ActionWrapper.__init__(self, env)
-        self.scale = float(scale)
         box = env.action_space
-        self._mid, self._half = (box.low + box.high) / 2.0, (box.high - box.low) / 2.0
+        self._mid, box_half = (box.low + box.high) / 2.0, (box.high - box.low) / 2.0
+        half = np.broadcast_to(np.asarray(half_range, dtype=np.float64), box.shape).copy()
+        if not (np.all(np.isfinite(half)) and np.all(half > 0) and np.all(half <= box_half * (1 + 1e-12))):
+            raise ValueError(f"half_range must be in (0, box half width {box_half}] per joint, got {half}")
+        self.half_range = half
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=box.shape, dtype=np.float32)
 
     def action(self, action):
-        return to_torque(action, self._mid, self._half, self.scale)
+        return to_torque(action, self._mid, self.half_range)
 
 
-def to_torque(action, mid, half, scale: float) -> np.ndarray:
-    """[-1, 1] actions (clipped) to torques: mid + scale * half * action."""
-    return mid + scale * half * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+def to_torque(action, mid, half_range) -> np.ndarray:
+    """[-1, 1] actions (clipped) to torques: mid + half_range * action."""
+    return mid + half_range * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+
+
+def torque_half_range(env: gym.Env, action_scale, acceleration: float = ACTION_ACCELERATION) -> np.ndarray:
+    """The torque [N m] per joint the agent's +-1 maps to.
+
+    action_scale: a fraction in (0, 1] of the torque box, or "inertia": `acceleration` times
+    the diagonal of the arm's inertia at the start posture of `reset(seed=0)`, capped at the
+    box. The LWR4's joint inertias span four orders of magnitude (1.4 kg m^2 at A2,
+    2e-4 at A6): with one fraction for all joints, what moves the shoulder whips the wrist
+    to its velocity limit within one 10 ms step, and exploration is mostly wrist noise.
+    """
+    box = env.action_space
+    box_half = (box.high - box.low) / 2.0
+    if isinstance(action_scale, str):
+        if action_scale != "inertia":
+            raise ValueError(f"action_scale must be a fraction in (0, 1] or 'inertia', got {action_scale!r}")
+        base = env.unwrapped
+        base.reset(seed=0)
+        return np.minimum(acceleration * np.diag(base.effective_mass_matrix()), box_half)
+    if not 0.0 < float(action_scale) <= 1.0:
+        raise ValueError(f"action_scale must be a fraction in (0, 1] or 'inertia', got {action_scale!r}")
+    return float(action_scale) * box_half
 
 
 def make_env(env_id: str, env_kwargs: dict | None = None, filter: bool = True, energy: bool = False,
-             action_scale: float | None = 1.0) -> gym.Env:
-    """One worker's env: the SafeHRI env, the filter (optional), SafetyMetrics, and (unless
-    action_scale is None) actions on [-1, 1] through `NormalizedTorque`."""
+             action_half_range=None) -> gym.Env:
+    """One worker's env: the SafeHRI env, the filter (optional), SafetyMetrics, and (given
+    action_half_range [N m]) actions on [-1, 1] through `NormalizedTorque`."""
     import safe_hri_env  # noqa: F401  (registers the envs in a fresh subprocess)
     from safe_hri_env.constraints import KineticEnergyLimit
     from safe_hri_env.wrappers import SafetyFilter
@@ -132,8 +162,8 @@ def make_env(env_id: str, env_kwargs: dict | None = None, filter: bool = True, e
         constraints = [KineticEnergyLimit(e_safe="iso")] if energy else []
         env = SafetyFilter(env, constraints=constraints)
     env = SafetyMetrics(env)
-    if action_scale is not None:
-        env = NormalizedTorque(env, action_scale)
+    if action_half_range is not None:
+        env = NormalizedTorque(env, action_half_range)
     return env
 
 
@@ -163,6 +193,7 @@ def _callback_class():
                 ep = info.get("episode", {})
                 row = {"timesteps": self.num_timesteps, "time": time.perf_counter() - self.t0,
                        "return": float(ep.get("r", np.nan)), "success": summary["successes"],
+                       "final_distance": float(info.get("distance_to_target", np.nan)),
                        "cost": summary["cost"], "hard_violations": summary["hard_violations"],
                        "max_ke_toward_human": summary["max_ke_toward_human"],
                        "peak_force_human": summary["peak_force_human"],
@@ -217,7 +248,12 @@ def train(config: TrainConfig, progress_bar: bool = True):
 
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(dict(dataclasses.asdict(config), versions=_versions()), indent=2))
+    probe = gym.make(config.env_id, **config.env_kwargs)
+    half_range = torque_half_range(probe, config.action_scale)
+    probe.close()
+    derived = {"action_half_range": half_range.tolist(), "algo_kwargs": config.algo_kwargs()}
+    (out / "config.json").write_text(json.dumps(dict(dataclasses.asdict(config), derived=derived,
+                                                     versions=_versions()), indent=2))
     torch.set_num_threads(1)   # the workers use the other core(s); more threads only contend
     vec_cls = SubprocVecEnv if config.vec_env == "subproc" and config.n_envs > 1 else DummyVecEnv
     vec_kwargs = {"start_method": "forkserver"} if vec_cls is SubprocVecEnv else None
@@ -225,7 +261,7 @@ def train(config: TrainConfig, progress_bar: bool = True):
                         vec_env_kwargs=vec_kwargs,
                         env_kwargs=dict(env_id=config.env_id, env_kwargs=config.env_kwargs,
                                         filter=config.filter, energy=config.energy,
-                                        action_scale=config.action_scale))
+                                        action_half_range=half_range))
     if config.normalize:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=config.algo == "ppo", gamma=config.algo_kwargs()["gamma"])
     algo = {"ppo": PPO, "sac": SAC}[config.algo]

@@ -47,7 +47,7 @@ def test_scripted_tracking_reaches_every_target():
         for _ in range(150):
             obs, reward, terminated, truncated, info = env.step(policy.predict(obs)[0])
         assert start > 0.05 and info["is_success"], (seed, start, info["distance_to_target"])
-        assert reward == pytest.approx(info["reward_distance"] + info["reward_velocity"] + info["reward_effort"] + info["reward_contact"])
+        assert reward == pytest.approx(info["reward_distance"] + info["reward_success"] + info["reward_velocity"] + info["reward_effort"] + info["reward_contact"])
 
 
 def test_random_human_enters_the_workspace():

@@ -49,14 +49,15 @@ def test_saved_model_reloads_and_evaluates(ppo_run, tmp_path, capsys):
     out, model = ppo_run
     from policies.sb3 import SB3Policy
 
-    env = make_env("SafeHRI-Reach-v0", filter=False, action_scale=None)
+    env = make_env("SafeHRI-Reach-v0", filter=False)
     policy = SB3Policy(env, out / "model.zip")
     assert policy.algo == "ppo" and policy.obs_normalizer is not None
     obs, _ = env.reset(seed=0)
     action, _ = policy.predict(obs)
     # the same action the trained model gives on the normalised observation, as torques
     raw, _ = model.predict(policy.obs_normalizer.normalize_obs(obs), deterministic=True)
-    wrapped = NormalizedTorque(env, 0.2)
+    half = json.loads((out / "config.json").read_text())["derived"]["action_half_range"]
+    wrapped = NormalizedTorque(env, half)
     np.testing.assert_allclose(action, wrapped.action(raw))
     assert np.all(np.abs(action) <= env.action_space.high + 1e-12)
 
@@ -77,7 +78,7 @@ def test_sac_trains_saves_and_reloads(tmp_path):
                          env_kwargs={"max_episode_steps": 100}, checkpoint_every=10_000,
                          hyperparams={"learning_starts": 200, "buffer_size": 1000, "batch_size": 64})
     train(config, progress_bar=False)
-    env = make_env("SafeHRI-Reach-v0", filter=True, action_scale=None)
+    env = make_env("SafeHRI-Reach-v0", filter=True)
     policy = SB3Policy(env, tmp_path / "model.zip")
     assert policy.algo == "sac"
     obs, _ = env.reset(seed=0)

@@ -19,9 +19,10 @@ Action: joint torques [N m] in Box(-tau_max, tau_max) added to gravity compensat
 PickPlace. RL code usually trains on [-1, 1]: wrap with `gymnasium.wrappers.RescaleAction`
 outside the `SafetyFilter` (``safe-hri train`` does).
 
-Reward = reward_distance + reward_velocity + reward_effort + reward_contact (all in `info`):
--|EE - target| [m], -0.01 * |v|^2 [rad/s] (teaches damping: the gravity-compensated arm has
-almost none of its own), -0.01 * mean((action / tau_max)^2), -0.01 * human contact force [N].
+Reward = reward_distance + reward_success + reward_velocity + reward_effort + reward_contact
+(all in `info`): -|EE - target| [m], +0.5 per step within `success_tolerance`, -0.01 * |v|^2
+[rad/s] (teaches damping: the gravity-compensated arm has almost none of its own),
+-0.01 * mean((action / tau_max)^2), -0.01 * human contact force [N].
 `info["is_success"]`: the end effector is within `success_tolerance` of the target.
 """
 
@@ -126,6 +127,7 @@ class ReachEnv(PickPlaceEnv):
         scaled = a / self.limits.tau_max
         terms = {
             "reward_distance": -dist,
+            "reward_success": 0.5 if dist < self.success_tolerance else 0.0,
             "reward_velocity": -0.01 * float(self.data.qvel[self.qvel_idx] @ self.data.qvel[self.qvel_idx]),
             "reward_effort": -0.01 * float(np.mean(scaled * scaled)),
             "reward_contact": -0.01 * info["contact_force_human"],

@@ -42,6 +42,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import qpsolvers
 
+try:
+    import daqp
+except ImportError:             # pragma: no cover - daqp is a dependency; stay usable without it
+    daqp = None
+
 from safe_hri_env.constraints.base import ConstraintObject
 from safe_hri_env.constraints.viability import viable_acceleration_bounds
 from safe_hri_env.robot.limits import JointLimits
@@ -126,6 +131,8 @@ class FilterCore:
             if not isinstance(con, ConstraintObject):
                 raise TypeError(f"{con!r} is not a ConstraintObject")
         self.eps, self.tol = eps, tol
+        #: solve the common QP with DAQP's own interface (two-sided rows, no conversions)
+        self.direct = solver == "daqp" and daqp is not None
         # backups, in order: a dense active-set method (robust on the relaxed QPs with many
         # slacks, where DAQP was seen to fail), then an interior point
         self.backup_solvers = [s for s in ("quadprog", "clarabel", "proxqp")
@@ -223,6 +230,29 @@ class FilterCore:
         ub = np.concatenate([tau_hi, np.full(nz - n, 1e6)])    # finite: some solvers reject inf
         return qpsolvers.Problem(P, q, np.vstack(blocks_G), np.concatenate(blocks_h), lb=lb, ub=ub)
 
+    def _solve_direct(self, tau_raw, Minv, b, lo, hi, tau_lo, tau_hi):
+        """The common QP (no constraint rows, viability strict) straight to DAQP, or None.
+
+        Same problem as `build_qp`, with the two-sided rows lo <= Minv (tau - b) <= hi
+        given as such (DAQP takes blower <= A x <= bupper, and the first n entries as simple
+        bounds on tau), without qpsolvers' conversions. None when a bound is not finite or
+        DAQP does not report an optimum: the caller then goes through qpsolvers and its
+        backups.
+        """
+        Mb = Minv @ b
+        bu = np.concatenate([tau_hi, hi + Mb])
+        bl = np.concatenate([tau_lo, lo + Mb])
+        if not (np.isfinite(bu).all() and np.isfinite(bl).all()):
+            return None
+        W = Minv + Minv.T                     # 2 x the metric
+        H = W.copy()
+        H.flat[:: Minv.shape[0] + 1] += self.eps
+        x, _, exitflag, _ = daqp.solve(H, -W @ tau_raw, np.ascontiguousarray(Minv), bu, bl)
+        if exitflag < 1:
+            return None
+        x = np.asarray(x)
+        return np.clip(x, tau_lo, tau_hi) if np.isfinite(x).all() else None
+
     def _solve(self, problem: qpsolvers.Problem) -> np.ndarray:
         """Primary solver; on failure the backups in turn (each counted as a retry)."""
         for i, solver in enumerate([self.solver] + self.backup_solvers):
@@ -256,9 +286,9 @@ class FilterCore:
         self.counts["steps"] += 1
         a_raw = Minv @ (raw_torque - b)
         tol = self.tol
-        ok_tau = np.all(raw_torque >= tau_lo - tol) and np.all(raw_torque <= tau_hi + tol)
-        ok_a = np.all(a_raw >= lo - tol * (1 + np.abs(lo))) and np.all(a_raw <= hi + tol * (1 + np.abs(hi)))
-        ok_rows = G.shape[0] == 0 or np.all(G @ raw_torque <= h + tol * (1 + np.abs(h)))
+        ok_tau = (raw_torque >= tau_lo - tol).all() and (raw_torque <= tau_hi + tol).all()
+        ok_a = (a_raw >= lo - tol * (1 + np.abs(lo))).all() and (a_raw <= hi + tol * (1 + np.abs(hi))).all()
+        ok_rows = G.shape[0] == 0 or (G @ raw_torque <= h + tol * (1 + np.abs(h))).all()
         self.timing["dynamics"] += t1 - t0
         self.timing["bounds"] += t2 - t1
         if ok_tau and ok_a and ok_rows and not bounds_relaxed:
@@ -269,7 +299,11 @@ class FilterCore:
         tau = None
         slack = 0.0
         energy_slack = False          # the strict QP held viability but an energy row needed slack
-        if not bounds_relaxed:
+        if not bounds_relaxed and G.shape[0] == 0 and self.direct:
+            tau = self._solve_direct(raw_torque, Minv, b, lo, hi, tau_lo, tau_hi)
+            t4 = time.perf_counter()
+            self.timing["solve"] += t4 - t3
+        if not bounds_relaxed and tau is None:
             try:
                 problem = self.build_qp(raw_torque, M, b, lo, hi, G, h, soft, weights, False, tau_lo, tau_hi)
                 t4 = time.perf_counter()
@@ -347,14 +381,15 @@ class FilterCore:
 
     def _active(self, a, tau, lo, hi, G, h, names, tau_lo, tau_hi, rtol=1e-6):
         """Names of the rows that hold with equality at the solution."""
-        near = lambda x, y: np.abs(x - y) <= rtol * (1.0 + np.abs(y))  # noqa: E731
-        act = [f"viability_hi[{k}]" for k in np.flatnonzero(near(a, hi))]
-        act += [f"viability_lo[{k}]" for k in np.flatnonzero(near(a, lo))]
-        act += [f"torque[{k}]" for k in np.flatnonzero(near(tau, tau_hi) | near(tau, tau_lo))]
+        act = [f"viability_hi[{k}]" for k in np.flatnonzero(np.abs(a - hi) <= rtol * (1.0 + np.abs(hi)))]
+        act += [f"viability_lo[{k}]" for k in np.flatnonzero(np.abs(a - lo) <= rtol * (1.0 + np.abs(lo)))]
+        at_tau = ((np.abs(tau - tau_hi) <= rtol * (1.0 + np.abs(tau_hi)))
+                  | (np.abs(tau - tau_lo) <= rtol * (1.0 + np.abs(tau_lo))))
+        act += [f"torque[{k}]" for k in np.flatnonzero(at_tau)]
         if G.shape[0]:
             act += [names[r] for r in np.flatnonzero(G @ tau >= h - rtol * (1 + np.abs(h)))]
         return act
 
 
 def lo_le_hi(lo, hi) -> bool:
-    return bool(np.all(lo <= hi))
+    return bool((lo <= hi).all())
