@@ -39,14 +39,25 @@ import numpy as np
 
 from safe_hri_env.robot.limits import JointLimits
 
+try:                      # compiled: the scalar braking maths runs ~50x faster (README, speed)
+    from numba import njit
+except ImportError:       # pragma: no cover - same code, interpreted
+    def njit(*args, **kwargs):
+        if args and callable(args[0]):
+            return args[0]
+        return lambda f: f
+
 #: Infinite acceleration / jerk limits are replaced by these finite stand-ins [SI].
 A_CAP = 1e6
 J_CAP = 1e9
 
 
 # --------------------------------------------------------------------------- helpers
-_NO_UPWARD_MOTION = "no upward motion"     # _stop_sum's answer when v_i <= 0 for all i >= 1
+# _stop_sum's status: a stop exists | v_i <= 0 for all i >= 1 | it would have to reverse
+_STOP, _NO_UPWARD_MOTION, _MUST_REVERSE = 0, 1, 2
 
+
+@njit(cache=True)
 def _g_inv(g: float) -> float:
     """Inverse of G(s) = sum_{l>=1} (s - l)_+ for g >= 0 (smallest s >= 1)."""
     if g <= 0.0:
@@ -59,12 +70,14 @@ def _g_inv(g: float) -> float:
     return n + (g - n * (n - 1) * 0.5) / n
 
 
+@njit(cache=True)
 def _g(s: float) -> float:
     """G(s) = sum_{l>=1} (s - l)_+."""
     n = max(math.ceil(s) - 1, 0)
     return n * s - n * (n + 1) * 0.5
 
 
+@njit(cache=True)
 def _h_inv(g: float, r_a: float) -> float:
     """Inverse of H(s) = sum_{l>=1} min((s - l)_+, r_a); H(s + 1) = H(s) + r_a for s >= r_a."""
     g_ra = _g(r_a)
@@ -74,14 +87,17 @@ def _h_inv(g: float, r_a: float) -> float:
     return k + _g_inv(g - k * r_a)
 
 
+@njit(cache=True)
 def _s1(n: int) -> float:
     return n * (n + 1) * 0.5
 
 
+@njit(cache=True)
 def _s2(n: int) -> float:
     return n * (n + 1) * (2 * n + 1) / 6.0
 
 
+@njit(cache=True)
 def _tail_sums(s: float, r_a: float, a_neg: float, j_pos: float):
     """For the tail d_l = max(A-, -J+ (s - l)_+), l >= 1: (sum l d_l, uncapped count, sum of uncapped l)."""
     m = max(math.ceil(s) - 1, 0)                      # last nonzero index
@@ -91,19 +107,21 @@ def _tail_sums(s: float, r_a: float, a_neg: float, j_pos: float):
     return r1, m - n_c, s1
 
 
+@njit(cache=True)
 def _stop_sum(x: float, v0: float, j_neg: float, j_pos: float, a_neg: float):
     """Shortest stop without reversal after the command d_0 = x (per-step units).
 
-    Returns (S, dS/dx, phases) with S = sum_{i>=1} v_i, so that the stop position is
-    q + dt ((1 - c) v0 + S); or None when there is no such stop: the joint never moves
-    toward the upper limit, or it is already braking so hard that it must reverse.
+    Returns (status, S, dS/dx, jerk-down, hold, release steps) with S = sum_{i>=1} v_i, so
+    that the stop position is q + dt ((1 - c) v0 + S); status _STOP, or, when there is no
+    such stop, _NO_UPWARD_MOTION (the joint never moves toward the upper limit) or
+    _MUST_REVERSE (it is already braking so hard that it must reverse; S, dS/dx are nan).
     """
     # (2.12)-(2.13): velocity peak while the acceleration is released at max jerk
     v1 = v0 + x
     n_pos = math.ceil(x / -j_neg) - 1 if x > 0.0 else 0  # indices i >= 1 with x + i J- > 0
     v_peak = v1 + n_pos * x + j_neg * _s1(n_pos)
     if v_peak <= 0.0:
-        return _NO_UPWARD_MOTION
+        return _NO_UPWARD_MOTION, math.nan, math.nan, 0, 0, 0
     r_a = -a_neg / j_pos
     p_a = max(math.floor((x - a_neg) / -j_neg), 0)       # jerk-down steps before reaching A-
     # trapezoid: (2.49) jerk down to A-, hold, release
@@ -139,20 +157,21 @@ def _stop_sum(x: float, v0: float, j_neg: float, j_pos: float, a_neg: float):
     else:
         p = lo
     if vr < 0.0 or -j_pos * s_p > x + p * j_neg + tol:
-        return None     # even releasing at once reverses: the joint is braking too hard
+        return _MUST_REVERSE, math.nan, math.nan, 0, 0, 0   # releasing at once still reverses
     return _assemble(x, p, s_p, vr, math.inf, a_neg, j_neg, j_pos)
 
 
+@njit(cache=True)
 def _assemble(x, p, s, v_r, r_a, a_neg, j_neg, j_pos):
     r1, n_e, s1_unc = _tail_sums(s, r_a, a_neg, j_pos)
     sum_id = x * _s1(p) + j_neg * _s2(p) + p * (-v_r) + r1     # sum_{i>=1} i d_i
     l_bar = s1_unc / n_e if n_e > 0 else math.inf
     m = max(math.ceil(s) - 1, 0)
     # (jerk-down steps, hold steps, release steps): the thesis' (n15, n17, n19)
-    phases = (p, m - n_e, n_e)
-    return -sum_id, (p + 1) * (0.5 * p + l_bar), phases
+    return _STOP, -sum_id, (p + 1) * (0.5 * p + l_bar), p, m - n_e, n_e
 
 
+@njit(cache=True)
 def _no_motion_boundary(v0: float, j_neg: float) -> float:
     """Command x at which the velocity peak of the jerk-limited release is exactly 0 (v0 < 0)."""
     if v0 >= 0.0:
@@ -166,6 +185,7 @@ def _no_motion_boundary(v0: float, j_neg: float) -> float:
     return (-v0 - j_neg * _s1(n_est + 5)) / (n_est + 6)
 
 
+@njit(cache=True)
 def _reversal_boundary(v0: float, j_pos: float) -> float:
     """Most negative command x <= 0 from which a release at max jerk still stops at v = 0.
 
@@ -180,23 +200,29 @@ def _reversal_boundary(v0: float, j_pos: float) -> float:
     return -(v0 + j_pos * _s1(n_est + 5)) / (n_est + 6)
 
 
+@njit(cache=True)
 def _hard_brake_peak(x: float, v0: float, j_neg: float, a_neg: float, c: float) -> float:
     """Highest displacement / dt when braking as hard as possible after command x (may reverse).
 
     Accelerations d_0 = x, d_i = max(x + i J-, A-): the peak of the full kernel, used only
-    where a stop without reversal does not exist.
+    where a stop without reversal does not exist. Sums the step increments
+    (1 - c) v_i + c v_{i+1} while they are positive.
     """
     n = int(min(1e6, math.ceil(max(v0 + max(x, 0.0) * (1 + x / -j_neg), 0.0) / -a_neg
                                + (max(x, 0.0) - a_neg) / -j_neg) + 3))
-    d = np.maximum(x + np.arange(n) * j_neg, a_neg)
-    d[0] = x
-    v = v0 + np.concatenate([[0.0], np.cumsum(d)])
-    incr = (1.0 - c) * v[:-1] + c * v[1:]
-    pos = incr > 0.0
-    k = n if pos.all() else int(np.argmin(pos))
-    return float(np.sum(incr[:k]))
+    total, v = 0.0, v0
+    for i in range(n):
+        d = x if i == 0 else max(x + i * j_neg, a_neg)
+        v_next = v + d
+        incr = (1.0 - c) * v + c * v_next
+        if incr <= 0.0:
+            break
+        total += incr
+        v = v_next
+    return total
 
 
+@njit(cache=True)
 def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
                           j_neg: float, j_pos: float, a_neg: float, c: float) -> float:
     """Largest x in [x_lo, x_hi] whose stop stays within `room` (displacement / dt), per-step units.
@@ -211,18 +237,19 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
     tol = 1e-12 * (1.0 + abs(room))      # Newton stops within ~1e-15 rad at 1 ms
 
     def excess(x):
-        res = _stop_sum(x, v0, j_neg, j_pos, a_neg)
-        if res is _NO_UPWARD_MOTION:      # only the first step can still move up
-            return max(0.0, (1.0 - c) * v0 + c * (v0 + x)) - (room + offset), None
-        if res is None:
-            return _hard_brake_peak(x, v0, j_neg, a_neg, c) - (room + offset), None
-        return res[0] - room, res[1]
+        """(stop position - room, its slope in x; nan where no stop without reversal exists)"""
+        status, S, dS, _, _, _ = _stop_sum(x, v0, j_neg, j_pos, a_neg)
+        if status == _NO_UPWARD_MOTION:   # only the first step can still move up
+            return max(0.0, (1.0 - c) * v0 + c * (v0 + x)) - (room + offset), math.nan
+        if status == _MUST_REVERSE:
+            return _hard_brake_peak(x, v0, j_neg, a_neg, c) - (room + offset), math.nan
+        return S - room, dS
 
     e, slope = excess(x_hi)
     if e <= 0.0:
         return x_hi
     e_a, slope_a = excess(x_lo)
-    if slope_a is not None and e_a <= 1e-9 * (1.0 + abs(room)):
+    if not math.isnan(slope_a) and e_a <= 1e-9 * (1.0 + abs(room)):
         if e_a > 0.0:
             return x_lo     # riding the boundary at the bottom of the box: rounding only
     elif e_a > 0.0:
@@ -242,7 +269,7 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
                 break
         return a
     a, b = x_lo, x_hi                     # a admissible, b not
-    if slope_a is None:
+    if math.isnan(slope_a):
         # a lies where no stop without reversal exists: step to that region's boundaries
         # (no upward motion | must reverse | ordinary stop, in this order along x)
         at_edge = False
@@ -263,7 +290,7 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
     x = b
     e, slope = excess(x)
     for _ in range(60):
-        if slope is None or b - a <= 1e-15 * max(1.0, abs(a), abs(b)):
+        if math.isnan(slope) or b - a <= 1e-15 * max(1.0, abs(a), abs(b)):
             break
         step = e / slope if slope > 0.0 and math.isfinite(slope) else math.inf
         x_new = x - step
@@ -276,7 +303,7 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
             b, x, e, slope = x_new, x_new, e_new, s_new
         else:
             a = x_new
-            if s_new is None or e_new > -tol:
+            if math.isnan(s_new) or e_new > -tol:
                 break
     return a
 
@@ -367,7 +394,7 @@ def _stacked_limits(lim: JointLimits) -> dict:
         "a_min": np.concatenate([a_min, -a_max]), "a_max": np.concatenate([a_max, -a_min]),
         "j_min": np.concatenate([j_min, -j_max]), "j_max": np.concatenate([j_max, -j_min]),
     }
-    S["v_finite"] = bool(np.all(np.isfinite(S["v_max"])))
+    S["v_finite"] = np.isfinite(S["v_max"])
     S["jn"] = np.maximum(-S["j_min"], 1e-300)                  # |j_min| of the upper side
     S["jerk"] = np.minimum(S["jn"], S["j_max"])
     S["inv_jn"] = 1.0 / S["jn"]
@@ -380,49 +407,54 @@ def _stacked_limits(lim: JointLimits) -> dict:
     return S
 
 
-def _velocity_bound_fast(v, S, dt):
-    """`velocity_upper_bound` on the stacked sides, with cached constants (finite v limits)."""
-    room = S["v_max"] - v
-    n = np.floor(np.sqrt(np.maximum(room, 0.0) * (2.0 / dt / dt) * S["inv_jn"]))
-    n = np.maximum(n, 1.0)
-    half_jdt = S["jn"] * (0.5 * dt)
-    rd = room / dt
-    return np.minimum(rd / n + (n - 1.0) * half_jdt, rd / (n + 1.0) + n * half_jdt)   # (2.14)
+@njit(cache=True)
+def _bounds_kernel(q, v, a_prev, q_max, v_max, v_finite, a_min, a_max, j_min, j_max,
+                   jn, inv_jn, inv_2an, an_over_jerk, inv_jerk, dt, c):
+    """(lo, hi) for n joints; the limit arrays are stacked [upper side, mirrored lower side].
 
-
-def _upper_bounds(q, v, a_prev, S, dt, c):
-    """Upper bound for the side heading to q_max / v_max (stacked arrays, finite a/j limits)."""
-    hi = np.minimum(S["a_max"], a_prev + dt * S["j_max"])                 # (2.11c), (2.11d)
-    box_lo = np.maximum(S["a_min"], a_prev + dt * S["j_min"])
-    if S["v_finite"]:
-        hi = np.minimum(hi, _velocity_bound_fast(v, S, dt))               # (2.18)
-    else:
-        hi = np.minimum(hi, velocity_upper_bound(v, S["v_max"], S["j_min"], dt))
-    # position: complete braking (2.49)-(2.53), solved exactly only where it can matter;
-    # elsewhere an upper bound of the stopping distance shows it is inactive: release the
-    # acceleration (v_peak), then the continuous-time jerk-limited stop, inflated 1.5x,
-    # plus a few periods of travel for the discretisation
-    room = S["q_max"] - q
-    x = np.maximum(hi, 0.0)
-    v_peak = np.maximum(v, 0.0) + x * (dt + 0.5 * x * S["inv_jn"])
-    stop = v_peak * (x * S["inv_jn"] + v_peak * S["inv_2an"] + S["an_over_jerk"]
-                     + np.sqrt(v_peak * S["inv_jerk"]))
-    near = room <= 1.5 * stop + 4.0 * dt * (v_peak + np.abs(v)) + 1e-12
-    if not near.any():
-        return hi
-    j_min, j_max, a_min = S["j_min"], S["j_max"], S["a_min"]
-    for k in np.flatnonzero(near):
-        T = dt
-        rk = room[k]
-        if -1e-9 < rk < 0.0:
-            rk = 0.0                      # rounding at the limit is not a violation
-        x_lo = T * box_lo[k]
-        x_hi = max(T * hi[k], x_lo)
-        room_steps = rk / T - (1.0 - c) * v[k]                            # (2.52) per-step units
-        x_pos = _position_upper_bound(x_hi, x_lo, room_steps, v[k],
-                                      T * T * j_min[k], T * T * j_max[k], T * a_min[k], c)
-        hi[k] = box_lo[k] if x_pos <= x_lo else min(hi[k], x_pos / T)
-    return hi
+    The lower side is the upper-side problem mirrored, q -> -q. Per side: the acceleration
+    and jerk boxes (2.11c)-(2.11d), the velocity bound (2.14)/(2.18), and the complete
+    braking phase (2.49)-(2.53), solved exactly only where it can matter; elsewhere an
+    upper bound of the stopping distance shows it is inactive: release the acceleration
+    (v_peak), then the continuous-time jerk-limited stop, inflated 1.5x, plus a few periods
+    of travel for the discretisation.
+    """
+    n = q.shape[0]
+    up = np.empty(2 * n)
+    for k in range(2 * n):
+        sign = 1.0 if k < n else -1.0
+        i = k if k < n else k - n
+        qk, vk, ak = sign * q[i], sign * v[i], sign * a_prev[i]
+        hi = min(a_max[k], ak + dt * j_max[k])                            # (2.11c), (2.11d)
+        box_lo = max(a_min[k], ak + dt * j_min[k])
+        if v_finite[k]:                                                   # (2.14), (2.18)
+            room_v = v_max[k] - vk
+            m = max(math.floor(math.sqrt(max(room_v, 0.0) * (2.0 / dt / dt) * inv_jn[k])), 1.0)
+            half_jdt = jn[k] * (0.5 * dt)
+            rd = room_v / dt
+            hi = min(hi, rd / m + (m - 1.0) * half_jdt, rd / (m + 1.0) + m * half_jdt)
+        room = q_max[k] - qk
+        x = max(hi, 0.0)
+        v_peak = max(vk, 0.0) + x * (dt + 0.5 * x * inv_jn[k])
+        stop = v_peak * (x * inv_jn[k] + v_peak * inv_2an[k] + an_over_jerk[k] + math.sqrt(v_peak * inv_jerk[k]))
+        if room <= 1.5 * stop + 4.0 * dt * (v_peak + abs(vk)) + 1e-12:
+            if -1e-9 < room < 0.0:
+                room = 0.0                    # rounding at the limit is not a violation
+            x_lo = dt * box_lo
+            x_hi = max(dt * hi, x_lo)
+            room_steps = room / dt - (1.0 - c) * vk                       # (2.52) per-step units
+            x_pos = _position_upper_bound(x_hi, x_lo, room_steps, vk, dt * dt * j_min[k],
+                                          dt * dt * j_max[k], dt * a_min[k], c)
+            hi = box_lo if x_pos <= x_lo else min(hi, x_pos / dt)
+        up[k] = hi
+    lo_out, hi_out = np.empty(n), np.empty(n)
+    for i in range(n):
+        lo, hi = -up[n + i], up[i]
+        # a trajectory riding a corner of the kernel meets it to rounding: close such gaps
+        if lo > hi and lo - hi <= 1e-9 * (1.0 + abs(lo)):
+            hi = lo
+        lo_out[i], hi_out[i] = lo, hi
+    return lo_out, hi_out
 
 
 def viable_acceleration_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: float = 0.5):
@@ -445,14 +477,10 @@ def viable_acceleration_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: 
         if the state has left it, the bounds cross and the caller must relax.
     """
     q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
-    n = limits.n
-    up = _upper_bounds(np.concatenate([q, -q]), np.concatenate([v, -v]),
-                       np.concatenate([a_prev, -a_prev]), _stacked_limits(limits), dt, c)
-    hi, lo = up[:n], -up[n:]
-    # a trajectory riding a corner of the kernel meets it to rounding: close such gaps
-    touch = (lo > hi) & (lo - hi <= 1e-9 * (1.0 + np.abs(lo)))
-    hi = np.where(touch, lo, hi)
-    return lo, hi
+    S = _stacked_limits(limits)
+    return _bounds_kernel(q, v, a_prev, S["q_max"], S["v_max"], S["v_finite"], S["a_min"], S["a_max"],
+                          S["j_min"], S["j_max"], S["jn"], S["inv_jn"], S["inv_2an"], S["an_over_jerk"],
+                          S["inv_jerk"], float(dt), float(c))
 
 
 def stop_position(q: float, v: float, a: float, dt: float, c: float,
@@ -462,10 +490,10 @@ def stop_position(q: float, v: float, a: float, dt: float, c: float,
     Exposed for tests and plots; returns -inf when no upward stop is needed.
     """
     T = dt
-    res = _stop_sum(T * a, v, T * T * j_min, T * T * j_max, T * a_min)
-    if res is None or res is _NO_UPWARD_MOTION:
+    status, S, _, _, _, _ = _stop_sum(T * a, v, T * T * j_min, T * T * j_max, T * a_min)
+    if status != _STOP:
         return -math.inf
-    return q + T * ((1.0 - c) * v + res[0])
+    return q + T * ((1.0 - c) * v + S)
 
 
 def braking_phases(v: float, a: float, dt: float, a_min: float, j_min: float, j_max: float):
@@ -474,5 +502,5 @@ def braking_phases(v: float, a: float, dt: float, a_min: float, j_min: float, j_
     The thesis' (n15, n17, n19) of (2.49), for the upper side; None if no stop is needed.
     """
     T = dt
-    res = _stop_sum(T * a, v, T * T * j_min, T * T * j_max, T * max(a_min, -A_CAP))
-    return None if res is None or res is _NO_UPWARD_MOTION else res[2]
+    status, _, _, p, hold, release = _stop_sum(T * a, v, T * T * j_min, T * T * j_max, T * max(a_min, -A_CAP))
+    return None if status != _STOP else (p, hold, release)
