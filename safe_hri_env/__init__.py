@@ -26,5 +26,5 @@ register(
 register(
     id="SafeHRI-Reach-v0",
     entry_point="safe_hri_env.envs.reach:ReachEnv",
-    max_episode_steps=400,    # 4 s at the default frame_skip of 10
+    max_episode_steps=200,    # 2 s at the default frame_skip of 10
 )

@@ -116,25 +116,31 @@ def _train(args) -> int:
         config = TrainConfig()
     overrides = {"algo": args.algo, "env_id": args.env, "timesteps": args.timesteps, "n_envs": args.n_envs,
                  "seed": args.seed, "out": args.out, "action_scale": args.action_scale,
-                 "checkpoint_every": args.checkpoint_every}
+                 "checkpoint_every": args.checkpoint_every, "max_minutes": args.max_minutes}
     if args.filter is not None:
         overrides["filter"] = args.filter == "on"
     if args.energy:
         overrides["energy"] = True
     if args.hyperparams:
         overrides["hyperparams"] = json.loads(args.hyperparams)
+    if args.env is not None:
+        from safe_hri_env.evaluation import ENVS
+
+        overrides["env_id"] = ENVS.get(args.env, args.env)
     if args.action_scale not in (None, "inertia"):
         overrides["action_scale"] = float(args.action_scale)
     config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
-    if config.env_id in ("reach", "pickplace"):
-        from safe_hri_env.evaluation import ENVS
-
-        config = dataclasses.replace(config, env_id=ENVS[config.env_id])
     print(f"training {config.algo} on {config.env_id}, filter {'on' if config.filter else 'off'}, "
           f"{config.timesteps} steps, {config.n_envs} envs -> {config.out}")
     train(config, progress_bar=not args.no_progress)
     print(f"model saved to {config.out}/model.zip; TensorBoard: tensorboard --logdir {config.out}/tb")
     return 0
+
+
+def gym_errors():
+    from gymnasium.error import Error
+
+    return Error
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -183,6 +189,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="what the agent's [-1, 1] maps to: 'inertia' (default: the same joint "
                          "acceleration on every joint) or a fraction of the torque box")
     tr.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints")
+    tr.add_argument("--max-minutes", type=float, default=None, help="stop after this much wall time")
     tr.add_argument("--hyperparams", default=None, help='JSON overrides, e.g. \'{"learning_rate": 1e-4}\'')
     tr.add_argument("--out", default=None, help="run folder (default runs/reach)")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -195,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
             return _evaluate(args)
         if args.command == "train":
             return _train(args)
-    except (ValueError, FileNotFoundError, TypeError) as exc:
+    except (ValueError, FileNotFoundError, TypeError, gym_errors()) as exc:
         parser.exit(2, f"safe-hri {args.command}: error: {exc}\n")
     return 2
 

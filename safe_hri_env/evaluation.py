@@ -185,6 +185,7 @@ TABLE_ROWS = (
     ("return", "episode return", "{:.1f}"),
     ("successes", "task successes", "{:.2f}"),
     ("hard_violations", "hard-limit violations (steps)", "{:.1f}"),
+    ("hard_violations_in_contact", "  of which in/after human contact", "{:.1f}"),
     ("violations_position", "  position", "{:.1f}"),
     ("violations_velocity", "  velocity", "{:.1f}"),
     ("violations_torque", "  torque", "{:.1f}"),

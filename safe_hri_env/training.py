@@ -29,9 +29,12 @@ logger = logging.getLogger(__name__)
 ALGOS = ("ppo", "sac")
 #: defaults measured to learn SafeHRI-Reach-v0 on 2 cores (README, "Training")
 DEFAULT_HYPERPARAMS = {
+    # gSDE (state-dependent exploration, resampled every 8 steps): white action noise at
+    # 100 Hz averages out on a torque-driven arm; without it PPO had 1% success after
+    # 170k steps, with it 48% after 160k (README, "Training")
     "ppo": dict(n_steps=1024, batch_size=256, n_epochs=10, learning_rate=3e-4, gamma=0.98,
-                gae_lambda=0.95, clip_range=0.2, ent_coef=0.0,
-                policy_kwargs=dict(net_arch=[256, 256], log_std_init=-1.0)),
+                gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, use_sde=True, sde_sample_freq=8,
+                policy_kwargs=dict(net_arch=[256, 256], log_std_init=-2.0)),
     "sac": dict(learning_rate=3e-4, buffer_size=300_000, batch_size=256, learning_starts=5_000,
                 gamma=0.98, tau=0.02, train_freq=1, gradient_steps=1,
                 policy_kwargs=dict(net_arch=[256, 256])),
@@ -46,7 +49,8 @@ class TrainConfig:
     SafetyFilter. energy: add the ISO kinetic-energy limit (`KineticEnergyLimit(e_safe="iso")`)
     to the filter. timesteps: total env steps. n_envs: parallel workers. vec_env: "subproc"
     or "dummy". seed: seeds the workers and the agent. checkpoint_every: env steps between
-    checkpoints. action_scale: what the agent's [-1, 1] maps to (`torque_half_range`): a
+    checkpoints. max_minutes: stop after this much wall time (the timesteps then bound it
+    from above). action_scale: what the agent's [-1, 1] maps to (`torque_half_range`): a
     fraction of the torque box, or "inertia" (the default: the same joint acceleration on
     every joint); the torques are saved in config.json under "derived". normalize: running observation normalisation (`VecNormalize`,
     saved as vecnormalize.pkl; rewards too for PPO). hyperparams: overrides of DEFAULT_HYPERPARAMS[algo]. out: run folder.
@@ -62,6 +66,7 @@ class TrainConfig:
     vec_env: str = "subproc"
     seed: int = 0
     checkpoint_every: int = 50_000
+    max_minutes: float | None = None
     action_scale: float | str = "inertia"
     normalize: bool = True
     hyperparams: dict = dataclasses.field(default_factory=dict)
@@ -75,6 +80,8 @@ class TrainConfig:
         if isinstance(self.action_scale, str) and self.action_scale != "inertia" or \
                 not isinstance(self.action_scale, str) and not 0.0 < float(self.action_scale) <= 1.0:
             raise ValueError(f"action_scale must be a fraction in (0, 1] or 'inertia', got {self.action_scale!r}")
+        if self.max_minutes is not None and not self.max_minutes > 0:
+            raise ValueError(f"max_minutes must be > 0, got {self.max_minutes!r}")
         if int(self.timesteps) < 1 or int(self.n_envs) < 1:
             raise ValueError("timesteps and n_envs must be >= 1")
         gym.spec(self.env_id)            # raises a clear error naming an unknown env id
@@ -173,9 +180,10 @@ def _callback_class():
     class SafetyLogger(BaseCallback):
         """Log safety metrics to SB3's logger (TensorBoard, CSV) and every episode to a CSV."""
 
-        def __init__(self, path: Path):
+        def __init__(self, path: Path, max_minutes: float | None = None):
             super().__init__()
             self.path = path
+            self.max_seconds = None if max_minutes is None else 60.0 * max_minutes
             self.rows: list[dict] = []
             self.totals = dict.fromkeys(COST_TERMS, 0)
             self.hard_steps = 0
@@ -195,6 +203,7 @@ def _callback_class():
                        "return": float(ep.get("r", np.nan)), "success": summary["successes"],
                        "final_distance": float(info.get("distance_to_target", np.nan)),
                        "cost": summary["cost"], "hard_violations": summary["hard_violations"],
+                       "hard_violations_in_contact": summary["hard_violations_in_contact"],
                        "max_ke_toward_human": summary["max_ke_toward_human"],
                        "peak_force_human": summary["peak_force_human"],
                        "intervention_rate": summary.get("intervention_rate", 0.0),
@@ -207,7 +216,7 @@ def _callback_class():
             for name, total in self.totals.items():
                 self.logger.record(f"safety/total_{name}_violations", total)
             self.logger.record("safety/total_hard_violation_steps", self.hard_steps)
-            return True
+            return self.max_seconds is None or time.perf_counter() - self.t0 < self.max_seconds
 
         def _on_training_end(self) -> None:
             write_csv(self.path, self.rows)
@@ -270,7 +279,7 @@ def train(config: TrainConfig, progress_bar: bool = True):
     checkpoints = CheckpointCallback(save_freq=max(config.checkpoint_every // config.n_envs, 1),
                                      save_path=str(out / "checkpoints"), name_prefix=config.algo,
                                      save_vecnormalize=config.normalize)
-    safety = _callback_class()(out / "episodes.csv")
+    safety = _callback_class()(out / "episodes.csv", config.max_minutes)
     try:
         model.learn(total_timesteps=int(config.timesteps), callback=CallbackList([checkpoints, safety]),
                     progress_bar=progress_bar)

@@ -6,6 +6,9 @@
    total) under RandomTorque on SafeHRI-PickPlace-v0 at frame_skip 1.
 2. Env steps/s with and without the filter, side by side in one run, at frame_skip 1 and
    at the default (10), with the same action sequence; the ratio, and the real-time factor.
+   Then the realistic workload: the thesis controller in human_crossing at 1 kHz with the
+   kinetic-energy limit (Chapter 4), env and filter time only (the controller's own QP is
+   not counted).
 3. The QP backends qpsolvers offers here, on the same recorded problems: median solve
    time and the largest deviation from a reference solution (exactness).
 """
@@ -47,18 +50,31 @@ def main():
     low, high = probe.action_space.low, probe.action_space.high
     actions = [rng.uniform(low, high) for _ in range(args.steps)]
 
+    warm = make(1, True)          # load the compiled bounds (numba cache) before timing
+    warm.reset(seed=0)
+    warm.step(actions[0])
     print("1. per-step breakdown, frame_skip 1, RandomTorque (mean over steps) [us]")
     env = make(1, True)
     env.reset(seed=0)
     t_state = 0.0
     recorded = []
-    orig_build = env.core.build_qp
+    orig_build, orig_direct = env.core.build_qp, env.core._solve_direct
 
     def record(*a):
         p = orig_build(*a)
         recorded.append(p)
         return p
+
+    def record_direct(tau_raw, Minv, b, lo, hi, tau_lo, tau_hi):
+        # the same QP as build_qp's common case, for the backend comparison
+        W = 0.5 * (Minv + Minv.T)
+        P = 2.0 * W + env.core.eps * np.eye(Minv.shape[0])
+        Mb = Minv @ b
+        recorded.append(qpsolvers.Problem(P, -2.0 * W @ tau_raw, np.vstack([Minv, -Minv]),
+                                          np.concatenate([hi + Mb, -(lo + Mb)]), lb=tau_lo, ub=tau_hi))
+        return orig_direct(tau_raw, Minv, b, lo, hi, tau_lo, tau_hi)
     env.core.build_qp = record
+    env.core._solve_direct = record_direct
     t_total = 0.0
     for a in actions:
         t0 = time.perf_counter()
@@ -71,9 +87,11 @@ def main():
     n = len(actions)
     tm = env.core.timing
     c = env.counts
-    for name, val in (("state read", t_state), ("dynamics", tm["dynamics"]), ("bounds", tm["bounds"]),
-                      ("QP build", tm["build"]), ("QP solve", tm["solve"]), ("total filter", t_total + t_state)):
-        print(f"   {name:<14}{1e6 * val / n:>9.1f}")
+    parts = (("state read", t_state), ("dynamics", tm["dynamics"]), ("bounds", tm["bounds"]),
+             ("QP build", tm["build"]), ("QP solve", tm["solve"]))
+    rest = t_total + t_state - sum(v for _, v in parts)
+    for name, val in parts + (("rows, checks, report", rest), ("total filter", t_total + t_state)):
+        print(f"   {name:<22}{1e6 * val / n:>9.1f}")
     print(f"   interventions {c['intervened']} / {c['steps']}, relaxed {c['relaxed']}, fallback {c['fallback']}")
 
     print("2. env steps/s, same actions, side by side")
@@ -84,15 +102,52 @@ def main():
         filt, _ = steps_per_second(fs, True, acts)
         print(f"   {fs:<12}{raw:>12.0f}{filt:>12.0f}{filt / raw:>8.2f}{filt * fs * 1e-3:>13.2f}")
 
-    # fast path cost: a safe action (zero torque) at rest
-    env2 = make(1, True)
-    env2.reset(seed=0)
-    zero = np.zeros(7)
-    t0 = time.perf_counter()
-    for _ in range(500):
-        env2.action(zero)
-    fast = (time.perf_counter() - t0) / 500
-    print(f"   fast path (safe action, no solve): {1e6 * fast:.1f} us per step")
+    # the realistic workload: thesis controller, human crossing, KE limit, 1 kHz
+    from policies import CartesianTracking
+    from safe_hri_env import KineticEnergyLimit
+
+    times = {}
+    for filtered in (False, True):
+        env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7)
+        if filtered:
+            env = SafetyFilter(env, constraints=[KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30)])
+        policy = CartesianTracking(env)
+        obs, _ = env.reset(seed=0)
+        t_env = 0.0
+        for _ in range(max(1000, args.steps)):
+            a = policy.predict(obs)[0]
+            t0 = time.perf_counter()
+            obs, *_ = env.step(a)
+            t_env += time.perf_counter() - t0
+        times[filtered] = (max(1000, args.steps) / t_env, env)
+    raw, filt = times[False][0], times[True][0]
+    c = times[True][1].counts
+    print(f"   {'1 (thesis ctrl, KE)':<12}{raw:>12.0f}{filt:>12.0f}{filt / raw:>8.2f}{filt * 1e-3:>13.2f}"
+          f"   (interventions {c['intervened']} / {c['steps']})")
+
+    # fast path against a full solve, from the same state: a safe action (zero torque at
+    # rest) and one the filter must correct (full torque), the filter's memory restored
+    print("   one filter call from the same state (us, median of 2000):")
+    for solver in ("daqp", "clarabel"):
+        env2 = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, payload=0.01,
+                                     max_episode_steps=10**7), solver=solver)
+        env2.reset(seed=0)
+        state = env2.filter_state()
+        core = env2.core
+        tau0 = env2._to_torque(np.zeros(7), state)
+        tau1 = env2._to_torque(env2.action_space.high, state)
+        out = []
+        for tau in (tau0, tau1):
+            ts = []
+            for _ in range(2000):
+                core.a_prev, core.tau_prev = np.zeros(7), None
+                t0 = time.perf_counter()
+                _, rep = core.certify(state, tau)
+                ts.append(time.perf_counter() - t0)
+            out.append((1e6 * np.median(ts), rep.intervened))
+        (fast, i0), (full, i1) = out
+        assert not i0 and i1
+        print(f"   {solver:<10} fast path {fast:7.1f}   full solve {full:7.1f}   fast / full {fast / full:.2f}")
 
     print(f"3. QP backends on {len(recorded)} recorded problems")
     probs = recorded[:: max(1, len(recorded) // 400)]

@@ -17,9 +17,9 @@ def test_check_env_passes():
     check_env(ReachEnv(), skip_render_check=True)
 
 
-def test_registered_with_a_four_second_episode():
+def test_registered_with_a_two_second_episode():
     env = gym.make("SafeHRI-Reach-v0")
-    assert env.spec.max_episode_steps * env.unwrapped.dt == pytest.approx(4.0)
+    assert env.spec.max_episode_steps * env.unwrapped.dt == pytest.approx(2.0)
 
 
 def test_targets_are_random_inside_the_box_and_seeded():
@@ -55,7 +55,7 @@ def test_random_human_enters_the_workspace():
     closest = []
     for seed in range(4):
         env.reset(seed=seed)
-        d = min(env.step(np.zeros(7))[4]["distance_to_human"] for _ in range(400))
+        d = min(env.step(np.zeros(7))[4]["distance_to_human"] for _ in range(200))
         closest.append(d)
     assert min(closest) < 0.5, closest
 

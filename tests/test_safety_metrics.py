@@ -101,3 +101,17 @@ def test_needs_a_safehri_env():
     env.reset(seed=0)
     with pytest.raises(KeyError, match="SafeHRI"):
         env.step(env.action_space.sample())
+
+
+def test_violations_in_and_after_human_contact_are_split_out():
+    env = SafetyMetrics(gym.make("SafeHRI-Reach-v0"), contact_grace=0.05)   # 5 steps at 10 ms
+    infos = [_info() for _ in range(30)]
+    infos[2].update(contact_force_human=50.0, contact_force_by_region={"hand": 50.0})
+    for k in (2, 6, 20):                       # in contact, 40 ms after, 180 ms after
+        infos[k]["v_limit_exceeded"] = True
+    for info in infos:
+        terms = env.cost_terms(info)
+        env._record(info, terms, sum(terms.values()))
+    s = env.summary()
+    assert s["hard_violations"] == 3 and s["hard_violations_in_contact"] == 2
+    assert s["contact_time"] == pytest.approx(0.01) and s["violations"]["velocity"] == 3

@@ -42,6 +42,8 @@ TARGET_LOW = np.array([0.35, -0.45, 0.12])
 TARGET_HIGH = np.array([0.70, 0.45, 0.55])
 HOME_POINT = (0.50, 0.0, 0.30)          # start posture: suction tip above the table centre
 OBJECT_PARK = (0.0, 2.5, 0.5)           # the unused object floats here, without contacts
+#: joint damping [N m s/rad] per unit of joint inertia at the start posture (joint_damping="inertia")
+DAMPING_RATE = 10.0
 
 
 class ReachEnv(PickPlaceEnv):
@@ -52,11 +54,16 @@ class ReachEnv(PickPlaceEnv):
         frame_skip: physics steps (1 ms each) per control step.
         success_tolerance: distance [m] under which the target counts as reached.
         start_noise: half-width [rad] of the uniform noise on the start posture.
+        joint_damping: viscous joint damping [N m s/rad] added by the robot's torque mode, as
+            the LWR4's joint-impedance mode does with zero stiffness (KUKA FRI): "inertia"
+            (default) gives each joint `DAMPING_RATE` times its inertia at the start posture
+            (a 0.1 s velocity time constant on every joint), a number or (7,) sets it, None
+            keeps the arm's own (0.1-0.2, as PickPlace). The filter reads it from the model.
         gravity_compensation, render_mode, width, height, camera_name: as PickPlaceEnv.
     """
 
     def __init__(self, scenario: str = "human_random", frame_skip: int = DEFAULT_FRAME_SKIP,
-                 success_tolerance: float = 0.05, start_noise: float = 0.1,
+                 success_tolerance: float = 0.05, start_noise: float = 0.1, joint_damping="inertia",
                  gravity_compensation: bool = True, render_mode: str | None = None,
                  width: int = 640, height: int = 480, camera_name: str = "overview"):
         if scenario not in ("free", "human_random", "human_crossing"):
@@ -72,7 +79,7 @@ class ReachEnv(PickPlaceEnv):
                          gravity_compensation=gravity_compensation, render_mode=render_mode,
                          width=width, height=height, camera_name=camera_name)
         # pickling (subprocess vector envs) rebuilds from this class's own arguments
-        EzPickle.__init__(self, scenario, frame_skip, success_tolerance, start_noise,
+        EzPickle.__init__(self, scenario, frame_skip, success_tolerance, start_noise, joint_damping,
                           gravity_compensation, render_mode, width, height, camera_name)
         m = self.model
         m.geom_contype[self.object_geom] = 0
@@ -82,6 +89,24 @@ class ReachEnv(PickPlaceEnv):
             g = m.geom(name).id
             m.geom_contype[g] = m.geom_conaffinity[g] = 0
             m.geom_rgba[g, 3] = 0.0
+        self._set_damping(joint_damping)
+
+    def _set_damping(self, joint_damping) -> None:
+        m, d = self.model, self.data
+        own = m.dof_damping[self.qvel_idx].copy()
+        if joint_damping is None:
+            return
+        if isinstance(joint_damping, str):
+            if joint_damping != "inertia":
+                raise ValueError(f"joint_damping must be 'inertia', a number, (7,) or None, got {joint_damping!r}")
+            d.qpos[self.qpos_idx] = home_configuration(HOME_POINT)
+            mujoco.mj_forward(m, d)
+            damping = np.maximum(own, DAMPING_RATE * np.diag(self.effective_mass_matrix()))
+        else:
+            damping = np.broadcast_to(np.asarray(joint_damping, dtype=np.float64), (7,))
+            if not (np.all(np.isfinite(damping)) and np.all(damping >= 0.0)):
+                raise ValueError(f"joint_damping must be finite and >= 0 [N m s/rad], got {joint_damping!r}")
+        m.dof_damping[self.qvel_idx] = damping
 
     # -- what differs from pick-and-place -----------------------------------------------
     def reference(self):
@@ -92,9 +117,9 @@ class ReachEnv(PickPlaceEnv):
         return (True, 0, float(self.data.time))
 
     def _random_human(self) -> human_mod.HumanMotion:
-        """The PickPlace random human, arriving within the first ~2 s of the episode."""
+        """The PickPlace random human, walking in within the first 0.5 s of the episode."""
         motion = human_mod.random_motion(self.np_random)
-        shift = 0.6 * motion.t_walk_in
+        shift = 0.85 * motion.t_walk_in
         return dataclasses.replace(motion, t_walk_in=motion.t_walk_in - shift, t_raise=motion.t_raise - shift)
 
     def reset_model(self):

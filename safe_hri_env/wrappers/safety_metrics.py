@@ -16,7 +16,10 @@ sum and ``info["cost_terms"]`` holds them by name:
 | force | the contact force on a human body region exceeds its ISO/TS 15066 quasi-static limit (transient limit with ``transient_force=True``) |
 
 The first three are the hard (physical) limits; `hard_violations` in the summary counts the
-steps on which any of them is exceeded.
+steps on which any of them is exceeded, and `hard_violations_in_contact` those among them
+while the robot touches the human or within `contact_grace` seconds after: a human striking
+the arm moves it in ways no filter of the robot's own torques can prevent (the filter's
+guarantee is for the robot's own motion), so the split shows which ones the filter owns.
 """
 
 from __future__ import annotations
@@ -60,17 +63,20 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
             (no kinetic-energy term).
         transient_force: compare contact forces with the ISO/TS 15066 transient limits
             (twice the quasi-static ones except head and neck) instead of the quasi-static.
+        contact_grace: time [s] after a human contact during which hard violations count
+            as contact-induced (`hard_violations_in_contact`).
 
     The summary (also kept in `last_summary`): steps, duration [s], cost (sum), violations
-    (steps per cost term), hard_violations, max_ke_toward_human and ke_at_impact [J] (the
+    (steps per cost term), hard_violations, hard_violations_in_contact, max_ke_toward_human and ke_at_impact [J] (the
     step before the first human contact; 0 without contact), peak_force_human [N], contact_time [s],
     min_distance_to_human [m], successes (placements, or 1 if the last step succeeded),
     and, under a filter, intervention_rate, relaxed and fallback (steps).
     """
 
-    def __init__(self, env: gym.Env, kinetic_energy_limit="auto", transient_force: bool = False):
+    def __init__(self, env: gym.Env, kinetic_energy_limit="auto", transient_force: bool = False,
+                 contact_grace: float = 0.2):
         gym.utils.RecordConstructorArgs.__init__(self, kinetic_energy_limit=kinetic_energy_limit,
-                                                 transient_force=transient_force)
+                                                 transient_force=transient_force, contact_grace=contact_grace)
         gym.Wrapper.__init__(self, env)
         if kinetic_energy_limit == "auto":
             kinetic_energy_limit = _kinetic_limit_in_chain(env) or KineticEnergyLimit(**DEFAULT_KINETIC_LIMIT)
@@ -79,6 +85,9 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
                             f"got {type(kinetic_energy_limit).__name__}")
         self.kinetic_energy_limit = kinetic_energy_limit
         self.transient_force = bool(transient_force)
+        if not contact_grace >= 0.0:
+            raise ValueError(f"contact_grace must be >= 0 s, got {contact_grace!r}")
+        self.contact_grace = float(contact_grace)
         self.dt = float(env.unwrapped.dt)
         self.last_summary: dict | None = None
         self._start_episode()
@@ -86,7 +95,8 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def _start_episode(self) -> None:
         self._n = 0
         self._violations = dict.fromkeys(COST_TERMS, 0)
-        self._hard_steps = 0
+        self._hard_steps = self._hard_in_contact = 0
+        self._since_contact = np.inf
         self._cost = 0.0
         self._max_ke = 0.0
         self._ke_prev = 0.0
@@ -132,8 +142,11 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._cost += cost
         for name, val in terms.items():
             self._violations[name] += int(val > 0)
-        self._hard_steps += int(any(terms[t] > 0 for t in HARD_TERMS))
         ke, force = info["kinetic_energy_toward_human"], info["contact_force_human"]
+        self._since_contact = 0.0 if force > 0.0 else self._since_contact + self.dt
+        if any(terms[t] > 0 for t in HARD_TERMS):
+            self._hard_steps += 1
+            self._hard_in_contact += int(self._since_contact <= self.contact_grace)
         self._max_ke = max(self._max_ke, ke)
         if force > 0.0:
             self._contact_steps += 1
@@ -162,6 +175,7 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
             "cost": self._cost,
             "violations": dict(self._violations),
             "hard_violations": self._hard_steps,
+            "hard_violations_in_contact": self._hard_in_contact,
             "max_ke_toward_human": self._max_ke,
             "ke_at_impact": 0.0 if self._ke_impact is None else self._ke_impact,
             "peak_force_human": self._peak_force,
