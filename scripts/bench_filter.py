@@ -87,10 +87,11 @@ def main():
     n = len(actions)
     tm = env.core.timing
     c = env.counts
+    # env.action() reads the state itself: t_state is that read, timed apart once more
     parts = (("state read", t_state), ("dynamics", tm["dynamics"]), ("bounds", tm["bounds"]),
              ("QP build", tm["build"]), ("QP solve", tm["solve"]))
-    rest = t_total + t_state - sum(v for _, v in parts)
-    for name, val in parts + (("rows, checks, report", rest), ("total filter", t_total + t_state)):
+    rest = t_total - sum(v for _, v in parts)
+    for name, val in parts + (("rows, checks, report", rest), ("total filter", t_total)):
         print(f"   {name:<22}{1e6 * val / n:>9.1f}")
     print(f"   interventions {c['intervened']} / {c['steps']}, relaxed {c['relaxed']}, fallback {c['fallback']}")
 

@@ -477,6 +477,12 @@ def viable_acceleration_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: 
         if the state has left it, the bounds cross and the caller must relax.
     """
     q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
+    return viable_bounds_unchecked(q, v, a_prev, limits, dt, c)
+
+
+def viable_bounds_unchecked(q, v, a_prev, limits: JointLimits, dt: float, c: float):
+    """`viable_acceleration_bounds` without the argument checks, for callers that hold
+    float64 arrays of the right shape already (the filter core, once per step)."""
     S = _stacked_limits(limits)
     return _bounds_kernel(q, v, a_prev, S["q_max"], S["v_max"], S["v_finite"], S["a_min"], S["a_max"],
                           S["j_min"], S["j_max"], S["jn"], S["inv_jn"], S["inv_2an"], S["an_over_jerk"],

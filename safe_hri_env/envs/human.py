@@ -38,8 +38,8 @@ def _smooth(s: float) -> float:
 
 def _quat_from_to(a: np.ndarray, b: np.ndarray, fraction: float) -> np.ndarray:
     """Quaternion (w, x, y, z) rotating unit vector a toward b by `fraction` of the angle."""
-    axis = np.cross(a, b)
-    s = np.linalg.norm(axis)
+    axis = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    s = float(np.sqrt(axis @ axis))
     angle = np.arctan2(s, float(np.dot(a, b))) * fraction
     if s < 1e-12:
         return np.array([1.0, 0.0, 0.0, 0.0])

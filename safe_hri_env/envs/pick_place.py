@@ -235,7 +235,9 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
 
         Returns a list of (distance, robot geom, other geom, robot point, other point, kind,
         robot body), at most one per (robot body, kind); the held object counts as part of
-        the cup.
+        the cup. Exact distances (`mj_geomDistance`) are computed only for pairs whose
+        bounding spheres could still beat the closest pair found so far for that body and
+        kind (most of the 9 x 11 robot-human pairs are pruned).
         """
         m, d = self.model, self.data
         others = []
@@ -243,15 +245,39 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             others += [(int(g), "human") for g in self.human_geoms]
         if self.scenario in _WALLS:
             others.append((int(self.wall_geom), "wall"))
+        if not others:
+            return []
+        robot = self._robot_side_geoms()
+        other_ids = np.array([g for g, _ in others])
+        kinds = {k for _, k in others}
+        r_robot, r_other = m.geom_rbound[robot], m.geom_rbound[other_ids]
+        gap = d.geom_xpos[robot][:, None, :] - d.geom_xpos[other_ids][None, :, :]
+        lower = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) - r_robot[:, None] - r_other[None, :]
+        # a zero bounding radius means unbounded (planes): no pruning for those
+        lower[(r_robot <= 0.0)[:, None] | (r_other <= 0.0)[None, :]] = -np.inf
+        order = np.argsort(lower, axis=1, kind="stable").tolist()
+        lower = lower.tolist()
+        bodies = [self.cup_body if g == self.object_geom else int(m.geom_bodyid[g]) for g in robot]
         best = {}
         fromto = np.zeros(6)
-        for g1 in self._robot_side_geoms():
-            body = self.cup_body if g1 == self.object_geom else int(m.geom_bodyid[g1])
-            for g2, kind in others:
-                dist = mujoco.mj_geomDistance(m, d, int(g1), g2, max_distance, fromto)
+        for i, g1 in enumerate(robot.tolist()):
+            body, row = bodies[i], lower[i]
+            limits = {}                       # per kind: the distance to beat
+            for j in order[i]:
+                g2, kind = others[j]
                 key = (body, kind)
-                if dist < max_distance and (key not in best or dist < best[key][0]):
-                    best[key] = (dist, int(g1), g2, fromto[:3].copy(), fromto[3:].copy(), kind, body)
+                limit = limits.get(kind)
+                if limit is None:
+                    limit = best[key][0] if key in best else max_distance
+                if row[j] >= limit:
+                    if len(limits) == len(kinds) and all(row[j] >= lim for lim in limits.values()):
+                        break                 # sorted: no later pair can beat any kind's best
+                    continue
+                dist = mujoco.mj_geomDistance(m, d, g1, g2, limit, fromto)
+                if dist < limit:
+                    best[key] = (dist, g1, g2, fromto[:3].copy(), fromto[3:].copy(), kind, body)
+                    limit = dist
+                limits[kind] = limit
         return list(best.values())
 
     def clear_cache(self) -> None:

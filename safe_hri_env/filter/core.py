@@ -48,7 +48,7 @@ except ImportError:             # pragma: no cover - daqp is a dependency; stay 
     daqp = None
 
 from safe_hri_env.constraints.base import ConstraintObject
-from safe_hri_env.constraints.viability import viable_acceleration_bounds
+from safe_hri_env.constraints.viability import viable_acceleration_bounds, viable_bounds_unchecked
 from safe_hri_env.robot.limits import JointLimits
 
 logger = logging.getLogger(__name__)
@@ -276,7 +276,7 @@ class FilterCore:
         anchor = {"tau_nom": self.tau_prev} if self.anchor and self.tau_prev is not None else {}
         M, b = self.dynamics(state.q, state.v, *state.extra.get("full_state", ()), **anchor)
         t1 = time.perf_counter()
-        lo, hi = viable_acceleration_bounds(state.q, state.v, self.a_prev, L, state.dt, state.c)
+        lo, hi = viable_bounds_unchecked(state.q, state.v, self.a_prev, L, state.dt, state.c)
         bounds_relaxed = not lo_le_hi(lo, hi)
         t2 = time.perf_counter()
         Minv = np.linalg.inv(M)

@@ -39,9 +39,13 @@ def implicit_damping(model: mujoco.MjModel) -> bool:
 def period_model(M, b0, D, v, h: float, n: int, implicit: bool):
     """(M_eff, b_eff) of a control period of n substeps of length h [s]; see the module doc."""
     k = M.shape[0]
-    Dm = np.diag(D)
     if not np.any(D) or (n == 1 and not implicit):
         return M, b0 + D * v
+    if n == 1:       # one implicit substep: v+ = v + h (M + h D)^-1 (tau - b0 - D v)
+        M_eff = M.copy()
+        M_eff.flat[:: k + 1] += h * D
+        return M_eff, b0 + D * v
+    Dm = np.diag(D)
     Mi = np.linalg.inv(M + h * Dm) if implicit else np.linalg.inv(M)
     A = np.eye(k) - h * Mi @ Dm
     B = h * Mi
