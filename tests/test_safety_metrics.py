@@ -107,11 +107,12 @@ def test_violations_in_and_after_human_contact_are_split_out():
     env = SafetyMetrics(gym.make("SafeHRI-Reach-v0"), contact_grace=0.05)   # 5 steps at 10 ms
     infos = [_info() for _ in range(30)]
     infos[2].update(contact_force_human=50.0, contact_force_by_region={"hand": 50.0})
-    for k in (2, 6, 20):                       # in contact, 40 ms after, 180 ms after
+    for k in (2, 6, 7, 8, 9, 10, 20):          # in contact, 40 ms after and on, 180 ms after
         infos[k]["v_limit_exceeded"] = True
     for info in infos:
         terms = env.cost_terms(info)
         env._record(info, terms, sum(terms.values()))
     s = env.summary()
-    assert s["hard_violations"] == 3 and s["hard_violations_in_contact"] == 2
-    assert s["contact_time"] == pytest.approx(0.01) and s["violations"]["velocity"] == 3
+    # 6 is within the grace time, 7-10 continue its excursion; 20 is a new one
+    assert s["hard_violations"] == 7 and s["hard_violations_in_contact"] == 6
+    assert s["contact_time"] == pytest.approx(0.01) and s["violations"]["velocity"] == 7

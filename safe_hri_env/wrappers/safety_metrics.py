@@ -17,9 +17,10 @@ sum and ``info["cost_terms"]`` holds them by name:
 
 The first three are the hard (physical) limits; `hard_violations` in the summary counts the
 steps on which any of them is exceeded, and `hard_violations_in_contact` those among them
-while the robot touches the human or within `contact_grace` seconds after: a human striking
-the arm moves it in ways no filter of the robot's own torques can prevent (the filter's
-guarantee is for the robot's own motion), so the split shows which ones the filter owns.
+while the robot touches the human or within `contact_grace` seconds after, and the rest of
+an excursion that began so (until every joint is back inside): a human striking the arm
+moves it in ways no filter of the robot's own torques can prevent (the filter's guarantee
+is for the robot's own motion), so the split shows which ones the filter owns.
 """
 
 from __future__ import annotations
@@ -97,6 +98,7 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._violations = dict.fromkeys(COST_TERMS, 0)
         self._hard_steps = self._hard_in_contact = 0
         self._since_contact = np.inf
+        self._excursion = False
         self._cost = 0.0
         self._max_ke = 0.0
         self._ke_prev = 0.0
@@ -146,7 +148,13 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._since_contact = 0.0 if force > 0.0 else self._since_contact + self.dt
         if any(terms[t] > 0 for t in HARD_TERMS):
             self._hard_steps += 1
-            self._hard_in_contact += int(self._since_contact <= self.contact_grace)
+            # contact-induced: during or shortly after a human contact, or the continuation
+            # of an excursion that began so (a struck joint takes a while to get back inside)
+            induced = self._since_contact <= self.contact_grace or self._excursion
+            self._hard_in_contact += int(induced)
+            self._excursion = induced
+        else:
+            self._excursion = False
         self._max_ke = max(self._max_ke, ke)
         if force > 0.0:
             self._contact_steps += 1
