@@ -232,7 +232,9 @@ class _Push:
 
 def _pushed(constraints, seconds=3.0, speed=0.05):
     """The thesis controller holds the end effector still; the human's hand pushes it sideways."""
-    env = gym.make("SafeHRI-Reach-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**6)
+    # the arm's own joint damping (as PickPlace and the thesis), not Reach's impedance damping
+    env = gym.make("SafeHRI-Reach-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**6,
+                   joint_damping=None)
     if constraints is not None:
         env = SafetyFilter(env, constraints=constraints)
     base = env.unwrapped
