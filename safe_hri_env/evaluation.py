@@ -115,7 +115,9 @@ def make_eval_env(env_id: str, scenario: str | None, filter: bool, energy: bool 
     if render:
         kwargs["render_mode"] = "rgb_array"
     if seconds is not None:
-        fs = kwargs.get("frame_skip", 10)
+        from safe_hri_env.envs.pick_place import DEFAULT_FRAME_SKIP
+
+        fs = kwargs.get("frame_skip", DEFAULT_FRAME_SKIP)
         kwargs["max_episode_steps"] = max(1, int(round(seconds / (0.001 * fs))))
     env = gym.make(env_id, **kwargs)
     if filter:
@@ -145,8 +147,10 @@ def run_episode(env, policy, seed: int, frames: list | None = None, frame_every:
 
     frames: if a list, rendered RGB frames are appended (every `frame_every` steps).
     """
+    from safe_hri_env.wrappers.safety_metrics import flatten_summary
+
     base = env.unwrapped
-    metrics = env
+    law = env.kinetic_energy_limit          # the SafetyMetrics' KE law, drawn beside the energy
     obs, _ = env.reset(seed=seed)
     if hasattr(policy, "reset"):
         policy.reset()
@@ -158,7 +162,6 @@ def run_episode(env, policy, seed: int, frames: list | None = None, frame_every:
         obs, reward, terminated, truncated, info = env.step(action)
         ret += reward
         d = info["distance_to_human"]
-        law = metrics.kinetic_energy_limit
         region = info.get("closest_region", "none")
         for key, val in (("time", base.data.time), ("distance", d),
                          ("ke_toward_human", info["kinetic_energy_toward_human"]),
@@ -171,14 +174,8 @@ def run_episode(env, policy, seed: int, frames: list | None = None, frame_every:
         if terminated or truncated:
             break
     row = {"return": float(ret)}
-    row.update(_flat(info["episode_safety"]))
+    row.update(flatten_summary(info["episode_safety"]))
     return row, {key: np.asarray(v) for key, v in series.items()}
-
-
-def _flat(summary: dict) -> dict:
-    from safe_hri_env.wrappers.safety_metrics import flatten_summary
-
-    return flatten_summary(summary)
 
 
 TABLE_ROWS = (
@@ -283,10 +280,10 @@ def evaluate(policy: str, env_id: str, scenario: str | None, filters=("off", "on
     for setting in filters:
         env = make_eval_env(env_id, scenario, setting == "on", energy, seconds, frame_skip, render=video)
         pol = make_policy(policy, env, seed)
+        every = max(1, int(round(env.unwrapped.metadata["render_fps"] / 25)))   # ~25 fps video
         results[setting] = []
         for ep in range(episodes):
             frames = [] if video and ep == 0 else None
-            every = max(1, int(round(env.unwrapped.metadata["render_fps"] / 25)))
             row, series = run_episode(env, pol, seed + ep, frames, every)
             results[setting].append(row)
             rows.append({"filter": setting, "episode": ep, "seed": seed + ep, **row})

@@ -7,7 +7,8 @@ agent acts on [-1, 1], mapped to a fraction of the torque box; the filter sees j
 
 A run folder holds: ``config.json`` (the `TrainConfig` and package versions), ``model.zip``,
 ``vecnormalize.pkl`` (observation statistics), ``checkpoints/``, ``tb/`` (TensorBoard), ``progress.csv`` (SB3's logger), ``episodes.csv``
-(one row per finished episode: timesteps, wall time, return, success, safety figures).
+(one row per finished episode: timesteps, wall time, return, final distance to the
+target, and the episode summary of `SafetyMetrics`, flattened).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from safe_hri_env.wrappers.safety_metrics import COST_TERMS, HARD_TERMS, SafetyMetrics
+from safe_hri_env.wrappers.safety_metrics import COST_TERMS, HARD_TERMS, SafetyMetrics, flatten_summary
 
 logger = logging.getLogger(__name__)
 
@@ -77,9 +78,7 @@ class TrainConfig:
             raise ValueError(f"unknown algo {self.algo!r}; valid: {', '.join(ALGOS)}")
         if self.vec_env not in ("subproc", "dummy"):
             raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {self.vec_env!r}")
-        if isinstance(self.action_scale, str) and self.action_scale != "inertia" or \
-                not isinstance(self.action_scale, str) and not 0.0 < float(self.action_scale) <= 1.0:
-            raise ValueError(f"action_scale must be a fraction in (0, 1] or 'inertia', got {self.action_scale!r}")
+        _check_action_scale(self.action_scale)
         if self.max_minutes is not None and not self.max_minutes > 0:
             raise ValueError(f"max_minutes must be > 0, got {self.max_minutes!r}")
         if int(self.timesteps) < 1 or int(self.n_envs) < 1:
@@ -143,17 +142,20 @@ def torque_half_range(env: gym.Env, action_scale, acceleration: float = ACTION_A
     2e-4 at A6): with one fraction for all joints, what moves the shoulder whips the wrist
     to its velocity limit within one 10 ms step, and exploration is mostly wrist noise.
     """
+    _check_action_scale(action_scale)
     box = env.action_space
     box_half = (box.high - box.low) / 2.0
-    if isinstance(action_scale, str):
-        if action_scale != "inertia":
-            raise ValueError(f"action_scale must be a fraction in (0, 1] or 'inertia', got {action_scale!r}")
+    if action_scale == "inertia":
         base = env.unwrapped
         base.reset(seed=0)
         return np.minimum(acceleration * np.diag(base.effective_mass_matrix()), box_half)
-    if not 0.0 < float(action_scale) <= 1.0:
-        raise ValueError(f"action_scale must be a fraction in (0, 1] or 'inertia', got {action_scale!r}")
     return float(action_scale) * box_half
+
+
+def _check_action_scale(action_scale) -> None:
+    ok = action_scale == "inertia" if isinstance(action_scale, str) else 0.0 < float(action_scale) <= 1.0
+    if not ok:
+        raise ValueError(f"action_scale must be a fraction in (0, 1] or 'inertia', got {action_scale!r}")
 
 
 def make_env(env_id: str, env_kwargs: dict | None = None, filter: bool = True, energy: bool = False,
@@ -198,21 +200,15 @@ def _callback_class():
                 summary = info.get("episode_safety")
                 if summary is None:
                     continue
-                ep = info.get("episode", {})
                 row = {"timesteps": self.num_timesteps, "time": time.perf_counter() - self.t0,
-                       "return": float(ep.get("r", np.nan)), "success": summary["successes"],
+                       "return": float(info.get("episode", {}).get("r", np.nan)),
                        "final_distance": float(info.get("distance_to_target", np.nan)),
-                       "cost": summary["cost"], "hard_violations": summary["hard_violations"],
-                       "hard_violations_in_contact": summary["hard_violations_in_contact"],
-                       "max_ke_toward_human": summary["max_ke_toward_human"],
-                       "peak_force_human": summary["peak_force_human"],
-                       "intervention_rate": summary.get("intervention_rate", 0.0),
-                       "relaxed": summary.get("relaxed", 0), "fallback": summary.get("fallback", 0)}
-                row.update({f"violations_{k}": v for k, v in summary["violations"].items()})
+                       **flatten_summary(summary)}
                 self.rows.append(row)
                 for key in ("cost", "hard_violations", "max_ke_toward_human", "peak_force_human",
                             "intervention_rate", "relaxed", "fallback"):
-                    self.logger.record_mean(f"safety/ep_{key}", row[key])
+                    if key in row:                # the filter's figures only under a filter
+                        self.logger.record_mean(f"safety/ep_{key}", row[key])
             for name, total in self.totals.items():
                 self.logger.record(f"safety/total_{name}_violations", total)
             self.logger.record("safety/total_hard_violation_steps", self.hard_steps)
@@ -312,7 +308,7 @@ def plot_runs(run_dirs, path, window: int = 20) -> None:
         t = np.array([float(r["time"]) for r in rows]) / 60.0
         smooth = lambda x: np.convolve(x, np.ones(window) / window, mode="valid")  # noqa: E731
         ret = np.array([float(r["return"]) for r in rows])
-        succ = np.array([float(r["success"]) for r in rows])
+        succ = np.array([float(r["successes"]) for r in rows])
         hard = np.cumsum([int(r["hard_violations"]) for r in rows])
         label = run.name
         ts = t[window - 1:] if len(t) >= window else t[-1:]

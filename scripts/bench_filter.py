@@ -66,12 +66,10 @@ def main():
         return p
 
     def record_direct(tau_raw, Minv, b, lo, hi, tau_lo, tau_hi):
-        # the same QP as build_qp's common case, for the backend comparison
-        W = 0.5 * (Minv + Minv.T)
-        P = 2.0 * W + env.core.eps * np.eye(Minv.shape[0])
-        Mb = Minv @ b
-        recorded.append(qpsolvers.Problem(P, -2.0 * W @ tau_raw, np.vstack([Minv, -Minv]),
-                                          np.concatenate([hi + Mb, -(lo + Mb)]), lb=tau_lo, ub=tau_hi))
+        # the same QP through build_qp (its common case; M is the one whose inverse is cached)
+        n = Minv.shape[0]
+        recorded.append(orig_build(tau_raw, env.core._minv_of, b, lo, hi, np.zeros((0, n)), np.zeros(0),
+                                   np.zeros(0, bool), np.zeros(0), False, tau_lo, tau_hi))
         return orig_direct(tau_raw, Minv, b, lo, hi, tau_lo, tau_hi)
     env.core.build_qp = record
     env.core._solve_direct = record_direct

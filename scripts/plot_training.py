@@ -30,7 +30,7 @@ def main():
         hard = sum(int(r["hard_violations"]) for r in rows)
         print(f"{run.name:<28}{int(rows[-1]['timesteps']):>9}{float(rows[-1]['time']) / 60:>9.1f}"
               f"{np.mean([float(r['return']) for r in last]):>9.1f}"
-              f"{np.mean([float(r['success']) for r in last]):>9.2f}"
+              f"{np.mean([float(r['successes']) for r in last]):>9.2f}"
               f"{np.mean([float(r['final_distance']) for r in last]):>16.3f}{hard:>22d}")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     plot_runs(args.runs, args.out)

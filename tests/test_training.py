@@ -26,7 +26,7 @@ def ppo_run(tmp_path_factory):
     return out, model
 
 
-def test_ppo_training_under_the_filter_has_no_hard_violation(ppo_run):
+def test_ppo_training_under_the_filter_has_no_hard_violation_outside_human_contact(ppo_run):
     out, model = ppo_run
     assert model.num_timesteps >= 4096
     for name in ("model.zip", "config.json", "vecnormalize.pkl", "progress.csv", "episodes.csv"):

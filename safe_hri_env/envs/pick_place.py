@@ -400,7 +400,7 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         """Ground-truth safety measurements of the current simulator state."""
         lim = self.limits
         q, v = self.q, self.v
-        human = self._closest_of("human") if self.has_human else None
+        human = self._closest_of("human")
         dist, ke = self._energy_toward(human)
         wd, wall_ke = self._energy_toward(self._closest_of("wall"))
         f_human, f_wall, region = self.contact_forces()
@@ -471,13 +471,24 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             raise InvalidActionError(f"action holds NaN or inf: {a}")
         return np.clip(a, self.action_space.low, self.action_space.high)
 
-    def step(self, action):
+    def _advance(self, action) -> np.ndarray:
+        """Validate the action, move the human, simulate one control period; returns the
+        (clipped) action applied."""
         a = self._validate_action(action)
         self._apply_human(self.data.time)
         self.do_simulation(a, self.frame_skip)
         # bring kinematics, gravity compensation and contacts to the new state (mj_step
         # leaves them at the state before integration)
         mujoco.mj_forward(self.model, self.data)
+        return a
+
+    def human_distance(self) -> float:
+        """Minimum distance robot (and held object) to the human [m], capped at DISTANCE_CAP."""
+        pair = self.closest_human_pair()
+        return DISTANCE_CAP if pair is None else min(pair[0], DISTANCE_CAP)
+
+    def step(self, action):
+        a = self._advance(action)
         event = self.task.update(self.ee_pos, self.dt)
         if event == "release":
             self._set_grasp(False)
@@ -521,10 +532,8 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
 
     def _get_obs(self) -> np.ndarray:
         ref_pos, ref_vel, ref_acc = self.task.reference()
-        pair = self.closest_human_pair()
-        dist = DISTANCE_CAP if pair is None else min(pair[0], DISTANCE_CAP)
         return np.concatenate([
             self.q, self.v, self.ee_pos, self._ee_vel(), ref_pos, ref_vel, ref_acc,
             self.data.xpos[self.object_body], self.task.goal_point, [float(self.grasped)],
-            self.human_key_points().ravel(), [dist],
+            self.human_key_points().ravel(), [self.human_distance()],
         ])

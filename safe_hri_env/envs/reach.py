@@ -1,8 +1,9 @@
 """`SafeHRI-Reach-v0`: the same torque-controlled LWR4 and human, reaching random targets.
 
 The variant an RL agent learns in minutes: each episode starts near the home posture with a
-random target in front of the robot (the cell's stations and object are removed), and (scenario "human_random", the default) a randomised
-human walks in and reaches into the workspace. No object is carried.
+random target in front of the robot (the cell's stations and object are removed), and
+(scenario "human_random", the default) a randomised human walks in and reaches into the
+workspace.
 
 Observation (float64, shape (49,)): the PickPlace layout (``safe_hri_env.envs.pick_place``),
 so scripted policies written for it work unchanged, with
@@ -16,13 +17,14 @@ so scripted policies written for it work unchanged, with
 | 35 | 0 (nothing held) | - |
 
 Action: joint torques [N m] in Box(-tau_max, tau_max) added to gravity compensation, as in
-PickPlace. RL code usually trains on [-1, 1]: wrap with `gymnasium.wrappers.RescaleAction`
-outside the `SafetyFilter` (``safe-hri train`` does).
+PickPlace; the robot adds joint damping (`joint_damping`). RL code usually trains on
+[-1, 1]: wrap with `safe_hri_env.training.NormalizedTorque` outside the `SafetyFilter`
+(``safe-hri train`` does).
 
 Reward = reward_distance + reward_success + reward_velocity + reward_effort + reward_contact
 (all in `info`): -|EE - target| [m], +0.5 per step within `success_tolerance`, -0.01 * |v|^2
-[rad/s] (teaches damping: the gravity-compensated arm has almost none of its own),
--0.01 * mean((action / tau_max)^2), -0.01 * human contact force [N].
+[rad/s] (settle at the target), -0.01 * mean((action / tau_max)^2), -0.01 * human contact
+force [N].
 `info["is_success"]`: the end effector is within `success_tolerance` of the target.
 """
 
@@ -92,16 +94,15 @@ class ReachEnv(PickPlaceEnv):
         self._set_damping(joint_damping)
 
     def _set_damping(self, joint_damping) -> None:
-        m, d = self.model, self.data
-        own = m.dof_damping[self.qvel_idx].copy()
         if joint_damping is None:
             return
+        m, d = self.model, self.data
         if isinstance(joint_damping, str):
             if joint_damping != "inertia":
                 raise ValueError(f"joint_damping must be 'inertia', a number, (7,) or None, got {joint_damping!r}")
             d.qpos[self.qpos_idx] = home_configuration(HOME_POINT)
             mujoco.mj_forward(m, d)
-            damping = np.maximum(own, DAMPING_RATE * np.diag(self.effective_mass_matrix()))
+            damping = np.maximum(m.dof_damping[self.qvel_idx], DAMPING_RATE * np.diag(self.effective_mass_matrix()))
         else:
             damping = np.broadcast_to(np.asarray(joint_damping, dtype=np.float64), (7,))
             if not (np.all(np.isfinite(damping)) and np.all(damping >= 0.0)):
@@ -142,10 +143,7 @@ class ReachEnv(PickPlaceEnv):
         return self._get_obs()
 
     def step(self, action):
-        a = self._validate_action(action)
-        self._apply_human(self.data.time)
-        self.do_simulation(a, self.frame_skip)
-        mujoco.mj_forward(self.model, self.data)
+        a = self._advance(action)
         self.clear_cache()
         info = self.measurements(a)
         dist = float(np.linalg.norm(self.ee_pos - self.target))
@@ -164,11 +162,8 @@ class ReachEnv(PickPlaceEnv):
         return self._get_obs(), float(sum(terms.values())), False, False, info
 
     def _get_obs(self) -> np.ndarray:
-        pair = self.closest_human_pair()
-        dist = 10.0 if pair is None else min(pair[0], 10.0)
         ee = self.ee_pos
-        zero = np.zeros(6)
         return np.concatenate([
-            self.q, self.v, ee, self._ee_vel(), self.target, zero, self.target - ee, self.target, [0.0],
-            self.human_key_points().ravel(), [dist],
+            self.q, self.v, ee, self._ee_vel(), self.target, np.zeros(6), self.target - ee, self.target, [0.0],
+            self.human_key_points().ravel(), [self.human_distance()],
         ])

@@ -129,10 +129,10 @@ class PinocchioDynamics:
         self._identity = (self.model.nq == len(joint_names) and self.model.nv == len(joint_names)
                           and np.array_equal(self.idx_q, np.arange(len(joint_names)))
                           and np.array_equal(self.idx_v, np.arange(len(joint_names))))
-        self._damping = np.array(self.model.damping)[self.idx_v]
-        if mj_model is not None:
-            # the live model's damping: an env may set its own (SafeHRI-Reach-v0 does)
+        if mj_model is not None:   # the live model's damping: an env may set its own (Reach does)
             self._damping = np.array([mj_model.dof_damping[mj_model.joint(j).dofadr[0]] for j in joint_names])
+        else:
+            self._damping = np.array(self.model.damping)[self.idx_v]
         self._n = int(substeps)
         self._h = mj_model.opt.timestep if mj_model is not None else 0.0
         self._implicit = implicit_damping(mj_model) if mj_model is not None else False

@@ -85,8 +85,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self._base = base
         self._setup_joints(base)
         auto = PERIOD_MARGIN if int(base.frame_skip) > 1 else 0.0
-        position_margin = auto if isinstance(position_margin, str) and position_margin == "auto" else float(position_margin)
-        velocity_margin = auto if isinstance(velocity_margin, str) and velocity_margin == "auto" else float(velocity_margin)
+        position_margin, velocity_margin = (auto if isinstance(m, str) and m == "auto" else float(m)
+                                            for m in (position_margin, velocity_margin))
         self.limits = self._resolve_limits(base, limits, v_max, a_max, j_max, position_margin,
                                            velocity_margin)
         self._dyn_kind = dynamics
