@@ -19,6 +19,7 @@ from safe_hri_env.envs.pick_place import PAYLOAD_COM, PAYLOAD_SIDE
 from safe_hri_env.filter import FilterState
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit, force_limit
 from safe_hri_env.constraints.operational import PointKinematics, equivalent_mass, symmetric_inverse
+from safe_hri_env.constraints.potential_energy_limit import axis_terms
 from safe_hri_env.evaluation import run
 from safe_hri_env.exceptions import InvalidConstraintError
 
@@ -35,6 +36,20 @@ def test_iso_table_and_bad_parameters():
         KineticEnergyLimit(d_safe=0.5, d_max=0.3)
     with pytest.raises(InvalidConstraintError):
         PotentialEnergyLimit(e_safe=(0.1, -1.0, 0.0))
+
+
+def test_kinetic_energy_limit_has_the_three_zones_of_the_thesis():
+    """§3.3.1: at most E_safe in the safe zone (so contact is allowed with E_safe > 0),
+    linear in the working zone (3.17), E_c,max beyond d_max."""
+    law = KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30, e_c_max=3.0)
+    for d in (0.0, 0.05, 0.0999, 0.10):
+        assert law.limit(d) == pytest.approx(0.05)
+    for d in (0.12, 0.2, 0.3):
+        assert law.limit(d) == pytest.approx(0.05 + 50.0 * (d - 0.10))
+    assert law.limit(0.3001) == 3.0
+    stop = KineticEnergyLimit(e_safe=0.0, k=50.0, d_safe=0.10, d_max=0.30)   # "stop at d_safe"
+    assert stop.limit(0.05) == 0.0 and stop.limit(0.2) == pytest.approx(5.0)
+    assert KineticEnergyLimit(e_safe="iso", d_safe=0.1).limit(0.0, "hand") == 0.49
 
 
 def _human_near_arm(env, gap=0.12):
@@ -126,7 +141,19 @@ def test_interaction_phases_switch_rows_with_contact():
     phases_seen = [p for p, _ in seen]
     assert phases_seen[:4] == ["approach", "contact", "contact", "release"]
     assert phases_seen[-1] == "approach"
-    assert dict(seen)["contact"] == n_pe and dict(seen)["approach"] == n_ke == dict(seen)["release"]
+    # release keeps both: the stored energy may not turn into speed; with no command using the
+    # potential rows (a_prev = 0 here) it ends after release_time
+    assert dict(seen)["contact"] == n_pe and dict(seen)["approach"] == n_ke
+    assert [r for p, r in seen if p == "release"] == [n_ke + n_pe] * 2
+    # a last command that pushes toward the reference with more than E_x keeps the release on
+    Minv = np.linalg.inv(M)
+    J = axis_terms(rec, M)[0]
+    push = Minv @ J[0] * 50.0 / float(J[0] @ Minv @ J[0])          # 50 m/s^2 along +x, the error's sign
+    for contact in (True, False) + (False,) * 20:
+        extra = dict(rec.extra, contact=contact, a_prev=push)
+        phases.compute(FilterState(rec.q, rec.v, rec.dt, rec.c, rec.bias_offset, extra), M, b)
+    assert phases.phase == "release"
+    assert pe.energy(rec, M, push)[0] > 0.1
     with pytest.raises(InvalidConstraintError, match="detector"):
         InteractionPhases(ke, pe, detector="telepathy")
 

@@ -2,10 +2,14 @@ r"""`KineticEnergyLimit`: kinetic energy toward the human bounded by distance (t
 
 Signed kinetic energy of a robot point P toward an obstacle along the unit normal n (P to
 the obstacle), (3.21): ``S_c = 1/2 sign(v_n) m_eq v_n^2`` with ``v_n = n^T J_P v`` and
-``m_eq = 1 / (n^T J_P M^-1 J_P^T n)``. The limit, (3.15)–(3.17), (3.22)::
+``m_eq = 1 / (n^T J_P M^-1 J_P^T n)``. The limit, (3.15)–(3.17), (3.22), over the three
+zones of §3.3.1 (Fig. 3.6)::
 
-    E_lim(d) = max(E_safe + K (d - d_safe), E_min)   for d <= d_max  (working and safe zones)
-    E_lim(d) = E_c,max                     for d >  d_max     (no row if E_c,max is inf)
+    E_lim(d) = E_safe                      for d <= d_safe           (safe zone)
+    E_lim(d) = E_safe + K (d - d_safe)     for d_safe < d <= d_max   (working zone, (3.17))
+    E_lim(d) = E_c,max                     for d >  d_max            (no row if E_c,max is inf)
+
+so the point may touch the obstacle with at most E_safe (E_safe = 0 stops it at d_safe).
 
 Two formulations, both linear in the decision variable x = [tau; a]:
 
@@ -48,11 +52,6 @@ class KineticEnergyLimit(ConstraintObject):
         d_safe: distance [m] below which the energy is at most e_safe.
         d_max: distance [m] beyond which the limit is e_c_max.
         e_c_max: energy allowed beyond d_max [J]; inf (default) drops those rows.
-        e_min: floor of the limit [J]. The linear law goes negative below
-            d_safe - e_safe / k, which with the signed energy demands that the point *retreat*
-            at a speed; a filter that forces motion toward nothing fights the viability
-            bounds when the human stands still next to the arm. 0 (default): the point may
-            stop there; -inf: the thesis' law as written.
         formulation: "velocity" (3.43) or "injected" (3.45).
         kinds: hazard kinds bounded ("human"; add "wall" for the thesis' wall scenarios).
         bodies: robot bodies bounded (None: all; ("suction_cup",) is the thesis' end effector).
@@ -65,7 +64,7 @@ class KineticEnergyLimit(ConstraintObject):
     soft = True
 
     def __init__(self, e_safe=0.05, k: float = 50.0, d_safe: float = 0.10, d_max: float = 0.30,
-                 e_c_max: float = math.inf, e_min: float = 0.0, formulation: str = "velocity", kinds=("human",),
+                 e_c_max: float = math.inf, formulation: str = "velocity", kinds=("human",),
                  bodies=None, distance_filter: float = 0.0, slack_weight: float = 1e6):
         if isinstance(e_safe, str):
             if e_safe != "iso":
@@ -83,7 +82,7 @@ class KineticEnergyLimit(ConstraintObject):
         if distance_filter < 0.0:
             raise InvalidConstraintError("distance_filter must be >= 0 [s]")
         self.e_safe, self.k, self.d_safe, self.d_max = e_safe, float(k), float(d_safe), float(d_max)
-        self.e_c_max, self.e_min, self.formulation = float(e_c_max), float(e_min), formulation
+        self.e_c_max, self.formulation = float(e_c_max), formulation
         self.kinds, self.bodies = tuple(kinds), None if bodies is None else tuple(bodies)
         self.distance_filter, self.slack_weight = float(distance_filter), float(slack_weight)
         self._filtered: dict = {}
@@ -98,7 +97,7 @@ class KineticEnergyLimit(ConstraintObject):
         e_safe = energy_limit(region) if self.e_safe == "iso" else self.e_safe
         if d > self.d_max:
             return self.e_c_max
-        return max(e_safe + self.k * (d - self.d_safe), self.e_min)
+        return e_safe + self.k * max(d - self.d_safe, 0.0)
 
     def _distance(self, key, d: float, dt: float) -> float:
         if self.distance_filter <= 0.0:
