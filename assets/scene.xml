@@ -72,6 +72,6 @@
     <exclude body1="lwr_link_7" body2="object"/>
   </contact>
   <equality>
-    <weld name="grasp" body1="suction_cup" body2="object" active="false" solref="0.005 1"/>
+    <weld name="grasp" body1="suction_cup" body2="object" active="false" solref="0.002 1" solimp="0.99 0.999 0.001"/>
   </equality>
 </mujoco>

@@ -13,7 +13,9 @@ class JointPD(Policy):
     Args:
         env: any env whose observation starts with q (n) then v (n).
         q_target: target configuration [rad], shape (n,).
-        kp: stiffness [N m/rad]; kd: damping [N m s/rad] (scalars or arrays).
+        kp: stiffness [N m/rad]; kd: damping [N m s/rad] (scalars or arrays). The law is
+            explicit: keep kd * dt / I_jj well below 2 for each joint (the LWR4's last joint
+            has I = 1.7e-4 kg m^2, so kd <= ~0.1 N m s/rad at 1 ms).
     """
 
     def __init__(self, env, q_target, kp=100.0, kd=20.0):

@@ -120,6 +120,11 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         self.task = PickPlaceTask(task)
         self._setup_indices()
         self._setup_scenario()
+        # the payload edit changes the object's mass: recompute the constants the constraint
+        # solver derives from the masses at compile time (invweight0), or the suction weld
+        # is solved with the XML's 5 kg object whatever the payload (measured: a 0.01 kg
+        # payload then pushed the arm off the filter's model by up to 12 rad/s^2)
+        mujoco.mj_setConst(self.model, self.data)
         self.human_motion = human_mod.CROSSING if scenario == "human_crossing" else None
         self.robot_model = RobotModel.lwr4()
         self.clear_cache()
@@ -358,13 +363,18 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
     def contact_forces(self):
         """(total robot-human normal force [N], robot-wall force [N], region of the largest).
 
-        The per-region sums of the last call are kept in `region_forces` [N]."""
+        The per-region sums of the last call are kept in `region_forces` [N], the total
+        force vector the robot exerts on each obstacle kind ("human", "wall") in
+        `contact_force_vectors` [N, world frame], and whether the robot (or the held object)
+        touches anything at all (a station too) in `robot_in_contact`."""
         m, d = self.model, self.data
         robot = set(self._robot_side_geoms().tolist())
         f6 = np.zeros(6)
         f_human = f_wall = 0.0
         region, f_best = "none", 0.0
         self.region_forces = by_region = {}
+        self.contact_force_vectors = vectors = {"human": np.zeros(3), "wall": np.zeros(3)}
+        self.robot_in_contact = False
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
@@ -374,8 +384,15 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
                 other = g1
             else:
                 continue
+            if other not in robot:
+                self.robot_in_contact = True
             mujoco.mj_contactForce(m, d, i, f6)
             fn = abs(f6[0])
+            kind = "human" if other in self.geom_region else "wall" if other == self.wall_geom else None
+            if kind is not None:
+                # f6 is in the contact frame (rows of c.frame): the force geom1 exerts on geom2
+                f = c.frame.reshape(3, 3).T @ f6[:3]
+                vectors[kind] += f if other == g2 else -f
             if other in self.geom_region:
                 f_human += fn
                 r = self.geom_region[other]
@@ -413,6 +430,7 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             "contact_force_wall": float(f_wall),
             "contact_region": region,
             "contact_force_by_region": dict(self.region_forces),
+            "robot_in_contact": bool(self.robot_in_contact),
             "closest_region": "none" if human is None else self.geom_region[human[2]],
             "distance_to_wall": float(wd),
             "kinetic_energy_toward_wall": float(wall_ke),
