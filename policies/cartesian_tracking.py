@@ -5,8 +5,18 @@ Task (3.29)–(3.31): the expected end-effector acceleration is
 ``Xdd* = Xdd_ff + Kp (X* - X) + Kd (Xd* - Xd)`` (3.30), for position and orientation.
 QP (3.53): ``min |Xdd* - Xdd_c|^2 + eps |tau|^2`` subject to the torque limits; we add a
 small joint-posture task (weight `w_posture`) that keeps the one redundant degree of
-freedom from drifting, which the thesis leaves to the regulariser. No safety logic here:
-that is the filter's job.
+freedom from drifting, which the thesis leaves to the regulariser. No safety logic of its
+own: that is the filter's job.
+
+`filter_rows=True` is the thesis' architecture: the QP (3.53) is solved under the safety
+filter's own rows — its viability bounds and energy constraints, read from the
+`SafetyFilter` in the wrapper chain (`SafetyFilter.constraint_rows`) — so the energy limits
+shape the task command in the task's own metric, as in the thesis, instead of projecting a
+command computed without them. The filter then certifies an action that already satisfies
+its rows. Without it, a filter projecting this controller's command in its joint-space
+metric leaves the parts of a blocked command it does not bound: pressed against a wall, the
+arm slid and swung along it (README, Chapter 3). The rows are hard while they can all hold;
+when they cannot, the soft ones get slacks with the filter's penalties.
 """
 
 from __future__ import annotations
@@ -22,6 +32,10 @@ from safe_hri_env.robot import RobotModel
 
 
 _SPARSE_SOLVERS = {"clarabel", "osqp", "scs", "piqp"}
+#: tightening of the filter's rows [relative], so the filter's exact check passes our solution
+ROW_MARGIN = 1e-7
+#: quadratic weight on the energy-row slacks (the linear weight is the filter's slack_weight)
+SLACK_QUADRATIC = 1.0
 
 
 class CartesianTracking(Policy):
@@ -34,15 +48,25 @@ class CartesianTracking(Policy):
         w_posture: weight of the joint posture task (ours, see module doc).
         solver: qpsolvers backend name.
         know_payload: include the held object in the control model.
+        max_error: saturate the position error fed to (3.30) at this norm [m] (None: the
+            thesis' unsaturated law).
+        filter_rows: solve under the rows of the `SafetyFilter` wrapping `env` (module doc).
     """
 
     def __init__(self, env, kp: float = 400.0, kd: float | None = None, eps: float = 1e-6,
-                 w_posture: float = 1e-3, solver: str = "clarabel", know_payload: bool = True):
+                 w_posture: float = 1e-3, solver: str = "clarabel", know_payload: bool = True,
+                 max_error: float | None = None, filter_rows: bool = False):
         super().__init__(env)
         base = require_pick_place(env)
         self.kp = float(kp)
         self.kd = 2.0 * np.sqrt(self.kp) if kd is None else float(kd)
         self.eps, self.w_posture, self.solver = float(eps), float(w_posture), solver
+        if max_error is not None and not (np.isfinite(max_error) and max_error > 0):
+            raise ValueError(f"max_error must be > 0 [m] or None, got {max_error!r}")
+        self.max_error = None if max_error is None else float(max_error)
+        self.filter = _find_filter(env) if filter_rows else None
+        if filter_rows and self.filter is None:
+            raise ValueError("filter_rows=True needs a SafetyFilter in the env's wrapper chain")
         self.tau_min, self.tau_max = base.limits.tau_min, base.limits.tau_max
         self.gravity_compensation = base.gravity_compensation
         self.robot = RobotModel.lwr4()
@@ -66,6 +90,10 @@ class CartesianTracking(Policy):
         jdot_v = np.concatenate([acc0.linear, acc0.angular])
         # (3.30) desired acceleration, position and orientation
         e_pos = o["ref_pos"] - pose.translation
+        if self.max_error is not None:
+            norm = float(np.linalg.norm(e_pos))
+            if norm > self.max_error:
+                e_pos = e_pos * (self.max_error / norm)
         e_rot = pin.log3(R_DOWN @ pose.rotation.T)
         xdd_des = np.concatenate([
             o["ref_acc"] + self.kp * e_pos + self.kd * (o["ref_vel"] - vel.linear),
@@ -78,12 +106,69 @@ class CartesianTracking(Policy):
         c_post = a_post + Minv @ b        # posture: M^-1 (tau - b) = a_post
         P = A.T @ A + self.w_posture * Minv.T @ Minv + self.eps * np.eye(7)
         qv = -(A.T @ c + self.w_posture * Minv.T @ c_post)
-        if self.solver in _SPARSE_SOLVERS:
-            P = sp.csc_matrix(P)
-        tau = qpsolvers.solve_qp(P, qv, lb=self.tau_min, ub=self.tau_max, solver=self.solver)
+        tau, offset = None, None
+        if self.filter is not None:
+            prep = self.filter.constraint_rows()
+            tau, offset = self._solve_under(prep, P, qv), prep.bias_offset
+        if tau is None:
+            tau = self._solve(P, qv, lb=self.tau_min, ub=self.tau_max)
         if tau is None:   # cannot happen for a box-constrained strictly convex QP; stay safe
             tau = np.clip(b, self.tau_min, self.tau_max)
-        if self.gravity_compensation:
+        if offset is not None:
+            tau = tau - offset                  # the filter's total torque -> the env's action
+        elif self.gravity_compensation:
             tau = tau - self.robot.gravity(q)   # the env's compensation: the arm alone
         return np.clip(tau, self.action_space.low, self.action_space.high)
+
+    def _solve(self, P, qv, **kw):
+        if self.solver in _SPARSE_SOLVERS:
+            P = sp.csc_matrix(P)
+            kw = {k: sp.csc_matrix(v) if k == "G" else v for k, v in kw.items()}
+        return qpsolvers.solve_qp(P, qv, solver=self.solver, **kw)
+
+    def _solve_under(self, prep, P, qv):
+        """(3.53) under the filter's rows: torque bounds, viability bounds (when they can all
+        hold; else the filter relaxes them) and the constraint rows, first all as hard rows;
+        if that is infeasible, the soft rows get slacks s >= 0 penalised as in the filter.
+        Rows are tightened by ROW_MARGIN so the filter's exact check passes the result
+        unchanged. None when the solver fails."""
+        n = P.shape[0]
+        Gs, hs = [], []
+        if np.all(prep.lo <= prep.hi):
+            ab = prep.Minv @ prep.b
+            lo, hi = prep.lo + ROW_MARGIN * (1 + np.abs(prep.lo)), prep.hi - ROW_MARGIN * (1 + np.abs(prep.hi))
+            mid = 0.5 * (prep.lo + prep.hi)
+            lo, hi = np.where(lo > hi, mid, lo), np.where(lo > hi, mid, hi)   # a bound pinned to one value
+            Gs += [prep.Minv, -prep.Minv]
+            hs += [hi + ab, -lo - ab]
+        Gs.append(prep.G)
+        hs.append(prep.h - ROW_MARGIN * (1 + np.abs(prep.h)))
+        G, h = np.vstack(Gs), np.concatenate(hs)
+        rows = dict(G=G, h=h) if G.shape[0] else {}
+        tau = self._solve(P, qv, lb=prep.tau_lo, ub=prep.tau_hi, **rows)
+        soft = np.asarray(prep.soft, bool)
+        k = int(soft.sum())
+        if tau is not None or k == 0:
+            return None if tau is None else np.clip(tau, prep.tau_lo, prep.tau_hi)
+        # soft rows with slacks: z = [tau; s]
+        Pz = np.zeros((n + k, n + k))
+        Pz[:n, :n] = P
+        Pz[n:, n:] = np.eye(k) * SLACK_QUADRATIC
+        qz = np.concatenate([qv, np.asarray(prep.weights, float)[soft]])
+        S = np.zeros((G.shape[0], k))
+        S[G.shape[0] - prep.G.shape[0] + np.flatnonzero(soft), np.arange(k)] = -1.0
+        lb = np.concatenate([prep.tau_lo, np.zeros(k)])
+        ub = np.concatenate([prep.tau_hi, np.full(k, np.inf)])
+        z = self._solve(Pz, qz, G=np.hstack([G, S]), h=h, lb=lb, ub=ub)
+        return None if z is None else np.clip(z[:n], prep.tau_lo, prep.tau_hi)
+
+
+def _find_filter(env):
+    """The SafetyFilter in env's wrapper chain, or None."""
+    from safe_hri_env.wrappers import SafetyFilter
+    while env is not None:
+        if isinstance(env, SafetyFilter):
+            return env
+        env = getattr(env, "env", None)
+    return None
 

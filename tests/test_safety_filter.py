@@ -171,3 +171,44 @@ def test_default_frame_skip_with_small_margins_never_exceeds_the_true_limits():
         assert not info["tau_limit_exceeded"]
     assert worst_q <= 0.0 and worst_v <= 0.0, (worst_q, worst_v)
     assert env.counts["fallback"] == 0
+
+
+def test_a_controller_can_solve_under_the_rows_the_step_is_certified_against():
+    """`constraint_rows` hands out the rows of this step once: the stateful constraints
+    advance once per step, the in-QP controller's action satisfies every row (so the filter
+    passes it unchanged), and the rows did shape it (the plain controller breaks them)."""
+    from policies import CartesianTracking
+    from safe_hri_env import PotentialEnergyLimit
+
+    pe = PotentialEnergyLimit(e_safe=(0.002, 0.002, 0.002))   # far below what tracking needs
+    calls = []
+    compute = pe.compute
+    pe.compute = lambda *a: calls.append(1) or compute(*a)
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1,
+                                max_episode_steps=10**7), constraints=[pe])
+    obs, _ = env.reset(seed=0)
+    in_qp, plain = CartesianTracking(env, filter_rows=True), CartesianTracking(env)
+    shaped = held = 0
+    for k in range(400):
+        raw_plain = plain.predict(obs)[0]
+        action = in_qp.predict(obs)[0]
+        prep = env.core._prepared[1]
+        assert len(calls) == k + 1                     # rows computed once for this step
+        tau, tau_plain = action + prep.bias_offset, raw_plain + prep.bias_offset
+        tol = 1e-6 * (1 + np.abs(prep.h))
+        rows_hold = bool(np.all(prep.G @ tau <= prep.h + tol))
+        a = prep.Minv @ (tau - prep.b)
+        assert np.all(a >= prep.lo - 1e-6) and np.all(a <= prep.hi + 1e-6)
+        shaped += bool(np.any(prep.G @ tau_plain > prep.h + tol))
+        obs, _, _, _, info = env.step(action)
+        assert len(calls) == k + 1                     # ... and not again by the step
+        if rows_hold:                                  # the filter passes it unchanged
+            held += 1
+            assert not info["safety"]["intervened"], k
+        else:              # rows incompatible with the bounds: the filter relaxes too, or
+            s = info["safety"]   # drops the jerk limit for the step (thesis' incompatibility)
+            assert s["status"] == "relaxed" or s["jerk_dropped"], k
+    assert shaped >= 100, shaped
+    assert held >= 0.8 * 400, held
+    with pytest.raises(ValueError, match="SafetyFilter"):
+        CartesianTracking(gym.make("SafeHRI-PickPlace-v0"), filter_rows=True)

@@ -101,6 +101,28 @@ class FilterReport:
         }
 
 
+@dataclass
+class Prepared:
+    """What a step is certified against: the filter's model (M, b, M^-1) of the total torque,
+    the viability bounds on the acceleration (lo > hi somewhere when they cannot all hold),
+    the torque bounds, and the constraint rows in torque space ``G tau <= h`` (soft mask,
+    names, slack weights)."""
+
+    M: np.ndarray
+    b: np.ndarray
+    Minv: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    tau_lo: np.ndarray
+    tau_hi: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    soft: np.ndarray
+    names: list
+    weights: np.ndarray
+    bias_offset: np.ndarray | None = None
+
+
 class NoSolutionFound(RuntimeError):
     """The solver returned no solution; carries the problem for inspection."""
 
@@ -141,6 +163,7 @@ class FilterCore:
         self.tau_prev = None           # last total torque applied: the dynamics' anchor
         self.anchor = getattr(dynamics, "supports_anchor", False)
         self._minv, self._minv_of = None, None
+        self._prepared = None
         self.counts = {"steps": 0, "intervened": 0, "relaxed": 0, "fallback": 0, "retries": 0,
                        "jerk_dropped": 0}
         inf = np.full(limits.n, np.inf)
@@ -150,6 +173,7 @@ class FilterCore:
     def reset(self) -> None:
         self.a_prev = np.zeros(self.limits.n)
         self.tau_prev = None
+        self._prepared = None
         for con in self.constraints:
             if hasattr(con, "reset"):
                 con.reset()
@@ -268,8 +292,13 @@ class FilterCore:
         raise NoSolutionFound(problem, self.solver)
 
     # -- the one call --------------------------------------------------------------------
-    def certify(self, state: FilterState, raw_torque: np.ndarray):
-        """(safe total torque [N m], FilterReport) for the raw total torque."""
+    def prepare(self, state: FilterState) -> Prepared:
+        """Model, viability bounds and constraint rows of `state`, computed once.
+
+        `certify(state, ...)` reuses them when called next with the same state object, so a
+        controller can read the rows first (`SafetyFilter.constraint_rows`) and put them in
+        its own QP without the stateful constraints (phases, observers, distance filters)
+        advancing twice in one step."""
         t0 = time.perf_counter()
         L = self.limits
         tau_lo, tau_hi = state.tau_bounds if state.tau_bounds is not None else (L.tau_min, L.tau_max)
@@ -277,20 +306,33 @@ class FilterCore:
         M, b = self.dynamics(state.q, state.v, *state.extra.get("full_state", ()), **anchor)
         t1 = time.perf_counter()
         lo, hi = viable_bounds_unchecked(state.q, state.v, self.a_prev, L, state.dt, state.c)
-        bounds_relaxed = not lo_le_hi(lo, hi)
         t2 = time.perf_counter()
         Minv = np.linalg.inv(M)
         self._minv, self._minv_of = Minv, M
         state.extra["a_prev"], state.extra["tau_prev"] = self.a_prev, self.tau_prev
         G, h, soft, names, weights = self.rows(state, M, b, Minv)
+        self.timing["dynamics"] += t1 - t0
+        self.timing["bounds"] += t2 - t1
+        prep = Prepared(M, b, Minv, lo, hi, tau_lo, tau_hi, G, h, soft, names, weights)
+        self._prepared = (state, prep)
+        return prep
+
+    def certify(self, state: FilterState, raw_torque: np.ndarray):
+        """(safe total torque [N m], FilterReport) for the raw total torque."""
+        L = self.limits
+        cached = self._prepared
+        prep = cached[1] if cached is not None and cached[0] is state else self.prepare(state)
+        self._prepared = None
+        M, b, Minv, lo, hi = prep.M, prep.b, prep.Minv, prep.lo, prep.hi
+        tau_lo, tau_hi, G, h, soft, names, weights = (prep.tau_lo, prep.tau_hi, prep.G, prep.h, prep.soft,
+                                                      prep.names, prep.weights)
+        bounds_relaxed = not lo_le_hi(lo, hi)
         self.counts["steps"] += 1
         a_raw = Minv @ (raw_torque - b)
         tol = self.tol
         ok_tau = (raw_torque >= tau_lo - tol).all() and (raw_torque <= tau_hi + tol).all()
         ok_a = (a_raw >= lo - tol * (1 + np.abs(lo))).all() and (a_raw <= hi + tol * (1 + np.abs(hi))).all()
         ok_rows = G.shape[0] == 0 or (G @ raw_torque <= h + tol * (1 + np.abs(h))).all()
-        self.timing["dynamics"] += t1 - t0
-        self.timing["bounds"] += t2 - t1
         if ok_tau and ok_a and ok_rows and not bounds_relaxed:
             self.a_prev, self.tau_prev = a_raw, raw_torque
             return raw_torque, FilterReport(raw_torque, raw_torque, False, "optimal", [], 0.0, 0.0, (lo, hi))

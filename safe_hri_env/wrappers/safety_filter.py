@@ -92,6 +92,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self._dyn_kind = dynamics
         self.core = FilterCore(self._make_dynamics(base, dynamics), self.limits, constraints, solver)
         self.last_report = None
+        self._pending = None           # (simulator stamp, state) handed out by constraint_rows
         # constant per env: the action box as torques (the motors also saturate the total
         # torque) and the discrete model's position coefficient
         t1, t2 = self.action_space.low * self.gear, self.action_space.high * self.gear
@@ -187,6 +188,36 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         tau_bounds = (np.maximum(self.limits.tau_min, act_lo), np.minimum(self.limits.tau_max, act_hi))
         return FilterState(q, v, base.dt, self._c, offset, extra, tau_bounds)
 
+    def _state_now(self) -> FilterState:
+        """The state the next action is certified in: the one `constraint_rows` handed out
+        if the simulator has not moved since, else a fresh one."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            stamp, state = pending
+            if stamp == self._stamp():
+                return state
+        return self.filter_state()
+
+    def _stamp(self):
+        d = self._base.data
+        return (float(d.time), d.qpos.tobytes(), d.qvel.tobytes())
+
+    def constraint_rows(self):
+        """What the next action will be certified against (a `filter.core.Prepared`): the
+        filter's model of the total torque (M, b, M^-1), the viability bounds lo <= a <= hi,
+        the torque bounds and the constraint rows ``G tau <= h`` in total-torque space.
+
+        For controllers that solve their own QP under the same rows (the thesis puts the
+        energy constraints inside the controller, e.g. `CartesianTracking(filter_rows=True)`).
+        Computed once: the next `step` reuses them, so stateful constraints advance once.
+        Total torque = action * gear + `bias_offset` of the state (the env's gravity
+        compensation), exposed as `Prepared.bias_offset`."""
+        state = self._state_now()
+        prep = self.core.prepare(state)
+        prep.bias_offset = state.bias_offset
+        self._pending = (self._stamp(), state)
+        return prep
+
     def _to_torque(self, action, state):
         tau = action * self.gear
         return tau if state.bias_offset is None else tau + state.bias_offset
@@ -200,7 +231,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     # -- gym API -------------------------------------------------------------------------
     def action(self, action):
         a = np.asarray(action, dtype=np.float64)
-        state = self.filter_state()
+        state = self._state_now()
         bad = None
         if a.shape != self.action_space.shape:
             bad = f"action must have shape {self.action_space.shape}, got {a.shape}"
@@ -238,6 +269,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     def reset(self, *, seed=None, options=None):
         self.core.reset()
         self.last_report = None
+        self._pending = None
         return self.env.reset(seed=seed, options=options)
 
     def __reduce__(self):
