@@ -48,22 +48,17 @@ class CartesianTracking(Policy):
         w_posture: weight of the joint posture task (ours, see module doc).
         solver: qpsolvers backend name.
         know_payload: include the held object in the control model.
-        max_error: saturate the position error fed to (3.30) at this norm [m] (None: the
-            thesis' unsaturated law).
         filter_rows: solve under the rows of the `SafetyFilter` wrapping `env` (module doc).
     """
 
     def __init__(self, env, kp: float = 400.0, kd: float | None = None, eps: float = 1e-6,
                  w_posture: float = 1e-3, solver: str = "clarabel", know_payload: bool = True,
-                 max_error: float | None = None, filter_rows: bool = False):
+                 filter_rows: bool = False):
         super().__init__(env)
         base = require_pick_place(env)
         self.kp = float(kp)
         self.kd = 2.0 * np.sqrt(self.kp) if kd is None else float(kd)
         self.eps, self.w_posture, self.solver = float(eps), float(w_posture), solver
-        if max_error is not None and not (np.isfinite(max_error) and max_error > 0):
-            raise ValueError(f"max_error must be > 0 [m] or None, got {max_error!r}")
-        self.max_error = None if max_error is None else float(max_error)
         self.filter = _find_filter(env) if filter_rows else None
         if filter_rows and self.filter is None:
             raise ValueError("filter_rows=True needs a SafetyFilter in the env's wrapper chain")
@@ -90,10 +85,6 @@ class CartesianTracking(Policy):
         jdot_v = np.concatenate([acc0.linear, acc0.angular])
         # (3.30) desired acceleration, position and orientation
         e_pos = o["ref_pos"] - pose.translation
-        if self.max_error is not None:
-            norm = float(np.linalg.norm(e_pos))
-            if norm > self.max_error:
-                e_pos = e_pos * (self.max_error / norm)
         e_rot = pin.log3(R_DOWN @ pose.rotation.T)
         xdd_des = np.concatenate([
             o["ref_acc"] + self.kp * e_pos + self.kd * (o["ref_vel"] - vel.linear),
