@@ -20,7 +20,11 @@ def run(env, policy, seconds: float, seed: int = 0, distance_noise: float = 0.0,
     limit: optional callable d -> E_lim [J] recorded beside the energy toward the human.
     Series: time, distance (to the human) and wall_distance [m], ke_toward_human and
     ke_toward_wall [J], force_human and force_wall [N], ee_error [m], ke_limit [J],
-    task_energy (3.28) per axis [J], torque applied [N m], intervened.
+    task_energy (3.28) per axis [J], pe_human and pe_wall: the controller's potential energy
+    in contact (3.7), the force the robot exerts on the obstacle times its tracking error
+    F . (X* - X) [J], torque applied [N m], intervened, limit_violation (a joint position or
+    velocity outside its limits), robot_contact (the robot or its held object touches
+    anything, a station included).
     """
     base = env.unwrapped
     rng = np.random.default_rng(seed)
@@ -34,7 +38,8 @@ def run(env, policy, seconds: float, seed: int = 0, distance_noise: float = 0.0,
         base.safety_state = noisy
     out = {k: [] for k in ("time", "distance", "wall_distance", "ke_toward_human", "ke_toward_wall",
                            "force_human", "force_wall", "ee_error", "ke_limit", "task_energy",
-                           "torque", "intervened")}
+                           "pe_human", "pe_wall", "torque", "intervened", "limit_violation",
+                           "robot_contact")}
     placements = 0
     try:
         obs, _ = env.reset(seed=seed)
@@ -42,13 +47,19 @@ def run(env, policy, seconds: float, seed: int = 0, distance_noise: float = 0.0,
             rec = original()
             obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
             d = info["distance_to_human"]
+            error = obs[20:23] - obs[14:17]
+            vectors = base.contact_force_vectors
             for key, val in (("time", base.data.time), ("distance", d),
                              ("wall_distance", info["distance_to_wall"]),
                              ("ke_toward_human", info["kinetic_energy_toward_human"]),
                              ("ke_toward_wall", info["kinetic_energy_toward_wall"]),
                              ("force_human", info["contact_force_human"]),
                              ("force_wall", info["contact_force_wall"]),
-                             ("ee_error", float(np.linalg.norm(obs[14:17] - obs[20:23]))),
+                             ("ee_error", float(np.linalg.norm(error))),
+                             ("pe_human", float(vectors["human"] @ error)),
+                             ("pe_wall", float(vectors["wall"] @ error)),
+                             ("limit_violation", bool(info["q_limit_exceeded"] or info["v_limit_exceeded"])),
+                             ("robot_contact", bool(info["robot_in_contact"])),
                              ("ke_limit", limit(d) if limit is not None else np.nan),
                              ("task_energy", measured_task_energy(base, rec, base.v)),
                              ("torque", np.asarray(info["tau_applied"])),
@@ -63,12 +74,28 @@ def run(env, policy, seconds: float, seed: int = 0, distance_noise: float = 0.0,
     return series, summarize(series, placements, getattr(env, "counts", None))
 
 
+def contact_induced(violation, contact, time, grace: float = 0.2) -> np.ndarray:
+    """Per step: a violation during or within `grace` [s] of a contact of the robot with
+    anything (contact forces are not in the filter's model), or the continuation of an
+    excursion that began so, until every joint is back inside (SafetyMetrics' rule)."""
+    out = np.zeros(len(violation), bool)
+    last_contact, excursion = -np.inf, False
+    for i, (bad, touch, t) in enumerate(zip(violation, contact, time)):
+        if touch:
+            last_contact = t
+        excursion = bool(bad) and (t - last_contact <= grace or excursion)
+        out[i] = excursion
+    return out
+
+
 def summarize(series: dict, placements: int, counts: dict | None, obstacle: str = "auto") -> dict:
     """Impact and contact figures of a run.
 
     obstacle: "human", "wall", or "auto" (the wall when it was ever touched or approached).
     Energies are toward that obstacle; "impact" is the step before the first contact;
-    peak_pe is the largest |S_i| (3.28) while in contact.
+    peak_pe is the largest potential energy (3.7) the controller holds against it in contact;
+    limit_violation_steps counts steps with a joint position or velocity out of its limits,
+    free_violation_steps those of them not induced by a contact (`contact_induced`).
     """
     if obstacle == "auto":
         obstacle = "wall" if np.any(series["wall_distance"] < 10.0) else "human"
@@ -81,7 +108,11 @@ def summarize(series: dict, placements: int, counts: dict | None, obstacle: str 
         "ke_at_impact": float(ke[max(first - 1, 0)]) if first is not None else 0.0,
         "peak_force": float(force.max()),
         "mean_contact_force": float(force[contact].mean()) if contact.any() else 0.0,
-        "peak_pe": float(np.abs(series["task_energy"][contact]).max()) if contact.any() else 0.0,
+        "peak_pe": float(series["pe_wall" if obstacle == "wall" else "pe_human"][contact].max()) if contact.any() else 0.0,
+        "limit_violation_steps": int(series["limit_violation"].sum()),
+        "free_violation_steps": int((series["limit_violation"]
+                                     & ~contact_induced(series["limit_violation"], series["robot_contact"],
+                                                        series["time"])).sum()),
         "contact_steps": int(contact.sum()),
         "placements": int(placements),
         "max_ee_error": float(series["ee_error"].max()),

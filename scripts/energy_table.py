@@ -6,7 +6,9 @@ import math
 
 COLUMNS = (("peak_ke", "peak KE toward obstacle [J]"), ("ke_at_impact", "KE at impact [J]"),
            ("peak_force", "peak impact force [N]"), ("mean_contact_force", "mean contact force [N]"),
-           ("peak_pe", "peak PE in contact [J]"), ("placements", "cycles"))
+           ("peak_pe", "peak PE in contact (3.7) [J]"), ("placements", "cycles"),
+           ("limit_violation_steps", "steps with q or v out of limits"),
+           ("free_violation_steps", "of them not contact-induced"))
 
 
 def fmt(x):

@@ -4,6 +4,7 @@ import csv
 import json
 
 import imageio
+import numpy as np
 import pytest
 
 from safe_hri_env import cli
@@ -48,3 +49,14 @@ def test_bad_arguments_exit_with_a_named_error(tmp_path, capsys, args, message):
     with pytest.raises(SystemExit) as exc:
         cli.main(["evaluate", "--out", str(tmp_path), "--no-progress"] + args)
     assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_contact_induced_violations_follow_the_excursion_rule():
+    from safe_hri_env.evaluation import contact_induced
+    t = np.arange(10) * 0.1
+    violation = np.array([0, 1, 1, 1, 0, 1, 1, 0, 0, 1], bool)
+    contact = np.array([0, 1, 0, 0, 0, 0, 0, 0, 1, 0], bool)
+    # steps 1-3: in contact, then the same excursion; 5-6: a new one 0.4 s after contact;
+    # 9: 0.1 s after the second contact
+    assert contact_induced(violation, contact, t, grace=0.15).tolist() == [
+        False, True, True, True, False, False, False, False, False, True]
