@@ -4,8 +4,12 @@
 
 1 no energy constraint; 2 kinetic-energy limit (3.43); 3 kinetic-energy limit, injected-
 energy form (3.45); 4 interaction phases: kinetic limit, then the potential-energy limit in
-contact. The thesis ran a real arm at 15 ms (see lwr4_parameters.md); we use the Chapter 3
-parameters scaled to our scene. All figures are measured in the simulator.
+contact. The thesis ran a real arm at 15 ms (see lwr4_parameters.md); we run 1 kHz with the
+thesis' Chapter 4 parameters: E_safe 0.02 J, K 0.4 N, d_safe 0.3 m, d_max 7 m, and in
+contact E_p = 0.001 J along the direction of segment 2-3 (the thesis' x is our y), 0 on the
+other axes. Cases 2-4 run "projected" (the filter around the thesis controller) and "in QP"
+(the controller solving under the filter's rows, `CartesianTracking(filter_rows=True)`).
+All figures are measured in the simulator.
 """
 
 from __future__ import annotations
@@ -30,15 +34,17 @@ THESIS = {
     "3 KE (3.45)": {"ke_at_impact": 0.02},
     "4 KE -> PE in contact": {"ke_at_impact": 0.02},
 }
+#: thesis Chapter 4 (lwr4_parameters.md)
+KE_PARAMETERS = dict(e_safe=0.02, k=0.4, d_safe=0.3, d_max=7.0)
+PE_CONTACT = (0.0, 0.001, 0.0)
 
 
 def cases():
     def ke(form):
-        return KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30, formulation=form)
-    yield "1 none", None
+        return KineticEnergyLimit(formulation=form, **KE_PARAMETERS)
     yield "2 KE (3.43)", [ke("velocity")]
     yield "3 KE (3.45)", [ke("injected")]
-    yield "4 KE -> PE in contact", [InteractionPhases(ke("velocity"), PotentialEnergyLimit(e_safe=(0.001, 0.0, 0.0)))]
+    yield "4 KE -> PE in contact", [InteractionPhases(ke("velocity"), PotentialEnergyLimit(e_safe=PE_CONTACT))]
 
 
 def main():
@@ -47,14 +53,17 @@ def main():
     ap.add_argument("--out", default="docs/chapter4.png")
     args = ap.parse_args()
     rows, runs = [], []
-    for case, constraints in cases():
+    runs_to_do = [("1 none", None, False)] + [(f"{case}, {arch}", constraints, in_qp)
+                                              for arch, in_qp in (("projected", False), ("in QP", True))
+                                              for case, constraints in cases()]
+    for name, constraints, in_qp in runs_to_do:
         env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7)
         if constraints is not None:
             env = SafetyFilter(env, constraints=constraints)
-        series, summary = run(env, CartesianTracking(env), args.seconds)
-        rows.append((case, summary, THESIS[case]))
-        runs.append((case, series))
-        print(f"  {case}: done", flush=True)
+        series, summary = run(env, CartesianTracking(env, filter_rows=in_qp), args.seconds)
+        rows.append((name, summary, THESIS[name.split(",")[0]]))
+        runs.append((name, series))
+        print(f"  {name}: done", flush=True)
     print_table(rows)
     plot(runs, args.out)
 

@@ -334,3 +334,22 @@ def test_profile_limit_keeps_free_tracking_and_stops_pushing_into_the_wall():
     assert forces["viability only"].mean() > 20.0     # the controller keeps pushing into the wall
     assert forces["profile"].mean() <= 0.1 * forces["viability only"].mean(), \
         (forces["profile"].mean(), forces["viability only"].mean())
+
+
+def test_potential_energy_limit_in_the_controllers_qp_lets_the_arm_rest_on_the_wall():
+    """Thesis scenario 4 in its own architecture (the rows inside the controller's QP):
+    the kinetic-energy limit softens the impact, then the potential-energy limit along the
+    wall's normal lets the contact force decay to ~0 N — the arm lets go of the wall, as in
+    the thesis, but stays by it instead of swinging around it; the joint limits hold outside
+    contact-induced excursions."""
+    phases = InteractionPhases(KineticEnergyLimit(0.05, 50.0, 0.1, 0.3, formulation="injected", kinds=("wall",)),
+                               PotentialEnergyLimit(e_safe=(math.inf, 0.1, math.inf)), keep_kinetic=True)
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="wall", frame_skip=1, max_episode_steps=10**7),
+                       constraints=[phases])
+    series, summary = run(env, CartesianTracking(env, filter_rows=True), 4.0)
+    assert summary["contact_steps"] > 0, "the arm never reached the wall"
+    assert summary["ke_at_impact"] <= 0.05 + 0.005, summary["ke_at_impact"]
+    last = series["time"] >= 3.0
+    assert series["force_wall"][last].mean() <= 5.0, series["force_wall"][last].mean()
+    assert series["wall_distance"][last].max() <= 0.05 and summary["placements"] == 0   # stays by it
+    assert summary["free_violation_steps"] == 0 and summary["filter_fallback"] == 0
