@@ -138,6 +138,8 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         self.object_qpos = m.joint("object_free").qposadr[0]
         self.object_qvel = m.joint("object_free").dofadr[0]
         self.cup_body = m.body("suction_cup").id
+        self.last_link_body = m.body("lwr_link_7").id
+        self.payload_com = PAYLOAD_COM.copy()
         self.ee_site = m.site("ee").id
         self.grasp_eq = m.equality("grasp").id
         self.wall_body = m.body("wall").id
@@ -203,6 +205,10 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
             m.eq_data[self.grasp_eq, 3:6] = rel_pos
             m.eq_data[self.grasp_eq, 6:10] = rel_quat
             m.eq_data[self.grasp_eq, 10] = 1.0
+            # where the weld holds the object's centre, in the last link's frame (the filter
+            # models the payload there: a re-grasp off-centre moves it, measured 16 mm)
+            l7 = self.last_link_body
+            self.payload_com = d.xmat[l7].reshape(3, 3).T @ (d.xipos[self.object_body] - d.xpos[l7])
         d.eq_active[self.grasp_eq] = 1 if active else 0
         self.clear_cache()                         # the robot side changed
 
@@ -454,7 +460,8 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
         """The small state record a filter needs this step (no MuJoCo internals).
 
         q, v: arm joint state; bias_offset: torque the env adds to the action (gravity
-        compensation of the arm) [N m]; grasped: payload held; hazards: closest pair per
+        compensation of the arm) [N m]; grasped: payload held; payload_com: the held object's
+        centre in the last link's frame, where the grasp welded it [m]; hazards: closest pair per
         robot body and obstacle (body name, robot point, other point, unit normal robot ->
         obstacle, distance [m], kind, ISO/TS 15066 region); ee: end-effector point [m];
         reference: task reference (X*, Xd*, Xdd*); contact: the robot touches the human or
@@ -469,7 +476,7 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
                 "bias_offset": self.data.qfrc_gravcomp[self.qvel_idx].copy()
                 if self.gravity_compensation else np.zeros(7),
                 "hazards": self._hazards(self._current_pairs()), "ee": self.ee_pos, "ee_body": "suction_cup",
-                "reference": ref, "contact": self._contact,
+                "reference": ref, "contact": self._contact, "payload_com": self.payload_com.copy(),
                 "task_phase": self.task_phase(), "time": float(self.data.time)}
 
     def reference(self):

@@ -109,12 +109,15 @@ class PinocchioDynamics:
             raise ValueError(f"Pinocchio cannot load {mjcf_path}: {exc}; use dynamics='mujoco'") from exc
         self.data = self.model.createData()
         self._models = {False: (self.model, self.data)}
+        self._payload = None
         if payload is not None:
             mass, com, side = payload
+            self._payload = (float(mass), float(side))
+            self._last_inertia = self.model.inertias[self.model.njoints - 1].copy()
             loaded = self.model.copy()
-            loaded.inertias[loaded.njoints - 1] = loaded.inertias[loaded.njoints - 1] + pin.Inertia(
-                float(mass), np.asarray(com, float), np.eye(3) * mass * side**2 / 6.0)
             self._models[True] = (loaded, loaded.createData())
+            self._payload_com = None
+            self.set_payload_com(com)
         self.grasped = False          # set by the caller from the state record
         names = list(self.model.names)
         missing = [j for j in joint_names if j not in names]
@@ -138,6 +141,20 @@ class PinocchioDynamics:
         self._implicit = implicit_damping(mj_model) if mj_model is not None else False
         # the env adds gravity compensation of the *unloaded* arm at every substep
         self.gravity_compensation = bool(gravity_compensation)
+
+    def set_payload_com(self, com) -> None:
+        """Put the payload's centre at `com` [m] in the last joint's frame (a cube of the
+        given mass and side); no-op without a payload or when it is already there."""
+        if self._payload is None:
+            return
+        com = np.asarray(com, float)
+        if self._payload_com is not None and np.allclose(com, self._payload_com, atol=1e-9):
+            return
+        mass, side = self._payload
+        loaded = self._models[True][0]
+        loaded.inertias[loaded.njoints - 1] = self._last_inertia + pin.Inertia(
+            mass, com, np.eye(3) * mass * side**2 / 6.0)
+        self._payload_com = com.copy()
 
     def __call__(self, q, v, qpos_full=None, qvel_full=None, tau_nom=None):
         if self._identity:

@@ -52,7 +52,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         position_margin: shrink the position range by this much [rad] at both ends, to
             absorb model error (e.g. an unmodelled payload). "auto": `PERIOD_MARGIN` when
             the env holds the torque over several physics steps (frame_skip > 1), where the
-            period model leaves up to 0.3 mrad (measured, README), else 0.
+            period model leaves up to 0.3 mrad (measured, README), or when a SafeHRI env's
+            payload is modelled (its compliant suction weld left 1e-4 rad/s), else 0.
         velocity_margin: shrink the velocity range by this much [rad/s] at both ends;
             "auto" as for position_margin.
         model_payload: for SafeHRI envs, add the held object to the filter's model while it
@@ -84,7 +85,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.on_invalid = on_invalid
         self._base = base
         self._setup_joints(base)
-        auto = PERIOD_MARGIN if int(base.frame_skip) > 1 else 0.0
+        # a SafeHRI env's held object hangs on a compliant weld the model takes as rigid
+        auto = PERIOD_MARGIN if int(base.frame_skip) > 1 or (self._native and model_payload) else 0.0
         position_margin, velocity_margin = (auto if isinstance(m, str) and m == "auto" else float(m)
                                             for m in (position_margin, velocity_margin))
         self.limits = self._resolve_limits(base, limits, v_max, a_max, j_max, position_margin,
@@ -179,6 +181,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             extra.update(rec)
             if hasattr(self.core.dynamics, "grasped"):
                 self.core.dynamics.grasped = bool(rec.get("grasped", False))
+            if "payload_com" in rec and hasattr(self.core.dynamics, "set_payload_com"):
+                self.core.dynamics.set_payload_com(rec["payload_com"])
         else:
             q, v, offset = d.qpos[self.qpos_adr].copy(), d.qvel[self.dof_adr].copy(), None
             extra["full_state"] = (d.qpos.copy(), d.qvel.copy())
