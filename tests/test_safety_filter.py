@@ -212,3 +212,32 @@ def test_a_controller_can_solve_under_the_rows_the_step_is_certified_against():
     assert held >= 0.8 * 400, held
     with pytest.raises(ValueError, match="SafetyFilter"):
         CartesianTracking(gym.make("SafeHRI-PickPlace-v0"), filter_rows=True)
+
+
+def test_payload_is_modelled_where_the_grasp_welded_it():
+    """A re-grasp off-centre moves the payload: the filter models it there (its gravity torque
+    matches the simulator's arm + welded object), not at the nominal centre."""
+    from safe_hri_env.envs.pick_place import PAYLOAD_COM
+
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, payload=5.0))
+    env.reset(seed=0)
+    base = env.unwrapped
+    m, d = base.model, base.data
+    base._set_grasp(False)
+    cup = d.xmat[base.cup_body].reshape(3, 3)
+    d.qpos[base.object_qpos:base.object_qpos + 3] += cup @ np.array([0.016, 0.0, 0.0])
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+    base._set_grasp(True)
+    state = env.filter_state()
+    assert np.linalg.norm(base.payload_com - PAYLOAD_COM) > 0.015
+    # ground truth at rest: the arm's gravity plus the object's weight through its centre
+    jacp = np.zeros((3, m.nv))
+    mujoco.mj_jac(m, d, jacp, None, d.xipos[base.object_body], base.cup_body)
+    truth = d.qfrc_bias[base.qvel_idx] - jacp[:, base.qvel_idx].T @ (m.body_mass[base.object_body] * m.opt.gravity)
+    _, b = env.core.dynamics(state.q, np.zeros(7))
+    np.testing.assert_allclose(b, truth, atol=1e-3)
+    np.testing.assert_allclose(env.core.dynamics(state.q, np.zeros(7))[0], base.effective_mass_matrix(), atol=1e-4)
+    env.core.dynamics.set_payload_com(PAYLOAD_COM)     # the nominal centre: 0.8 N m off
+    _, b_nominal = env.core.dynamics(state.q, np.zeros(7))
+    assert np.abs(b_nominal - truth).max() > 0.5
