@@ -3,7 +3,8 @@
     python scripts/distance_noise.py [--seconds 6] [--sigma 0.01]
 
 `human_crossing`, 1 kHz, thesis controller through the filter with KineticEnergyLimit
-(E_safe 0.05 J, K 50 N, d_safe 0.1 m, d_max 0.3 m). Chattering is the mean absolute change
+(E_safe 0.05 J, K 10 N — a braking force the arm can deliver under the filter's bounds —,
+d_safe 0.1 m, d_max 0.3 m). Chattering is the mean absolute change
 of the applied joint torques per step [N m], with raw and low-pass filtered distances
 (`KineticEnergyLimit(distance_filter=tau)`), beside the noiseless run. Measured in the simulator.
 """
@@ -29,7 +30,7 @@ def main():
     print("|---|---|---|---|---|---|")
     for label, sigma, tc in (("noiseless", 0.0, 0.0), ("raw", args.sigma, 0.0),
                              ("filtered 20 ms", args.sigma, 0.02), ("filtered 50 ms", args.sigma, 0.05)):
-        ke = KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30, distance_filter=tc)
+        ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30, distance_filter=tc)
         env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1,
                                     max_episode_steps=10**7), constraints=[ke])
         series, s = run(env, CartesianTracking(env), args.seconds, distance_noise=sigma, limit=ke.limit)
