@@ -48,7 +48,11 @@ class KineticEnergyLimit(ConstraintObject):
     Args:
         e_safe: energy allowed at d <= d_safe [J], or "iso" for the ISO/TS 15066 value of
             the body region of each pair.
-        k: slope K of the limit in the working zone, an equivalent braking force [N] (3.17).
+        k: slope K of the limit in the working zone, an equivalent braking force [N] (3.17);
+            it must be one the arm can deliver under the filter's bounds. Default 10 N: with
+            the LWR4's 5 rad/s^2 viability bounds the thesis' simulated 50 N overran the law
+            by 0.38 J in human_crossing (README); `estimate_braking_force` gives the torque
+            limits' value, an upper bound.
         d_safe: distance [m] below which the energy is at most e_safe.
         d_max: distance [m] beyond which the limit is e_c_max.
         e_c_max: energy allowed beyond d_max [J]; inf (default) drops those rows.
@@ -63,7 +67,7 @@ class KineticEnergyLimit(ConstraintObject):
     name = "kinetic_energy"
     soft = True
 
-    def __init__(self, e_safe=0.05, k: float = 50.0, d_safe: float = 0.10, d_max: float = 0.30,
+    def __init__(self, e_safe=0.05, k: float = 10.0, d_safe: float = 0.10, d_max: float = 0.30,
                  e_c_max: float = math.inf, formulation: str = "velocity", kinds=("human",),
                  bodies=None, distance_filter: float = 0.0, slack_weight: float = 1e6):
         if isinstance(e_safe, str):
