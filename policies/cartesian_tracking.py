@@ -29,6 +29,7 @@ import scipy.sparse as sp
 from policies.base import Policy, require_pick_place, split_obs
 from safe_hri_env.envs.pick_place import PAYLOAD_COM, PAYLOAD_SIDE, R_DOWN, home_configuration
 from safe_hri_env.robot import RobotModel
+from safe_hri_env.wrappers.safety_filter import find_safety_filter
 
 
 _SPARSE_SOLVERS = {"clarabel", "osqp", "scs", "piqp"}
@@ -59,7 +60,7 @@ class CartesianTracking(Policy):
         self.kp = float(kp)
         self.kd = 2.0 * np.sqrt(self.kp) if kd is None else float(kd)
         self.eps, self.w_posture, self.solver = float(eps), float(w_posture), solver
-        self.filter = _find_filter(env) if filter_rows else None
+        self.filter = find_safety_filter(env) if filter_rows else None
         if filter_rows and self.filter is None:
             raise ValueError("filter_rows=True needs a SafetyFilter in the env's wrapper chain")
         self.tau_min, self.tau_max = base.limits.tau_min, base.limits.tau_max
@@ -152,14 +153,3 @@ class CartesianTracking(Policy):
         ub = np.concatenate([prep.tau_hi, np.full(k, np.inf)])
         z = self._solve(Pz, qz, G=np.hstack([G, S]), h=h, lb=lb, ub=ub)
         return None if z is None else np.clip(z[:n], prep.tau_lo, prep.tau_hi)
-
-
-def _find_filter(env):
-    """The SafetyFilter in env's wrapper chain, or None."""
-    from safe_hri_env.wrappers import SafetyFilter
-    while env is not None:
-        if isinstance(env, SafetyFilter):
-            return env
-        env = getattr(env, "env", None)
-    return None
-

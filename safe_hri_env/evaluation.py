@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from safe_hri_env.constraints.energy_profile_limit import measured_task_energy
-
 
 def run(env, policy, seconds: float, seed: int = 0, distance_noise: float = 0.0, limit=None):
     """Roll `policy` for `seconds` of simulated time; returns (series dict of arrays, summary).
@@ -20,7 +18,7 @@ def run(env, policy, seconds: float, seed: int = 0, distance_noise: float = 0.0,
     limit: optional callable d -> E_lim [J] recorded beside the energy toward the human.
     Series: time, distance (to the human) and wall_distance [m], ke_toward_human and
     ke_toward_wall [J], force_human and force_wall [N], ee_error [m], ke_limit [J],
-    task_energy (3.28) per axis [J], pe_human and pe_wall: the controller's potential energy
+    pe_human and pe_wall: the controller's potential energy
     in contact (3.7), the force the robot exerts on the obstacle times its tracking error
     F . (X* - X) [J], torque applied [N m], intervened, limit_violation (a joint position or
     velocity outside its limits), robot_contact (the robot or its held object touches
@@ -37,14 +35,13 @@ def run(env, policy, seconds: float, seed: int = 0, distance_noise: float = 0.0,
             return rec
         base.safety_state = noisy
     out = {k: [] for k in ("time", "distance", "wall_distance", "ke_toward_human", "ke_toward_wall",
-                           "force_human", "force_wall", "ee_error", "ke_limit", "task_energy",
+                           "force_human", "force_wall", "ee_error", "ke_limit",
                            "pe_human", "pe_wall", "torque", "intervened", "limit_violation",
                            "robot_contact")}
     placements = 0
     try:
         obs, _ = env.reset(seed=seed)
         for _ in range(int(round(seconds / base.dt))):
-            rec = original()
             obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
             d = info["distance_to_human"]
             error = obs[20:23] - obs[14:17]
@@ -61,7 +58,6 @@ def run(env, policy, seconds: float, seed: int = 0, distance_noise: float = 0.0,
                              ("limit_violation", bool(info["q_limit_exceeded"] or info["v_limit_exceeded"])),
                              ("robot_contact", bool(info["robot_in_contact"])),
                              ("ke_limit", limit(d) if limit is not None else np.nan),
-                             ("task_energy", measured_task_energy(base, rec, base.v)),
                              ("torque", np.asarray(info["tau_applied"])),
                              ("intervened", bool(info["safety"]["intervened"]) if "safety" in info else False)):
                 out[key].append(val)

@@ -193,6 +193,7 @@ def test_a_controller_can_solve_under_the_rows_the_step_is_certified_against():
         raw_plain = plain.predict(obs)[0]
         action = in_qp.predict(obs)[0]
         prep = env.core._prepared[1]
+        assert env.constraint_rows() is prep           # asked again: the same rows
         assert len(calls) == k + 1                     # rows computed once for this step
         tau, tau_plain = action + prep.bias_offset, raw_plain + prep.bias_offset
         tol = 1e-6 * (1 + np.abs(prep.h))

@@ -86,14 +86,17 @@ class InteractionPhases(ConstraintObject):
             x[n:] = a
         return bool(np.any(rows.G @ x > rows.h - (1.0 - RELEASE_SLACK) * np.abs(rows.h)))
 
+    def _set_phase(self, phase: str, state) -> None:
+        if phase != self.phase:
+            self.transitions.append((float(state.extra.get("time", 0.0)), self.phase, phase))
+            self.phase = phase
+
     def _advance(self, contact: bool, state) -> None:
-        old = self.phase
         if contact:
-            self.phase = "contact"
+            self._set_phase("contact", state)
         elif self.phase == "contact":
-            self.phase, self._t_release = "release", 0.0
-        if self.phase != old:
-            self.transitions.append((float(state.extra.get("time", 0.0)), old, self.phase))
+            self._set_phase("release", state)
+            self._t_release = 0.0
 
     def compute(self, state, M, b) -> Constraint:
         self._advance(self.detect(state), state)
@@ -105,8 +108,7 @@ class InteractionPhases(ConstraintObject):
             if self.phase == "release":
                 self._t_release = 0.0 if self._binds(rows, state) else self._t_release + state.dt
                 if self._t_release >= self.release_time:
-                    self.phase = "approach"
-                    self.transitions.append((float(state.extra.get("time", 0.0)), "release", "approach"))
+                    self._set_phase("approach", state)
                     rows = Constraint.empty(state.q.shape[0])
             parts.append(rows)
         parts = [p for p in parts if not p.inactive]

@@ -390,23 +390,25 @@ class PickPlaceEnv(MujocoEnv, EzPickle):
                 other = g1
             else:
                 continue
-            if other not in robot:
-                self.robot_in_contact = True
+            if other in robot:
+                continue                      # self-contact
+            self.robot_in_contact = True
+            kind = "human" if other in self.geom_region else "wall" if other == self.wall_geom else None
+            if kind is None:
+                continue                      # a station, the table
             mujoco.mj_contactForce(m, d, i, f6)
             fn = abs(f6[0])
-            kind = "human" if other in self.geom_region else "wall" if other == self.wall_geom else None
-            if kind is not None:
-                # f6 is in the contact frame (rows of c.frame): the force geom1 exerts on geom2
-                f = c.frame.reshape(3, 3).T @ f6[:3]
-                vectors[kind] += f if other == g2 else -f
-            if other in self.geom_region:
-                f_human += fn
-                r = self.geom_region[other]
-                by_region[r] = by_region.get(r, 0.0) + fn
-                if fn > f_best:
-                    region, f_best = r, fn
-            elif other == self.wall_geom:
+            # f6 is in the contact frame (rows of c.frame): the force geom1 exerts on geom2
+            f = c.frame.reshape(3, 3).T @ f6[:3]
+            vectors[kind] += f if other == g2 else -f
+            if kind == "wall":
                 f_wall += fn
+                continue
+            f_human += fn
+            r = self.geom_region[other]
+            by_region[r] = by_region.get(r, 0.0) + fn
+            if fn > f_best:
+                region, f_best = r, fn
         return f_human, f_wall, region
 
     def _energy_toward(self, pair) -> tuple[float, float]:

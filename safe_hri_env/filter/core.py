@@ -105,8 +105,8 @@ class FilterReport:
 class Prepared:
     """What a step is certified against: the filter's model (M, b, M^-1) of the total torque,
     the viability bounds on the acceleration (lo > hi somewhere when they cannot all hold),
-    the torque bounds, and the constraint rows in torque space ``G tau <= h`` (soft mask,
-    names, slack weights)."""
+    the torque bounds, the constraint rows in torque space ``G tau <= h`` (soft mask, names,
+    slack weights), and the state's bias offset (total torque = action * gear + offset)."""
 
     M: np.ndarray
     b: np.ndarray
@@ -313,15 +313,19 @@ class FilterCore:
         G, h, soft, names, weights = self.rows(state, M, b, Minv)
         self.timing["dynamics"] += t1 - t0
         self.timing["bounds"] += t2 - t1
-        prep = Prepared(M, b, Minv, lo, hi, tau_lo, tau_hi, G, h, soft, names, weights)
+        prep = Prepared(M, b, Minv, lo, hi, tau_lo, tau_hi, G, h, soft, names, weights, state.bias_offset)
         self._prepared = (state, prep)
         return prep
+
+    def prepared_for(self, state: FilterState) -> Prepared:
+        """`prepare(state)`, or its result already computed for this very state object."""
+        cached = self._prepared
+        return cached[1] if cached is not None and cached[0] is state else self.prepare(state)
 
     def certify(self, state: FilterState, raw_torque: np.ndarray):
         """(safe total torque [N m], FilterReport) for the raw total torque."""
         L = self.limits
-        cached = self._prepared
-        prep = cached[1] if cached is not None and cached[0] is state else self.prepare(state)
+        prep = self.prepared_for(state)
         self._prepared = None
         M, b, Minv, lo, hi = prep.M, prep.b, prep.Minv, prep.lo, prep.hi
         tau_lo, tau_hi, G, h, soft, names, weights = (prep.tau_lo, prep.tau_hi, prep.G, prep.h, prep.soft,

@@ -148,8 +148,8 @@ class PinocchioDynamics:
         if self._payload is None:
             return
         com = np.asarray(com, float)
-        if self._payload_com is not None and np.allclose(com, self._payload_com, atol=1e-9):
-            return
+        if self._payload_com is not None and np.array_equal(com, self._payload_com):
+            return                            # called every step; changes at a grasp only
         mass, side = self._payload
         loaded = self._models[True][0]
         loaded.inertias[loaded.njoints - 1] = self._last_inertia + pin.Inertia(

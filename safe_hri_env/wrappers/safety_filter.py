@@ -217,8 +217,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         Total torque = action * gear + `bias_offset` of the state (the env's gravity
         compensation), exposed as `Prepared.bias_offset`."""
         state = self._state_now()
-        prep = self.core.prepare(state)
-        prep.bias_offset = state.bias_offset
+        prep = self.core.prepared_for(state)
         self._pending = (self._stamp(), state)
         return prep
 
@@ -285,6 +284,15 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     def counts(self) -> dict:
         """Steps, interventions, relaxed and fallback counts since the last reset."""
         return dict(self.core.counts)
+
+
+def find_safety_filter(env):
+    """The SafetyFilter in `env`'s wrapper chain (env itself included), or None."""
+    while env is not None:
+        if isinstance(env, SafetyFilter):
+            return env
+        env = getattr(env, "env", None)
+    return None
 
 
 def _rebuild(env, kwargs):

@@ -30,6 +30,7 @@ import numpy as np
 
 from safe_hri_env.constraints.iso_ts_15066 import force_limit
 from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit
+from safe_hri_env.wrappers.safety_filter import find_safety_filter
 
 COST_TERMS = ("position", "velocity", "torque", "kinetic_energy", "force")
 HARD_TERMS = ("position", "velocity", "torque")
@@ -42,15 +43,11 @@ _KE_TOLERANCE = 1e-9
 
 def _kinetic_limit_in_chain(env):
     """The KineticEnergyLimit of a SafetyFilter wrapped by `env`, or None."""
-    e = env
-    while isinstance(e, gym.Wrapper):
-        core = getattr(e, "core", None)
-        if core is not None and hasattr(core, "constraints"):
-            for con in core.constraints:
-                for c in (con, getattr(con, "kinetic", None)):
-                    if isinstance(c, KineticEnergyLimit):
-                        return c
-        e = e.env
+    filt = find_safety_filter(env)
+    for con in filt.core.constraints if filt is not None else ():
+        for c in (con, getattr(con, "kinetic", None)):
+            if isinstance(c, KineticEnergyLimit):
+                return c
     return None
 
 
