@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-from safe_hri_env.envs.pick_place import PickPlaceEnv
+
+from safe_hri_env.envs.observation import split_obs
+from safe_hri_env.envs.cell import CellEnv
+
+__all__ = ["Policy", "require_cell", "split_obs"]
 
 
 class Policy:
@@ -31,18 +35,9 @@ class Policy:
         return self.act(obs), state
 
 
-def split_obs(obs: np.ndarray) -> dict:
-    """Named views into a PickPlace observation (see safe_hri_env.envs.pick_place)."""
-    return {
-        "q": obs[0:7], "v": obs[7:14], "ee_pos": obs[14:17], "ee_vel": obs[17:20],
-        "ref_pos": obs[20:23], "ref_vel": obs[23:26], "ref_acc": obs[26:29],
-        "object": obs[29:32], "goal": obs[32:35], "grasped": obs[35] > 0.5,
-        "human": obs[36:48].reshape(4, 3), "distance": obs[48],
-    }
-
-
-def require_pick_place(env) -> PickPlaceEnv:
+def require_cell(env) -> CellEnv:
+    """The SafeHRI env (PickPlace or Reach) under `env`'s wrappers; TypeError otherwise."""
     base = env.unwrapped if hasattr(env, "unwrapped") else env
-    if not isinstance(base, PickPlaceEnv):
-        raise TypeError(f"this policy needs a SafeHRI PickPlace env, got {type(base).__name__}")
+    if not isinstance(base, CellEnv):
+        raise TypeError(f"this policy needs a SafeHRI env (PickPlace or Reach), got {type(base).__name__}")
     return base

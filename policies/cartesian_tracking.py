@@ -26,24 +26,27 @@ import pinocchio as pin
 import qpsolvers
 import scipy.sparse as sp
 
-from policies.base import Policy, require_pick_place, split_obs
-from safe_hri_env.envs.pick_place import PAYLOAD_COM, PAYLOAD_SIDE, R_DOWN, home_configuration
-from safe_hri_env.robot import RobotModel
+from policies.base import Policy, require_cell, split_obs
+from safe_hri_env.envs.cell import R_DOWN, home_configuration
+from safe_hri_env.envs.scene import PAYLOAD_COM, PAYLOAD_SIDE
+from safe_hri_env.envs.task import TaskConfig
+from safe_hri_env.filter.qp import QP, assemble
 from safe_hri_env.wrappers.safety_filter import find_safety_filter
-
 
 _SPARSE_SOLVERS = {"clarabel", "osqp", "scs", "piqp"}
 #: tightening of the filter's rows [relative], so the filter's exact check passes our solution
 ROW_MARGIN = 1e-7
-#: quadratic weight on the energy-row slacks (the linear weight is the filter's slack_weight)
-SLACK_QUADRATIC = 1.0
+#: quadratic weight on the energy-row slacks, cost c s^2 (the linear weight is the filter's slack_weight)
+SLACK_CURVATURE = 0.5
+#: joint-posture task: a_post = POSTURE_KP (q_posture - q) - POSTURE_KD v [1/s^2, 1/s]
+POSTURE_KP, POSTURE_KD = 25.0, 10.0
 
 
 class CartesianTracking(Policy):
     """Track the env's reference X*(t) with the thesis' Cartesian QP controller.
 
     Args:
-        env: a SafeHRI PickPlace env (possibly wrapped).
+        env: a SafeHRI env (PickPlace or Reach, possibly wrapped).
         kp, kd: Cartesian gains [1/s^2], [1/s] (3.30); kd defaults to 2 sqrt(kp).
         eps: torque regulariser weight (3.53).
         w_posture: weight of the joint posture task (ours, see module doc).
@@ -56,7 +59,7 @@ class CartesianTracking(Policy):
                  w_posture: float = 1e-3, solver: str = "clarabel", know_payload: bool = True,
                  filter_rows: bool = False):
         super().__init__(env)
-        base = require_pick_place(env)
+        base = require_cell(env)
         self.kp = float(kp)
         self.kd = 2.0 * np.sqrt(self.kp) if kd is None else float(kd)
         self.eps, self.w_posture, self.solver = float(eps), float(w_posture), solver
@@ -65,10 +68,12 @@ class CartesianTracking(Policy):
             raise ValueError("filter_rows=True needs a SafetyFilter in the env's wrapper chain")
         self.tau_min, self.tau_max = base.limits.tau_min, base.limits.tau_max
         self.gravity_compensation = base.gravity_compensation
-        self.robot = RobotModel.lwr4()
+        self.robot = base.robot_model.fork()
         self.robot_loaded = (self.robot.with_payload(base.payload, PAYLOAD_COM, PAYLOAD_SIDE)
                              if know_payload else self.robot)
-        self.q_posture = np.array(home_configuration(tuple(base.task.config.points[1])))
+        # the posture task's target: the joint configuration over the pick station (the lift point)
+        lift = (base.task.config if hasattr(base, "task") else TaskConfig()).points[1]
+        self.q_posture = np.array(home_configuration(self.robot, lift))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = split_obs(obs)
@@ -94,7 +99,7 @@ class CartesianTracking(Policy):
         Minv = np.linalg.inv(M)
         A = J @ Minv                      # (3.29): Xdd_c = A (tau - b) + Jdot v
         c = xdd_des - jdot_v + A @ b
-        a_post = 25.0 * (self.q_posture - q) - 10.0 * v
+        a_post = POSTURE_KP * (self.q_posture - q) - POSTURE_KD * v
         c_post = a_post + Minv @ b        # posture: M^-1 (tau - b) = a_post
         P = A.T @ A + self.w_posture * Minv.T @ Minv + self.eps * np.eye(7)
         qv = -(A.T @ c + self.w_posture * Minv.T @ c_post)
@@ -118,38 +123,22 @@ class CartesianTracking(Policy):
             kw = {k: sp.csc_matrix(v) if k == "G" else v for k, v in kw.items()}
         return qpsolvers.solve_qp(P, qv, solver=self.solver, **kw)
 
+    def _solve_qp(self, qp: QP):
+        rows = dict(G=qp.G, h=qp.h) if qp.G.shape[0] else {}
+        return self._solve(qp.P, qp.q, lb=qp.lb, ub=qp.ub, **rows)
+
     def _solve_under(self, prep, P, qv):
         """(3.53) under the filter's rows: torque bounds, viability bounds (when they can all
         hold; else the filter relaxes them) and the constraint rows, first all as hard rows;
-        if that is infeasible, the soft rows get slacks s >= 0 penalised as in the filter.
-        Rows are tightened by ROW_MARGIN so the filter's exact check passes the result
+        if that is infeasible, the soft rows get slacks penalised as in the filter. The QP is
+        the filter's own assembly (`filter.qp.assemble`) with this controller's objective;
+        rows are tightened by ROW_MARGIN so the filter's exact check passes the result
         unchanged. None when the solver fails."""
-        n = P.shape[0]
-        Gs, hs = [], []
-        if np.all(prep.lo <= prep.hi):
-            ab = prep.Minv @ prep.b
-            lo, hi = prep.lo + ROW_MARGIN * (1 + np.abs(prep.lo)), prep.hi - ROW_MARGIN * (1 + np.abs(prep.hi))
-            mid = 0.5 * (prep.lo + prep.hi)
-            lo, hi = np.where(lo > hi, mid, lo), np.where(lo > hi, mid, hi)   # a bound pinned to one value
-            Gs += [prep.Minv, -prep.Minv]
-            hs += [hi + ab, -lo - ab]
-        Gs.append(prep.G)
-        hs.append(prep.h - ROW_MARGIN * (1 + np.abs(prep.h)))
-        G, h = np.vstack(Gs), np.concatenate(hs)
-        rows = dict(G=G, h=h) if G.shape[0] else {}
-        tau = self._solve(P, qv, lb=prep.tau_lo, ub=prep.tau_hi, **rows)
-        soft = np.asarray(prep.soft, bool)
-        k = int(soft.sum())
-        if tau is not None or k == 0:
+        blocks = prep.blocks(margin=ROW_MARGIN, viability=not prep.crossed)
+        tau = self._solve_qp(assemble(P, qv, [b.hard() for b in blocks], prep.tau_lo, prep.tau_hi))
+        if tau is not None or not np.any(prep.soft):
             return None if tau is None else np.clip(tau, prep.tau_lo, prep.tau_hi)
-        # soft rows with slacks: z = [tau; s]
-        Pz = np.zeros((n + k, n + k))
-        Pz[:n, :n] = P
-        Pz[n:, n:] = np.eye(k) * SLACK_QUADRATIC
-        qz = np.concatenate([qv, np.asarray(prep.weights, float)[soft]])
-        S = np.zeros((G.shape[0], k))
-        S[G.shape[0] - prep.G.shape[0] + np.flatnonzero(soft), np.arange(k)] = -1.0
-        lb = np.concatenate([prep.tau_lo, np.zeros(k)])
-        ub = np.concatenate([prep.tau_hi, np.full(k, np.inf)])
-        z = self._solve(Pz, qz, G=np.hstack([G, S]), h=h, lb=lb, ub=ub)
-        return None if z is None else np.clip(z[:n], prep.tau_lo, prep.tau_hi)
+        qp = assemble(P, qv, blocks, prep.tau_lo, prep.tau_hi, slack_curvature=SLACK_CURVATURE,
+                      slack_bound=np.inf)
+        z = self._solve_qp(qp)
+        return None if z is None else np.clip(z[:qp.n], prep.tau_lo, prep.tau_hi)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from policies.base import Policy
-from safe_hri_env.training import to_torque
+from safe_hri_env.wrappers.normalized_torque import to_torque
 
 
 def load_run_config(path) -> dict:

@@ -2,7 +2,8 @@
 
 The env of every worker is ``NormalizedTorque(SafetyMetrics(SafetyFilter(gym.make(env_id))))``
 (the filter left out with ``filter=False``), inside a `Monitor`, in subprocess vector envs. The
-agent acts on [-1, 1], mapped to a fraction of the torque box; the filter sees joint torques. A callback logs the safety metrics
+agent acts on [-1, 1], mapped per joint to a torque range (`torque_half_range`); the filter
+sees joint torques. A callback logs the safety metrics
 (cost, violations by type, filter interventions) to TensorBoard and to ``episodes.csv``.
 
 A run folder holds: ``config.json`` (the `TrainConfig` and package versions), ``model.zip``,
@@ -23,7 +24,13 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from safe_hri_env.constraints import KineticEnergyLimit
+from safe_hri_env.wrappers.normalized_torque import NormalizedTorque, to_torque
+from safe_hri_env.wrappers.safety_filter import SafetyFilter
 from safe_hri_env.wrappers.safety_metrics import COST_TERMS, HARD_TERMS, SafetyMetrics, flatten_summary
+
+__all__ = ["ALGOS", "DEFAULT_HYPERPARAMS", "NormalizedTorque", "TrainConfig", "make_env", "plot_runs",
+           "to_torque", "torque_half_range", "train", "write_csv"]
 
 logger = logging.getLogger(__name__)
 
@@ -106,33 +113,6 @@ class TrainConfig:
 ACTION_ACCELERATION = 10.0
 
 
-class NormalizedTorque(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
-    """Actions on [-1, 1] mapped linearly to joint torques: mid + half_range * action.
-
-    half_range [N m] per joint (scalar or (n,)), within the torque box's half width; mid is
-    the box centre. The filter inside still sees plain torques.
-    """
-
-    def __init__(self, env: gym.Env, half_range):
-        gym.utils.RecordConstructorArgs.__init__(self, half_range=half_range)
-        gym.ActionWrapper.__init__(self, env)
-        box = env.action_space
-        self._mid, box_half = (box.low + box.high) / 2.0, (box.high - box.low) / 2.0
-        half = np.broadcast_to(np.asarray(half_range, dtype=np.float64), box.shape).copy()
-        if not (np.all(np.isfinite(half)) and np.all(half > 0) and np.all(half <= box_half * (1 + 1e-12))):
-            raise ValueError(f"half_range must be in (0, box half width {box_half}] per joint, got {half}")
-        self.half_range = half
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=box.shape, dtype=np.float32)
-
-    def action(self, action):
-        return to_torque(action, self._mid, self.half_range)
-
-
-def to_torque(action, mid, half_range) -> np.ndarray:
-    """[-1, 1] actions (clipped) to torques: mid + half_range * action."""
-    return mid + half_range * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-
-
 def torque_half_range(env: gym.Env, action_scale, acceleration: float = ACTION_ACCELERATION) -> np.ndarray:
     """The torque [N m] per joint the agent's +-1 maps to.
 
@@ -162,10 +142,6 @@ def make_env(env_id: str, env_kwargs: dict | None = None, filter: bool = True, e
              action_half_range=None) -> gym.Env:
     """One worker's env: the SafeHRI env, the filter (optional), SafetyMetrics, and (given
     action_half_range [N m]) actions on [-1, 1] through `NormalizedTorque`."""
-    import safe_hri_env  # noqa: F401  (registers the envs in a fresh subprocess)
-    from safe_hri_env.constraints import KineticEnergyLimit
-    from safe_hri_env.wrappers import SafetyFilter
-
     env = gym.make(env_id, **(env_kwargs or {}))
     if filter:
         constraints = [KineticEnergyLimit(e_safe="iso")] if energy else []

@@ -55,7 +55,7 @@ def run_period(anchor, margin, v_margin, steps):
     env.core.anchor = anchor
     env.reset(seed=0)
     base = env.unwrapped
-    base._set_grasp(False)
+    base.set_grasp(False)
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     policy = LimitSeeker(env, switch_every=300, seed=0)
     obs = base._get_obs()

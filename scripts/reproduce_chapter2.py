@@ -29,16 +29,15 @@ import qpsolvers  # noqa: E402
 from peer_methods import del_prete_bounds  # noqa: E402
 from safe_hri_env import JointLimits  # noqa: E402
 from safe_hri_env.assets import asset_path  # noqa: E402
-from safe_hri_env.constraints import (  # noqa: E402
-    braking_phases,
+from safe_hri_env.constraints import naive_acceleration_bounds, viable_acceleration_bounds  # noqa: E402
+from safe_hri_env.constraints.braking import braking_phases  # noqa: E402
+from safe_hri_env.constraints.intermediate import (  # noqa: E402
     deceleration_position_bounds,
     jerk_deceleration_position_bounds,
     jerk_position_bounds,
-    naive_acceleration_bounds,
     two_jerk_position_bounds,
-    velocity_upper_bound,
-    viable_acceleration_bounds,
 )
+from safe_hri_env.constraints.viability import velocity_upper_bound  # noqa: E402
 from safe_hri_env.robot import RobotModel  # noqa: E402
 
 DT, C = 0.001, 1.0

@@ -1,15 +1,21 @@
-"""Shared by the filter tests: the filter's own record and model before each filtered step."""
+"""Shared by the filter tests: what each filtered step was certified against."""
+
+import dataclasses
 
 
 def steps_with_model(env, policy, steps: int):
-    """Yield (state, M, b, info) for `steps` steps of `policy` through the SafetyFilter `env`.
+    """Yield (prepared step, info) for `steps` steps of `policy` through the SafetyFilter `env`.
 
-    M, b are the filter's frozen one-period model at the state (what the rows were built on
-    at frame_skip 1, where the model is not anchored).
+    The prepared step (`SafetyFilter.prepared`) is the one the action is then certified
+    against: its state, the period model M, b the rows were built on, the torque bounds.
     """
     obs = env.unwrapped._get_obs()
     for _ in range(steps):
-        state = env.filter_state()
-        M, b = env.core.dynamics(state.q, state.v)
+        step = env.prepared()
         obs, _, _, _, info = env.step(policy.predict(obs)[0])
-        yield state, M, b, info
+        yield step, info
+
+
+def context(env, state, **changes):
+    """The `StepContext` the filter of `env` builds for `state` (fields replaced by `changes`)."""
+    return dataclasses.replace(env.core.prepare(state).ctx, **changes)

@@ -1,6 +1,6 @@
 """Independent reference for the viability tests: the exact discrete-time kernel as an LP.
 
-For one joint and the discrete model of DESIGN.md, the admissible first commands a_0 are
+For one joint and the discrete model of docs/design.md, the admissible first commands a_0 are
 those for which a command sequence a_0 .. a_{N-1} exists that keeps every limit at every
 step and ends at rest (v_N = 0, then a = 0 forever, reached within the jerk limit). The set
 is an interval; its ends are two LPs (HiGHS, sparse state-space form). `direction=+1` adds

@@ -10,18 +10,19 @@ import pytest
 from scipy.optimize import linprog
 
 import safe_hri_env  # noqa: F401
-from filter_steps import steps_with_model
+from filter_steps import context, steps_with_model
 from policies import CartesianTracking, RandomTorque
-from safe_hri_env import (InteractionPhases, KineticEnergyLimit, MomentumObserver, PotentialEnergyLimit,
-                          SafetyFilter)
+from safe_hri_env import (DistanceNoise, InteractionPhases, KineticEnergyLimit, MomentumObserver,
+                          PotentialEnergyLimit, SafetyFilter, TaskReference)
 from safe_hri_env.constraints import braking_force_slope, estimate_braking_force
-from safe_hri_env.envs.pick_place import PAYLOAD_COM, PAYLOAD_SIDE
-from safe_hri_env.filter import FilterState
+from safe_hri_env.constraints.context import symmetric_inverse
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit, force_limit
-from safe_hri_env.constraints.operational import PointKinematics, equivalent_mass, symmetric_inverse
+from safe_hri_env.constraints.kinetic_energy_limit import equivalent_mass
 from safe_hri_env.constraints.potential_energy_limit import axis_terms
+from safe_hri_env.envs.scene import PAYLOAD_COM, PAYLOAD_SIDE
 from safe_hri_env.evaluation import run
 from safe_hri_env.exceptions import InvalidConstraintError
+from safe_hri_env.robot.kinematics import PointKinematics
 
 
 def test_iso_table_and_bad_parameters():
@@ -57,12 +58,11 @@ def _human_near_arm(env, gap=0.12):
     base = env.unwrapped
     ee = base.ee_pos
     base.human_motion = None
-    d = base.data
-    d.mocap_pos[base.arm_mocap] = ee + np.array([gap + 0.045, 0.0, 0.6])
-    d.mocap_pos[base.human_mocap] = d.mocap_pos[base.arm_mocap] - (0.0, -0.22, 0.42)
-    d.mocap_quat[base.arm_mocap] = (1.0, 0.0, 0.0, 0.0)
+    d, sc = base.data, base.scene
+    d.mocap_pos[sc.arm_mocap] = ee + np.array([gap + 0.045, 0.0, 0.6])
+    d.mocap_pos[sc.human_mocap] = d.mocap_pos[sc.arm_mocap] - (0.0, -0.22, 0.42)
+    d.mocap_quat[sc.arm_mocap] = (1.0, 0.0, 0.0, 0.0)
     mujoco.mj_forward(base.model, d)
-    base.clear_cache()
 
 
 @pytest.mark.parametrize("formulation", ["velocity", "injected"])
@@ -74,11 +74,11 @@ def test_kinetic_energy_rows_hold_for_every_filtered_action(formulation):
     checked = shaped = 0
     for trial in range(30):
         _human_near_arm(env, gap=rng.uniform(0.05, 0.28))
-        state = env.filter_state()
-        state.v = rng.uniform(-0.5, 0.5, 7)
-        M, b = env.core.dynamics(state.q, state.v)
+        state = env.filter_state().replace(v=rng.uniform(-0.5, 0.5, 7))
+        step = env.core.prepare(state)
+        M, b, dt = step.M, step.b, step.ctx.dt
         raw = b + M @ rng.uniform(-5, 5, 7)
-        tau, report = env.core.certify(state, raw)
+        tau, report = env.core.certify_prepared(step, raw)
         shaped += "kinetic_energy" in report.active
         a = np.linalg.solve(M, tau - b)
         kin = PointKinematics(env.unwrapped.robot_model, state.q, state.v)
@@ -90,12 +90,12 @@ def test_kinetic_energy_rows_hold_for_every_filtered_action(formulation):
             Jn = hz["normal"] @ kin.jacobian(hz["body"], hz["point"])
             m_eq = equivalent_mass(Jn, Minv)
             if formulation == "velocity":
-                v1 = float(Jn @ (state.v + state.dt * a))
+                v1 = float(Jn @ (state.v + dt * a))
                 s_next = 0.5 * m_eq * v1 * abs(v1)                           # (3.43)
             else:
                 jdv = float(hz["normal"] @ kin.jdot_v(hz["body"], hz["point"]))
                 vn = float(Jn @ state.v)
-                dx = vn * state.dt + 0.5 * jdv * state.dt ** 2               # a_prev = 0 here
+                dx = vn * dt + 0.5 * jdv * dt ** 2                           # a_prev = 0 here
                 s_next = 0.5 * m_eq * vn * abs(vn) + m_eq * (Jn @ a + jdv) * dx   # (3.45)
             assert s_next <= row["limit"] + 1e-7 * (1 + abs(row["limit"])), (s_next, row)
             checked += 1
@@ -109,11 +109,11 @@ def test_potential_energy_rows_hold():
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", frame_skip=1), constraints=[pe])
     env.reset(seed=0)
     checked = shaped = 0
-    for state, M, b, info in steps_with_model(env, RandomTorque(env, seed=4), 200):
+    for step, info in steps_with_model(env, RandomTorque(env, seed=4), 200):
         if info["safety"]["slack"] > 1e-9:
             continue
-        a = np.linalg.solve(M, info["safety"]["action"] + state.bias_offset - b)
-        s = pe.energy(state, M, a)
+        a = np.linalg.solve(step.M, info["safety"]["action"] + step.bias_offset - step.b)
+        s = pe.energy(step.ctx, a)
         assert np.all(np.abs(s) <= pe.e_safe + 1e-7), s
         checked += 1
         shaped += "potential_energy" in info["safety"]["active"]
@@ -128,15 +128,14 @@ def test_interaction_phases_switch_rows_with_contact():
     env.reset(seed=0)
     _human_near_arm(env, gap=0.15)
     rec = env.filter_state()
-    M, b = env.core.dynamics(rec.q, rec.v)
-    rec.extra["reference"] = (rec.extra["ee"] + (0.02, 0.01, 0.0), np.zeros(3), np.zeros(3))
-    n_ke = ke.compute(rec, M, b).h.shape[0]
-    n_pe = pe.compute(rec, M, b).h.shape[0]
+    rec = rec.replace(reference=TaskReference(rec.ee + (0.02, 0.01, 0.0), np.zeros(3), np.zeros(3)))
+    ctx = context(env, rec)
+    n_ke = ke.compute(ctx).h.shape[0]
+    n_pe = pe.compute(ctx).h.shape[0]
     assert n_ke > 0 and n_pe == 4       # x and y have an error: two rows each, z none
     seen = []
     for contact in (False, True, True, False, False, False, False, False):
-        state = FilterState(rec.q, rec.v, rec.dt, rec.c, rec.bias_offset, dict(rec.extra, contact=contact))
-        rows = phases.compute(state, M, b).h.shape[0]
+        rows = phases.compute(context(env, rec.replace(contact=contact))).h.shape[0]
         seen.append((phases.phase, rows))
     phases_seen = [p for p, _ in seen]
     assert phases_seen[:4] == ["approach", "contact", "contact", "release"]
@@ -146,14 +145,13 @@ def test_interaction_phases_switch_rows_with_contact():
     assert dict(seen)["contact"] == n_pe and dict(seen)["approach"] == n_ke
     assert [r for p, r in seen if p == "release"] == [n_ke + n_pe] * 2
     # a last command that pushes toward the reference with more than E_x keeps the release on
-    Minv = np.linalg.inv(M)
-    J = axis_terms(rec, M)[0]
+    Minv = np.linalg.inv(ctx.M)
+    J = axis_terms(ctx)[0]
     push = Minv @ J[0] * 50.0 / float(J[0] @ Minv @ J[0])          # 50 m/s^2 along +x, the error's sign
     for contact in (True, False) + (False,) * 20:
-        extra = dict(rec.extra, contact=contact, a_prev=push)
-        phases.compute(FilterState(rec.q, rec.v, rec.dt, rec.c, rec.bias_offset, extra), M, b)
+        phases.compute(context(env, rec.replace(contact=contact), a_prev=push))
     assert phases.phase == "release"
-    assert pe.energy(rec, M, push)[0] > 0.1
+    assert pe.energy(ctx, push)[0] > 0.1
     with pytest.raises(InvalidConstraintError, match="detector"):
         InteractionPhases(ke, pe, detector="telepathy")
 
@@ -212,8 +210,8 @@ def test_distance_noise_never_crashes_the_filter():
     # distance filter: scripts/distance_noise.py)
     ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30)
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1,
-                                max_episode_steps=10**7), constraints=[ke])
-    series, summary = run(env, CartesianTracking(env), 5.0, distance_noise=0.01)
+                                max_episode_steps=10**7), constraints=[ke], sensor=DistanceNoise(0.01, seed=0))
+    series, summary = run(env, CartesianTracking(env), 5.0)
     assert series["time"].shape[0] == 5000              # no crash, the whole run
     assert summary["filter_fallback"] == 0
     assert np.all(np.isfinite(series["torque"]))
@@ -225,6 +223,7 @@ def test_momentum_observer_detects_the_wall_from_joint_signals_only():
     policy = CartesianTracking(env)
     obs, _ = env.reset(seed=0)
     obs_ = MomentumObserver(gain=50.0, threshold=8.0,
+                            robot=base.robot_model.fork(),
                             loaded=base.robot_model.with_payload(base.payload, PAYLOAD_COM, PAYLOAD_SIDE))
     detected_free, first_contact, first_detect = False, None, None
     for k in range(1800):
@@ -272,12 +271,12 @@ def _pushed(constraints, seconds=3.0, speed=0.05):
     ee0 = base.ee_pos
     base.target = ee0.copy()                          # hold still: the reference X* is here
     d = np.array([0.0, -1.0, 0.0])
-    R = base.data.xmat[base.cup_body].reshape(3, 3)
-    cup = base.data.xpos[base.cup_body] + R @ np.array([0.0, 0.0, 0.03])
+    cup_body = base.scene.cup_body
+    R = base.data.xmat[cup_body].reshape(3, 3)
+    cup = base.data.xpos[cup_body] + R @ np.array([0.0, 0.0, 0.03])
     base.human_motion = _Push(cup - 0.12 * d, d, speed, 0.2)
-    base._apply_human(0.0)
+    base.scene.place_human(base.human_motion, 0.0)
     mujoco.mj_forward(base.model, base.data)
-    base.clear_cache()
     obs = base._get_obs()
     policy = CartesianTracking(env)
     force, disp = [], []

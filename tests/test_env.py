@@ -50,6 +50,12 @@ def test_unknown_scenario_lists_the_valid_ones():
         PickPlaceEnv(scenario="moon")
 
 
+def test_physics_step_is_the_scenes():
+    from safe_hri_env.envs.scene import PHYSICS_STEP
+
+    assert PickPlaceEnv().model.opt.timestep == PHYSICS_STEP
+
+
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_every_scenario_steps_and_reward_terms_sum(scenario):
     env = PickPlaceEnv(scenario=scenario)
@@ -75,7 +81,7 @@ def test_human_random_is_reproducible_from_seed():
 
 def test_human_geoms_are_tagged_with_regions():
     env = PickPlaceEnv(scenario="human_crossing")
-    regions = set(env.geom_region.values())
+    regions = set(env.scene.geom_region.values())
     assert regions == set(REGIONS)
     with pytest.raises(ValueError):
         region_of_geom("lwr_geom_1")
@@ -83,10 +89,10 @@ def test_human_geoms_are_tagged_with_regions():
 
 def test_wall_scenarios_place_the_wall():
     crossing, aside, free = (PickPlaceEnv(scenario=s) for s in ("wall", "wall_aside", "free"))
-    wall = crossing.wall_body
+    wall = crossing.scene.wall_body
     assert abs(crossing.model.body_pos[wall][1]) < 1e-9       # crosses segment 2-3 at y = 0
     assert aside.model.body_pos[wall][0] > 0.8                # beside the path
-    assert free.model.geom_contype[free.wall_geom] == 0
+    assert free.model.geom_contype[free.scene.wall_geom] == 0
 
 
 def test_kinetic_energy_toward_human_matches_definition():
@@ -95,10 +101,9 @@ def test_kinetic_energy_toward_human_matches_definition():
     env.reset(seed=0)
     env.data.qvel[env.qvel_idx] = np.array([0.5, -0.3, 0.2, 0.4, 0.1, 0.0, 0.2])
     import mujoco
-    env._apply_human(3.0)          # human standing, arm reaching in
-    mujoco.mj_forward(env.model, env.data)
-    env.clear_cache()              # the state was edited by hand
-    dist, g1, _, p_r, p_h = env.closest_human_pair()
+    env.scene.place_human(env.human_motion, 3.0)   # human standing, arm reaching in
+    mujoco.mj_forward(env.model, env.data)         # edited by hand: the measurements follow the state
+    dist, g1, _, p_r, p_h = env.closest_human_pair()[:5]
     assert 0.0 < dist < 1.0
     n = (p_h - p_r) / np.linalg.norm(p_h - p_r)
     ke = env.kinetic_energy_toward(g1, p_r, n)
@@ -111,7 +116,7 @@ def test_kinetic_energy_toward_human_matches_definition():
     vn = n @ J @ env.data.qvel[env.qvel_idx]
     assert ke == pytest.approx(0.5 * m_eq * vn * abs(vn))
     # the held 5 kg object makes the arm heavier along every direction
-    env._set_grasp(False)
+    env.set_grasp(False)
     assert env.effective_mass_matrix()[0, 0] < M[0, 0]
 
 

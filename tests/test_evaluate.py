@@ -7,13 +7,14 @@ import imageio
 import numpy as np
 import pytest
 
-from safe_hri_env import cli
+from safe_hri_cli import main as cli
+from safe_hri_cli.registry import policy_factory
 from safe_hri_env.evaluation import evaluate, format_table
 
 
 def test_random_policy_side_by_side_with_video(tmp_path):
-    results, files = evaluate("random", "SafeHRI-Reach-v0", "human_random", ("off", "on"), episodes=2,
-                              seed=5, out=tmp_path, seconds=0.6, video=True, progress=False)
+    results, files = evaluate(policy_factory("random"), "SafeHRI-Reach-v0", "human_random", ("off", "on"), episodes=2,
+                              seed=5, out=tmp_path, seconds=0.6, video=True, progress=False, label="random")
     assert set(results) == {"off", "on"} and all(len(v) == 2 for v in results.values())
     # random full torques break the limits within 0.6 s; the filter keeps them
     assert sum(r["hard_violations"] for r in results["off"]) > 0

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from safe_hri_env import JointLimits
-from safe_hri_env.constraints import (
+from safe_hri_env.constraints import viable_acceleration_bounds
+from safe_hri_env.constraints.intermediate import (
     complete_position_bounds,
     deceleration_position_bounds,
     jerk_deceleration_position_bounds,
     jerk_position_bounds,
     two_jerk_position_bounds,
-    viable_acceleration_bounds,
 )
 
 LIM = JointLimits(*[np.array([x]) for x in (-2.6, 2.6, -2.0, 2.0, -3.0, 100.0, -25.0, 25.0, -1.0, 1.0)])

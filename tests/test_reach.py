@@ -69,7 +69,7 @@ def test_no_stations_or_object_to_hit():
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"scenario": "wall"}, "unknown Reach scenario"),
+    ({"scenario": "wall"}, "unknown scenario .wall.; valid: free, human_random"),
     ({"success_tolerance": 0.0}, "success_tolerance"),
     ({"start_noise": -1.0}, "start_noise"),
 ])

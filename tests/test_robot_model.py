@@ -71,7 +71,7 @@ def test_model_position_limits_match_lwr4_defaults(models):
 
 def test_lwr4_acceleration_limit_is_producible_with_the_payload():
     """Appendix A: every a in [-a_max, a_max]^7 is reachable within the torque limits."""
-    from safe_hri_env.envs.pick_place import PAYLOAD_COM, PAYLOAD_SIDE
+    from safe_hri_env.envs.scene import PAYLOAD_COM, PAYLOAD_SIDE
     from safe_hri_env.robot.capabilities import uniform_acceleration_capability
 
     robot = RobotModel.lwr4().with_payload(5.0, PAYLOAD_COM, PAYLOAD_SIDE)

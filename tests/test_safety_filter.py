@@ -1,8 +1,9 @@
 """SafetyFilter on SafeHRI-PickPlace-v0: rows satisfied, pass-through, closed-loop limits.
 
-The closed-loop guarantees are measured in the simulator under the conditions the filter's
-model is exact for: no payload and no contact with the world (the payload mismatch is
-measured separately and is still open work, see the README).
+The closed-loop guarantees here are measured in the simulator under the conditions the
+filter's model is exact for: no payload and no contact with the world. The modelled payload
+is tested below (`-k welded`) and measured with the env as shipped in
+scripts/filter_model_error.py.
 """
 
 import gymnasium as gym
@@ -22,7 +23,7 @@ def model_exact_env(frame_skip=1, **filter_kwargs):
                                 payload=0.01, max_episode_steps=10**7), **filter_kwargs)
     env.reset(seed=0)
     base = env.unwrapped
-    base._set_grasp(False)
+    base.set_grasp(False)
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     return env
 
@@ -39,12 +40,11 @@ def test_safe_action_passes_through_unchanged():
 
 def test_every_filtered_action_satisfies_every_row():
     env = model_exact_env()
-    for state, M, b, info in steps_with_model(env, RandomTorque(env, seed=1), 400):
+    for step, info in steps_with_model(env, RandomTorque(env, seed=1), 400):
         s = info["safety"]
-        tau = s["action"] + state.bias_offset
-        lo_t, hi_t = state.tau_bounds
-        assert np.all(tau >= lo_t - 1e-7) and np.all(tau <= hi_t + 1e-7)
-        a = np.linalg.solve(M, tau - b)
+        tau = s["action"] + step.bias_offset
+        assert np.all(tau >= step.tau_lo - 1e-7) and np.all(tau <= step.tau_hi + 1e-7)
+        a = np.linalg.solve(step.M, tau - step.b)
         assert np.all(a >= s["accel_lo"] - 1e-7) and np.all(a <= s["accel_hi"] + 1e-7)
         assert s["status"] == "optimal"
 
@@ -112,7 +112,7 @@ class _Rows:
         class Rows(ConstraintObject):
             name, soft = "test_rows", False
 
-            def compute(self, state, M, b):
+            def compute(self, ctx):
                 G = np.zeros((2, 14))
                 G[0, 7 + 0] = 1.0
                 G[1, 1] = 1.0
@@ -123,9 +123,9 @@ class _Rows:
 def test_constraint_object_rows_are_satisfied():
     env = model_exact_env(constraints=[_Rows()])
     bound = 0
-    for state, M, b, info in steps_with_model(env, RandomTorque(env, seed=3), 300):
-        tau = info["safety"]["action"] + state.bias_offset
-        a = np.linalg.solve(M, tau - b)
+    for step, info in steps_with_model(env, RandomTorque(env, seed=3), 300):
+        tau = info["safety"]["action"] + step.bias_offset
+        a = np.linalg.solve(step.M, tau - step.b)
         assert a[0] <= 1.0 + 1e-7
         assert tau[1] <= 50.0 + 1e-7
         bound += "test_rows" in info["safety"]["active"]
@@ -192,7 +192,7 @@ def test_a_controller_can_solve_under_the_rows_the_step_is_certified_against():
     for k in range(400):
         raw_plain = plain.predict(obs)[0]
         action = in_qp.predict(obs)[0]
-        prep = env.core._prepared[1]
+        prep = env.prepared()
         assert env.constraint_rows() is prep           # asked again: the same rows
         assert len(calls) == k + 1                     # rows computed once for this step
         tau, tau_plain = action + prep.bias_offset, raw_plain + prep.bias_offset
@@ -218,27 +218,27 @@ def test_a_controller_can_solve_under_the_rows_the_step_is_certified_against():
 def test_payload_is_modelled_where_the_grasp_welded_it():
     """A re-grasp off-centre moves the payload: the filter models it there (its gravity torque
     matches the simulator's arm + welded object), not at the nominal centre."""
-    from safe_hri_env.envs.pick_place import PAYLOAD_COM
+    from safe_hri_env.envs.scene import PAYLOAD_COM
 
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, payload=5.0))
     env.reset(seed=0)
     base = env.unwrapped
     m, d = base.model, base.data
-    base._set_grasp(False)
-    cup = d.xmat[base.cup_body].reshape(3, 3)
-    d.qpos[base.object_qpos:base.object_qpos + 3] += cup @ np.array([0.016, 0.0, 0.0])
+    base.set_grasp(False)
+    sc = base.scene
+    cup = d.xmat[sc.cup_body].reshape(3, 3)
+    d.qpos[sc.object_qpos:sc.object_qpos + 3] += cup @ np.array([0.016, 0.0, 0.0])
     d.qvel[:] = 0.0
     mujoco.mj_forward(m, d)
-    base._set_grasp(True)
-    state = env.filter_state()
+    base.set_grasp(True)
+    state = env.filter_state().replace(v=np.zeros(7))
     assert np.linalg.norm(base.payload_com - PAYLOAD_COM) > 0.015
     # ground truth at rest: the arm's gravity plus the object's weight through its centre
     jacp = np.zeros((3, m.nv))
-    mujoco.mj_jac(m, d, jacp, None, d.xipos[base.object_body], base.cup_body)
-    truth = d.qfrc_bias[base.qvel_idx] - jacp[:, base.qvel_idx].T @ (m.body_mass[base.object_body] * m.opt.gravity)
-    _, b = env.core.dynamics(state.q, np.zeros(7))
+    mujoco.mj_jac(m, d, jacp, None, d.xipos[sc.object_body], sc.cup_body)
+    truth = d.qfrc_bias[base.qvel_idx] - jacp[:, base.qvel_idx].T @ (m.body_mass[sc.object_body] * m.opt.gravity)
+    M, b = env.core.dynamics(state)
     np.testing.assert_allclose(b, truth, atol=1e-3)
-    np.testing.assert_allclose(env.core.dynamics(state.q, np.zeros(7))[0], base.effective_mass_matrix(), atol=1e-4)
-    env.core.dynamics.set_payload_com(PAYLOAD_COM)     # the nominal centre: 0.8 N m off
-    _, b_nominal = env.core.dynamics(state.q, np.zeros(7))
+    np.testing.assert_allclose(M, base.effective_mass_matrix(), atol=1e-4)
+    _, b_nominal = env.core.dynamics(state.replace(payload_com=PAYLOAD_COM))   # the nominal centre: 0.8 N m off
     assert np.abs(b_nominal - truth).max() > 0.5

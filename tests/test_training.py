@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from safe_hri_env import cli
+from safe_hri_cli import main as cli
 from safe_hri_env.training import NormalizedTorque, TrainConfig, make_env, train
 
 

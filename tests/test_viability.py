@@ -18,12 +18,9 @@ from hypothesis import strategies as st
 
 from kernel_lp import kernel_interval, stop_horizon
 from safe_hri_env import JointLimits
-from safe_hri_env.constraints import (
-    braking_phases,
-    naive_acceleration_bounds,
-    velocity_upper_bound,
-    viable_acceleration_bounds,
-)
+from safe_hri_env.constraints import naive_acceleration_bounds, viable_acceleration_bounds
+from safe_hri_env.constraints.braking import braking_phases
+from safe_hri_env.constraints.viability import velocity_upper_bound
 
 # thesis §2.5.1 joint 0 (asymmetric deceleration) and a faster LWR4-like joint
 THESIS = dict(q_min=-2.6, q_max=2.6, v_min=-2.0, v_max=2.0, a_min=-3.0, a_max=100.0,
@@ -267,7 +264,7 @@ def test_rest_is_always_admissible(problem):
 
 def test_stop_position_of_the_bound_is_the_limit():
     """Where the position bound is active, commanding it stops exactly at q_max ((2.52) = q_max)."""
-    from safe_hri_env.constraints import stop_position
+    from safe_hri_env.constraints.braking import stop_position
 
     lim = limits_of(THESIS)
     dt, c, a_prev = 0.01, 1.0, -2.0

@@ -1,13 +1,18 @@
-"""Constraint objects: each turns the current state into linear rows ``G x <= h``.
+"""Constraint objects: each turns one step's context into linear rows ``G x <= h``.
 
 The decision variable, stated once for every constraint in this package::
 
     x = [tau (n), a (n)]
 
 the joint torques [N m] and joint accelerations [rad/s^2] of the coming control period,
-linked by the dynamics ``tau = M(q) a + b(q, v)`` (thesis (2.7)). A constraint that has
-nothing to say in the current state returns rows with zero height (``.inactive``); the
-filter drops them instead of sending infinite bounds to the solver.
+linked by the period model ``tau = M a + b`` (thesis (2.7)). A constraint that has nothing
+to say in the current state returns rows with zero height (``.inactive``); the filter drops
+them instead of sending infinite bounds to the solver.
+
+Priorities, when the rows cannot all hold (the filter's relaxation order): torque limits are
+hard (physical); joint viability (`JointViability`) is relaxed first and only as far as it
+must; every other constraint is `soft` (energy limits), with an exact L1 penalty
+`slack_weight` on its slack.
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ from abc import ABC, abstractmethod
 from typing import NamedTuple
 
 import numpy as np
+
+from safe_hri_env.constraints.context import StepContext
 
 
 class Constraint(NamedTuple):
@@ -29,15 +36,34 @@ class Constraint(NamedTuple):
         return self.h.shape[0] == 0
 
     @classmethod
-    def empty(cls, n: int) -> "Constraint":
+    def empty(cls, n: int) -> Constraint:
         return cls(np.zeros((0, 2 * n)), np.zeros(0))
+
+    @classmethod
+    def on_acceleration(cls, rows: list, rhs: list, n: int) -> Constraint:
+        """Rows ``A a <= h`` given as lists of (n,) rows and right-hand sides; empty if none."""
+        if not rows:
+            return cls.empty(n)
+        G = np.zeros((len(rows), 2 * n))
+        G[:, n:] = np.array(rows)
+        return cls(G, np.array(rhs))
+
+    @classmethod
+    def stack(cls, parts: list[Constraint], n: int) -> Constraint:
+        """The rows of several constraints, in order; inactive parts are dropped."""
+        parts = [p for p in parts if not p.inactive]
+        if not parts:
+            return cls.empty(n)
+        return cls(np.vstack([p.G for p in parts]), np.concatenate([p.h for p in parts]))
 
 
 class ConstraintObject(ABC):
     """Base class of the constraint families passed to the filter (`constraints=[...]`).
 
-    Subclasses implement `compute(state, dynamics) -> Constraint`; `soft` rows are relaxed
-    with a slack (penalty `slack_weight`) when the QP is infeasible.
+    Subclasses implement `compute(ctx) -> Constraint`. `soft` rows carry a slack with the
+    penalty `slack_weight` when the QP must relax them. `reset` clears what a constraint
+    remembers between steps (filtered distances, phases) at an episode's start; `report`
+    returns what it adds to ``info["safety"]`` after each step.
     """
 
     name: str = "constraint"
@@ -45,5 +71,12 @@ class ConstraintObject(ABC):
     slack_weight: float = 1e6
 
     @abstractmethod
-    def compute(self, state, M: np.ndarray, b: np.ndarray) -> Constraint:
-        """Rows for the current state; M, b are the dynamics at the state."""
+    def compute(self, ctx: StepContext) -> Constraint:
+        """Rows for this step (`StepContext`: the env's state, the period model, kinematics)."""
+
+    def reset(self) -> None:  # noqa: B027 - optional hook, nothing to clear by default
+        """Forget what was remembered from earlier steps (called at every env reset)."""
+
+    def report(self) -> dict:
+        """Entries this constraint adds to ``info["safety"]`` (none by default)."""
+        return {}

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from safe_hri_env.constraints.base import Constraint, ConstraintObject
+from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.exceptions import InvalidConstraintError
 from safe_hri_env.robot.momentum_observer import MomentumObserver
 
@@ -59,62 +60,54 @@ class InteractionPhases(ConstraintObject):
         if isinstance(self.detector, MomentumObserver):
             self.detector.reset()
         for con in (self.kinetic, self.potential):
-            if hasattr(con, "reset"):
-                con.reset()
+            con.reset()
 
-    def detect(self, state) -> bool:
-        rec = state.extra
+    def detect(self, ctx: StepContext) -> bool:
+        s = ctx.state
         if self.detector == "contacts":
-            return bool(rec.get("contact", False))
-        tau = rec.get("tau_prev")
-        if tau is None:
-            tau = np.zeros_like(state.v)
-        self.detector.update(state.q, state.v, tau, state.dt, bool(rec.get("grasped", False)))
+            return bool(s.contact)
+        tau = ctx.tau_prev if ctx.tau_prev is not None else np.zeros_like(s.v)
+        self.detector.update(s.q, s.v, tau, ctx.dt, bool(s.grasped))
         return self.detector.contact
 
     @staticmethod
-    def _binds(rows: Constraint, state) -> bool:
-        """Did the last command (state.extra a_prev / tau_prev) use most of a row's bound?"""
+    def _binds(rows: Constraint, ctx: StepContext) -> bool:
+        """Did the last command (a_prev, tau_prev) use most of a row's bound?"""
         if rows.inactive:
             return False
-        n = state.q.shape[0]
+        n = ctx.n
         x = np.zeros(2 * n)
-        tau, a = state.extra.get("tau_prev"), state.extra.get("a_prev")
-        if tau is not None:
-            x[:n] = tau
-        if a is not None:
-            x[n:] = a
+        if ctx.tau_prev is not None:
+            x[:n] = ctx.tau_prev
+        x[n:] = ctx.a_prev
         return bool(np.any(rows.G @ x > rows.h - (1.0 - RELEASE_SLACK) * np.abs(rows.h)))
 
-    def _set_phase(self, phase: str, state) -> None:
+    def _set_phase(self, phase: str, ctx: StepContext) -> None:
         if phase != self.phase:
-            self.transitions.append((float(state.extra.get("time", 0.0)), self.phase, phase))
+            self.transitions.append((float(ctx.state.time), self.phase, phase))
             self.phase = phase
 
-    def _advance(self, contact: bool, state) -> None:
+    def _advance(self, contact: bool, ctx: StepContext) -> None:
         if contact:
-            self._set_phase("contact", state)
+            self._set_phase("contact", ctx)
         elif self.phase == "contact":
-            self._set_phase("release", state)
+            self._set_phase("release", ctx)
             self._t_release = 0.0
 
-    def compute(self, state, M, b) -> Constraint:
-        self._advance(self.detect(state), state)
+    def compute(self, ctx: StepContext) -> Constraint:
+        self._advance(self.detect(ctx), ctx)
         parts = []
         if self.phase != "contact" or self.keep_kinetic:
-            parts.append(self.kinetic.compute(state, M, b))
+            parts.append(self.kinetic.compute(ctx))
         if self.phase in ("contact", "release"):
-            rows = self.potential.compute(state, M, b)
+            rows = self.potential.compute(ctx)
             if self.phase == "release":
-                self._t_release = 0.0 if self._binds(rows, state) else self._t_release + state.dt
+                self._t_release = 0.0 if self._binds(rows, ctx) else self._t_release + ctx.dt
                 if self._t_release >= self.release_time:
-                    self._set_phase("approach", state)
-                    rows = Constraint.empty(state.q.shape[0])
+                    self._set_phase("approach", ctx)
+                    rows = Constraint.empty(ctx.n)
             parts.append(rows)
-        parts = [p for p in parts if not p.inactive]
-        if not parts:
-            return Constraint.empty(state.q.shape[0])
-        return Constraint(np.vstack([p.G for p in parts]), np.concatenate([p.h for p in parts]))
+        return Constraint.stack(parts, ctx.n)
 
     def report(self) -> dict:
         return {"phase": self.phase}

@@ -2,7 +2,7 @@
 
 Each one assumes a fixed braking strategy after the command ``x`` and demands that the
 strategy's position never passes the limit: ``q_{k+n} <= q_max for all n`` (the thesis'
-"for all integer n"), written for our discrete model (DESIGN.md). They are what Chapter 2
+"for all integer n"), written for our discrete model (docs/design.md). They are what Chapter 2
 builds up to the complete formulation; only `viable_acceleration_bounds` is used by the
 filter. Each function returns position-only bounds ``(lo, hi)`` [rad/s^2]; the caller
 intersects them with whatever velocity, acceleration and jerk rows it wants.

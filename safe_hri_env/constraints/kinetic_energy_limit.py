@@ -35,9 +35,21 @@ import math
 import numpy as np
 
 from safe_hri_env.constraints.base import Constraint, ConstraintObject
+from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit
-from safe_hri_env.constraints.operational import PointKinematics, equivalent_mass, state_terms
 from safe_hri_env.exceptions import InvalidConstraintError
+from safe_hri_env.interface import Hazard
+from safe_hri_env.robot.kinematics import PointKinematics
+
+#: below this, 1 / m_eq counts as zero: the point cannot move along the direction
+IMMOBILE = 1e-12
+
+
+def equivalent_mass(Ju: np.ndarray, Minv: np.ndarray) -> float:
+    """m_eq [kg] along the direction whose Jacobian row is Ju (1 x n), thesis (3.21)'s
+    ``m(q)^eq = 1 / (u^T J M^-1 J^T u)``; inf if the point cannot move along it."""
+    inv = float(Ju @ Minv @ Ju)
+    return 1.0 / inv if inv > IMMOBILE else np.inf
 
 FORMULATIONS = ("velocity", "injected")
 
@@ -112,32 +124,27 @@ class KineticEnergyLimit(ConstraintObject):
         self._filtered[key] = val
         return val
 
-    def pairs(self, state):
-        """The hazards this limit bounds in the current state."""
-        out = []
-        for hz in state.extra.get("hazards", ()):
-            if hz["kind"] not in self.kinds or (self.bodies is not None and hz["body"] not in self.bodies):
-                continue
-            if not np.any(hz["normal"]):
-                continue
-            out.append(hz)
-        return out
+    def pairs(self, hazards) -> list[Hazard]:
+        """The hazards this limit bounds among `hazards`."""
+        return [hz for hz in hazards
+                if hz.kind in self.kinds and (self.bodies is None or hz.body in self.bodies) and np.any(hz.normal)]
 
-    def compute(self, state, M, b) -> Constraint:
-        n = state.q.shape[0]
+    def compute(self, ctx: StepContext) -> Constraint:
+        n = ctx.n
         rows, rhs, self.last = [], [], []
-        hazards = self.pairs(state)
-        if not hazards:
+        hazards = self.pairs(ctx.state.hazards)
+        if not hazards or ctx.robot is None:
             return Constraint.empty(n)
-        kin, Minv = state_terms(state, M)
-        T = state.dt
-        a_prev = state.extra.get("a_prev", np.zeros(n))
+        kin, Minv = ctx.kinematics, ctx.Minv_sym
+        T = ctx.dt
+        a_prev = ctx.a_prev
+        state = ctx.state
         for hz in hazards:
-            d = self._distance((hz["body"], hz["kind"]), hz["distance"], T)
-            e_lim = self.limit(d, hz["region"])
+            d = self._distance((hz.body, hz.kind), hz.distance, T)
+            e_lim = self.limit(d, hz.region)
             if not math.isfinite(e_lim):
                 continue
-            Jn = hz["normal"] @ kin.jacobian(hz["body"], hz["point"])
+            Jn = hz.normal @ kin.jacobian(hz.body, hz.point)
             m_eq = equivalent_mass(Jn, Minv)
             if not math.isfinite(m_eq):
                 continue
@@ -150,20 +157,16 @@ class KineticEnergyLimit(ConstraintObject):
                 rhs.append(u - vn)
             else:
                 # (3.45)-(3.46): E_c,k + m_eq (Jn a + n.Jdv) Dx_n <= E_lim, Dx_n from (3.39)
-                jdv = float(hz["normal"] @ kin.jdot_v(hz["body"], hz["point"]))
+                jdv = float(hz.normal @ kin.jdot_v(hz.body, hz.point))
                 dx = vn * T + 0.5 * (float(Jn @ a_prev) + jdv) * T * T
                 if abs(dx) < 1e-12:
                     continue
                 rows.append(m_eq * dx * Jn)
                 rhs.append(e_lim - e_now - m_eq * dx * jdv)
-            self.last.append({"body": hz["body"], "region": hz["region"], "kind": hz["kind"],
+            self.last.append({"body": hz.body, "region": hz.region, "kind": hz.kind,
                               "distance": d, "limit": e_lim, "energy": e_now, "m_eq": m_eq,
-                              "point": hz["point"], "normal": hz["normal"]})
-        if not rows:
-            return Constraint.empty(n)
-        G = np.zeros((len(rows), 2 * n))
-        G[:, n:] = np.array(rows)
-        return Constraint(G, np.array(rhs))
+                              "point": hz.point, "normal": hz.normal})
+        return Constraint.on_acceleration(rows, rhs, n)
 
 
 def braking_force_slope(Jn: np.ndarray, tau_min: np.ndarray, tau_max: np.ndarray,

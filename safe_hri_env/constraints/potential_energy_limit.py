@@ -18,7 +18,8 @@ import math
 import numpy as np
 
 from safe_hri_env.constraints.base import Constraint, ConstraintObject
-from safe_hri_env.constraints.operational import state_terms
+from safe_hri_env.constraints.context import StepContext
+from safe_hri_env.constraints.kinetic_energy_limit import IMMOBILE
 from safe_hri_env.exceptions import InvalidConstraintError
 
 
@@ -34,16 +35,21 @@ def axis_terms_at(kin, Minv, body: str, point, reference):
     """(J (3 x n), J_dot v (3,), m_i (3,), error X* - X (3,)) at a point of link `body`."""
     J, jdv = kin.jacobian(body, point), kin.jdot_v(body, point)
     inv = np.einsum("ij,jk,ik->i", J, Minv, J)            # e_i^T J M^-1 J^T e_i
-    m_axis = np.where(inv > 1e-12, 1.0 / np.maximum(inv, 1e-12), 0.0)
+    m_axis = np.where(inv > IMMOBILE, 1.0 / np.maximum(inv, IMMOBILE), 0.0)
     err = np.asarray(reference, float) - np.asarray(point, float)
     return J, jdv, m_axis, err
 
 
-def axis_terms(state, M):
-    """`axis_terms_at` for the end effector of a filter state, against the task reference."""
-    kin, Minv = state_terms(state, M)
-    rec = state.extra
-    return axis_terms_at(kin, Minv, rec.get("ee_body", "suction_cup"), rec["ee"], rec["reference"][0])
+def has_task(ctx: StepContext) -> bool:
+    """The step's state carries an end effector and a task reference (and a robot model)."""
+    s = ctx.state
+    return s.ee is not None and s.ee_body is not None and s.reference is not None and ctx.robot is not None
+
+
+def axis_terms(ctx: StepContext):
+    """`axis_terms_at` for the end effector of a step, against the task reference."""
+    s = ctx.state
+    return axis_terms_at(ctx.kinematics, ctx.Minv_sym, s.ee_body, s.ee, s.reference.pos)
 
 
 def absolute_axis_rows(J, jdv, m_axis, err, bound, n: int) -> Constraint:
@@ -61,11 +67,7 @@ def absolute_axis_rows(J, jdv, m_axis, err, bound, n: int) -> Constraint:
         for sgn in (1.0, -1.0):
             rows.append(sgn * c * J[i])
             rhs.append(bound[i] - sgn * c * jdv[i])
-    if not rows:
-        return Constraint.empty(n)
-    G = np.zeros((len(rows), 2 * n))
-    G[:, n:] = np.array(rows)
-    return Constraint(G, np.array(rhs))
+    return Constraint.on_acceleration(rows, rhs, n)
 
 
 class PotentialEnergyLimit(ConstraintObject):
@@ -76,7 +78,7 @@ class PotentialEnergyLimit(ConstraintObject):
         slack_weight: penalty of the rows' slack when the QP must relax them.
 
     Always active on its own; inside `InteractionPhases` only during contact (§3.4).
-    Needs a state record with ``ee`` and ``reference`` (SafeHRI envs); inactive otherwise.
+    Needs a state with ``ee`` and ``reference`` (SafeHRI envs); inactive otherwise.
     """
 
     name = "potential_energy"
@@ -87,15 +89,15 @@ class PotentialEnergyLimit(ConstraintObject):
         self.slack_weight = float(slack_weight)
         self.last: dict = {}
 
-    def energy(self, state, M, a) -> np.ndarray:
+    def energy(self, ctx: StepContext, a) -> np.ndarray:
         """S_i [J] for the joint acceleration `a` (for reports and tests)."""
-        J, jdv, m_axis, err = axis_terms(state, M)
+        J, jdv, m_axis, err = axis_terms(ctx)
         return m_axis * err * (J @ a + jdv)                  # (3.48)
 
-    def compute(self, state, M, b) -> Constraint:
-        n = state.q.shape[0]
-        if "reference" not in state.extra or "ee" not in state.extra:
+    def compute(self, ctx: StepContext) -> Constraint:
+        n = ctx.n
+        if not has_task(ctx):
             return Constraint.empty(n)
-        J, jdv, m_axis, err = axis_terms(state, M)
+        J, jdv, m_axis, err = axis_terms(ctx)
         self.last = {"error": err, "m_axis": m_axis, "bound": self.e_safe}
         return absolute_axis_rows(J, jdv, m_axis, err, self.e_safe, n)

@@ -15,9 +15,18 @@ import numpy as np
 REGIONS = ("skull", "neck", "chest", "abdomen", "pelvis", "upper_arm", "lower_arm", "hand")
 
 ARM_LENGTH = 0.6          # shoulder to hand centre [m], as in scene.xml
+UPPER_ARM_LENGTH = 0.28   # shoulder to elbow [m], as in scene.xml
+HEAD_HEIGHT = 0.68        # head centre above the torso body [m], as in scene.xml
 SHOULDER_OFFSET = np.array([0.0, -0.22, 0.42])   # right shoulder in the torso frame [m]
 HUMAN_Z = 0.2             # torso body height in the world [m]
 AWAY_X = 1.7              # standing out of reach [m]
+
+
+def key_points(torso: np.ndarray, shoulder: np.ndarray, arm_down: np.ndarray) -> np.ndarray:
+    """Head, right shoulder, right elbow, right hand centres [m], shape (4, 3), from the
+    torso and shoulder positions and the unit direction the right arm points along."""
+    return np.stack([torso + (0.0, 0.0, HEAD_HEIGHT), shoulder, shoulder + UPPER_ARM_LENGTH * arm_down,
+                     shoulder + ARM_LENGTH * arm_down])
 
 
 def region_of_geom(name: str) -> str:

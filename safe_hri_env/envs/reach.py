@@ -5,7 +5,7 @@ random target in front of the robot (the cell's stations and object are removed)
 (scenario "human_random", the default) a randomised human walks in and reaches into the
 workspace.
 
-Observation (float64, shape (49,)): the PickPlace layout (``safe_hri_env.envs.pick_place``),
+Observation (float64, shape (49,)): the PickPlace layout (``safe_hri_env.envs.observation``),
 so scripted policies written for it work unchanged, with
 
 | slice | name | unit |
@@ -22,9 +22,9 @@ PickPlace; the robot adds joint damping (`joint_damping`). RL code usually train
 (``safe-hri train`` does).
 
 Reward = reward_distance + reward_success + reward_velocity + reward_effort + reward_contact
-(all in `info`): -|EE - target| [m], +0.5 per step within `success_tolerance`, -0.01 * |v|^2
-[rad/s] (settle at the target), -0.01 * mean((action / tau_max)^2), -0.01 * human contact
-force [N].
+(all in `info`), each with its `reward_*_weight` (default in brackets): -[1] |EE - target| [m],
++[0.5] per step within `success_tolerance`, -[0.01] |v|^2 [rad/s] (settle at the target),
+-[0.01] mean((action / tau_max)^2), -[0.01] human contact force [N].
 `info["is_success"]`: the end effector is within `success_tolerance` of the target.
 """
 
@@ -37,18 +37,24 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from safe_hri_env.envs import human as human_mod
-from safe_hri_env.envs.pick_place import DEFAULT_FRAME_SKIP, PickPlaceEnv, home_configuration
+from safe_hri_env.envs.cell import DEFAULT_FRAME_SKIP, CellEnv, home_configuration
+from safe_hri_env.envs.scenarios import get_scenario
+from safe_hri_env.interface import TaskPhase, TaskReference
 
+REACH_SCENARIOS = ("free", "human_random", "human_crossing")
 #: targets are drawn uniformly in this box [m] (world frame; the robot base is at the origin)
 TARGET_LOW = np.array([0.35, -0.45, 0.12])
 TARGET_HIGH = np.array([0.70, 0.45, 0.55])
 HOME_POINT = (0.50, 0.0, 0.30)          # start posture: suction tip above the table centre
 OBJECT_PARK = (0.0, 2.5, 0.5)           # the unused object floats here, without contacts
+START_LIMIT_MARGIN = 0.05               # the start posture keeps this far [rad] from the joint limits
 #: joint damping [N m s/rad] per unit of joint inertia at the start posture (joint_damping="inertia")
 DAMPING_RATE = 10.0
+#: the random human walks in this much earlier than PickPlace's (fraction of its walk-in time)
+EARLY_HUMAN = 0.85
 
 
-class ReachEnv(PickPlaceEnv):
+class ReachEnv(CellEnv, EzPickle):
     """Reach random targets next to a (randomised) human; see the module docstring.
 
     Args:
@@ -61,36 +67,35 @@ class ReachEnv(PickPlaceEnv):
             (default) gives each joint `DAMPING_RATE` times its inertia at the start posture
             (a 0.1 s velocity time constant on every joint), a number or (7,) sets it, None
             keeps the arm's own (0.1-0.2, as PickPlace). The filter reads it from the model.
+        reward_distance_weight, reward_success_weight, reward_velocity_weight,
+            reward_effort_weight, reward_contact_weight: weights of the reward terms.
         gravity_compensation, render_mode, width, height, camera_name: as PickPlaceEnv.
     """
 
     def __init__(self, scenario: str = "human_random", frame_skip: int = DEFAULT_FRAME_SKIP,
                  success_tolerance: float = 0.05, start_noise: float = 0.1, joint_damping="inertia",
-                 gravity_compensation: bool = True, render_mode: str | None = None,
-                 width: int = 640, height: int = 480, camera_name: str = "overview"):
-        if scenario not in ("free", "human_random", "human_crossing"):
-            raise ValueError(f"unknown Reach scenario {scenario!r}; valid: free, human_random, human_crossing")
+                 reward_distance_weight: float = 1.0, reward_success_weight: float = 0.5,
+                 reward_velocity_weight: float = 0.01, reward_effort_weight: float = 0.01,
+                 reward_contact_weight: float = 0.01, gravity_compensation: bool = True,
+                 render_mode: str | None = None, width: int = 640, height: int = 480,
+                 camera_name: str = "overview"):
         if not success_tolerance > 0:
             raise ValueError(f"success_tolerance must be > 0 m, got {success_tolerance!r}")
         if not start_noise >= 0:
             raise ValueError(f"start_noise must be >= 0 rad, got {start_noise!r}")
+        EzPickle.__init__(self, scenario, frame_skip, success_tolerance, start_noise, joint_damping,
+                          reward_distance_weight, reward_success_weight, reward_velocity_weight,
+                          reward_effort_weight, reward_contact_weight, gravity_compensation, render_mode,
+                          width, height, camera_name)
         self.success_tolerance = float(success_tolerance)
         self.start_noise = float(start_noise)
+        self.reward_weights = {"distance": float(reward_distance_weight), "success": float(reward_success_weight),
+                               "velocity": float(reward_velocity_weight), "effort": float(reward_effort_weight),
+                               "contact": float(reward_contact_weight)}
         self.target = np.array(HOME_POINT, dtype=np.float64)
-        super().__init__(scenario=scenario, frame_skip=frame_skip,
-                         gravity_compensation=gravity_compensation, render_mode=render_mode,
-                         width=width, height=height, camera_name=camera_name)
-        # pickling (subprocess vector envs) rebuilds from this class's own arguments
-        EzPickle.__init__(self, scenario, frame_skip, success_tolerance, start_noise, joint_damping,
-                          gravity_compensation, render_mode, width, height, camera_name)
-        m = self.model
-        m.geom_contype[self.object_geom] = 0
-        m.geom_conaffinity[self.object_geom] = 0
-        m.body_gravcomp[self.object_body] = 1.0
-        for name in ("pick_station", "place_station"):   # nothing to pick or place: no stations
-            g = m.geom(name).id
-            m.geom_contype[g] = m.geom_conaffinity[g] = 0
-            m.geom_rgba[g, 3] = 0.0
+        CellEnv.__init__(self, get_scenario(scenario, REACH_SCENARIOS), frame_skip, gravity_compensation, 5.0,
+                         False, render_mode, width, height, camera_name)
+        self.home_q = home_configuration(self.robot_model, HOME_POINT)
         self._set_damping(joint_damping)
 
     def _set_damping(self, joint_damping) -> None:
@@ -100,7 +105,7 @@ class ReachEnv(PickPlaceEnv):
         if isinstance(joint_damping, str):
             if joint_damping != "inertia":
                 raise ValueError(f"joint_damping must be 'inertia', a number, (7,) or None, got {joint_damping!r}")
-            d.qpos[self.qpos_idx] = home_configuration(HOME_POINT)
+            d.qpos[self.qpos_idx] = self.home_q
             mujoco.mj_forward(m, d)
             damping = np.maximum(m.dof_damping[self.qvel_idx], DAMPING_RATE * np.diag(self.effective_mass_matrix()))
         else:
@@ -109,61 +114,54 @@ class ReachEnv(PickPlaceEnv):
                 raise ValueError(f"joint_damping must be finite and >= 0 [N m s/rad], got {joint_damping!r}")
         m.dof_damping[self.qvel_idx] = damping
 
-    # -- what differs from pick-and-place -----------------------------------------------
-    def reference(self):
+    # -- the task -------------------------------------------------------------------------
+    def reference(self) -> TaskReference:
         zero = np.zeros(3)
-        return self.target.copy(), zero, zero.copy()
+        return TaskReference(self.target.copy(), zero, zero.copy())
 
-    def task_phase(self) -> tuple:
-        return (True, 0, float(self.data.time))
+    def task_phase(self) -> TaskPhase:
+        return TaskPhase(True, 0, float(self.data.time))
+
+    def _object_and_goal(self):
+        return self.target - self.ee_pos, self.target
 
     def _random_human(self) -> human_mod.HumanMotion:
         """The PickPlace random human, walking in within the first 0.5 s of the episode."""
         motion = human_mod.random_motion(self.np_random)
-        shift = 0.85 * motion.t_walk_in
+        shift = EARLY_HUMAN * motion.t_walk_in
         return dataclasses.replace(motion, t_walk_in=motion.t_walk_in - shift, t_raise=motion.t_raise - shift)
 
+    # -- gym API ---------------------------------------------------------------------------
     def reset_model(self):
         rng = self.np_random
         self.target = rng.uniform(TARGET_LOW, TARGET_HIGH)
-        if self.scenario == "human_random":
+        if self.scenario_record.human == "random":
             self.human_motion = self._random_human()
-        if self.grasped:
-            self._set_grasp(False)
         qpos, qvel = self.init_qpos.copy(), self.init_qvel.copy()
-        q0 = np.asarray(home_configuration(HOME_POINT))
-        q = q0 + rng.uniform(-self.start_noise, self.start_noise, size=7)
-        qpos[self.qpos_idx] = np.clip(q, self.limits.q_min + 0.05, self.limits.q_max - 0.05)
-        qpos[self.object_qpos:self.object_qpos + 3] = OBJECT_PARK
-        qpos[self.object_qpos + 3:self.object_qpos + 7] = (1.0, 0.0, 0.0, 0.0)
+        q = self.home_q + rng.uniform(-self.start_noise, self.start_noise, size=7)
+        qpos[self.qpos_idx] = np.clip(q, self.limits.q_min + START_LIMIT_MARGIN, self.limits.q_max - START_LIMIT_MARGIN)
+        self.scene.set_object_pose(qpos, OBJECT_PARK)
         self.set_state(qpos, qvel)
-        self._apply_human(0.0)
+        self.scene.place_human(self.human_motion, 0.0)
         mujoco.mj_forward(self.model, self.data)
-        self.clear_cache()
         return self._get_obs()
 
     def step(self, action):
         a = self._advance(action)
-        self.clear_cache()
-        info = self.measurements(a)
+        info = self.measurements.measure(a)
         dist = float(np.linalg.norm(self.ee_pos - self.target))
         scaled = a / self.limits.tau_max
+        v = self.data.qvel[self.qvel_idx]
+        w = self.reward_weights
         terms = {
-            "reward_distance": -dist,
-            "reward_success": 0.5 if dist < self.success_tolerance else 0.0,
-            "reward_velocity": -0.01 * float(self.data.qvel[self.qvel_idx] @ self.data.qvel[self.qvel_idx]),
-            "reward_effort": -0.01 * float(np.mean(scaled * scaled)),
-            "reward_contact": -0.01 * info["contact_force_human"],
+            "reward_distance": -w["distance"] * dist,
+            "reward_success": w["success"] if dist < self.success_tolerance else 0.0,
+            "reward_velocity": -w["velocity"] * float(v @ v),
+            "reward_effort": -w["effort"] * float(np.mean(scaled * scaled)),
+            "reward_contact": -w["contact"] * info["contact_force_human"],
         }
         info.update(terms)
         info.update(distance_to_target=dist, is_success=dist < self.success_tolerance)
         if self.render_mode == "human":
             self.render()
         return self._get_obs(), float(sum(terms.values())), False, False, info
-
-    def _get_obs(self) -> np.ndarray:
-        ee = self.ee_pos
-        return np.concatenate([
-            self.q, self.v, ee, self._ee_vel(), self.target, np.zeros(6), self.target - ee, self.target, [0.0],
-            self.human_key_points().ravel(), [self.human_distance()],
-        ])

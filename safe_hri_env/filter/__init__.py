@@ -1,7 +1,8 @@
 """The filter core: assembles one QP from the constraint objects, solves it, relaxes."""
 
-from safe_hri_env.filter.core import FilterCore, FilterReport, FilterState, NoSolutionFound
+from safe_hri_env.filter.core import FilterCore, FilterReport, Prepared
 from safe_hri_env.filter.dynamics import MujocoDynamics, PinocchioDynamics
+from safe_hri_env.filter.qp import QP, NoSolutionFound, RowBlock, assemble
 
-__all__ = ["FilterCore", "FilterReport", "FilterState", "NoSolutionFound",
-           "MujocoDynamics", "PinocchioDynamics"]
+__all__ = ["QP", "FilterCore", "FilterReport", "MujocoDynamics", "NoSolutionFound", "PinocchioDynamics",
+           "Prepared", "RowBlock", "assemble"]

@@ -1,6 +1,6 @@
-"""Dynamics providers for the filter: (q, v) of the actuated joints -> (M, b).
+"""Dynamics providers for the filter: a `SafetyState` -> (M, b) of the actuated joints.
 
-`PinocchioDynamics` builds the model from the env's MJCF (the default for our env);
+`PinocchioDynamics` runs on the env's Pinocchio model of the arm (the default for our envs);
 `MujocoDynamics` reads MuJoCo itself, for models Pinocchio cannot load. Both return the
 torque-space model of one *control period* of n physics substeps with the torque held:
 ``tau = M_eff a + b_eff`` where ``a = (v+ - v) / T`` is the period's mean acceleration.
@@ -28,6 +28,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pinocchio as pin
+
+from safe_hri_env.interface import Payload, SafetyState
+from safe_hri_env.robot.model import cube_inertia
 
 
 def implicit_damping(model: mujoco.MjModel) -> bool:
@@ -72,11 +75,12 @@ class MujocoDynamics:
         self._damping = model.dof_damping[self.dofs].copy()
         self._h, self._n, self._implicit = model.opt.timestep, int(substeps), implicit_damping(model)
 
-    def __call__(self, q, v, qpos_full=None, qvel_full=None):
+    def __call__(self, state: SafetyState, tau_nom=None):
         d = self.data
-        if qpos_full is not None:
-            d.qpos[:] = qpos_full
-            d.qvel[:] = qvel_full
+        q, v = state.q, state.v
+        if state.qpos is not None and state.qvel is not None:
+            d.qpos[:] = state.qpos
+            d.qvel[:] = state.qvel
         d.qpos[self.qpos_adr] = q
         d.qvel[self.dofs] = v
         mujoco.mj_fwdPosition(self.model, d)
@@ -93,32 +97,33 @@ class MujocoDynamics:
 
 
 class PinocchioDynamics:
-    """M and b from a Pinocchio model built from an MJCF, restricted to the actuated joints.
+    """M and b from a Pinocchio model of the arm, restricted to the actuated joints.
 
-    Joints are matched by name; joints of the model that are not actuated are held at the
-    env's values (passed per call) when given, else at zero.
+    Args:
+        model: the arm's Pinocchio model (shared; this provider computes in its own data).
+        joint_names: actuated joints in action order, matched by name; joints of the model
+            that are not actuated are held at zero.
+        mj_model: the live MuJoCo model: its joint damping, time step and integrator.
+        substeps: physics steps per control period.
+        payload: the solid cube the arm may hold (modelled while the state says grasped).
+        gravity_compensation: the env adds the unloaded arm's gravity torque at every substep.
     """
 
     supports_anchor = True
 
-    def __init__(self, mjcf_path: str, joint_names: list[str], mj_model: mujoco.MjModel | None = None,
-                 substeps: int = 1, payload: tuple | None = None, gravity_compensation: bool = False):
-        try:
-            self.model = pin.buildModelFromMJCF(str(mjcf_path))
-        except Exception as exc:  # pinocchio raises plain std exceptions
-            raise ValueError(f"Pinocchio cannot load {mjcf_path}: {exc}; use dynamics='mujoco'") from exc
+    def __init__(self, model: pin.Model, joint_names, mj_model: mujoco.MjModel | None = None,
+                 substeps: int = 1, payload: Payload | None = None, gravity_compensation: bool = False):
+        self.model = model
         self.data = self.model.createData()
         self._models = {False: (self.model, self.data)}
         self._payload = None
         if payload is not None:
-            mass, com, side = payload
-            self._payload = (float(mass), float(side))
+            self._payload = (float(payload.mass), float(payload.side))
             self._last_inertia = self.model.inertias[self.model.njoints - 1].copy()
             loaded = self.model.copy()
             self._models[True] = (loaded, loaded.createData())
             self._payload_com = None
-            self.set_payload_com(com)
-        self.grasped = False          # set by the caller from the state record
+            self.set_payload_com(payload.com)
         names = list(self.model.names)
         missing = [j for j in joint_names if j not in names]
         if missing:
@@ -139,8 +144,16 @@ class PinocchioDynamics:
         self._n = int(substeps)
         self._h = mj_model.opt.timestep if mj_model is not None else 0.0
         self._implicit = implicit_damping(mj_model) if mj_model is not None else False
-        # the env adds gravity compensation of the *unloaded* arm at every substep
         self.gravity_compensation = bool(gravity_compensation)
+
+    @classmethod
+    def from_mjcf(cls, path: str, joint_names, **kwargs) -> PinocchioDynamics:
+        """Build the Pinocchio model from an MJCF file (ValueError if Pinocchio cannot)."""
+        try:
+            model = pin.buildModelFromMJCF(str(path))
+        except Exception as exc:  # noqa: BLE001 - pinocchio raises plain std exceptions
+            raise ValueError(f"Pinocchio cannot load {path}: {exc}; use dynamics='mujoco'") from exc
+        return cls(model, joint_names, **kwargs)
 
     def set_payload_com(self, com) -> None:
         """Put the payload's centre at `com` [m] in the last joint's frame (a cube of the
@@ -153,17 +166,21 @@ class PinocchioDynamics:
         mass, side = self._payload
         loaded = self._models[True][0]
         loaded.inertias[loaded.njoints - 1] = self._last_inertia + pin.Inertia(
-            mass, com, np.eye(3) * mass * side**2 / 6.0)
+            mass, com, np.diag(cube_inertia(mass, side)))
         self._payload_com = com.copy()
 
-    def __call__(self, q, v, qpos_full=None, qvel_full=None, tau_nom=None):
+    def __call__(self, state: SafetyState, tau_nom=None):
+        q, v = state.q, state.v
+        grasped = bool(state.grasped) and self._payload is not None
+        if grasped and state.payload_com is not None:
+            self.set_payload_com(state.payload_com)
         if self._identity:
             qq, vv = q, v
         else:
             self._q[self.idx_q] = q
             self._v[self.idx_v] = v
             qq, vv = self._q, self._v
-        model, data = self._models.get(self.grasped, self._models[False])
+        model, data = self._models[grasped]
         M = pin.crba(model, data, qq).copy()
         M[self._lower] = M.T[self._lower]         # crba fills the upper triangle
         b = pin.rnea(model, data, qq, vv, self._a0)

@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from functools import cached_property
 
 import numpy as np
 
 from safe_hri_env.exceptions import InvalidLimitsError
+
+#: Infinite acceleration / jerk limits are replaced by these finite stand-ins [SI] in the
+#: viability kernel (`JointLimits.stacked`).
+A_CAP = 1e6
+J_CAP = 1e9
 
 _PAIRS = (("q_min", "q_max"), ("v_min", "v_max"), ("a_min", "a_max"),
           ("j_min", "j_max"), ("tau_min", "tau_max"))
@@ -75,6 +81,13 @@ class JointLimits:
         return self.replace(q_min=self.q_min + position_margin, q_max=self.q_max - position_margin,
                             v_min=self.v_min + velocity_margin, v_max=self.v_max - velocity_margin)
 
+    @cached_property
+    def stacked(self) -> StackedLimits:
+        """The upper-side limits of [every joint, every joint mirrored (q -> -q)] and the
+        constants the viability kernel derives from them; computed once per record (the
+        record is immutable, so it never goes stale)."""
+        return StackedLimits.of(self)
+
     @classmethod
     def symmetric(cls, q, v, a, j, tau) -> "JointLimits":
         """Limits symmetric about zero: q in [-q, q], etc."""
@@ -82,10 +95,44 @@ class JointLimits:
         return cls(-q, q, -v, v, -a, a, -j, j, -tau, tau)
 
 
+@dataclass(frozen=True)
+class StackedLimits:
+    """Limits of the viability kernel's 2n one-sided problems: the upper side of each joint,
+    then its lower side mirrored (q -> -q), with infinite acceleration and jerk limits
+    capped at A_CAP / J_CAP and the reciprocals the kernel divides by (arrays of shape (2n,))."""
+
+    q_max: np.ndarray
+    v_max: np.ndarray
+    v_finite: np.ndarray
+    a_min: np.ndarray
+    a_max: np.ndarray
+    j_min: np.ndarray
+    j_max: np.ndarray
+    jn: np.ndarray            # |j_min| of the one-sided problem
+    inv_jn: np.ndarray
+    inv_2an: np.ndarray
+    an_over_jerk: np.ndarray
+    inv_jerk: np.ndarray
+
+    @classmethod
+    def of(cls, lim: JointLimits) -> StackedLimits:
+        a_min, a_max = np.clip(lim.a_min, -A_CAP, A_CAP), np.clip(lim.a_max, -A_CAP, A_CAP)
+        j_min, j_max = np.clip(lim.j_min, -J_CAP, J_CAP), np.clip(lim.j_max, -J_CAP, J_CAP)
+        v_max = np.concatenate([lim.v_max, -lim.v_min])
+        s_a_min, s_j_min = np.concatenate([a_min, -a_max]), np.concatenate([j_min, -j_max])
+        s_j_max = np.concatenate([j_max, -j_min])
+        jn = np.maximum(-s_j_min, 1e-300)
+        jerk = np.minimum(jn, s_j_max)
+        return cls(q_max=np.concatenate([lim.q_max, -lim.q_min]), v_max=v_max, v_finite=np.isfinite(v_max),
+                   a_min=s_a_min, a_max=np.concatenate([a_max, -a_min]), j_min=s_j_min, j_max=s_j_max,
+                   jn=jn, inv_jn=1.0 / jn, inv_2an=1.0 / (-2.0 * s_a_min), an_over_jerk=-s_a_min / jerk,
+                   inv_jerk=1.0 / jerk)
+
+
 _DEG = np.pi / 180.0
 
-#: KUKA LWR4 defaults. Position, velocity and torque from the KUKA figures in
-#: reference/lwr4_parameters.md. KUKA publishes no acceleration or jerk limits; following
+#: KUKA LWR4 defaults. Position, velocity (KUKA manual) and torque limits as KUKA publishes
+#: them (docs/design.md, "The robot"). KUKA publishes no acceleration or jerk limits; following
 #: thesis Appendix A, the acceleration limit is what the torque limits can always produce:
 #: the largest uniform |a| with sum_j max|M_ij| |a| + max|b_i| <= tau_max_i over sampled
 #: configurations, 5 kg payload and half the velocity limits (see

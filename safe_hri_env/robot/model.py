@@ -12,7 +12,13 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from safe_hri_env.robot.kinematics import link_point_jacobian, link_point_jdot_v
 from safe_hri_env.robot.limits import JointLimits
+
+
+def cube_inertia(mass: float, side: float) -> np.ndarray:
+    """Principal moments [kg m^2] of a solid cube of `mass` [kg] and edge `side` [m]: m s^2 / 6."""
+    return np.full(3, mass * side**2 / 6.0)
 
 
 class RobotModel:
@@ -33,6 +39,12 @@ class RobotModel:
         self.ee_frame_id = model.getFrameId(ee_frame)
         self._damping = np.array(model.damping, dtype=np.float64)
         self._zero = np.zeros(self.nq)
+        self._joint_of_body: dict[str, int] = {}
+
+    def fork(self) -> "RobotModel":
+        """The same Pinocchio model with a workspace (data) of its own: one model of the
+        robot shared by the env, the filter and the policies, each computing in its own data."""
+        return RobotModel(self.model, ee_frame=self.ee_frame)
 
     @classmethod
     def from_mjcf(cls, path: str | Path, ee_frame: str = "ee") -> "RobotModel":
@@ -53,8 +65,7 @@ class RobotModel:
         """
         model = self.model.copy()
         jid = model.njoints - 1 if joint is None else model.getJointId(joint)
-        inertia = pin.Inertia(float(mass), np.asarray(com, dtype=np.float64),
-                              np.eye(3) * mass * side**2 / 6.0)
+        inertia = pin.Inertia(float(mass), np.asarray(com, dtype=np.float64), np.diag(cube_inertia(mass, side)))
         model.inertias[jid] = model.inertias[jid] + inertia
         return RobotModel(model, ee_frame=self.ee_frame)
 
@@ -104,33 +115,25 @@ class RobotModel:
         if update:
             self.forward(q)
         pin.computeJointJacobians(self.model, self.data, q)
-        J = pin.getJointJacobian(self.model, self.data, joint_id, pin.WORLD)
-        # WORLD spatial Jacobian: velocity of the point = v_o + w x p
-        return J[:3] - _skew(point) @ J[3:]
+        return link_point_jacobian(self.model, self.data, joint_id, point)
 
     def point_jdot_v(self, q: np.ndarray, v: np.ndarray, joint_id: int,
                      point: np.ndarray) -> np.ndarray:
         """Classical acceleration [m/s^2] of a link point when a = 0, i.e. J_dot v."""
         self.forward(q, v)
-        oMi = self.data.oMi[joint_id]
-        r_local = oMi.actInv(pin.SE3(np.eye(3), np.asarray(point, float))).translation
-        vel = self.data.v[joint_id]
-        acc = self.data.a[joint_id]
-        w, vl = vel.angular, vel.linear + np.cross(vel.angular, r_local)
-        acc_point = acc.linear + np.cross(acc.angular, r_local) + np.cross(w, vl)
-        return oMi.rotation @ acc_point
+        return link_point_jdot_v(self.data, joint_id, point)
 
     def joint_id_of_body(self, body: str) -> int:
         """Joint that moves the body (frame) named `body`."""
-        if not self.model.existFrame(body):
-            raise ValueError(f"unknown body {body!r}")
-        return self.model.frames[self.model.getFrameId(body)].parentJoint
+        jid = self._joint_of_body.get(body)
+        if jid is None:
+            if not self.model.existFrame(body):
+                raise ValueError(f"unknown body {body!r}")
+            jid = self._joint_of_body[body] = self.model.frames[self.model.getFrameId(body)].parentJoint
+        return jid
 
     def limits_from_model(self, base: JointLimits) -> JointLimits:
         """`base` with the position range taken from the model's joint ranges."""
         return base.replace(q_min=np.array(self.model.lowerPositionLimit),
                             q_max=np.array(self.model.upperPositionLimit))
 
-
-def _skew(p: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])

@@ -1,6 +1,10 @@
-"""Gymnasium glue: the SafetyFilter and SafetyMetrics wrappers."""
+"""Gymnasium glue: the SafetyFilter, SafetyMetrics and NormalizedTorque wrappers, the adapter
+for other MuJoCo envs, sensor models."""
 
-from safe_hri_env.wrappers.safety_filter import SafetyFilter
+from safe_hri_env.wrappers.adapter import MujocoAdapter
+from safe_hri_env.wrappers.normalized_torque import NormalizedTorque
+from safe_hri_env.wrappers.safety_filter import SafetyFilter, find_safety_filter
 from safe_hri_env.wrappers.safety_metrics import SafetyMetrics
+from safe_hri_env.wrappers.sensors import DistanceNoise
 
-__all__ = ["SafetyFilter", "SafetyMetrics"]
+__all__ = ["DistanceNoise", "MujocoAdapter", "NormalizedTorque", "SafetyFilter", "SafetyMetrics", "find_safety_filter"]

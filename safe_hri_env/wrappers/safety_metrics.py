@@ -39,6 +39,33 @@ _FLAGS = {"position": "q_limit_exceeded", "velocity": "v_limit_exceeded", "torqu
 #: energies at contact, rising with 50 J/m from 10 cm, unbounded beyond 30 cm
 DEFAULT_KINETIC_LIMIT = dict(e_safe="iso", k=50.0, d_safe=0.10, d_max=0.30)
 _KE_TOLERANCE = 1e-9
+CONTACT_GRACE = 0.2  # [s] after a contact during which a hard violation counts as contact-induced
+
+
+class ContactInduced:
+    """The rule that tells which hard-limit violations a contact caused.
+
+    A violating step is contact-induced when it happens during a contact or within `grace`
+    seconds after one, or continues an excursion that began so, until every joint is back
+    inside (a struck joint takes a while to get back). Contact forces are not in the
+    filter's model, so these are the excursions no filter of the robot's torques can prevent.
+    """
+
+    def __init__(self, grace: float = CONTACT_GRACE):
+        if not grace >= 0.0:
+            raise ValueError(f"contact_grace must be >= 0 s, got {grace!r}")
+        self.grace = float(grace)
+        self.reset()
+
+    def reset(self) -> None:
+        self._since_contact = np.inf
+        self._excursion = False
+
+    def update(self, violation: bool, contact: bool, dt: float) -> bool:
+        """Feed one step (dt [s] since the last one); True if its violation is contact-induced."""
+        self._since_contact = 0.0 if contact else self._since_contact + dt
+        self._excursion = bool(violation) and (self._since_contact <= self.grace or self._excursion)
+        return self._excursion
 
 
 def _kinetic_limit_in_chain(env):
@@ -72,7 +99,7 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """
 
     def __init__(self, env: gym.Env, kinetic_energy_limit="auto", transient_force: bool = False,
-                 contact_grace: float = 0.2):
+                 contact_grace: float = CONTACT_GRACE):
         gym.utils.RecordConstructorArgs.__init__(self, kinetic_energy_limit=kinetic_energy_limit,
                                                  transient_force=transient_force, contact_grace=contact_grace)
         gym.Wrapper.__init__(self, env)
@@ -83,9 +110,8 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
                             f"got {type(kinetic_energy_limit).__name__}")
         self.kinetic_energy_limit = kinetic_energy_limit
         self.transient_force = bool(transient_force)
-        if not contact_grace >= 0.0:
-            raise ValueError(f"contact_grace must be >= 0 s, got {contact_grace!r}")
-        self.contact_grace = float(contact_grace)
+        self.contact_rule = ContactInduced(contact_grace)
+        self.contact_grace = self.contact_rule.grace
         self.dt = float(env.unwrapped.dt)
         self.last_summary: dict | None = None
         self._start_episode()
@@ -94,8 +120,7 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._n = 0
         self._violations = dict.fromkeys(COST_TERMS, 0)
         self._hard_steps = self._hard_in_contact = 0
-        self._since_contact = np.inf
-        self._excursion = False
+        self.contact_rule.reset()
         self._cost = 0.0
         self._max_ke = 0.0
         self._ke_prev = 0.0
@@ -142,16 +167,9 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
         for name, val in terms.items():
             self._violations[name] += int(val > 0)
         ke, force = info["kinetic_energy_toward_human"], info["contact_force_human"]
-        self._since_contact = 0.0 if force > 0.0 else self._since_contact + self.dt
-        if any(terms[t] > 0 for t in HARD_TERMS):
-            self._hard_steps += 1
-            # contact-induced: during or shortly after a human contact, or the continuation
-            # of an excursion that began so (a struck joint takes a while to get back inside)
-            induced = self._since_contact <= self.contact_grace or self._excursion
-            self._hard_in_contact += int(induced)
-            self._excursion = induced
-        else:
-            self._excursion = False
+        hard = any(terms[t] > 0 for t in HARD_TERMS)
+        self._hard_steps += int(hard)
+        self._hard_in_contact += int(self.contact_rule.update(hard, force > 0.0, self.dt))
         self._max_ke = max(self._max_ke, ke)
         if force > 0.0:
             self._contact_steps += 1

@@ -1,0 +1,209 @@
+"""`CellEnv`: the torque-controlled LWR4 in its cell next to the human, shared by the envs.
+
+It owns what `SafeHRI-PickPlace-v0` and `SafeHRI-Reach-v0` have in common: the MuJoCo scene
+(`Scene`), the scenario (`Scenario`), the human's motion, the ground-truth measurements
+(`Measurements`), the observation layout (`observation.py`) and the safety interface the
+filter reads (`safe_hri_env.interface`). Subclasses add a task: its reference, reset and reward.
+
+Action: joint torques [N m] in Box(-tau_max, tau_max); the env adds gravity compensation
+of the arm (not of the payload), as the real arm's torque mode does, and the motors
+saturate the sum at +-tau_max. NaN/inf or wrong-shape actions raise `InvalidActionError`
+(a ValueError); finite actions outside the box are clipped to it.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+from gymnasium import spaces
+from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+
+from safe_hri_env.assets import asset_path
+from safe_hri_env.envs import human as human_mod
+from safe_hri_env.envs.measurements import Contacts, Measurements, Pair
+from safe_hri_env.envs.observation import OBS_SIZE, build_obs
+from safe_hri_env.envs.scenarios import Scenario
+from safe_hri_env.envs.scene import ARM_JOINTS, PAYLOAD_COM, PAYLOAD_SIDE, Scene
+from safe_hri_env.exceptions import InvalidActionError
+from safe_hri_env.interface import Payload, SafetySpec, SafetyState, TaskPhase, TaskReference
+from safe_hri_env.robot import LWR4_LIMITS, RobotModel
+
+DEFAULT_FRAME_SKIP = 10  # 10 ms control: what RL uses; 1 gives the thesis' 1 kHz
+R_DOWN = np.diag([-1.0, 1.0, -1.0])  # suction tip pointing down, wrist yaw centred in its range
+IK_ITERATIONS, IK_TOLERANCE, IK_NULLSPACE_GAIN = 500, 1e-10, 0.05
+
+
+def home_configuration(robot: RobotModel, point) -> np.ndarray:
+    """Joint configuration putting the suction tip at `point` [m], pointing down (damped
+    least-squares IK with a null-space pull toward an elbow-up guess); read-only."""
+    point = np.asarray(point, dtype=np.float64)
+    target = pin.SE3(R_DOWN, point)
+    q = np.array([np.arctan2(point[1], point[0]), -0.5, 0.0, 1.2, 0.0, -0.9, 0.0])
+    q_rest = q.copy()
+    for _ in range(IK_ITERATIONS):
+        pose = robot.ee_pose(q)
+        err = pin.log6(pose.actInv(target)).vector
+        if np.linalg.norm(err) < IK_TOLERANCE:
+            break
+        J = pin.computeFrameJacobian(robot.model, robot.data, q, robot.ee_frame_id, pin.LOCAL)
+        JJt = J @ J.T + 1e-8 * np.eye(6)
+        dq = J.T @ np.linalg.solve(JJt, err)
+        null = np.eye(7) - J.T @ np.linalg.solve(JJt, J)
+        q = q + dq + IK_NULLSPACE_GAIN * null @ (q_rest - q)
+    q.setflags(write=False)
+    return q
+
+
+class CellEnv(MujocoEnv):
+    """The LWR4 cell (module docstring); subclasses define the task.
+
+    Args:
+        scenario: the `Scenario` record.
+        frame_skip: physics steps (1 ms each) per control step.
+        gravity_compensation: add the arm's gravity torque to the action.
+        payload: mass of the carried object [kg].
+        furniture: keep the stations and the object (False: Reach's empty cell).
+        render_mode, width, height, camera_name: as in Gymnasium's MujocoEnv.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 100}
+
+    def __init__(self, scenario: Scenario, frame_skip: int, gravity_compensation: bool, payload: float,
+                 furniture: bool, render_mode: str | None, width: int, height: int, camera_name: str):
+        if int(frame_skip) != frame_skip or frame_skip < 1:
+            raise ValueError(f"frame_skip must be a positive integer, got {frame_skip!r}")
+        if not payload > 0:
+            raise ValueError(f"payload must be > 0 kg, got {payload!r}")
+        self.scenario = scenario.name  # the scenario's name; its record:
+        self.scenario_record = scenario
+        self.gravity_compensation = gravity_compensation
+        self.payload = float(payload)
+        self.metadata = dict(self.metadata, render_fps=int(round(1000 / frame_skip)))
+        obs_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float64)
+        MujocoEnv.__init__(self, str(asset_path("scene.xml")), int(frame_skip), obs_space,
+                           render_mode=render_mode, width=width, height=height, camera_name=camera_name)
+        self.limits = LWR4_LIMITS
+        self.action_space = spaces.Box(self.limits.tau_min.copy(), self.limits.tau_max.copy(), dtype=np.float64)
+        self.scene = scene = Scene(self.model, self.data)
+        self.qpos_idx, self.qvel_idx = scene.qpos_idx, scene.qvel_idx
+        scene.set_payload(self.payload)
+        if not gravity_compensation:
+            self.model.body_gravcomp[:] = 0.0
+        scene.apply(scenario)
+        if not furniture:
+            scene.remove_furniture()
+        # the payload edit changes the object's mass: recompute the constants the constraint
+        # solver derives from the masses at compile time (invweight0), or the suction weld
+        # is solved with the XML's 5 kg object whatever the payload (measured: a 0.01 kg
+        # payload then pushed the arm off the filter's model by up to 12 rad/s^2)
+        mujoco.mj_setConst(self.model, self.data)
+        self.robot_model = RobotModel.lwr4()  # the one model of the arm: the filter and policies fork it
+        self.measurements = Measurements(scene, scenario, self.limits, gravity_compensation)
+        self.human_motion = human_mod.CROSSING if scenario.human == "crossing" else None
+        self.payload_com = PAYLOAD_COM.copy()
+
+    # -- state ----------------------------------------------------------------------
+    @property
+    def q(self) -> np.ndarray:
+        return self.data.qpos[self.qpos_idx].copy()
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.data.qvel[self.qvel_idx].copy()
+
+    @property
+    def ee_pos(self) -> np.ndarray:
+        return self.scene.ee_pos()
+
+    @property
+    def grasped(self) -> bool:
+        return self.scene.grasped
+
+    def set_grasp(self, active: bool) -> None:
+        """Grasp the object where it lies (weld it to the cup) or release it."""
+        com = self.scene.weld(active)
+        if com is not None:
+            self.payload_com = com
+
+    def effective_mass_matrix(self) -> np.ndarray:
+        """Arm inertia (7x7) including the held object when grasped [kg m^2]."""
+        return self.scene.effective_mass_matrix()
+
+    def kinetic_energy_toward(self, geom: int, point: np.ndarray, normal: np.ndarray) -> float:
+        """Signed kinetic energy (3.21) of a robot point along `normal` [J] (`Measurements`)."""
+        return self.measurements.kinetic_energy_toward(geom, point, normal)
+
+    def closest_human_pair(self) -> Pair | None:
+        """The closest robot-human pair of the current state, or None."""
+        return self.measurements.closest("human")
+
+    def contacts(self) -> Contacts:
+        """The robot's contacts in the current state (forces per obstacle and region)."""
+        return self.measurements.contacts()
+
+    def human_key_points(self) -> np.ndarray:
+        """Head, right shoulder, right elbow, right hand centres [m], shape (4, 3)."""
+        return self.scene.human_key_points()
+
+    def human_distance(self) -> float:
+        """Minimum distance robot (and held object) to the human [m], capped."""
+        return self.measurements.human_distance()
+
+    # -- the task (subclasses) ---------------------------------------------------------------
+    def reference(self) -> TaskReference:
+        """The end effector's Cartesian reference this step."""
+        raise NotImplementedError
+
+    def task_phase(self) -> TaskPhase:
+        """Where the task is in its cycle."""
+        raise NotImplementedError
+
+    def _object_and_goal(self) -> tuple[np.ndarray, np.ndarray]:
+        """Observation entries 29:35 (see `observation.py`)."""
+        raise NotImplementedError
+
+    # -- what the safety filter is handed (safe_hri_env.interface) ---------------------------
+    def safety_spec(self) -> SafetySpec:
+        """Static facts for a filter: actuated joints (action order), the arm's model, payload."""
+        return SafetySpec(joint_names=ARM_JOINTS, gear=np.ones(len(ARM_JOINTS)), robot=self.robot_model,
+                          mjcf=str(asset_path("lwr4.xml")), payload=Payload(self.payload, PAYLOAD_SIDE, PAYLOAD_COM),
+                          limits=self.limits, gravity_compensation=bool(self.gravity_compensation))
+
+    def safety_state(self) -> SafetyState:
+        """The state record a filter needs this step (no MuJoCo internals): joint state,
+        gravity compensation added to the action, payload, hazards (closest pair per robot
+        body and obstacle), end effector, task reference and phase, contact with the human
+        or a wall (the simulator's contacts), time."""
+        offset = self.data.qfrc_gravcomp[self.qvel_idx].copy() if self.gravity_compensation else np.zeros(7)
+        return SafetyState(q=self.q, v=self.v, bias_offset=offset, grasped=self.grasped,
+                           payload_com=self.payload_com.copy(), hazards=self.measurements.hazards(),
+                           ee=self.ee_pos, ee_body="suction_cup", reference=self.reference(),
+                           contact=self.measurements.contacts().with_obstacle, task_phase=self.task_phase(),
+                           time=float(self.data.time))
+
+    # -- stepping -----------------------------------------------------------------------
+    def _validate_action(self, action) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise InvalidActionError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise InvalidActionError(f"action holds NaN or inf: {a}")
+        return np.clip(a, self.action_space.low, self.action_space.high)
+
+    def _advance(self, action) -> np.ndarray:
+        """Validate the action, move the human, simulate one control period; returns the
+        (clipped) action applied."""
+        a = self._validate_action(action)
+        self.scene.place_human(self.human_motion, self.data.time)
+        self.do_simulation(a, self.frame_skip)
+        # bring kinematics, gravity compensation and contacts to the new state (mj_step
+        # leaves them at the state before integration)
+        mujoco.mj_forward(self.model, self.data)
+        return a
+
+    def _get_obs(self) -> np.ndarray:
+        ref = self.reference()
+        obj, goal = self._object_and_goal()
+        return build_obs(self.q, self.v, self.ee_pos, self.scene.ee_vel(), ref.pos, ref.vel, ref.acc, obj, goal,
+                         self.grasped, self.human_key_points(), self.human_distance())

@@ -1,0 +1,264 @@
+"""Ground-truth measurements of the cell, from the simulator: distances, contacts, energies.
+
+`Measurements` computes the closest robot-obstacle pairs and the contacts of the current
+simulator state once, caches them, and serves the step info, the observation and the
+filter's state record from that one computation. Its cache has one rule: it is valid while
+the simulator state (`simulator_stamp`: time, joint state, mocap poses, active welds) is
+unchanged, so hand edits of the state need no explicit invalidation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from safe_hri_env.envs.scenarios import Scenario
+from safe_hri_env.envs.scene import Scene
+from safe_hri_env.interface import Hazard, simulator_stamp
+from safe_hri_env.robot.limits import JointLimits
+
+DISTANCE_CAP = 10.0  # distances are reported up to this [m]; beyond, "far"
+TOUCHING = 1e-9  # closest points closer than this [m]: the pair touches or penetrates
+LIMIT_TOL = 1e-9  # torque asked beyond its limit by more than this [N m] counts as excess
+
+
+class Pair(NamedTuple):
+    """The closest pair between one robot body and one obstacle kind."""
+
+    distance: float
+    robot_geom: int
+    other_geom: int
+    robot_point: np.ndarray
+    other_point: np.ndarray
+    kind: str
+    robot_body: int
+
+
+@dataclass
+class Contacts:
+    """The robot's contacts in the current state.
+
+    f_human, f_wall: total normal force on the human / the wall [N]; region: the human body
+    region taking the largest single contact force ("none"); by_region: normal force per
+    region [N]; vectors: total force vector the robot exerts per obstacle kind [N, world];
+    robot_in_contact: the robot (or its held object) touches anything, a station too.
+    """
+
+    f_human: float = 0.0
+    f_wall: float = 0.0
+    region: str = "none"
+    by_region: dict = field(default_factory=dict)
+    vectors: dict = field(default_factory=lambda: {"human": np.zeros(3), "wall": np.zeros(3)})
+    robot_in_contact: bool = False
+
+    @property
+    def with_obstacle(self) -> bool:
+        """The robot touches the human or the wall."""
+        return self.f_human > 0.0 or self.f_wall > 0.0
+
+
+class Measurements:
+    """Distances, contacts and energies of the cell's current simulator state.
+
+    Args:
+        scene: the env's `Scene`; scenario: what stands in the cell; limits: the robot's.
+        gravity_compensation: the env adds the arm's gravity torque to the action.
+    """
+
+    def __init__(self, scene: Scene, scenario: Scenario, limits: JointLimits, gravity_compensation: bool):
+        self.scene, self.scenario, self.limits = scene, scenario, limits
+        self.gravity_compensation = gravity_compensation
+        others = [(int(g), "human") for g in scene.human_geoms] if scenario.has_human else []
+        if scenario.wall is not None:
+            others.append((int(scene.wall_geom), "wall"))
+        self._others = others
+        self._stamp: tuple | None = None
+        self._pairs: list[Pair] | None = None
+        self._contacts: Contacts | None = None
+
+    def _current(self) -> None:
+        stamp = simulator_stamp(self.scene.data)
+        if stamp != self._stamp:
+            self._stamp, self._pairs, self._contacts = stamp, None, None
+
+    # -- distances ----------------------------------------------------------------------
+    def pairs(self) -> list[Pair]:
+        """Closest pair per robot body and obstacle kind (within `DISTANCE_CAP`), cached."""
+        self._current()
+        if self._pairs is None:
+            self._pairs = self._closest_pairs(DISTANCE_CAP)
+        return self._pairs
+
+    def _closest_pairs(self, max_distance: float) -> list[Pair]:
+        """At most one pair per (robot body, kind); the held object counts as part of the
+        cup. Exact distances (`mj_geomDistance`) are computed only for pairs whose bounding
+        spheres could still beat the closest pair found so far for that body and kind."""
+        sc = self.scene
+        m, d = sc.model, sc.data
+        others = self._others
+        if not others:
+            return []
+        robot = sc.robot_side_geoms()
+        other_ids = np.array([g for g, _ in others])
+        kinds = {k for _, k in others}
+        r_robot, r_other = m.geom_rbound[robot], m.geom_rbound[other_ids]
+        gap = d.geom_xpos[robot][:, None, :] - d.geom_xpos[other_ids][None, :, :]
+        lower = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) - r_robot[:, None] - r_other[None, :]
+        # a zero bounding radius means unbounded (planes): no pruning for those
+        lower[(r_robot <= 0.0)[:, None] | (r_other <= 0.0)[None, :]] = -np.inf
+        order = np.argsort(lower, axis=1, kind="stable").tolist()
+        lower = lower.tolist()
+        bodies = [sc.cup_body if g == sc.object_geom else int(m.geom_bodyid[g]) for g in robot]
+        best: dict = {}
+        fromto = np.zeros(6)
+        for i, g1 in enumerate(robot.tolist()):
+            body, row = bodies[i], lower[i]
+            limits: dict = {}  # per kind: the distance to beat
+            for j in order[i]:
+                g2, kind = others[j]
+                key = (body, kind)
+                limit = limits.get(kind)
+                if limit is None:
+                    limit = best[key][0] if key in best else max_distance
+                if row[j] >= limit:
+                    if len(limits) == len(kinds) and all(row[j] >= lim for lim in limits.values()):
+                        break  # sorted: no later pair can beat any kind's best
+                    continue
+                dist = mujoco.mj_geomDistance(m, d, g1, g2, limit, fromto)
+                if dist < limit:
+                    best[key] = Pair(dist, g1, g2, fromto[:3].copy(), fromto[3:].copy(), kind, body)
+                    limit = dist
+                limits[kind] = limit
+        return list(best.values())
+
+    def closest(self, kind: str) -> Pair | None:
+        """The closest pair to an obstacle kind ("human", "wall"), or None."""
+        of_kind = [p for p in self.pairs() if p.kind == kind]
+        return min(of_kind, key=lambda p: p.distance) if of_kind else None
+
+    def human_distance(self) -> float:
+        """Minimum distance robot (and held object) to the human [m], capped at DISTANCE_CAP."""
+        pair = self.closest("human") if self.scenario.has_human else None
+        return DISTANCE_CAP if pair is None else min(pair.distance, DISTANCE_CAP)
+
+    def hazards(self) -> tuple[Hazard, ...]:
+        """The filter's view of the close pairs: names and points, no MuJoCo ids."""
+        sc = self.scene
+        out = []
+        for p in self.pairs():
+            n = p.other_point - p.robot_point
+            nn = np.linalg.norm(n)
+            if nn < TOUCHING:  # touching or penetrating: from the robot body's centre instead
+                n = p.other_point - sc.data.xpos[p.robot_body]
+                nn = np.linalg.norm(n)
+            normal = n / nn if nn > 1e-12 else np.zeros(3)
+            out.append(Hazard(sc.model.body(p.robot_body).name, p.robot_point, p.other_point, normal,
+                              float(p.distance), p.kind, sc.geom_region.get(p.other_geom, "obstacle")))
+        return tuple(out)
+
+    # -- contacts ---------------------------------------------------------------------
+    def contacts(self) -> Contacts:
+        """The robot's contacts in the current state (the simulator's), cached."""
+        self._current()
+        if self._contacts is None:
+            self._contacts = self._contact_forces()
+        return self._contacts
+
+    def _contact_forces(self) -> Contacts:
+        sc = self.scene
+        m, d = sc.model, sc.data
+        robot = set(sc.robot_side_geoms().tolist())
+        out = Contacts()
+        f6 = np.zeros(6)
+        f_best = 0.0
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if g1 in robot:
+                other = g2
+            elif g2 in robot:
+                other = g1
+            else:
+                continue
+            if other in robot:
+                continue  # self-contact
+            out.robot_in_contact = True
+            kind = "human" if other in sc.geom_region else "wall" if other == sc.wall_geom else None
+            if kind is None:
+                continue  # a station, the table
+            mujoco.mj_contactForce(m, d, i, f6)
+            fn = abs(f6[0])
+            # f6 is in the contact frame (rows of c.frame): the force geom1 exerts on geom2
+            f = c.frame.reshape(3, 3).T @ f6[:3]
+            out.vectors[kind] += f if other == g2 else -f
+            if kind == "wall":
+                out.f_wall += fn
+                continue
+            out.f_human += fn
+            r = sc.geom_region[other]
+            out.by_region[r] = out.by_region.get(r, 0.0) + fn
+            if fn > f_best:
+                out.region, f_best = r, fn
+        return out
+
+    # -- energies ---------------------------------------------------------------------
+    def kinetic_energy_toward(self, geom: int, point: np.ndarray, normal: np.ndarray) -> float:
+        """Signed kinetic energy (3.21) of the robot point along `normal` [J].
+
+        m_eq = 1 / (n^T J M^-1 J^T n) with J the linear Jacobian at `point` of the body
+        holding `geom`; positive when the point moves along `normal` (toward the obstacle).
+        """
+        sc = self.scene
+        m, d = sc.model, sc.data
+        body = m.geom_bodyid[geom]
+        if body == sc.object_body:
+            body = sc.cup_body  # the held object moves with the cup
+        jacp = np.zeros((3, m.nv))
+        mujoco.mj_jac(m, d, jacp, None, point, body)
+        Jn = normal @ jacp[:, sc.qvel_idx]
+        inv_meq = float(Jn @ np.linalg.solve(sc.effective_mass_matrix(), Jn))
+        vn = float(Jn @ d.qvel[sc.qvel_idx])
+        if inv_meq <= 1e-12:
+            return 0.0
+        return 0.5 * vn * abs(vn) / inv_meq  # (3.21)
+
+    def energy_toward(self, pair: Pair | None) -> tuple[float, float]:
+        """(distance [m], signed kinetic energy toward the other side [J]) of a close pair."""
+        if pair is None:
+            return DISTANCE_CAP, 0.0
+        n = pair.other_point - pair.robot_point
+        nn = np.linalg.norm(n)
+        ke = self.kinetic_energy_toward(pair.robot_geom, pair.robot_point, n / nn) if nn > TOUCHING else 0.0
+        return min(pair.distance, DISTANCE_CAP), ke
+
+    def measure(self, action: np.ndarray | None = None) -> dict:
+        """The ground-truth step info (see the env docstrings)."""
+        sc, lim = self.scene, self.limits
+        q, v = sc.data.qpos[sc.qpos_idx], sc.data.qvel[sc.qvel_idx]
+        human = self.closest("human")
+        dist, ke = self.energy_toward(human)
+        wd, wall_ke = self.energy_toward(self.closest("wall"))
+        c = self.contacts()
+        out = {
+            "distance_to_human": float(dist),
+            "kinetic_energy_toward_human": float(ke),
+            "contact_force_human": float(c.f_human),
+            "contact_force_wall": float(c.f_wall),
+            "contact_region": c.region,
+            "contact_force_by_region": dict(c.by_region),
+            "robot_in_contact": bool(c.robot_in_contact),
+            "closest_region": "none" if human is None else sc.geom_region[human.other_geom],
+            "distance_to_wall": float(wd),
+            "kinetic_energy_toward_wall": float(wall_ke),
+            "q_limit_exceeded": bool(np.any(q < lim.q_min) or np.any(q > lim.q_max)),
+            "v_limit_exceeded": bool(np.any(v < lim.v_min) or np.any(v > lim.v_max)),
+            "tau_applied": sc.data.qfrc_actuator[sc.qvel_idx].copy(),
+        }
+        if action is not None:
+            requested = action + sc.data.qfrc_gravcomp[sc.qvel_idx] * self.gravity_compensation
+            out["tau_limit_exceeded"] = bool(np.any(requested < lim.tau_min - LIMIT_TOL)
+                                             or np.any(requested > lim.tau_max + LIMIT_TOL))
+        return out

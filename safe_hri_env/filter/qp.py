@@ -1,0 +1,178 @@
+r"""One QP assembly, used by the filter and by controllers that solve under the filter's rows.
+
+Decision variable ``z = [tau (n); s (k)]``: the total joint torques and one slack per soft
+row. Rows come in blocks of torque-space rows ``lower <= A tau <= upper`` (one-sided when
+``lower`` is None); a block's rows may carry slacks, ``A tau - s <= upper``, ``s >= 0``,
+each with an exact L1 penalty ``w s`` plus ``curvature s^2`` (strict convexity). Every side
+with a non-finite bound is dropped, not sent to the solver. The objective on tau is the
+caller's (the filter: closeness to the raw torque in the M^-1 metric; a controller: its task).
+
+`assemble` returns a `QP`, whose `problem()` is an inspectable `qpsolvers.Problem`;
+`solve_qp` solves it with a primary solver and backups, DAQP's own interface first where
+the QP is the common one (no slacks, two-sided rows, finite bounds).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import qpsolvers
+
+try:
+    import daqp
+except ImportError:  # pragma: no cover - daqp is a dependency; stay usable without it
+    daqp = None
+
+logger = logging.getLogger(__name__)
+
+#: upper bound of every slack variable: finite, since some solvers reject infinite bounds
+SLACK_BOUND = 1e6
+
+
+@dataclass
+class RowBlock:
+    """Rows ``lower <= A tau <= upper`` (A: (m, n)); ``soft`` marks the rows that carry a
+    slack with L1 weight ``weights`` (both (m,)); None: every row is hard."""
+
+    A: np.ndarray
+    upper: np.ndarray
+    lower: np.ndarray | None = None
+    soft: np.ndarray | None = None
+    weights: np.ndarray | None = None
+
+    def hard(self) -> RowBlock:
+        """The same rows, none of them with a slack."""
+        return RowBlock(self.A, self.upper, self.lower)
+
+    def with_slacks(self, weight: float = 0.0) -> RowBlock:
+        """The same rows, every one of them with a slack of L1 weight `weight`."""
+        m = self.upper.shape[0]
+        return RowBlock(self.A, self.upper, self.lower, np.ones(m, bool), np.full(m, weight))
+
+
+@dataclass
+class QP:
+    """``min 1/2 z^T P z + q^T z`` s.t. ``G z <= h``, ``lb <= z <= ub``; z = [tau (n); slacks]."""
+
+    P: np.ndarray
+    q: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    n: int
+    two_sided: tuple | None = None      # (A, lower, upper) when that is all the rows are
+
+    @property
+    def n_slack(self) -> int:
+        return self.P.shape[0] - self.n
+
+    def problem(self) -> qpsolvers.Problem:
+        """The QP as a `qpsolvers.Problem` (dense)."""
+        G, h = (self.G, self.h) if self.G.shape[0] else (None, None)
+        return qpsolvers.Problem(self.P, self.q, G, h, lb=self.lb, ub=self.ub)
+
+    def slack(self, z: np.ndarray) -> float:
+        """Total slack of a solution [row units]."""
+        return float(np.sum(np.abs(z[self.n:])))
+
+
+def assemble(P0: np.ndarray, q0: np.ndarray, blocks: list[RowBlock], tau_lo: np.ndarray,
+             tau_hi: np.ndarray, eps: float = 0.0, slack_curvature: float = 1.0,
+             slack_bound: float = SLACK_BOUND) -> QP:
+    """The QP of objective ``1/2 tau^T P0 tau + q0^T tau`` under `blocks`, in block order.
+
+    Args:
+        P0, q0: objective on the torques (n x n, n).
+        blocks: row blocks; each side of a row with an infinite bound is dropped.
+        tau_lo, tau_hi: torque bounds [N m].
+        eps: regularisation added to the torque block of the Hessian.
+        slack_curvature: quadratic weight c of each slack (cost c s^2).
+        slack_bound: upper bound of every slack.
+    """
+    n = P0.shape[0]
+    Gs, hs, soft, weights = [], [], [], []
+    for blk in blocks:
+        sides = [(blk.A, blk.upper)] if blk.lower is None else [(blk.A, blk.upper), (-blk.A, -blk.lower)]
+        for A, h in sides:
+            keep = np.isfinite(h)
+            s = np.zeros(h.shape[0], bool) if blk.soft is None else blk.soft
+            w = np.zeros(h.shape[0]) if blk.weights is None else blk.weights
+            if not keep.all():
+                A, h, s, w = A[keep], h[keep], s[keep], w[keep]
+            Gs.append(A)
+            hs.append(h)
+            soft.append(s)
+            weights.append(w)
+    G = np.vstack(Gs) if Gs else np.zeros((0, n))
+    h = np.concatenate(hs) if hs else np.zeros(0)
+    mask = np.concatenate(soft) if soft else np.zeros(0, bool)
+    k = int(mask.sum())
+    P = np.zeros((n + k, n + k))
+    P[:n, :n] = P0
+    if eps:
+        P[np.arange(n), np.arange(n)] += eps
+    q = np.zeros(n + k)
+    q[:n] = q0
+    if k:
+        G = np.hstack([G, np.zeros((G.shape[0], k))])
+        G[np.flatnonzero(mask), n + np.arange(k)] = -1.0
+        P[n:, n:] = 2.0 * slack_curvature * np.eye(k)
+        q[n:] = np.concatenate(weights)[mask]
+        lb = np.concatenate([tau_lo, np.zeros(k)])
+        ub = np.concatenate([tau_hi, np.full(k, slack_bound)])
+    else:
+        lb, ub = tau_lo, tau_hi
+    two = None
+    if k == 0 and len(blocks) == 1 and blocks[0].lower is not None:
+        blk = blocks[0]
+        two = (blk.A, blk.lower, blk.upper)
+    return QP(P, q, G, h, lb, ub, n, two)
+
+
+class NoSolutionFound(RuntimeError):
+    """The solvers returned no solution; carries the problem for inspection."""
+
+    def __init__(self, problem: qpsolvers.Problem, solver: str):
+        super().__init__(f"{solver} found no solution")
+        self.problem, self.solver = problem, solver
+
+
+def solve_daqp(qp: QP) -> np.ndarray | None:
+    """The common QP (no slacks, two-sided rows) straight through DAQP's own interface.
+
+    DAQP takes ``blower <= [I; A] x <= bupper`` with the first n rows as simple bounds, so the
+    two-sided rows need no doubling and no conversion. None when DAQP is missing, a bound is
+    not finite, or it reports no optimum: the caller then goes through qpsolvers.
+    """
+    if daqp is None or qp.two_sided is None:
+        return None
+    A, lower, upper = qp.two_sided
+    bu = np.concatenate([qp.ub, upper])
+    bl = np.concatenate([qp.lb, lower])
+    if not (np.isfinite(bu).all() and np.isfinite(bl).all()):
+        return None
+    x, _, exitflag, _ = daqp.solve(qp.P.copy(), qp.q.copy(), np.ascontiguousarray(A), bu, bl)
+    if exitflag < 1:
+        return None
+    x = np.asarray(x)
+    return np.clip(x, qp.lb, qp.ub) if np.isfinite(x).all() else None
+
+
+def solve_qp(qp: QP, solvers: list[str], counts: dict | None = None) -> np.ndarray:
+    """z from the first of `solvers` that finds a finite solution (each later one counted
+    in ``counts["retries"]``); raises `NoSolutionFound` when none does."""
+    problem = qp.problem()
+    for i, solver in enumerate(solvers):
+        if i and counts is not None:
+            counts["retries"] += 1
+        try:
+            sol = qpsolvers.solve_problem(problem, solver=solver)
+        except Exception as exc:  # noqa: BLE001 - a backend error is a failed solve, not a crash
+            logger.debug("%s raised %s", solver, exc)
+            continue
+        if sol.found and sol.x is not None and np.all(np.isfinite(sol.x)):
+            return sol.x
+    raise NoSolutionFound(problem, solvers[0])

@@ -1,0 +1,44 @@
+"""`MujocoAdapter`: the `SafetyInterface` of any MuJoCo env with joint actuators.
+
+For envs that do not implement the protocol themselves (Gymnasium's MuJoCo envs, ...): the
+actuated joints and their gears come from the model's actuators, the state from the data.
+There is no robot model (the filter then uses MuJoCo's own dynamics), no hazards and no
+task, so only the joint limits can be filtered.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from safe_hri_env.interface import SafetySpec, SafetyState
+
+
+class MujocoAdapter:
+    """Implements `safety_spec()` / `safety_state()` from an env's `model` and `data`.
+
+    Args:
+        env: the unwrapped env, with MuJoCo `model` and `data` attributes.
+    """
+
+    def __init__(self, env):
+        if not (hasattr(env, "model") and hasattr(env, "data")):
+            raise TypeError(f"SafetyFilter needs a MuJoCo env (model, data), got {type(env).__name__}")
+        m = env.model
+        if np.any(m.actuator_trntype != int(mujoco.mjtTrn.mjTRN_JOINT)):
+            raise TypeError("SafetyFilter supports joint actuators only")
+        self.env = env
+        self.joint_names = tuple(m.joint(j).name for j in m.actuator_trnid[:, 0])
+        jids = [m.joint(j).id for j in self.joint_names]
+        self.qpos_adr = np.array([m.jnt_qposadr[j] for j in jids])
+        self.dof_adr = np.array([m.jnt_dofadr[j] for j in jids])
+
+    def safety_spec(self) -> SafetySpec:
+        m = self.env.model
+        return SafetySpec(joint_names=self.joint_names, gear=m.actuator_gear[:, 0].copy(),
+                          mjcf=getattr(self.env, "fullpath", None))
+
+    def safety_state(self) -> SafetyState:
+        d = self.env.data
+        return SafetyState(q=d.qpos[self.qpos_adr].copy(), v=d.qvel[self.dof_adr].copy(), time=float(d.time),
+                           qpos=d.qpos.copy(), qvel=d.qvel.copy())
