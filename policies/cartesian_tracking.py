@@ -15,7 +15,7 @@ shape the task command in the task's own metric, as in the thesis, instead of pr
 command computed without them. The filter then certifies an action that already satisfies
 its rows. Without it, a filter projecting this controller's command in its joint-space
 metric leaves the parts of a blocked command it does not bound: pressed against a wall, the
-arm slid and swung along it (README, Chapter 3). The rows are hard while they can all hold;
+arm slid and swung along it (docs/results.md, Chapter 3). The rows are hard while they can all hold;
 when they cannot, the soft ones get slacks with the filter's penalties.
 """
 

@@ -35,11 +35,11 @@ __all__ = ["ALGOS", "DEFAULT_HYPERPARAMS", "NormalizedTorque", "TrainConfig", "m
 logger = logging.getLogger(__name__)
 
 ALGOS = ("ppo", "sac")
-#: defaults measured to learn SafeHRI-Reach-v0 on 2 cores (README, "Training")
+#: defaults measured to learn SafeHRI-Reach-v0 on 2 cores (docs/results.md, "Training")
 DEFAULT_HYPERPARAMS = {
     # gSDE (state-dependent exploration, resampled every 8 steps): white action noise at
     # 100 Hz averages out on a torque-driven arm; without it PPO had 1% success after
-    # 170k steps, with it 48% after 160k (README, "Training")
+    # 170k steps, with it 48% after 160k (docs/results.md, "Training")
     "ppo": dict(n_steps=1024, batch_size=256, n_epochs=10, learning_rate=3e-4, gamma=0.98,
                 gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, use_sde=True, sde_sample_freq=8,
                 policy_kwargs=dict(net_arch=[256, 256], log_std_init=-2.0)),

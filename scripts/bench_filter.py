@@ -57,30 +57,18 @@ def main():
     env = make(1, True)
     env.reset(seed=0)
     t_state = 0.0
-    recorded = []
-    orig_build, orig_direct = env.core.build_qp, env.core._solve_direct
-
-    def record(*a):
-        p = orig_build(*a)
-        recorded.append(p)
-        return p
-
-    def record_direct(tau_raw, Minv, b, lo, hi, tau_lo, tau_hi):
-        # the same QP through build_qp (its common case; M is the one whose inverse is cached)
-        n = Minv.shape[0]
-        recorded.append(orig_build(tau_raw, env.core._minv_of, b, lo, hi, np.zeros((0, n)), np.zeros(0),
-                                   np.zeros(0, bool), np.zeros(0), False, tau_lo, tau_hi))
-        return orig_direct(tau_raw, Minv, b, lo, hi, tau_lo, tau_hi)
-    env.core.build_qp = record
-    env.core._solve_direct = record_direct
+    recorded = []      # every QP the filter solved (FilterCore.last_qp), as qpsolvers problems
     t_total = 0.0
     for a in actions:
         t0 = time.perf_counter()
         env.filter_state()
         t_state += time.perf_counter() - t0
         t1 = time.perf_counter()
+        env.core.last_qp = None
         env.action(a)
         t_total += time.perf_counter() - t1
+        if env.core.last_qp is not None:
+            recorded.append(env.core.last_qp.problem())
         env.env.step(env.last_report.action)
     n = len(actions)
     tm = env.core.timing
@@ -133,13 +121,13 @@ def main():
         env2.reset(seed=0)
         state = env2.filter_state()
         core = env2.core
-        tau0 = env2._to_torque(np.zeros(7), state)
-        tau1 = env2._to_torque(env2.action_space.high, state)
+        tau0 = state.bias_offset                              # zero action: gravity compensation only
+        tau1 = env2.action_space.high + state.bias_offset
         out = []
         for tau in (tau0, tau1):
             ts = []
             for _ in range(2000):
-                core.a_prev, core.tau_prev = np.zeros(7), None
+                core.reset()                                  # the same memory before every call
                 t0 = time.perf_counter()
                 _, rep = core.certify(state, tau)
                 ts.append(time.perf_counter() - t0)

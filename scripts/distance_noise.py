@@ -17,7 +17,7 @@ import gymnasium as gym
 
 import safe_hri_env  # noqa: F401
 from policies import CartesianTracking
-from safe_hri_env import KineticEnergyLimit, SafetyFilter
+from safe_hri_env import DistanceNoise, KineticEnergyLimit, SafetyFilter
 from safe_hri_env.evaluation import run
 
 
@@ -32,8 +32,8 @@ def main():
                              ("filtered 20 ms", args.sigma, 0.02), ("filtered 50 ms", args.sigma, 0.05)):
         ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30, distance_filter=tc)
         env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1,
-                                    max_episode_steps=10**7), constraints=[ke])
-        series, s = run(env, CartesianTracking(env), args.seconds, distance_noise=sigma, limit=ke.limit)
+                                    max_episode_steps=10**7), constraints=[ke], sensor=DistanceNoise(sigma, seed=0))
+        series, s = run(env, CartesianTracking(env), args.seconds, limit=ke.limit)
         zone = series["distance"] <= ke.d_max
         over = float((series["ke_toward_human"] - series["ke_limit"])[zone].max()) if zone.any() else 0.0
         print(f"| {label} | {sigma:g} | {s['torque_variation']:.4f} | {over:.4f} | {s['filter_relaxed']} "

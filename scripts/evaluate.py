@@ -2,12 +2,12 @@
 
     python scripts/evaluate.py --policy runs/reach_filter_on/model.zip --episodes 10 --video
 
-Same options as `safe-hri evaluate` (this script calls it); see README, "Evaluation".
+Same options as `safe-hri evaluate` (this script calls it); see docs/api.md.
 """
 
 import sys
 
-from safe_hri_env.cli import main
+from safe_hri_cli.main import main
 
 if __name__ == "__main__":
     sys.exit(main(["evaluate"] + sys.argv[1:]))

@@ -21,6 +21,7 @@ import numpy as np
 import safe_hri_env  # noqa: F401
 from policies import CartesianTracking, LimitSeeker
 from safe_hri_env import SafetyFilter
+from safe_hri_env.envs import split_obs
 
 
 def excess(env, base):
@@ -43,7 +44,8 @@ def run_payload(model_payload, seconds):
         obs, _, _, _, info = env.step(policy.predict(obs)[0])
         eq, ev = excess(env, base)
         wq, wv = max(wq, eq), max(wv, ev)
-        err = max(err, float(np.linalg.norm(obs[14:17] - obs[20:23])))
+        o = split_obs(obs)
+        err = max(err, float(np.linalg.norm(o["ee_pos"] - o["ref_pos"])))
         placements += info["is_success"]
     c = env.counts
     return wq, wv, err, placements, c

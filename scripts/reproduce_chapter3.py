@@ -57,8 +57,8 @@ def cases(in_qp: bool):
     """(case, scenario, constraints) of cases 2-5 for one architecture."""
     wall = dict(kinds=("wall",))
     # the profile is recorded through the same filter (viability bounds) and architecture
-    # it will run in: the bounds alone make the thesis controller lag by up to 3 cm, so a
-    # profile recorded without them is far too tight (README)
+    # it will run in: the bounds alone make the thesis controller lag by up to 11 mm, so a
+    # profile recorded without them is far too tight (docs/results.md)
     free = make("free", [])
     profile = record_energy_profile(free, CartesianTracking(free, filter_rows=in_qp), cycles=2, seed=0)
     yield "2 KE, wall aside (O2)", "wall_aside", [KineticEnergyLimit(0.1, 5.0, 0.25, 0.8, **wall)]

@@ -191,7 +191,7 @@ def test_kinetic_energy_limit_holds_in_the_simulator_and_cuts_the_impact():
     assert free_sum["peak_force"] > 100.0 and free_sum["ke_at_impact"] > 0.5
     # K is a braking force (3.17)-(3.19) the arm must be able to deliver: under the filter's
     # 5 rad/s^2 viability bounds 10 N is, the thesis' simulated 50 N is not (the energy then
-    # overran the law by 0.38 J while the human's hand closed in, README)
+    # overran the law by 0.38 J while the human's hand closed in, docs/results.md)
     ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30)
     fenv = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1,
                                  max_episode_steps=10**7), constraints=[ke])

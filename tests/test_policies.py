@@ -6,6 +6,7 @@ import pytest
 
 import safe_hri_env  # noqa: F401
 from policies import CartesianTracking, JointPD, RandomTorque
+from safe_hri_env.envs import split_obs
 
 
 def test_cartesian_tracking_completes_three_cycles_at_1khz():
@@ -18,7 +19,8 @@ def test_cartesian_tracking_completes_three_cycles_at_1khz():
         assert state is None
         obs, _, _, _, info = env.step(action)
         placements += info["is_success"]
-        max_err = max(max_err, float(np.linalg.norm(obs[14:17] - obs[20:23])))
+        o = split_obs(obs)
+        max_err = max(max_err, float(np.linalg.norm(o["ee_pos"] - o["ref_pos"])))
         assert not (info["q_limit_exceeded"] or info["v_limit_exceeded"] or info["tau_limit_exceeded"])
     assert placements >= 3
     assert max_err < 3e-3, f"max tracking error {max_err * 1000:.2f} mm"

@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import safe_hri_env  # noqa: F401
 from policies import CartesianTracking
-from safe_hri_env.envs import ReachEnv
+from safe_hri_env.envs import ReachEnv, split_obs
 from safe_hri_env.envs.reach import TARGET_HIGH, TARGET_LOW
 
 
@@ -29,7 +29,7 @@ def test_targets_are_random_inside_the_box_and_seeded():
         obs, _ = env.reset(seed=seed)
         t = env.target
         assert np.all(t >= TARGET_LOW) and np.all(t <= TARGET_HIGH)
-        np.testing.assert_allclose(obs[20:23], t)
+        np.testing.assert_allclose(split_obs(obs)["ref_pos"], t)
         np.testing.assert_allclose(obs[29:32], t - obs[14:17])
         targets.append(t.copy())
     assert np.ptp(np.array(targets), axis=0).min() > 0.1, "targets do not spread over the box"

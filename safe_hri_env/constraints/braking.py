@@ -40,7 +40,7 @@ import numpy as np
 
 from safe_hri_env.robot.limits import A_CAP
 
-try:                      # compiled: the scalar braking maths runs ~50x faster (README, speed)
+try:                      # compiled: the scalar braking maths runs ~50x faster (docs/benchmarks.md)
     from numba import njit
 except ImportError:       # pragma: no cover - same code, interpreted
     def njit(*args, **kwargs):

@@ -63,7 +63,7 @@ class KineticEnergyLimit(ConstraintObject):
         k: slope K of the limit in the working zone, an equivalent braking force [N] (3.17);
             it must be one the arm can deliver under the filter's bounds. Default 10 N: with
             the LWR4's 5 rad/s^2 viability bounds the thesis' simulated 50 N overran the law
-            by 0.38 J in human_crossing (README); `estimate_braking_force` gives the torque
+            by 0.38 J in human_crossing (docs/results.md); `estimate_braking_force` gives the torque
             limits' value, an upper bound.
         d_safe: distance [m] below which the energy is at most e_safe.
         d_max: distance [m] beyond which the limit is e_c_max.

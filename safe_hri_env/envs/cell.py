@@ -176,10 +176,11 @@ class CellEnv(MujocoEnv):
         body and obstacle), end effector, task reference and phase, contact with the human
         or a wall (the simulator's contacts), time."""
         offset = self.data.qfrc_gravcomp[self.qvel_idx].copy() if self.gravity_compensation else np.zeros(7)
+        hazards, contact = self.measurements.for_filter()
         return SafetyState(q=self.q, v=self.v, bias_offset=offset, grasped=self.grasped,
-                           payload_com=self.payload_com.copy(), hazards=self.measurements.hazards(),
+                           payload_com=self.payload_com.copy(), hazards=hazards,
                            ee=self.ee_pos, ee_body="suction_cup", reference=self.reference(),
-                           contact=self.measurements.contacts().with_obstacle, task_phase=self.task_phase(),
+                           contact=contact, task_phase=self.task_phase(),
                            time=float(self.data.time))
 
     # -- stepping -----------------------------------------------------------------------

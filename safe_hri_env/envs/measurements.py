@@ -79,15 +79,19 @@ class Measurements:
         self._pairs: list[Pair] | None = None
         self._contacts: Contacts | None = None
 
-    def _current(self) -> None:
+    def current(self) -> Measurements:
+        """Validate the cache against the simulator state (the public methods do)."""
         stamp = simulator_stamp(self.scene.data)
         if stamp != self._stamp:
             self._stamp, self._pairs, self._contacts = stamp, None, None
+        return self
 
     # -- distances ----------------------------------------------------------------------
     def pairs(self) -> list[Pair]:
         """Closest pair per robot body and obstacle kind (within `DISTANCE_CAP`), cached."""
-        self._current()
+        return self.current()._cached_pairs()
+
+    def _cached_pairs(self) -> list[Pair]:
         if self._pairs is None:
             self._pairs = self._closest_pairs(DISTANCE_CAP)
         return self._pairs
@@ -136,19 +140,30 @@ class Measurements:
 
     def closest(self, kind: str) -> Pair | None:
         """The closest pair to an obstacle kind ("human", "wall"), or None."""
-        of_kind = [p for p in self.pairs() if p.kind == kind]
+        return self.current()._closest(kind)
+
+    def _closest(self, kind: str) -> Pair | None:
+        of_kind = [p for p in self._cached_pairs() if p.kind == kind]
         return min(of_kind, key=lambda p: p.distance) if of_kind else None
 
     def human_distance(self) -> float:
         """Minimum distance robot (and held object) to the human [m], capped at DISTANCE_CAP."""
-        pair = self.closest("human") if self.scenario.has_human else None
+        pair = self.current()._closest("human") if self.scenario.has_human else None
         return DISTANCE_CAP if pair is None else min(pair.distance, DISTANCE_CAP)
+
+    def for_filter(self) -> tuple[tuple[Hazard, ...], bool]:
+        """(hazards, contact with the human or a wall): what the filter's state record needs."""
+        self.current()
+        return self._hazards(), self._cached_contacts().with_obstacle
 
     def hazards(self) -> tuple[Hazard, ...]:
         """The filter's view of the close pairs: names and points, no MuJoCo ids."""
+        return self.current()._hazards()
+
+    def _hazards(self) -> tuple[Hazard, ...]:
         sc = self.scene
         out = []
-        for p in self.pairs():
+        for p in self._cached_pairs():
             n = p.other_point - p.robot_point
             nn = np.linalg.norm(n)
             if nn < TOUCHING:  # touching or penetrating: from the robot body's centre instead
@@ -162,7 +177,9 @@ class Measurements:
     # -- contacts ---------------------------------------------------------------------
     def contacts(self) -> Contacts:
         """The robot's contacts in the current state (the simulator's), cached."""
-        self._current()
+        return self.current()._cached_contacts()
+
+    def _cached_contacts(self) -> Contacts:
         if self._contacts is None:
             self._contacts = self._contact_forces()
         return self._contacts
@@ -238,10 +255,11 @@ class Measurements:
         """The ground-truth step info (see the env docstrings)."""
         sc, lim = self.scene, self.limits
         q, v = sc.data.qpos[sc.qpos_idx], sc.data.qvel[sc.qvel_idx]
-        human = self.closest("human")
+        self.current()
+        human = self._closest("human")
         dist, ke = self.energy_toward(human)
-        wd, wall_ke = self.energy_toward(self.closest("wall"))
-        c = self.contacts()
+        wd, wall_ke = self.energy_toward(self._closest("wall"))
+        c = self._cached_contacts()
         out = {
             "distance_to_human": float(dist),
             "kinetic_energy_toward_human": float(ke),

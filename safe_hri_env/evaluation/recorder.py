@@ -140,7 +140,7 @@ def record_energy_profile(env, policy, cycles: int = 2, max_steps: int = 200_000
     simulator (`measured_task_energy`). Resets the env (with `seed`).
 
     Record through the same filter the limit will run in (e.g. ``SafetyFilter(env)``): the
-    viability bounds alone change the tracking (the thesis controller lags by up to 3 cm
+    viability bounds alone change the tracking (the thesis controller lags by up to 11 mm
     under the 5 rad/s^2 acceleration limit), and a profile recorded without them is far
     too tight for the filtered motion."""
     base = env.unwrapped

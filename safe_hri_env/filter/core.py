@@ -191,6 +191,9 @@ class FilterCore:
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
         self.a_prev = np.zeros(limits.n)
         self.tau_prev: np.ndarray | None = None  # last total torque applied: the dynamics' anchor
+        self.last_qp: QP | None = None  # the last QP solved, for inspection and benchmarks
+        n = limits.n
+        self._no_rows = (np.zeros((0, n)), np.zeros(0), np.zeros(0, bool), [], np.zeros(0))
 
     def reset(self) -> None:
         """Forget the previous command and every constraint's memory; zero the counts."""
@@ -261,6 +264,7 @@ class FilterCore:
         return qp
 
     def _solve(self, qp: QP) -> np.ndarray:
+        self.last_qp = qp
         t0 = time.perf_counter()
         try:
             z = solve_daqp(qp) if self.direct else None
@@ -345,7 +349,7 @@ class FilterCore:
             names += [con.name] * m
             weights += [con.slack_weight] * m
         if not Gs:
-            return np.zeros((0, n)), np.zeros(0), np.zeros(0, bool), [], np.zeros(0)
+            return self._no_rows
         return np.vstack(Gs), np.concatenate(hs), np.array(soft), names, np.array(weights)
 
     def _finish(self, step: Prepared, raw, out: Outcome, t0: float):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import qpsolvers
@@ -54,24 +55,52 @@ class RowBlock:
 
 @dataclass
 class QP:
-    """``min 1/2 z^T P z + q^T z`` s.t. ``G z <= h``, ``lb <= z <= ub``; z = [tau (n); slacks]."""
+    """``min 1/2 z^T P z + q^T z`` s.t. ``G z <= h``, ``lb <= z <= ub``; z = [tau (n); slacks].
+
+    The one-sided rows (G, h) are built on first use from the kept sides of the blocks: the
+    common QP goes to DAQP in its two-sided form and never needs them."""
 
     P: np.ndarray
     q: np.ndarray
-    G: np.ndarray
-    h: np.ndarray
     lb: np.ndarray
     ub: np.ndarray
     n: int
-    two_sided: tuple | None = None      # (A, lower, upper) when that is all the rows are
+    blocks: list
+    sides: list | None = None  # (A, h, soft mask) per kept side of a block; None: not built yet
+    two_sided: tuple | None = None  # (A, lower, upper) when that is all the rows are
 
     @property
     def n_slack(self) -> int:
         return self.P.shape[0] - self.n
 
+    @cached_property
+    def Gh(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rows ``G z <= h`` (slack columns last)."""
+        n, k = self.n, self.n_slack
+        sides = self.sides if self.sides is not None else _sides(self.blocks)[0]
+        if not sides:
+            return np.zeros((0, n + k)), np.zeros(0)
+        G = np.vstack([A for A, _, _ in sides])
+        h = np.concatenate([hh for _, hh, _ in sides])
+        if k:
+            mask = np.concatenate([s for _, _, s in sides])
+            G = np.hstack([G, np.zeros((G.shape[0], k))])
+            G[np.flatnonzero(mask), n + np.arange(k)] = -1.0
+        return G, h
+
+    @property
+    def G(self) -> np.ndarray:
+        return self.Gh[0]
+
+    @property
+    def h(self) -> np.ndarray:
+        return self.Gh[1]
+
     def problem(self) -> qpsolvers.Problem:
         """The QP as a `qpsolvers.Problem` (dense)."""
-        G, h = (self.G, self.h) if self.G.shape[0] else (None, None)
+        G, h = self.Gh
+        if not G.shape[0]:
+            G, h = None, None
         return qpsolvers.Problem(self.P, self.q, G, h, lb=self.lb, ub=self.ub)
 
     def slack(self, z: np.ndarray) -> float:
@@ -93,43 +122,45 @@ def assemble(P0: np.ndarray, q0: np.ndarray, blocks: list[RowBlock], tau_lo: np.
         slack_bound: upper bound of every slack.
     """
     n = P0.shape[0]
-    Gs, hs, soft, weights = [], [], [], []
-    for blk in blocks:
-        sides = [(blk.A, blk.upper)] if blk.lower is None else [(blk.A, blk.upper), (-blk.A, -blk.lower)]
-        for A, h in sides:
-            keep = np.isfinite(h)
-            s = np.zeros(h.shape[0], bool) if blk.soft is None else blk.soft
-            w = np.zeros(h.shape[0]) if blk.weights is None else blk.weights
-            if not keep.all():
-                A, h, s, w = A[keep], h[keep], s[keep], w[keep]
-            Gs.append(A)
-            hs.append(h)
-            soft.append(s)
-            weights.append(w)
-    G = np.vstack(Gs) if Gs else np.zeros((0, n))
-    h = np.concatenate(hs) if hs else np.zeros(0)
-    mask = np.concatenate(soft) if soft else np.zeros(0, bool)
-    k = int(mask.sum())
-    P = np.zeros((n + k, n + k))
-    P[:n, :n] = P0
-    if eps:
-        P[np.arange(n), np.arange(n)] += eps
-    q = np.zeros(n + k)
-    q[:n] = q0
+    if any(blk.soft is not None and blk.soft.any() for blk in blocks):
+        sides, weights = _sides(blocks)
+        k = weights.shape[0]
+    else:  # no slacks: the one-sided rows are built only if a solver other than DAQP asks
+        sides, weights, k = None, None, 0
     if k:
-        G = np.hstack([G, np.zeros((G.shape[0], k))])
-        G[np.flatnonzero(mask), n + np.arange(k)] = -1.0
+        P = np.zeros((n + k, n + k))
+        P[:n, :n] = P0
         P[n:, n:] = 2.0 * slack_curvature * np.eye(k)
-        q[n:] = np.concatenate(weights)[mask]
+        q = np.concatenate([q0, weights])
         lb = np.concatenate([tau_lo, np.zeros(k)])
         ub = np.concatenate([tau_hi, np.full(k, slack_bound)])
     else:
-        lb, ub = tau_lo, tau_hi
+        P, q, lb, ub = P0.copy(), q0, tau_lo, tau_hi
+    if eps:
+        P[np.arange(n), np.arange(n)] += eps
     two = None
     if k == 0 and len(blocks) == 1 and blocks[0].lower is not None:
         blk = blocks[0]
         two = (blk.A, blk.lower, blk.upper)
-    return QP(P, q, G, h, lb, ub, n, two)
+    return QP(P, q, lb, ub, n, blocks, sides, two)
+
+
+def _sides(blocks: list[RowBlock]) -> tuple[list, np.ndarray]:
+    """The one-sided rows ``A tau <= h`` of `blocks` with a finite bound, in order, each with
+    its soft mask; and the L1 weights of the soft ones."""
+    sides, weights = [], []
+    for blk in blocks:
+        pairs = [(blk.A, blk.upper)] if blk.lower is None else [(blk.A, blk.upper), (-blk.A, -blk.lower)]
+        for A, h in pairs:
+            m = h.shape[0]
+            s = np.zeros(m, bool) if blk.soft is None else blk.soft
+            w = np.zeros(m) if blk.weights is None else blk.weights
+            keep = np.isfinite(h)
+            if not keep.all():
+                A, h, s, w = A[keep], h[keep], s[keep], w[keep]
+            sides.append((A, h, s))
+            weights.append(w[s])
+    return sides, (np.concatenate(weights) if weights else np.zeros(0))
 
 
 class NoSolutionFound(RuntimeError):
@@ -154,7 +185,7 @@ def solve_daqp(qp: QP) -> np.ndarray | None:
     bl = np.concatenate([qp.lb, lower])
     if not (np.isfinite(bu).all() and np.isfinite(bl).all()):
         return None
-    x, _, exitflag, _ = daqp.solve(qp.P.copy(), qp.q.copy(), np.ascontiguousarray(A), bu, bl)
+    x, _, exitflag, _ = daqp.solve(qp.P, qp.q, np.ascontiguousarray(A), bu, bl)
     if exitflag < 1:
         return None
     x = np.asarray(x)
