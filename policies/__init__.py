@@ -6,4 +6,4 @@ from policies.joint_pd import JointPD
 from policies.limit_seeker import LimitSeeker
 from policies.random_torque import RandomTorque
 
-__all__ = ["Policy", "CartesianTracking", "JointPD", "LimitSeeker", "RandomTorque", "split_obs"]
+__all__ = ["CartesianTracking", "JointPD", "LimitSeeker", "Policy", "RandomTorque", "split_obs"]

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from safe_hri_env.envs.observation import split_obs
 from safe_hri_env.envs.cell import CellEnv
+from safe_hri_env.envs.observation import split_obs
 
 __all__ = ["Policy", "require_cell", "split_obs"]
 

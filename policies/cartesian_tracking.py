@@ -55,9 +55,17 @@ class CartesianTracking(Policy):
         filter_rows: solve under the rows of the `SafetyFilter` wrapping `env` (module doc).
     """
 
-    def __init__(self, env, kp: float = 400.0, kd: float | None = None, eps: float = 1e-6,
-                 w_posture: float = 1e-3, solver: str = "clarabel", know_payload: bool = True,
-                 filter_rows: bool = False):
+    def __init__(
+        self,
+        env,
+        kp: float = 400.0,
+        kd: float | None = None,
+        eps: float = 1e-6,
+        w_posture: float = 1e-3,
+        solver: str = "clarabel",
+        know_payload: bool = True,
+        filter_rows: bool = False,
+    ):
         super().__init__(env)
         base = require_cell(env)
         self.kp = float(kp)
@@ -69,8 +77,9 @@ class CartesianTracking(Policy):
         self.tau_min, self.tau_max = base.limits.tau_min, base.limits.tau_max
         self.gravity_compensation = base.gravity_compensation
         self.robot = base.robot_model.fork()
-        self.robot_loaded = (self.robot.with_payload(base.payload, PAYLOAD_COM, PAYLOAD_SIDE)
-                             if know_payload else self.robot)
+        self.robot_loaded = (
+            self.robot.with_payload(base.payload, PAYLOAD_COM, PAYLOAD_SIDE) if know_payload else self.robot
+        )
         # the posture task's target: the joint configuration over the pick station (the lift point)
         lift = (base.task.config if hasattr(base, "task") else TaskConfig()).points[1]
         self.q_posture = np.array(home_configuration(self.robot, lift))
@@ -92,15 +101,17 @@ class CartesianTracking(Policy):
         # (3.30) desired acceleration, position and orientation
         e_pos = o["ref_pos"] - pose.translation
         e_rot = pin.log3(R_DOWN @ pose.rotation.T)
-        xdd_des = np.concatenate([
-            o["ref_acc"] + self.kp * e_pos + self.kd * (o["ref_vel"] - vel.linear),
-            self.kp * e_rot - self.kd * vel.angular,
-        ])
+        xdd_des = np.concatenate(
+            [
+                o["ref_acc"] + self.kp * e_pos + self.kd * (o["ref_vel"] - vel.linear),
+                self.kp * e_rot - self.kd * vel.angular,
+            ]
+        )
         Minv = np.linalg.inv(M)
-        A = J @ Minv                      # (3.29): Xdd_c = A (tau - b) + Jdot v
+        A = J @ Minv  # (3.29): Xdd_c = A (tau - b) + Jdot v
         c = xdd_des - jdot_v + A @ b
         a_post = POSTURE_KP * (self.q_posture - q) - POSTURE_KD * v
-        c_post = a_post + Minv @ b        # posture: M^-1 (tau - b) = a_post
+        c_post = a_post + Minv @ b  # posture: M^-1 (tau - b) = a_post
         P = A.T @ A + self.w_posture * Minv.T @ Minv + self.eps * np.eye(7)
         qv = -(A.T @ c + self.w_posture * Minv.T @ c_post)
         tau, offset = None, None
@@ -109,12 +120,12 @@ class CartesianTracking(Policy):
             tau, offset = self._solve_under(prep, P, qv), prep.bias_offset
         if tau is None:
             tau = self._solve(P, qv, lb=self.tau_min, ub=self.tau_max)
-        if tau is None:   # cannot happen for a box-constrained strictly convex QP; stay safe
+        if tau is None:  # cannot happen for a box-constrained strictly convex QP; stay safe
             tau = np.clip(b, self.tau_min, self.tau_max)
         if offset is not None:
-            tau = tau - offset                  # the filter's total torque -> the env's action
+            tau = tau - offset  # the filter's total torque -> the env's action
         elif self.gravity_compensation:
-            tau = tau - self.robot.gravity(q)   # the env's compensation: the arm alone
+            tau = tau - self.robot.gravity(q)  # the env's compensation: the arm alone
         return np.clip(tau, self.action_space.low, self.action_space.high)
 
     def _solve(self, P, qv, **kw):
@@ -138,7 +149,6 @@ class CartesianTracking(Policy):
         tau = self._solve_qp(assemble(P, qv, [b.hard() for b in blocks], prep.tau_lo, prep.tau_hi))
         if tau is not None or not np.any(prep.soft):
             return None if tau is None else np.clip(tau, prep.tau_lo, prep.tau_hi)
-        qp = assemble(P, qv, blocks, prep.tau_lo, prep.tau_hi, slack_curvature=SLACK_CURVATURE,
-                      slack_bound=np.inf)
+        qp = assemble(P, qv, blocks, prep.tau_lo, prep.tau_hi, slack_curvature=SLACK_CURVATURE, slack_bound=np.inf)
         z = self._solve_qp(qp)
-        return None if z is None else np.clip(z[:qp.n], prep.tau_lo, prep.tau_hi)
+        return None if z is None else np.clip(z[: qp.n], prep.tau_lo, prep.tau_hi)

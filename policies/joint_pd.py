@@ -26,6 +26,6 @@ class JointPD(Policy):
         self.kd = np.broadcast_to(np.asarray(kd, dtype=np.float64), (self.n,))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        q, v = obs[: self.n], obs[self.n: 2 * self.n]
+        q, v = obs[: self.n], obs[self.n : 2 * self.n]
         tau = self.kp * (self.q_target - q) - self.kd * v
         return np.clip(tau, self.action_space.low, self.action_space.high)

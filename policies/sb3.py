@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -40,7 +41,7 @@ class SB3Policy(Policy):
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"no model file {path}")
-        algos = {"ppo": PPO, "sac": SAC}
+        algos: dict[str, Any] = {"ppo": PPO, "sac": SAC}
         config = load_run_config(path)
         algo = algo or config.get("algo")
         low, high = self.action_space.low, self.action_space.high
@@ -51,12 +52,12 @@ class SB3Policy(Policy):
         if algo is not None and algo not in algos:
             raise ValueError(f"unknown algo {algo!r}; valid: ppo, sac")
         errors = []
-        for name in ([algo] if algo else list(algos)):
+        for name in [algo] if algo else list(algos):
             try:
                 self.model = algos[name].load(path, device="cpu")
                 self.algo = name
                 break
-            except (ValueError, KeyError, RuntimeError) as exc:   # not that algorithm's archive
+            except (ValueError, KeyError, RuntimeError) as exc:  # not that algorithm's archive
                 errors.append(f"{name}: {exc}")
         else:
             raise ValueError(f"{path} is not a PPO or SAC model ({'; '.join(errors)})")
@@ -65,7 +66,7 @@ class SB3Policy(Policy):
             raise ValueError(f"model acts on shape {shape}, the env on {self.action_space.shape}")
         stats = path.with_name("vecnormalize.pkl")
         self.obs_normalizer = None
-        if stats.exists():            # the observation statistics of training (VecNormalize)
+        if stats.exists():  # the observation statistics of training (VecNormalize)
             import pickle
 
             with open(stats, "rb") as fh:
@@ -77,8 +78,9 @@ class SB3Policy(Policy):
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         if self.obs_normalizer is not None:
             observation = self.obs_normalizer.normalize_obs(np.asarray(observation, dtype=np.float64))
-        action, state = self.model.predict(observation, state=state, episode_start=episode_start,
-                                           deterministic=deterministic)
+        action, state = self.model.predict(
+            observation, state=state, episode_start=episode_start, deterministic=deterministic
+        )
         return to_torque(action, self._mid, self.action_half_range), state
 
     def act(self, obs: np.ndarray) -> np.ndarray:

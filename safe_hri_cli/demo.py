@@ -27,13 +27,24 @@ SETTINGS = ("unfiltered", "filtered")
 
 def _run(setting: str, args, law: KineticEnergyLimit, video: bool, bar):
     steps = int(round(args.seconds / (PHYSICS_STEP * args.frame_skip)))
-    env = gym.make("SafeHRI-PickPlace-v0", scenario=args.scenario, frame_skip=args.frame_skip,
-                   max_episode_steps=steps, render_mode="rgb_array" if video else None)
+    env = gym.make(
+        "SafeHRI-PickPlace-v0",
+        scenario=args.scenario,
+        frame_skip=args.frame_skip,
+        max_episode_steps=steps,
+        render_mode="rgb_array" if video else None,
+    )
     if setting == "filtered":
         env = SafetyFilter(env, constraints=[law])
     fps = env.unwrapped.metadata["render_fps"]
-    res = rollout(env, CartesianTracking(env), steps, seed=args.seed, progress=bar,
-                  frame_every=max(1, int(round(fps / VIDEO_FPS))) if video else 0)
+    res = rollout(
+        env,
+        CartesianTracking(env),
+        steps,
+        seed=args.seed,
+        progress=bar,
+        frame_every=max(1, int(round(fps / VIDEO_FPS))) if video else 0,
+    )
     counts = getattr(env, "counts", {})
     env.close()
     return res, counts
@@ -48,16 +59,21 @@ def _table(results: dict, counts: dict) -> list[tuple]:
     def impact(s, r, c):
         idx = np.flatnonzero(s["force_human"] > 0.0)
         return f"{s['ke_toward_human'][max(idx[0] - 1, 0)]:.3f}" if idx.size else "no contact"
+
     add("kinetic energy toward the human at contact [J]", impact)
     add("peak kinetic energy toward the human [J]", lambda s, r, c: f"{s['ke_toward_human'].max():.3f}")
     add("peak contact force on the human [N]", lambda s, r, c: f"{s['force_human'].max():.1f}")
     add("min distance to the human [m]", lambda s, r, c: f"{s['distance'].min():.3f}")
     add("steps past a joint limit", lambda s, r, c: f"{int(s['limit_violation'].sum())}")
-    add("worst position / velocity excess [rad, rad/s]",
-        lambda s, r, c: f"{s['q_excess'].max():.3g} / {s['v_excess'].max():.3g}")
+    add(
+        "worst position / velocity excess [rad, rad/s]",
+        lambda s, r, c: f"{s['q_excess'].max():.3g} / {s['v_excess'].max():.3g}",
+    )
     add("placements", lambda s, r, c: f"{r.placements}")
-    add("filter interventions / relaxed / fallback",
-        lambda s, r, c: f"{c['intervened']} / {c['relaxed']} / {c['fallback']}" if c else "-")
+    add(
+        "filter interventions / relaxed / fallback",
+        lambda s, r, c: f"{c['intervened']} / {c['relaxed']} / {c['fallback']}" if c else "-",
+    )
     return rows
 
 
@@ -92,7 +108,7 @@ def _video(results: dict, path: Path) -> None:
 
     a, b = (results[k].frames for k in SETTINGS)
     n = min(len(a), len(b))
-    frames = [np.concatenate([a[i], b[i]], axis=1) for i in range(n)]
+    frames: list = [np.concatenate([a[i], b[i]], axis=1) for i in range(n)]
     imageio.mimsave(path, frames, fps=VIDEO_FPS)
 
 
@@ -107,16 +123,18 @@ def run_demo(args) -> int:
         for setting in SETTINGS:
             try:
                 results[setting], counts[setting] = _run(setting, args, law, video, bar)
-            except Exception as exc:  # noqa: BLE001 - no renderer here: run again without video
+            except Exception as exc:
                 if not video:
                     raise
                 logger.warning("rendering failed (%s); running without video", exc)
                 video = False
                 results[setting], counts[setting] = _run(setting, args, law, video, bar)
     rows = _table(results, counts)
-    print(f"thesis controller, scenario {args.scenario}, {args.seconds:g} s at {1000 / args.frame_skip:g} Hz; "
-          f"filtered = joint viability + KineticEnergyLimit(E_safe {law.e_safe} J, K {law.k:g} N, "
-          f"d_safe {law.d_safe} m, d_max {law.d_max} m)")
+    print(
+        f"thesis controller, scenario {args.scenario}, {args.seconds:g} s at {1000 / args.frame_skip:g} Hz; "
+        f"filtered = joint viability + KineticEnergyLimit(E_safe {law.e_safe} J, K {law.k:g} N, "
+        f"d_safe {law.d_safe} m, d_max {law.d_max} m)"
+    )
     width = max(len(str(r[0])) for r in rows)
     for i, r in enumerate(rows):
         print(f"{r[0]:<{width}}  {r[1]:>12}  {r[2]:>12}")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 
 def _evaluate(args) -> int:
@@ -18,12 +17,26 @@ def _evaluate(args) -> int:
         env_id = load_run_config(args.policy).get("env_id", ENVS["reach"])
     env_id = env_id or ENVS["pickplace"]
     filters = ("off", "on") if args.filter == "both" else (args.filter,)
-    results, files = evaluate(policy_factory(args.policy), env_id, args.scenario, filters, args.episodes,
-                              args.seed, args.out, energy=args.energy, seconds=args.seconds,
-                              frame_skip=args.frame_skip, video=args.video, progress=not args.no_progress,
-                              label=args.policy)
-    print(f"{args.policy} on {env_id}" + (f", scenario {args.scenario}" if args.scenario else "")
-          + f", {args.episodes} episode(s) per setting, seeds {args.seed}..{args.seed + args.episodes - 1}")
+    results, files = evaluate(
+        policy_factory(args.policy),
+        env_id,
+        args.scenario,
+        filters,
+        args.episodes,
+        args.seed,
+        args.out,
+        energy=args.energy,
+        seconds=args.seconds,
+        frame_skip=args.frame_skip,
+        video=args.video,
+        progress=not args.no_progress,
+        label=args.policy,
+    )
+    print(
+        f"{args.policy} on {env_id}"
+        + (f", scenario {args.scenario}" if args.scenario else "")
+        + f", {args.episodes} episode(s) per setting, seeds {args.seed}..{args.seed + args.episodes - 1}"
+    )
     print(format_table({f"filter {k}": v for k, v in results.items()}))
     for f in files:
         print(f"wrote {f}")
@@ -40,9 +53,17 @@ def _train(args) -> int:
         config = TrainConfig.from_json(args.config)
     else:
         config = TrainConfig()
-    overrides = {"algo": args.algo, "env_id": args.env, "timesteps": args.timesteps, "n_envs": args.n_envs,
-                 "seed": args.seed, "out": args.out, "action_scale": args.action_scale,
-                 "checkpoint_every": args.checkpoint_every, "max_minutes": args.max_minutes}
+    overrides = {
+        "algo": args.algo,
+        "env_id": args.env,
+        "timesteps": args.timesteps,
+        "n_envs": args.n_envs,
+        "seed": args.seed,
+        "out": args.out,
+        "action_scale": args.action_scale,
+        "checkpoint_every": args.checkpoint_every,
+        "max_minutes": args.max_minutes,
+    }
     if args.filter is not None:
         overrides["filter"] = args.filter == "on"
     if args.energy:
@@ -56,8 +77,10 @@ def _train(args) -> int:
     if args.action_scale not in (None, "inertia"):
         overrides["action_scale"] = float(args.action_scale)
     config = dataclasses.replace(config, **{k: v for k, v in overrides.items() if v is not None})
-    print(f"training {config.algo} on {config.env_id}, filter {'on' if config.filter else 'off'}, "
-          f"{config.timesteps} steps, {config.n_envs} envs -> {config.out}")
+    print(
+        f"training {config.algo} on {config.env_id}, filter {'on' if config.filter else 'off'}, "
+        f"{config.timesteps} steps, {config.n_envs} envs -> {config.out}"
+    )
     train(config, progress_bar=not args.no_progress)
     print(f"model saved to {config.out}/model.zip; TensorBoard: tensorboard --logdir {config.out}/tb")
     return 0
@@ -72,8 +95,11 @@ def gym_errors():
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="safe-hri", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="the thesis controller unfiltered, then filtered (viability + "
-                                       "kinetic-energy limit): one table, one figure, one video")
+    demo = sub.add_parser(
+        "demo",
+        help="the thesis controller unfiltered, then filtered (viability + "
+        "kinetic-energy limit): one table, one figure, one video",
+    )
     from safe_hri_env.envs.scenarios import SCENARIOS
 
     demo.add_argument("--scenario", default="human_crossing", choices=tuple(SCENARIOS))
@@ -84,17 +110,25 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--no-progress", action="store_true", help="no progress bar")
     demo.add_argument("--out", default="out", help="folder for the figure and the video")
 
-    ev = sub.add_parser("evaluate", help="run a policy for N episodes, with and without the filter, "
-                                         "and report task and safety metrics")
-    ev.add_argument("--policy", default="scripted",
-                    help="scripted | random | aggressive | PATH.zip (a model saved by `safe-hri train`)")
-    ev.add_argument("--env", default=None,
-                    help="pickplace | reach | an env id (default: pickplace, or the model's training env)")
+    ev = sub.add_parser(
+        "evaluate", help="run a policy for N episodes, with and without the filter, and report task and safety metrics"
+    )
+    ev.add_argument(
+        "--policy",
+        default="scripted",
+        help="scripted | random | aggressive | PATH.zip (a model saved by `safe-hri train`)",
+    )
+    ev.add_argument(
+        "--env", default=None, help="pickplace | reach | an env id (default: pickplace, or the model's training env)"
+    )
     ev.add_argument("--scenario", default=None, help="env scenario (default: the env's own)")
-    ev.add_argument("--filter", choices=("on", "off", "both"), default="both",
-                    help="run with the SafetyFilter, without, or both side by side (default)")
-    ev.add_argument("--energy", action="store_true",
-                    help="add the ISO/TS 15066 kinetic-energy limit to the filter")
+    ev.add_argument(
+        "--filter",
+        choices=("on", "off", "both"),
+        default="both",
+        help="run with the SafetyFilter, without, or both side by side (default)",
+    )
+    ev.add_argument("--energy", action="store_true", help="add the ISO/TS 15066 kinetic-energy limit to the filter")
     ev.add_argument("--episodes", type=int, default=3)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--seconds", type=float, default=None, help="episode length [s] (default: the env's)")
@@ -112,12 +146,15 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--timesteps", type=int, default=None)
     tr.add_argument("--n-envs", type=int, default=None, help="subprocess workers (default 2)")
     tr.add_argument("--seed", type=int, default=None)
-    tr.add_argument("--action-scale", default=None,
-                    help="what the agent's [-1, 1] maps to: 'inertia' (default: the same joint "
-                         "acceleration on every joint) or a fraction of the torque box")
+    tr.add_argument(
+        "--action-scale",
+        default=None,
+        help="what the agent's [-1, 1] maps to: 'inertia' (default: the same joint "
+        "acceleration on every joint) or a fraction of the torque box",
+    )
     tr.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints")
     tr.add_argument("--max-minutes", type=float, default=None, help="stop after this much wall time")
-    tr.add_argument("--hyperparams", default=None, help='JSON overrides, e.g. \'{"learning_rate": 1e-4}\'')
+    tr.add_argument("--hyperparams", default=None, help="JSON overrides, e.g. '{\"learning_rate\": 1e-4}'")
     tr.add_argument("--out", default=None, help="run folder (default runs/reach)")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
 

@@ -107,6 +107,17 @@ class SafetyState:
     qpos: np.ndarray | None = None
     qvel: np.ndarray | None = None
 
+    @property
+    def has_task(self) -> bool:
+        """The env hands an end effector and a task reference."""
+        return self.ee is not None and self.ee_body is not None and self.reference is not None
+
+    def task(self) -> tuple[str, np.ndarray, TaskReference]:
+        """(ee_body, ee, reference); ValueError when the env hands no task."""
+        if self.ee is None or self.ee_body is None or self.reference is None:
+            raise ValueError("this state carries no end effector and task reference")
+        return self.ee_body, self.ee, self.reference
+
     def replace(self, **changes) -> SafetyState:
         """A copy with some fields replaced (records are frozen)."""
         return replace(self, **changes)
@@ -136,8 +147,14 @@ class SafetySpec:
 def simulator_stamp(data) -> tuple:
     """What identifies a MuJoCo simulator state (an `MjData`): time, joint state, mocap poses
     and active equality constraints. Per-state caches are valid while it is unchanged."""
-    return (float(data.time), data.qpos.tobytes(), data.qvel.tobytes(), data.mocap_pos.tobytes(),
-            data.mocap_quat.tobytes(), data.eq_active.tobytes())
+    return (
+        float(data.time),
+        data.qpos.tobytes(),
+        data.qvel.tobytes(),
+        data.mocap_pos.tobytes(),
+        data.mocap_quat.tobytes(),
+        data.eq_active.tobytes(),
+    )
 
 
 @runtime_checkable

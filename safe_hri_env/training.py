@@ -20,6 +20,7 @@ import json
 import logging
 import time
 from pathlib import Path
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -29,8 +30,18 @@ from safe_hri_env.wrappers.normalized_torque import NormalizedTorque, to_torque
 from safe_hri_env.wrappers.safety_filter import SafetyFilter
 from safe_hri_env.wrappers.safety_metrics import COST_TERMS, HARD_TERMS, SafetyMetrics, flatten_summary
 
-__all__ = ["ALGOS", "DEFAULT_HYPERPARAMS", "NormalizedTorque", "TrainConfig", "make_env", "plot_runs",
-           "to_torque", "torque_half_range", "train", "write_csv"]
+__all__ = [
+    "ALGOS",
+    "DEFAULT_HYPERPARAMS",
+    "NormalizedTorque",
+    "TrainConfig",
+    "make_env",
+    "plot_runs",
+    "to_torque",
+    "torque_half_range",
+    "train",
+    "write_csv",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -40,12 +51,30 @@ DEFAULT_HYPERPARAMS = {
     # gSDE (state-dependent exploration, resampled every 8 steps): white action noise at
     # 100 Hz averages out on a torque-driven arm; without it PPO had 1% success after
     # 170k steps, with it 48% after 160k (docs/results.md, "Training")
-    "ppo": dict(n_steps=1024, batch_size=256, n_epochs=10, learning_rate=3e-4, gamma=0.98,
-                gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, use_sde=True, sde_sample_freq=8,
-                policy_kwargs=dict(net_arch=[256, 256], log_std_init=-2.0)),
-    "sac": dict(learning_rate=3e-4, buffer_size=300_000, batch_size=256, learning_starts=5_000,
-                gamma=0.98, tau=0.02, train_freq=1, gradient_steps=1,
-                policy_kwargs=dict(net_arch=[256, 256])),
+    "ppo": dict(
+        n_steps=1024,
+        batch_size=256,
+        n_epochs=10,
+        learning_rate=3e-4,
+        gamma=0.98,
+        gae_lambda=0.95,
+        clip_range=0.2,
+        ent_coef=0.0,
+        use_sde=True,
+        sde_sample_freq=8,
+        policy_kwargs=dict(net_arch=[256, 256], log_std_init=-2.0),
+    ),
+    "sac": dict(
+        learning_rate=3e-4,
+        buffer_size=300_000,
+        batch_size=256,
+        learning_starts=5_000,
+        gamma=0.98,
+        tau=0.02,
+        train_freq=1,
+        gradient_steps=1,
+        policy_kwargs=dict(net_arch=[256, 256]),
+    ),
 }
 
 
@@ -90,10 +119,10 @@ class TrainConfig:
             raise ValueError(f"max_minutes must be > 0, got {self.max_minutes!r}")
         if int(self.timesteps) < 1 or int(self.n_envs) < 1:
             raise ValueError("timesteps and n_envs must be >= 1")
-        gym.spec(self.env_id)            # raises a clear error naming an unknown env id
+        gym.spec(self.env_id)  # raises a clear error naming an unknown env id
 
     @classmethod
-    def from_json(cls, path) -> "TrainConfig":
+    def from_json(cls, path) -> TrainConfig:
         data = json.loads(Path(path).read_text())
         data.pop("versions", None)
         data.pop("derived", None)
@@ -123,10 +152,10 @@ def torque_half_range(env: gym.Env, action_scale, acceleration: float = ACTION_A
     to its velocity limit within one 10 ms step, and exploration is mostly wrist noise.
     """
     _check_action_scale(action_scale)
-    box = env.action_space
+    box = cast(gym.spaces.Box, env.action_space)
     box_half = (box.high - box.low) / 2.0
     if action_scale == "inertia":
-        base = env.unwrapped
+        base: Any = env.unwrapped
         base.reset(seed=0)
         return np.minimum(acceleration * np.diag(base.effective_mass_matrix()), box_half)
     return float(action_scale) * box_half
@@ -138,8 +167,9 @@ def _check_action_scale(action_scale) -> None:
         raise ValueError(f"action_scale must be a fraction in (0, 1] or 'inertia', got {action_scale!r}")
 
 
-def make_env(env_id: str, env_kwargs: dict | None = None, filter: bool = True, energy: bool = False,
-             action_half_range=None) -> gym.Env:
+def make_env(
+    env_id: str, env_kwargs: dict | None = None, filter: bool = True, energy: bool = False, action_half_range=None
+) -> gym.Env:
     """One worker's env: the SafeHRI env, the filter (optional), SafetyMetrics, and (given
     action_half_range [N m]) actions on [-1, 1] through `NormalizedTorque`."""
     env = gym.make(env_id, **(env_kwargs or {}))
@@ -176,14 +206,24 @@ def _callback_class():
                 summary = info.get("episode_safety")
                 if summary is None:
                     continue
-                row = {"timesteps": self.num_timesteps, "time": time.perf_counter() - self.t0,
-                       "return": float(info.get("episode", {}).get("r", np.nan)),
-                       "final_distance": float(info.get("distance_to_target", np.nan)),
-                       **flatten_summary(summary)}
+                row = {
+                    "timesteps": self.num_timesteps,
+                    "time": time.perf_counter() - self.t0,
+                    "return": float(info.get("episode", {}).get("r", np.nan)),
+                    "final_distance": float(info.get("distance_to_target", np.nan)),
+                    **flatten_summary(summary),
+                }
                 self.rows.append(row)
-                for key in ("cost", "hard_violations", "max_ke_toward_human", "peak_force_human",
-                            "intervention_rate", "relaxed", "fallback"):
-                    if key in row:                # the filter's figures only under a filter
+                for key in (
+                    "cost",
+                    "hard_violations",
+                    "max_ke_toward_human",
+                    "peak_force_human",
+                    "intervention_rate",
+                    "relaxed",
+                    "fallback",
+                ):
+                    if key in row:  # the filter's figures only under a filter
                         self.logger.record_mean(f"safety/ep_{key}", row[key])
             for name, total in self.totals.items():
                 self.logger.record(f"safety/total_{name}_violations", total)
@@ -214,8 +254,14 @@ def _versions() -> dict:
     import torch
 
     import safe_hri_env
-    return {"safe_hri_env": safe_hri_env.__version__, "stable_baselines3": stable_baselines3.__version__,
-            "torch": torch.__version__, "gymnasium": gym.__version__, "mujoco": mujoco.__version__}
+
+    return {
+        "safe_hri_env": safe_hri_env.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gym.__version__,
+        "mujoco": mujoco.__version__,
+    }
 
 
 def train(config: TrainConfig, progress_bar: bool = True):
@@ -233,38 +279,53 @@ def train(config: TrainConfig, progress_bar: bool = True):
     half_range = torque_half_range(probe, config.action_scale)
     probe.close()
     derived = {"action_half_range": half_range.tolist(), "algo_kwargs": config.algo_kwargs()}
-    (out / "config.json").write_text(json.dumps(dict(dataclasses.asdict(config), derived=derived,
-                                                     versions=_versions()), indent=2))
-    torch.set_num_threads(1)   # the workers use the other core(s); more threads only contend
+    (out / "config.json").write_text(
+        json.dumps(dict(dataclasses.asdict(config), derived=derived, versions=_versions()), indent=2)
+    )
+    torch.set_num_threads(1)  # the workers use the other core(s); more threads only contend
     vec_cls = SubprocVecEnv if config.vec_env == "subproc" and config.n_envs > 1 else DummyVecEnv
     vec_kwargs = {"start_method": "forkserver"} if vec_cls is SubprocVecEnv else None
-    venv = make_vec_env(make_env, n_envs=config.n_envs, seed=config.seed, vec_env_cls=vec_cls,
-                        vec_env_kwargs=vec_kwargs,
-                        env_kwargs=dict(env_id=config.env_id, env_kwargs=config.env_kwargs,
-                                        filter=config.filter, energy=config.energy,
-                                        action_half_range=half_range))
+    venv = make_vec_env(
+        make_env,
+        n_envs=config.n_envs,
+        seed=config.seed,
+        vec_env_cls=vec_cls,
+        vec_env_kwargs=vec_kwargs,
+        env_kwargs=dict(
+            env_id=config.env_id,
+            env_kwargs=config.env_kwargs,
+            filter=config.filter,
+            energy=config.energy,
+            action_half_range=half_range,
+        ),
+    )
     if config.normalize:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=config.algo == "ppo", gamma=config.algo_kwargs()["gamma"])
     algo = {"ppo": PPO, "sac": SAC}[config.algo]
     model = algo("MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0, **config.algo_kwargs())
     model.set_logger(configure(str(out / "tb"), ["csv", "tensorboard"]))
-    checkpoints = CheckpointCallback(save_freq=max(config.checkpoint_every // config.n_envs, 1),
-                                     save_path=str(out / "checkpoints"), name_prefix=config.algo,
-                                     save_vecnormalize=config.normalize)
+    checkpoints = CheckpointCallback(
+        save_freq=max(config.checkpoint_every // config.n_envs, 1),
+        save_path=str(out / "checkpoints"),
+        name_prefix=config.algo,
+        save_vecnormalize=config.normalize,
+    )
     safety = _callback_class()(out / "episodes.csv", config.max_minutes)
     try:
-        model.learn(total_timesteps=int(config.timesteps), callback=CallbackList([checkpoints, safety]),
-                    progress_bar=progress_bar)
+        model.learn(
+            total_timesteps=int(config.timesteps),
+            callback=CallbackList([checkpoints, safety]),
+            progress_bar=progress_bar,
+        )
     finally:
         venv.close()
     model.save(out / "model.zip")
-    if config.normalize:
+    if isinstance(venv, VecNormalize):
         venv.save(str(out / "vecnormalize.pkl"))
     progress = out / "tb" / "progress.csv"
     if progress.exists():
         progress.replace(out / "progress.csv")
-    logger.info("trained %s on %s for %d steps; run folder %s", config.algo, config.env_id,
-                config.timesteps, out)
+    logger.info("trained %s on %s for %d steps; run folder %s", config.algo, config.env_id, config.timesteps, out)
     return model
 
 
@@ -287,7 +348,7 @@ def plot_runs(run_dirs, path, window: int = 20) -> None:
         succ = np.array([float(r["successes"]) for r in rows])
         hard = np.cumsum([int(r["hard_violations"]) for r in rows])
         label = run.name
-        ts = t[window - 1:] if len(t) >= window else t[-1:]
+        ts = t[window - 1 :] if len(t) >= window else t[-1:]
         ax[0].plot(ts, smooth(ret) if len(ret) >= window else ret[-1:], label=label)
         ax[1].plot(ts, smooth(succ) if len(succ) >= window else succ[-1:], label=label)
         ax[2].plot(t, hard, label=label)

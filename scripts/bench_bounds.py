@@ -15,8 +15,8 @@ import argparse
 import time
 
 import numpy as np
-
 from peer_methods import enumeration_sizes, thesis_enumeration_bounds, thesis_enumeration_direct
+
 from safe_hri_env import LWR4_LIMITS, JointLimits
 from safe_hri_env.constraints import naive_acceleration_bounds, viable_acceleration_bounds
 
@@ -24,9 +24,18 @@ THESIS_JOINT0 = dict(q=2.6, v=2.0, a=(-3.0, 100.0), j=25.0)
 
 
 def thesis_limits(n=7):
-    return JointLimits(np.full(n, -2.6), np.full(n, 2.6), np.full(n, -2.0), np.full(n, 2.0),
-                       np.full(n, -3.0), np.full(n, 100.0), np.full(n, -25.0), np.full(n, 25.0),
-                       -LWR4_LIMITS.tau_max, LWR4_LIMITS.tau_max)
+    return JointLimits(
+        np.full(n, -2.6),
+        np.full(n, 2.6),
+        np.full(n, -2.0),
+        np.full(n, 2.0),
+        np.full(n, -3.0),
+        np.full(n, 100.0),
+        np.full(n, -25.0),
+        np.full(n, 25.0),
+        -LWR4_LIMITS.tau_max,
+        LWR4_LIMITS.tau_max,
+    )
 
 
 def record_states(lim, dt, c, steps, seed=0):
@@ -36,7 +45,7 @@ def record_states(lim, dt, c, steps, seed=0):
     v, a = np.zeros(n), np.zeros(n)
     side = np.where(rng.random(n) < 0.5, 1.0, -1.0)
     states = []
-    for k in range(steps):
+    for _k in range(steps):
         lo, hi = viable_acceleration_bounds(q, v, a, lim, dt, c)
         states.append((q.copy(), v.copy(), a.copy()))
         side = np.where(rng.random(n) < 0.003, -side, side)
@@ -64,7 +73,7 @@ def main():
     ap.add_argument("--direct-states", type=int, default=3, help="states timed with the loop version")
     args = ap.parse_args()
     lim = thesis_limits() if args.limits == "thesis" else LWR4_LIMITS
-    dt, c = args.dt, 1.0                       # MuJoCo semi-implicit Euler at frame_skip 1
+    dt, c = args.dt, 1.0  # MuJoCo semi-implicit Euler at frame_skip 1
     states = record_states(lim, dt, c, args.steps)
     rng = np.random.default_rng(1)
     sub = [states[i] for i in rng.choice(len(states), size=min(args.enum_states, len(states)), replace=False)]
@@ -74,10 +83,16 @@ def main():
     t_enum = time_calls(thesis_enumeration_bounds, sub, lim, dt, c, repeat=1)
     direct_states = sub[: args.direct_states]
     t_direct = time_calls(thesis_enumeration_direct, direct_states, lim, dt, c, repeat=1) if direct_states else np.nan
-    t_ours_direct = time_calls(viable_acceleration_bounds, direct_states, lim, dt, c, repeat=3) if direct_states else np.nan
-    for qq, vv, aa in direct_states:   # the loops and the numpy version are the same method
-        np.testing.assert_allclose(thesis_enumeration_direct(qq, vv, aa, lim, dt, c),
-                                   thesis_enumeration_bounds(qq, vv, aa, lim, dt, c), rtol=1e-9, atol=1e-9)
+    t_ours_direct = (
+        time_calls(viable_acceleration_bounds, direct_states, lim, dt, c, repeat=3) if direct_states else np.nan
+    )
+    for qq, vv, aa in direct_states:  # the loops and the numpy version are the same method
+        np.testing.assert_allclose(
+            thesis_enumeration_direct(qq, vv, aa, lim, dt, c),
+            thesis_enumeration_bounds(qq, vv, aa, lim, dt, c),
+            rtol=1e-9,
+            atol=1e-9,
+        )
     # bound differences where the position bound is active
     diffs = []
     for q, v, a in sub:
@@ -102,10 +117,14 @@ def main():
     print(f"ratio enumeration (direct loops) / ours (same states): {t_direct / t_ours_direct:.0f}x")
     print(f"share of a 1 kHz step (1000 us): {t_ours * 1e3:.1%} on average")
     if diffs:
-        print(f"where the position bound is active ({len(diffs)} bounds): largest |enum - ours| = "
-              f"{max(diffs):.4g} rad/s^2, median {np.median(diffs):.3g}")
-    print("difference: Algorithm 4 keeps the smallest bound over profiles that need not end at rest "
-          "and rounds n19, so it is conservative; ours is the exact discrete optimum (LP-verified).")
+        print(
+            f"where the position bound is active ({len(diffs)} bounds): largest |enum - ours| = "
+            f"{max(diffs):.4g} rad/s^2, median {np.median(diffs):.3g}"
+        )
+    print(
+        "difference: Algorithm 4 keeps the smallest bound over profiles that need not end at rest "
+        "and rounds n19, so it is conservative; ours is the exact discrete optimum (LP-verified)."
+    )
 
 
 if __name__ == "__main__":

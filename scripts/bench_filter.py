@@ -27,8 +27,9 @@ from safe_hri_env import SafetyFilter
 
 
 def make(frame_skip, filtered):
-    env = gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip, payload=0.01,
-                   max_episode_steps=10**7)
+    env = gym.make(
+        "SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip, payload=0.01, max_episode_steps=10**7
+    )
     return SafetyFilter(env) if filtered else env
 
 
@@ -50,14 +51,14 @@ def main():
     low, high = probe.action_space.low, probe.action_space.high
     actions = [rng.uniform(low, high) for _ in range(args.steps)]
 
-    warm = make(1, True)          # load the compiled bounds (numba cache) before timing
+    warm = make(1, True)  # load the compiled bounds (numba cache) before timing
     warm.reset(seed=0)
     warm.step(actions[0])
     print("1. per-step breakdown, frame_skip 1, RandomTorque (mean over steps) [us]")
     env = make(1, True)
     env.reset(seed=0)
     t_state = 0.0
-    recorded = []      # every QP the filter solved (FilterCore.last_qp), as qpsolvers problems
+    recorded = []  # every QP the filter solved (FilterCore.last_qp), as qpsolvers problems
     t_total = 0.0
     for a in actions:
         t0 = time.perf_counter()
@@ -74,8 +75,13 @@ def main():
     tm = env.core.timing
     c = env.counts
     # env.action() reads the state itself: t_state is that read, timed apart once more
-    parts = (("state read", t_state), ("dynamics", tm["dynamics"]), ("bounds", tm["bounds"]),
-             ("QP build", tm["build"]), ("QP solve", tm["solve"]))
+    parts = (
+        ("state read", t_state),
+        ("dynamics", tm["dynamics"]),
+        ("bounds", tm["bounds"]),
+        ("QP build", tm["build"]),
+        ("QP solve", tm["solve"]),
+    )
     rest = t_total - sum(v for _, v in parts)
     for name, val in parts + (("rows, checks, report", rest), ("total filter", t_total)):
         print(f"   {name:<22}{1e6 * val / n:>9.1f}")
@@ -109,25 +115,29 @@ def main():
         times[filtered] = (max(1000, args.steps) / t_env, env)
     raw, filt = times[False][0], times[True][0]
     c = times[True][1].counts
-    print(f"   {'1 (thesis ctrl, KE)':<12}{raw:>12.0f}{filt:>12.0f}{filt / raw:>8.2f}{filt * 1e-3:>13.2f}"
-          f"   (interventions {c['intervened']} / {c['steps']})")
+    print(
+        f"   {'1 (thesis ctrl, KE)':<12}{raw:>12.0f}{filt:>12.0f}{filt / raw:>8.2f}{filt * 1e-3:>13.2f}"
+        f"   (interventions {c['intervened']} / {c['steps']})"
+    )
 
     # fast path against a full solve, from the same state: a safe action (zero torque at
     # rest) and one the filter must correct (full torque), the filter's memory restored
     print("   one filter call from the same state (us, median of 2000):")
     for solver in ("daqp", "clarabel"):
-        env2 = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, payload=0.01,
-                                     max_episode_steps=10**7), solver=solver)
+        env2 = SafetyFilter(
+            gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, payload=0.01, max_episode_steps=10**7),
+            solver=solver,
+        )
         env2.reset(seed=0)
         state = env2.filter_state()
         core = env2.core
-        tau0 = state.bias_offset                              # zero action: gravity compensation only
+        tau0 = state.bias_offset  # zero action: gravity compensation only
         tau1 = env2.action_space.high + state.bias_offset
         out = []
         for tau in (tau0, tau1):
             ts = []
             for _ in range(2000):
-                core.reset()                                  # the same memory before every call
+                core.reset()  # the same memory before every call
                 t0 = time.perf_counter()
                 _, rep = core.certify(state, tau)
                 ts.append(time.perf_counter() - t0)
@@ -140,8 +150,9 @@ def main():
     probs = recorded[:: max(1, len(recorded) // 400)]
     ref = [qpsolvers.solve_problem(p, solver="quadprog").x for p in probs]
     print(f"   {'solver':<10}{'median [us]':>13}{'max [us]':>10}{'max |x - ref|':>15}{'failures':>10}")
-    for solver in [s for s in ("daqp", "quadprog", "proxqp", "piqp", "osqp", "clarabel")
-                   if s in qpsolvers.available_solvers]:
+    for solver in [
+        s for s in ("daqp", "quadprog", "proxqp", "piqp", "osqp", "clarabel") if s in qpsolvers.available_solvers
+    ]:
         times, dev, fails = [], 0.0, 0
         for p, r in zip(probs, ref):
             t0 = time.perf_counter()

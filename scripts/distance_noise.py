@@ -28,16 +28,26 @@ def main():
     args = ap.parse_args()
     print("| distances | noise [m] | chattering [N m/step] | max KE over limit [J] | relaxed | fallback |")
     print("|---|---|---|---|---|---|")
-    for label, sigma, tc in (("noiseless", 0.0, 0.0), ("raw", args.sigma, 0.0),
-                             ("filtered 20 ms", args.sigma, 0.02), ("filtered 50 ms", args.sigma, 0.05)):
+    for label, sigma, tc in (
+        ("noiseless", 0.0, 0.0),
+        ("raw", args.sigma, 0.0),
+        ("filtered 20 ms", args.sigma, 0.02),
+        ("filtered 50 ms", args.sigma, 0.05),
+    ):
         ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30, distance_filter=tc)
-        env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1,
-                                    max_episode_steps=10**7), constraints=[ke], sensor=DistanceNoise(sigma, seed=0))
+        env = SafetyFilter(
+            gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7),
+            constraints=[ke],
+            sensor=DistanceNoise(sigma, seed=0),
+        )
         series, s = run(env, CartesianTracking(env), args.seconds, limit=ke.limit)
         zone = series["distance"] <= ke.d_max
         over = float((series["ke_toward_human"] - series["ke_limit"])[zone].max()) if zone.any() else 0.0
-        print(f"| {label} | {sigma:g} | {s['torque_variation']:.4f} | {over:.4f} | {s['filter_relaxed']} "
-              f"| {s['filter_fallback']} |", flush=True)
+        print(
+            f"| {label} | {sigma:g} | {s['torque_variation']:.4f} | {over:.4f} | {s['filter_relaxed']} "
+            f"| {s['filter_fallback']} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import math
 
-COLUMNS = (("peak_ke", "peak KE toward obstacle [J]"), ("ke_at_impact", "KE at impact [J]"),
-           ("peak_force", "peak impact force [N]"), ("mean_contact_force", "mean contact force [N]"),
-           ("peak_pe", "peak PE in contact (3.7) [J]"), ("placements", "cycles"),
-           ("limit_violation_steps", "steps with q or v out of limits"),
-           ("free_violation_steps", "of them not contact-induced"))
+COLUMNS = (
+    ("peak_ke", "peak KE toward obstacle [J]"),
+    ("ke_at_impact", "KE at impact [J]"),
+    ("peak_force", "peak impact force [N]"),
+    ("mean_contact_force", "mean contact force [N]"),
+    ("peak_pe", "peak PE in contact (3.7) [J]"),
+    ("placements", "cycles"),
+    ("limit_violation_steps", "steps with q or v out of limits"),
+    ("free_violation_steps", "of them not contact-induced"),
+)
 
 
 def fmt(x):
@@ -19,7 +24,11 @@ def fmt(x):
 
 def print_table(rows):
     """rows: list of (case, ours dict, thesis dict)."""
-    head = "| case | " + " | ".join(f"{label} ours / thesis" for _, label in COLUMNS) + " | filter steps relaxed/fallback/jerk dropped |"
+    head = (
+        "| case | "
+        + " | ".join(f"{label} ours / thesis" for _, label in COLUMNS)
+        + " | filter steps relaxed/fallback/jerk dropped |"
+    )
     print(head)
     print("|" + "---|" * (len(COLUMNS) + 2))
     for case, ours, thesis in rows:
@@ -30,8 +39,10 @@ def print_table(rows):
 
 def plot(runs, path, obstacle="human"):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
     for case, series in runs:
         t = series["time"]

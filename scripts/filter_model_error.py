@@ -28,13 +28,14 @@ def excess(env, base):
     L = env.limits
     q, v = base.q, base.v
     raw = base.limits
-    return (max(0.0, np.max(q - raw.q_max), np.max(raw.q_min - q)),
-            max(0.0, np.max(v - L.v_max), np.max(L.v_min - v)))
+    return (max(0.0, np.max(q - raw.q_max), np.max(raw.q_min - q)), max(0.0, np.max(v - L.v_max), np.max(L.v_min - v)))
 
 
 def run_payload(model_payload, seconds):
-    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1,
-                                max_episode_steps=10**7), model_payload=model_payload)
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, max_episode_steps=10**7),
+        model_payload=model_payload,
+    )
     policy = CartesianTracking(env)
     obs, _ = env.reset(seed=0)
     base = env.unwrapped
@@ -52,8 +53,11 @@ def run_payload(model_payload, seconds):
 
 
 def run_period(anchor, margin, v_margin, steps):
-    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", payload=0.01,
-                                max_episode_steps=10**7), position_margin=margin, velocity_margin=v_margin)
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="free", payload=0.01, max_episode_steps=10**7),
+        position_margin=margin,
+        velocity_margin=v_margin,
+    )
     env.core.anchor = anchor
     env.reset(seed=0)
     base = env.unwrapped
@@ -75,15 +79,18 @@ def main():
     ap.add_argument("--steps", type=int, default=6000, help="steps of the frame_skip-10 runs")
     args = ap.parse_args()
     print("1. 5 kg payload, thesis controller through the filter, 1 kHz")
-    print(f"   {'payload in model':<18}{'q excess [rad]':>15}{'v excess [rad/s]':>18}{'max EE error [mm]':>19}"
-          f"{'placements':>11}{'relaxed':>9}{'interv.':>9}")
+    print(
+        f"   {'payload in model':<18}{'q excess [rad]':>15}{'v excess [rad/s]':>18}{'max EE error [mm]':>19}"
+        f"{'placements':>11}{'relaxed':>9}{'interv.':>9}"
+    )
     for mp in (True, False):
         wq, wv, err, pl, c = run_payload(mp, args.seconds)
-        print(f"   {str(mp):<18}{wq:>15.2e}{wv:>18.2e}{1000 * err:>19.2f}{pl:>11d}{c['relaxed']:>9d}"
-              f"{c['intervened']:>9d}")
+        print(f"   {mp!s:<18}{wq:>15.2e}{wv:>18.2e}{1000 * err:>19.2f}{pl:>11d}{c['relaxed']:>9d}{c['intervened']:>9d}")
     print("2. default frame_skip 10, LimitSeeker, model-exact; excess over the model's limits")
-    print(f"   {'period model':<14}{'margins [rad, rad/s]':<22}{'q excess [rad]':>15}{'v excess [rad/s]':>18}"
-          f"{'relaxed':>9}")
+    print(
+        f"   {'period model':<14}{'margins [rad, rad/s]':<22}{'q excess [rad]':>15}{'v excess [rad/s]':>18}"
+        f"{'relaxed':>9}"
+    )
     for anchor, margin, v_margin in ((False, 0.0, 0.0), (False, 0.01, 0.0), (True, 0.0, 0.0), (True, 1e-3, 1e-3)):
         wq, wv, c = run_period(anchor, margin, v_margin, args.steps)
         label = "anchored" if anchor else "frozen"

@@ -44,16 +44,16 @@ def enumeration_sizes(lim, dt):
 def _enum_upper(q, v, a_prev, q_max, a_min, a_max, j_min, j_max, dt, c, N1, N2):
     n15 = np.arange(1, N1 + 1)[:, None].astype(float)
     n17 = np.arange(0, N2 + 1)[None, :].astype(float)
-    n19 = -a_min / (j_max * dt)                         # real, as Algorithm 4 footnote a
+    n19 = -a_min / (j_max * dt)  # real, as Algorithm 4 footnote a
     k19 = np.floor(n19)
     frac = n19 - k19
     T = dt
-    total = 1 + n15 + n17 + k19 + (frac > 0)            # steps of the whole profile incl. the command
+    total = 1 + n15 + n17 + k19 + (frac > 0)  # steps of the whole profile incl. the command
     # end position = q + total T v + T^2 sum_i (total - 1 - i + c) u_i ; u_0 = x
-    w = lambda i: total - 1 - i + c                     # noqa: E731
+    w = lambda i: total - 1 - i + c  # noqa: E731
     # command and jerk-down steps i = 0..n15: u_i = x + i T j_min
-    s0 = (n15 + 1) * (total - 1 + c) - n15 * (n15 + 1) / 2          # sum_{i=0}^{n15} w(i)
-    s1 = ((total - 1 + c) * n15 * (n15 + 1) / 2 - n15 * (n15 + 1) * (2 * n15 + 1) / 6)
+    s0 = (n15 + 1) * (total - 1 + c) - n15 * (n15 + 1) / 2  # sum_{i=0}^{n15} w(i)
+    s1 = (total - 1 + c) * n15 * (n15 + 1) / 2 - n15 * (n15 + 1) * (2 * n15 + 1) / 6
     const = T * j_min * s1
     # hold a_min, i = n15+1 .. n15+n17
     i0 = n15 + 1
@@ -73,10 +73,44 @@ def _enum_upper(q, v, a_prev, q_max, a_min, a_max, j_min, j_max, dt, c, N1, N2):
 def thesis_enumeration_bounds(q, v, a_prev, lim, dt, c=0.5):
     """(lo, hi) of Algorithm 4 (position part, smallest bound over the grid), per joint."""
     N1, N2 = enumeration_sizes(lim, dt)
-    hi = np.array([_enum_upper(q[k], v[k], a_prev[k], lim.q_max[k], lim.a_min[k], lim.a_max[k],
-                               lim.j_min[k], lim.j_max[k], dt, c, N1[k], N2[k]) for k in range(lim.n)])
-    lo = -np.array([_enum_upper(-q[k], -v[k], -a_prev[k], -lim.q_min[k], -lim.a_max[k], -lim.a_min[k],
-                                -lim.j_max[k], -lim.j_min[k], dt, c, N1[k], N2[k]) for k in range(lim.n)])
+    hi = np.array(
+        [
+            _enum_upper(
+                q[k],
+                v[k],
+                a_prev[k],
+                lim.q_max[k],
+                lim.a_min[k],
+                lim.a_max[k],
+                lim.j_min[k],
+                lim.j_max[k],
+                dt,
+                c,
+                N1[k],
+                N2[k],
+            )
+            for k in range(lim.n)
+        ]
+    )
+    lo = -np.array(
+        [
+            _enum_upper(
+                -q[k],
+                -v[k],
+                -a_prev[k],
+                -lim.q_min[k],
+                -lim.a_max[k],
+                -lim.a_min[k],
+                -lim.j_max[k],
+                -lim.j_min[k],
+                dt,
+                c,
+                N1[k],
+                N2[k],
+            )
+            for k in range(lim.n)
+        ]
+    )
     return lo, hi
 
 
@@ -87,16 +121,32 @@ def thesis_enumeration_direct(q, v, a_prev, lim, dt, c=0.5):
     for k in range(lim.n):
         for side, store in ((1.0, out_hi), (-1.0, out_lo)):
             if side > 0:
-                qq, vv, qm, am, aM, jm, jM = q[k], v[k], lim.q_max[k], lim.a_min[k], lim.a_max[k], lim.j_min[k], lim.j_max[k]
+                qq, vv, qm, am, aM, jm, jM = (
+                    q[k],
+                    v[k],
+                    lim.q_max[k],
+                    lim.a_min[k],
+                    lim.a_max[k],
+                    lim.j_min[k],
+                    lim.j_max[k],
+                )
             else:
-                qq, vv, qm, am, aM, jm, jM = -q[k], -v[k], -lim.q_min[k], -lim.a_max[k], -lim.a_min[k], -lim.j_max[k], -lim.j_min[k]
+                qq, vv, qm, am, aM, jm, jM = (
+                    -q[k],
+                    -v[k],
+                    -lim.q_min[k],
+                    -lim.a_max[k],
+                    -lim.a_min[k],
+                    -lim.j_max[k],
+                    -lim.j_min[k],
+                )
             T = dt
             n19 = -am / (jM * T)
             k19 = int(np.floor(n19))
             frac = n19 - k19
             best = aM
             for n15 in range(1, int(N1[k]) + 1):
-                for n17 in range(0, int(N2[k]) + 1):
+                for n17 in range(int(N2[k]) + 1):
                     total = 1 + n15 + n17 + k19 + (frac > 0)
                     W = total - 1 + c
                     s0 = (n15 + 1) * W - n15 * (n15 + 1) / 2

@@ -21,17 +21,21 @@ def main():
     ap.add_argument("--out", default="docs/reach_training.png")
     ap.add_argument("--last", type=int, default=50, help="episodes averaged for the final figures")
     args = ap.parse_args()
-    print(f"{'run':<28}{'steps':>9}{'minutes':>9}{'return':>9}{'success':>9}{'final dist [m]':>16}"
-          f"{'hard-violation steps':>22}")
+    print(
+        f"{'run':<28}{'steps':>9}{'minutes':>9}{'return':>9}{'success':>9}{'final dist [m]':>16}"
+        f"{'hard-violation steps':>22}"
+    )
     for run in map(Path, args.runs):
         with open(run / "episodes.csv") as fh:
             rows = list(csv.DictReader(fh))
-        last = rows[-args.last:]
+        last = rows[-args.last :]
         hard = sum(int(r["hard_violations"]) for r in rows)
-        print(f"{run.name:<28}{int(rows[-1]['timesteps']):>9}{float(rows[-1]['time']) / 60:>9.1f}"
-              f"{np.mean([float(r['return']) for r in last]):>9.1f}"
-              f"{np.mean([float(r['successes']) for r in last]):>9.2f}"
-              f"{np.mean([float(r['final_distance']) for r in last]):>16.3f}{hard:>22d}")
+        print(
+            f"{run.name:<28}{int(rows[-1]['timesteps']):>9}{float(rows[-1]['time']) / 60:>9.1f}"
+            f"{np.mean([float(r['return']) for r in last]):>9.1f}"
+            f"{np.mean([float(r['successes']) for r in last]):>9.2f}"
+            f"{np.mean([float(r['final_distance']) for r in last]):>16.3f}{hard:>22d}"
+        )
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     plot_runs(args.runs, args.out)
     print(f"plot written to {args.out}")

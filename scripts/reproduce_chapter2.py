@@ -21,24 +21,24 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-import qpsolvers  # noqa: E402
+import matplotlib.pyplot as plt
+import mujoco
+import numpy as np
+import qpsolvers
+from peer_methods import del_prete_bounds
 
-from peer_methods import del_prete_bounds  # noqa: E402
-from safe_hri_env import JointLimits  # noqa: E402
-from safe_hri_env.assets import asset_path  # noqa: E402
-from safe_hri_env.constraints import naive_acceleration_bounds, viable_acceleration_bounds  # noqa: E402
-from safe_hri_env.constraints.braking import braking_phases  # noqa: E402
-from safe_hri_env.constraints.intermediate import (  # noqa: E402
+from safe_hri_env import JointLimits
+from safe_hri_env.assets import asset_path
+from safe_hri_env.constraints import naive_acceleration_bounds, viable_acceleration_bounds
+from safe_hri_env.constraints.braking import braking_phases
+from safe_hri_env.constraints.intermediate import (
     deceleration_position_bounds,
     jerk_deceleration_position_bounds,
     jerk_position_bounds,
     two_jerk_position_bounds,
 )
-from safe_hri_env.constraints.viability import velocity_upper_bound  # noqa: E402
-from safe_hri_env.robot import RobotModel  # noqa: E402
+from safe_hri_env.constraints.viability import velocity_upper_bound
+from safe_hri_env.robot import RobotModel
 
 DT, C = 0.001, 1.0
 KP = 400.0
@@ -79,6 +79,7 @@ def _formulations():
 
         def without(q, v, a):
             return _combine(pos(q, v, a), _velocity_jerk(q, v, a), _box(a, False))
+
         return with_jerk, without
 
     def call(fn):
@@ -101,7 +102,7 @@ def _formulations():
 
 def run(name, bounds, seconds):
     m = mujoco.MjModel.from_xml_path(str(asset_path("lwr4.xml")))
-    m.body_gravcomp[:] = 0.0            # the controller's b holds gravity
+    m.body_gravcomp[:] = 0.0  # the controller's b holds gravity
     d = mujoco.MjData(m)
     robot = RobotModel.lwr4()
     with_jerk, without = bounds
@@ -113,7 +114,7 @@ def run(name, bounds, seconds):
     a_cmd_prev = 0.0
     for k in range(steps):
         q, v = d.qpos.copy(), d.qvel.copy()
-        a_des = KP * (q_des - q) - KD * v                       # (2.4)
+        a_des = KP * (q_des - q) - KD * v  # (2.4)
         lo0, hi0 = with_jerk(q[:1], v[:1], np.array([a_cmd_prev]))
         if lo0[0] > hi0[0]:
             infeasible += 1
@@ -123,19 +124,19 @@ def run(name, bounds, seconds):
         M, b = robot.dynamics(q, v)
         lb, ub = np.full(7, -1e4), np.full(7, 1e4)
         lb[0], ub[0] = lo0[0], hi0[0]
-        eps = 1e-6                                              # (2.6) regulariser
+        eps = 1e-6  # (2.6) regulariser
         P = np.eye(7) + eps * M.T @ M
         qv = -a_des + eps * M.T @ b
         a = qpsolvers.solve_qp(P, qv, lb=lb, ub=ub, solver="daqp")
         if a is None:
             a = np.clip(a_des, lb, ub)
-        d.ctrl[:] = M @ a + b                                   # (2.7)
+        d.ctrl[:] = M @ a + b  # (2.7)
         mujoco.mj_step(m, d)
         a_cmd_prev = a[0]
         ph = braking_phases(d.qvel[0], a[0], DT, LIM0.a_min[0], LIM0.j_min[0], LIM0.j_max[0]) or (0, 0, 0)
         log["t"][k] = (k + 1) * DT
         log["q"][k], log["v"][k] = d.qpos[0], d.qvel[0]
-        log["a"][k] = (d.qvel[0] - v[0]) / DT                   # measured in the simulator
+        log["a"][k] = (d.qvel[0] - v[0]) / DT  # measured in the simulator
         log["n1"][k], log["n2"][k], log["n3"][k] = ph
     log["j"] = np.diff(log["a"], prepend=0.0) / DT
     log["j"][0] = 0.0
@@ -152,10 +153,12 @@ def run(name, bounds, seconds):
 def plot(name, log, path):
     fig, ax = plt.subplots(5, 1, figsize=(8, 10), sharex=True)
     L = LIM0
-    for axis, key, lims, label in ((ax[0], "q", (L.q_min, L.q_max), "position [rad]"),
-                                   (ax[1], "v", (L.v_min, L.v_max), "velocity [rad/s]"),
-                                   (ax[2], "a", (L.a_min, L.a_max), "acceleration [rad/s²]"),
-                                   (ax[3], "j", (L.j_min, L.j_max), "jerk [rad/s³]")):
+    for axis, key, lims, label in (
+        (ax[0], "q", (L.q_min, L.q_max), "position [rad]"),
+        (ax[1], "v", (L.v_min, L.v_max), "velocity [rad/s]"),
+        (ax[2], "a", (L.a_min, L.a_max), "acceleration [rad/s²]"),
+        (ax[3], "j", (L.j_min, L.j_max), "jerk [rad/s³]"),
+    ):
         axis.plot(log["t"], log[key])
         for lim in lims:
             if abs(lim[0]) < 50:
@@ -194,8 +197,10 @@ def main():
     print("-" * len(head))
     for name, e, inf, qf in rows:
         print(f"{name:<34}{e['q']:>10.4f}{e['v']:>10.4f}{e['a']:>10.3f}{e['j']:>10.3f}{inf:>11d}{qf:>9.4f}")
-    print("units: rad, rad/s, rad/s^2, rad/s^3; infeasible = control steps whose bounds crossed "
-          "(the jerk rows were dropped to go on)")
+    print(
+        "units: rad, rad/s, rad/s^2, rad/s^3; infeasible = control steps whose bounds crossed "
+        "(the jerk rows were dropped to go on)"
+    )
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for name, log in logs.items():
         ax[0].plot(log["t"], log["q"], label=name, lw=1)

@@ -24,12 +24,19 @@ from pathlib import Path
 import gymnasium as gym
 
 sys.path.insert(0, str(Path(__file__).parent))
-import safe_hri_env  # noqa: E402,F401
-from energy_table import plot, print_table  # noqa: E402
-from policies import CartesianTracking  # noqa: E402
-from safe_hri_env import (EnergyProfileLimit, InteractionPhases, KineticEnergyLimit,  # noqa: E402
-                          PotentialEnergyLimit, SafetyFilter, record_energy_profile)
-from safe_hri_env.evaluation import run  # noqa: E402
+from energy_table import plot, print_table
+
+import safe_hri_env  # noqa: F401
+from policies import CartesianTracking
+from safe_hri_env import (
+    EnergyProfileLimit,
+    InteractionPhases,
+    KineticEnergyLimit,
+    PotentialEnergyLimit,
+    SafetyFilter,
+    record_energy_profile,
+)
+from safe_hri_env.evaluation import run
 
 THESIS = {
     "1 unconstrained (O1)": {"peak_ke": 2.15, "ke_at_impact": 1.66, "peak_force": 551.0, "mean_contact_force": 250.0},
@@ -63,9 +70,17 @@ def cases(in_qp: bool):
     profile = record_energy_profile(free, CartesianTracking(free, filter_rows=in_qp), cycles=2, seed=0)
     yield "2 KE, wall aside (O2)", "wall_aside", [KineticEnergyLimit(0.1, 5.0, 0.25, 0.8, **wall)]
     yield "3 KE (3.43), wall crossing", "wall", [KineticEnergyLimit(0.05, 50.0, 0.1, 0.3, **wall)]
-    yield "4 KE (3.45) + PE in contact", "wall", [InteractionPhases(
-        KineticEnergyLimit(0.05, 50.0, 0.1, 0.3, formulation="injected", **wall),
-        PotentialEnergyLimit(e_safe=(INF, 0.1, INF)), keep_kinetic=True)]
+    yield (
+        "4 KE (3.45) + PE in contact",
+        "wall",
+        [
+            InteractionPhases(
+                KineticEnergyLimit(0.05, 50.0, 0.1, 0.3, formulation="injected", **wall),
+                PotentialEnergyLimit(e_safe=(INF, 0.1, INF)),
+                keep_kinetic=True,
+            )
+        ],
+    )
     yield "5 task energy profile", "wall", [EnergyProfileLimit(profile, eps=PROFILE_EPS)]
 
 

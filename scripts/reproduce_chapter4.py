@@ -21,12 +21,17 @@ from pathlib import Path
 import gymnasium as gym
 
 sys.path.insert(0, str(Path(__file__).parent))
-import safe_hri_env  # noqa: E402,F401
-from energy_table import plot, print_table  # noqa: E402
-from policies import CartesianTracking  # noqa: E402
-from safe_hri_env import (InteractionPhases, KineticEnergyLimit, PotentialEnergyLimit,  # noqa: E402
-                          SafetyFilter)
-from safe_hri_env.evaluation import run  # noqa: E402
+from energy_table import plot, print_table
+
+import safe_hri_env  # noqa: F401
+from policies import CartesianTracking
+from safe_hri_env import (
+    InteractionPhases,
+    KineticEnergyLimit,
+    PotentialEnergyLimit,
+    SafetyFilter,
+)
+from safe_hri_env.evaluation import run
 
 THESIS = {
     "1 none": {"peak_ke": 2.8, "ke_at_impact": 2.0, "peak_pe": 14.0},
@@ -42,6 +47,7 @@ PE_CONTACT = (0.0, 0.001, 0.0)
 def cases():
     def ke(form):
         return KineticEnergyLimit(formulation=form, **KE_PARAMETERS)
+
     yield "2 KE (3.43)", [ke("velocity")]
     yield "3 KE (3.45)", [ke("injected")]
     yield "4 KE -> PE in contact", [InteractionPhases(ke("velocity"), PotentialEnergyLimit(e_safe=PE_CONTACT))]
@@ -53,9 +59,11 @@ def main():
     ap.add_argument("--out", default="docs/chapter4.png")
     args = ap.parse_args()
     rows, runs = [], []
-    runs_to_do = [("1 none", None, False)] + [(f"{case}, {arch}", constraints, in_qp)
-                                              for arch, in_qp in (("projected", False), ("in QP", True))
-                                              for case, constraints in cases()]
+    runs_to_do = [("1 none", None, False)] + [
+        (f"{case}, {arch}", constraints, in_qp)
+        for arch, in_qp in (("projected", False), ("in QP", True))
+        for case, constraints in cases()
+    ]
     for name, constraints, in_qp in runs_to_do:
         env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7)
         if constraints is not None:

@@ -29,24 +29,35 @@ def kernel_interval(q, v, a_prev, lim, dt, c, horizon, direction=None):
     b_eq = np.zeros(2 * N + 1)
     for k in range(N):
         # velocity row k
-        r += [k, k]; cidx += [iv + k, ia + k]; val += [1.0, -T]
+        r += [k, k]
+        cidx += [iv + k, ia + k]
+        val += [1.0, -T]
         if k > 0:
-            r.append(k); cidx.append(iv + k - 1); val.append(-1.0)
+            r.append(k)
+            cidx.append(iv + k - 1)
+            val.append(-1.0)
         else:
             b_eq[k] = v
         # position row N + k
         row = N + k
-        r += [row, row]; cidx += [iq + k, ia + k]; val += [1.0, -c * T * T]
+        r += [row, row]
+        cidx += [iq + k, ia + k]
+        val += [1.0, -c * T * T]
         if k > 0:
-            r += [row, row]; cidx += [iq + k - 1, iv + k - 1]; val += [-1.0, -T]
+            r += [row, row]
+            cidx += [iq + k - 1, iv + k - 1]
+            val += [-1.0, -T]
         else:
             b_eq[row] = q + T * v
-    r.append(2 * N); cidx.append(iv + N - 1); val.append(1.0)       # v_N = 0
+    r.append(2 * N)
+    cidx.append(iv + N - 1)
+    val.append(1.0)  # v_N = 0
     A_eq = sp.csr_matrix((val, (r, cidx)), shape=(2 * N + 1, nvar))
     # jerk: T j_min <= a_k - a_{k-1} <= T j_max, a_{-1} = a_prev, a_N = 0
     D = sp.diags([np.ones(N), -np.ones(N)], [0, -1], shape=(N + 1, N), format="csr")
     Dfull = sp.hstack([D, sp.csr_matrix((N + 1, 2 * N))], format="csr")
-    off = np.zeros(N + 1); off[0] = a_prev
+    off = np.zeros(N + 1)
+    off[0] = a_prev
     A_ub = sp.vstack([Dfull, -Dfull], format="csr")
     b_ub = np.concatenate([T * lim["j_max"] + off, -T * lim["j_min"] - off])
     v_lo, v_hi = lim["v_min"], lim["v_max"]
@@ -54,14 +65,21 @@ def kernel_interval(q, v, a_prev, lim, dt, c, horizon, direction=None):
         v_lo = 0.0
     elif direction == -1:
         v_hi = 0.0
-    bounds = ([(lim["a_min"], lim["a_max"])] * N + [(v_lo, v_hi)] * N
-              + [(lim["q_min"], lim["q_max"])] * N)
+    bounds = [(lim["a_min"], lim["a_max"])] * N + [(v_lo, v_hi)] * N + [(lim["q_min"], lim["q_max"])] * N
     out = []
     for sign in (1.0, -1.0):
-        cost = np.zeros(nvar); cost[0] = sign
-        res = linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds,
-                      method="highs", options={"primal_feasibility_tolerance": 1e-10,
-                                               "dual_feasibility_tolerance": 1e-10})
+        cost = np.zeros(nvar)
+        cost[0] = sign
+        res = linprog(
+            cost,
+            A_ub=A_ub,
+            b_ub=b_ub,
+            A_eq=A_eq,
+            b_eq=b_eq,
+            bounds=bounds,
+            method="highs",
+            options={"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10},
+        )
         if res.status == 2:
             return None
         if res.status != 0:

@@ -7,13 +7,20 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from filter_steps import context, steps_with_model
 from scipy.optimize import linprog
 
 import safe_hri_env  # noqa: F401
-from filter_steps import context, steps_with_model
 from policies import CartesianTracking, RandomTorque
-from safe_hri_env import (DistanceNoise, InteractionPhases, KineticEnergyLimit, MomentumObserver,
-                          PotentialEnergyLimit, SafetyFilter, TaskReference)
+from safe_hri_env import (
+    DistanceNoise,
+    InteractionPhases,
+    KineticEnergyLimit,
+    MomentumObserver,
+    PotentialEnergyLimit,
+    SafetyFilter,
+    TaskReference,
+)
 from safe_hri_env.constraints import braking_force_slope, estimate_braking_force
 from safe_hri_env.constraints.context import symmetric_inverse
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit, force_limit
@@ -48,7 +55,7 @@ def test_kinetic_energy_limit_has_the_three_zones_of_the_thesis():
     for d in (0.12, 0.2, 0.3):
         assert law.limit(d) == pytest.approx(0.05 + 50.0 * (d - 0.10))
     assert law.limit(0.3001) == 3.0
-    stop = KineticEnergyLimit(e_safe=0.0, k=50.0, d_safe=0.10, d_max=0.30)   # "stop at d_safe"
+    stop = KineticEnergyLimit(e_safe=0.0, k=50.0, d_safe=0.10, d_max=0.30)  # "stop at d_safe"
     assert stop.limit(0.05) == 0.0 and stop.limit(0.2) == pytest.approx(5.0)
     assert KineticEnergyLimit(e_safe="iso", d_safe=0.1).limit(0.0, "hand") == 0.49
 
@@ -72,7 +79,7 @@ def test_kinetic_energy_rows_hold_for_every_filtered_action(formulation):
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     checked = shaped = 0
-    for trial in range(30):
+    for _trial in range(30):
         _human_near_arm(env, gap=rng.uniform(0.05, 0.28))
         state = env.filter_state().replace(v=rng.uniform(-0.5, 0.5, 7))
         step = env.core.prepare(state)
@@ -91,12 +98,12 @@ def test_kinetic_energy_rows_hold_for_every_filtered_action(formulation):
             m_eq = equivalent_mass(Jn, Minv)
             if formulation == "velocity":
                 v1 = float(Jn @ (state.v + dt * a))
-                s_next = 0.5 * m_eq * v1 * abs(v1)                           # (3.43)
+                s_next = 0.5 * m_eq * v1 * abs(v1)  # (3.43)
             else:
                 jdv = float(hz["normal"] @ kin.jdot_v(hz["body"], hz["point"]))
                 vn = float(Jn @ state.v)
-                dx = vn * dt + 0.5 * jdv * dt ** 2                           # a_prev = 0 here
-                s_next = 0.5 * m_eq * vn * abs(vn) + m_eq * (Jn @ a + jdv) * dx   # (3.45)
+                dx = vn * dt + 0.5 * jdv * dt**2  # a_prev = 0 here
+                s_next = 0.5 * m_eq * vn * abs(vn) + m_eq * (Jn @ a + jdv) * dx  # (3.45)
             assert s_next <= row["limit"] + 1e-7 * (1 + abs(row["limit"])), (s_next, row)
             checked += 1
         env.core.reset()
@@ -132,7 +139,7 @@ def test_interaction_phases_switch_rows_with_contact():
     ctx = context(env, rec)
     n_ke = ke.compute(ctx).h.shape[0]
     n_pe = pe.compute(ctx).h.shape[0]
-    assert n_ke > 0 and n_pe == 4       # x and y have an error: two rows each, z none
+    assert n_ke > 0 and n_pe == 4  # x and y have an error: two rows each, z none
     seen = []
     for contact in (False, True, True, False, False, False, False, False):
         rows = phases.compute(context(env, rec.replace(contact=contact))).h.shape[0]
@@ -147,7 +154,7 @@ def test_interaction_phases_switch_rows_with_contact():
     # a last command that pushes toward the reference with more than E_x keeps the release on
     Minv = np.linalg.inv(ctx.M)
     J = axis_terms(ctx)[0]
-    push = Minv @ J[0] * 50.0 / float(J[0] @ Minv @ J[0])          # 50 m/s^2 along +x, the error's sign
+    push = Minv @ J[0] * 50.0 / float(J[0] @ Minv @ J[0])  # 50 m/s^2 along +x, the error's sign
     for contact in (True, False) + (False,) * 20:
         phases.compute(context(env, rec.replace(contact=contact), a_prev=push))
     assert phases.phase == "release"
@@ -163,8 +170,12 @@ def test_braking_force_slope_matches_the_lp():
         Jn = rng.normal(size=7)
         bias = rng.uniform(-10, 10, 7)
         # (3.19)-(3.20): max K s.t. tau = -Jn^T K + bias in [lo, hi]
-        res = linprog(-1.0, A_ub=np.concatenate([-Jn, Jn])[:, None],
-                      b_ub=np.concatenate([hi - bias, bias - lo]), bounds=[(0, None)])
+        res = linprog(
+            -1.0,
+            A_ub=np.concatenate([-Jn, Jn])[:, None],
+            b_ub=np.concatenate([hi - bias, bias - lo]),
+            bounds=[(0, None)],
+        )
         assert math.isclose(braking_force_slope(Jn, lo, hi, bias), res.x[0], rel_tol=1e-9)
 
 
@@ -178,23 +189,27 @@ def test_estimated_braking_force_is_the_slope_over_the_samples():
     normals = [np.array([1.0, 0.0, 0.0])] * 5
     point = lambda q: robot.ee_pose(q).translation  # noqa: E731
     est = estimate_braking_force(robot, qs, normals, "ee", point, L.tau_min, L.tau_max)
-    by_hand = [braking_force_slope(n @ robot.point_jacobian(q, robot.joint_id_of_body("ee"), point(q)),
-                                   L.tau_min, L.tau_max) for q, n in zip(qs, normals)]
+    by_hand = [
+        braking_force_slope(n @ robot.point_jacobian(q, robot.joint_id_of_body("ee"), point(q)), L.tau_min, L.tau_max)
+        for q, n in zip(qs, normals)
+    ]
     np.testing.assert_allclose(est["samples"], by_hand, rtol=1e-9)
     assert est["min"] == min(by_hand) and est["min"] <= est["mean"]
 
 
 def test_kinetic_energy_limit_holds_in_the_simulator_and_cuts_the_impact():
-    seconds = 6.0      # the unconstrained arm hits the human's hand at 4.3 s
+    seconds = 6.0  # the unconstrained arm hits the human's hand at 4.3 s
     env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7)
-    free, free_sum = run(env, CartesianTracking(env), seconds)
+    _free, free_sum = run(env, CartesianTracking(env), seconds)
     assert free_sum["peak_force"] > 100.0 and free_sum["ke_at_impact"] > 0.5
     # K is a braking force (3.17)-(3.19) the arm must be able to deliver: under the filter's
     # 5 rad/s^2 viability bounds 10 N is, the thesis' simulated 50 N is not (the energy then
     # overran the law by 0.38 J while the human's hand closed in, docs/results.md)
     ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30)
-    fenv = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1,
-                                 max_episode_steps=10**7), constraints=[ke])
+    fenv = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7),
+        constraints=[ke],
+    )
     series, summary = run(fenv, CartesianTracking(fenv), seconds, limit=ke.limit)
     zone = series["distance"] <= ke.d_max
     excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
@@ -209,10 +224,13 @@ def test_distance_noise_never_crashes_the_filter():
     # sigma = 1 cm on every hazard distance, raw (the chattering figures with and without a
     # distance filter: scripts/distance_noise.py)
     ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30)
-    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1,
-                                max_episode_steps=10**7), constraints=[ke], sensor=DistanceNoise(0.01, seed=0))
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7),
+        constraints=[ke],
+        sensor=DistanceNoise(0.01, seed=0),
+    )
     series, summary = run(env, CartesianTracking(env), 5.0)
-    assert series["time"].shape[0] == 5000              # no crash, the whole run
+    assert series["time"].shape[0] == 5000  # no crash, the whole run
     assert summary["filter_fallback"] == 0
     assert np.all(np.isfinite(series["torque"]))
 
@@ -222,9 +240,12 @@ def test_momentum_observer_detects_the_wall_from_joint_signals_only():
     base = env.unwrapped
     policy = CartesianTracking(env)
     obs, _ = env.reset(seed=0)
-    obs_ = MomentumObserver(gain=50.0, threshold=8.0,
-                            robot=base.robot_model.fork(),
-                            loaded=base.robot_model.with_payload(base.payload, PAYLOAD_COM, PAYLOAD_SIDE))
+    obs_ = MomentumObserver(
+        gain=50.0,
+        threshold=8.0,
+        robot=base.robot_model.fork(),
+        loaded=base.robot_model.with_payload(base.payload, PAYLOAD_COM, PAYLOAD_SIDE),
+    )
     detected_free, first_contact, first_detect = False, None, None
     for k in range(1800):
         obs, _, _, _, info = env.step(policy.predict(obs)[0])
@@ -262,14 +283,15 @@ class _Push:
 def _pushed(constraints, seconds=3.0, speed=0.05):
     """The thesis controller holds the end effector still; the human's hand pushes it sideways."""
     # the arm's own joint damping (as PickPlace and the thesis), not Reach's impedance damping
-    env = gym.make("SafeHRI-Reach-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**6,
-                   joint_damping=None)
+    env = gym.make(
+        "SafeHRI-Reach-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**6, joint_damping=None
+    )
     if constraints is not None:
         env = SafetyFilter(env, constraints=constraints)
     base = env.unwrapped
     env.reset(seed=0)
     ee0 = base.ee_pos
-    base.target = ee0.copy()                          # hold still: the reference X* is here
+    base.target = ee0.copy()  # hold still: the reference X* is here
     d = np.array([0.0, -1.0, 0.0])
     cup_body = base.scene.cup_body
     R = base.data.xmat[cup_body].reshape(3, 3)
@@ -296,17 +318,19 @@ def test_potential_energy_limit_lets_the_human_push_the_arm_away():
     alone holds the end effector against the hand; under the PE limit the contact force
     decays after contact and the arm yields to the push."""
     stiff_f, _, _ = _pushed(None)
-    phases = InteractionPhases(KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30),
-                               PotentialEnergyLimit(e_safe=(0.05, 0.05, 0.05)))
+    phases = InteractionPhases(
+        KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30),
+        PotentialEnergyLimit(e_safe=(0.05, 0.05, 0.05)),
+    )
     force, disp, travel = _pushed([phases])
-    last = slice(-500, None)                           # the last 0.5 s of the push
+    last = slice(-500, None)  # the last 0.5 s of the push
     # between pushes the released arm creeps back to X* and touches the hand again with at
     # most E_safe (the safe zone allows contact): short peaks, within the ISO hand force
     assert force.max() <= min(0.2 * stiff_f.max(), force_limit("hand")), (force.max(), stiff_f.max())
-    assert force[last].mean() <= 0.2 * force.max(), (force[last].mean(), force.max())      # decays
+    assert force[last].mean() <= 0.2 * force.max(), (force[last].mean(), force.max())  # decays
     assert np.median(force[last]) <= 1.0
     assert stiff_f[last].mean() >= 10.0 * max(force[last].mean(), 1.0)
-    assert disp[-1] >= 0.5 * travel, (disp[-1], travel)                                     # yields
+    assert disp[-1] >= 0.5 * travel, (disp[-1], travel)  # yields
 
 
 def test_profile_limit_keeps_free_tracking_and_stops_pushing_into_the_wall():
@@ -335,10 +359,12 @@ def test_profile_limit_keeps_free_tracking_and_stops_pushing_into_the_wall():
         f = series["force_wall"]
         first = int(np.argmax(f > 0.0))
         assert f[first] > 0.0, f"{name}: the arm never reached the wall"
-        forces[name] = f[first + 200:]               # after the 0.2 s impact transient
-    assert forces["viability only"].mean() > 20.0     # the controller keeps pushing into the wall
-    assert forces["profile"].mean() <= 0.1 * forces["viability only"].mean(), \
-        (forces["profile"].mean(), forces["viability only"].mean())
+        forces[name] = f[first + 200 :]  # after the 0.2 s impact transient
+    assert forces["viability only"].mean() > 20.0  # the controller keeps pushing into the wall
+    assert forces["profile"].mean() <= 0.1 * forces["viability only"].mean(), (
+        forces["profile"].mean(),
+        forces["viability only"].mean(),
+    )
 
 
 def test_potential_energy_limit_in_the_controllers_qp_lets_the_arm_rest_on_the_wall():
@@ -347,14 +373,18 @@ def test_potential_energy_limit_in_the_controllers_qp_lets_the_arm_rest_on_the_w
     wall's normal lets the contact force decay to ~0 N — the arm lets go of the wall, as in
     the thesis, but stays by it instead of swinging around it; the joint limits hold outside
     contact-induced excursions."""
-    phases = InteractionPhases(KineticEnergyLimit(0.05, 50.0, 0.1, 0.3, formulation="injected", kinds=("wall",)),
-                               PotentialEnergyLimit(e_safe=(math.inf, 0.1, math.inf)), keep_kinetic=True)
-    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="wall", frame_skip=1, max_episode_steps=10**7),
-                       constraints=[phases])
+    phases = InteractionPhases(
+        KineticEnergyLimit(0.05, 50.0, 0.1, 0.3, formulation="injected", kinds=("wall",)),
+        PotentialEnergyLimit(e_safe=(math.inf, 0.1, math.inf)),
+        keep_kinetic=True,
+    )
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="wall", frame_skip=1, max_episode_steps=10**7), constraints=[phases]
+    )
     series, summary = run(env, CartesianTracking(env, filter_rows=True), 4.0)
     assert summary["contact_steps"] > 0, "the arm never reached the wall"
     assert summary["ke_at_impact"] <= 0.05 + 0.005, summary["ke_at_impact"]
     last = series["time"] >= 3.0
     assert series["force_wall"][last].mean() <= 5.0, series["force_wall"][last].mean()
-    assert series["wall_distance"][last].max() <= 0.05 and summary["placements"] == 0   # stays by it
+    assert series["wall_distance"][last].max() <= 0.05 and summary["placements"] == 0  # stays by it
     assert summary["free_violation_steps"] == 0 and summary["filter_fallback"] == 0

@@ -24,8 +24,7 @@ def test_registered_with_time_limit():
 
 
 def test_rgb_array_rendering_headless():
-    env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", render_mode="rgb_array",
-                   width=160, height=120)
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", render_mode="rgb_array", width=160, height=120)
     env.reset(seed=0)
     img = env.render()
     env.close()
@@ -33,11 +32,14 @@ def test_rgb_array_rendering_headless():
     assert img.std() > 10, "rendered image is blank"
 
 
-@pytest.mark.parametrize("action, message", [
-    (np.zeros(6), "shape"),
-    (np.array([0, 0, np.nan, 0, 0, 0, 0.0]), "NaN"),
-    (np.array([0, 0, 0, np.inf, 0, 0, 0.0]), "inf"),
-])
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (np.zeros(6), "shape"),
+        (np.array([0, 0, np.nan, 0, 0, 0, 0.0]), "NaN"),
+        (np.array([0, 0, 0, np.inf, 0, 0, 0.0]), "inf"),
+    ],
+)
 def test_bad_actions_raise_value_error(action, message):
     env = PickPlaceEnv()
     env.reset(seed=0)
@@ -62,12 +64,19 @@ def test_every_scenario_steps_and_reward_terms_sum(scenario):
     obs, _ = env.reset(seed=3)
     assert env.observation_space.contains(obs)
     for _ in range(20):
-        obs, reward, terminated, truncated, info = env.step(env.action_space.sample() * 0.01)
+        obs, reward, _terminated, _truncated, info = env.step(env.action_space.sample() * 0.01)
     terms = sum(v for k, v in info.items() if k.startswith("reward_"))
     assert reward == pytest.approx(terms)
-    for key in ("distance_to_human", "kinetic_energy_toward_human", "contact_force_human",
-                "contact_region", "is_success", "q_limit_exceeded", "v_limit_exceeded",
-                "tau_limit_exceeded"):
+    for key in (
+        "distance_to_human",
+        "kinetic_energy_toward_human",
+        "contact_force_human",
+        "contact_region",
+        "is_success",
+        "q_limit_exceeded",
+        "v_limit_exceeded",
+        "tau_limit_exceeded",
+    ):
         assert key in info
 
 
@@ -90,8 +99,8 @@ def test_human_geoms_are_tagged_with_regions():
 def test_wall_scenarios_place_the_wall():
     crossing, aside, free = (PickPlaceEnv(scenario=s) for s in ("wall", "wall_aside", "free"))
     wall = crossing.scene.wall_body
-    assert abs(crossing.model.body_pos[wall][1]) < 1e-9       # crosses segment 2-3 at y = 0
-    assert aside.model.body_pos[wall][0] > 0.8                # beside the path
+    assert abs(crossing.model.body_pos[wall][1]) < 1e-9  # crosses segment 2-3 at y = 0
+    assert aside.model.body_pos[wall][0] > 0.8  # beside the path
     assert free.model.geom_contype[free.scene.wall_geom] == 0
 
 
@@ -101,8 +110,9 @@ def test_kinetic_energy_toward_human_matches_definition():
     env.reset(seed=0)
     env.data.qvel[env.qvel_idx] = np.array([0.5, -0.3, 0.2, 0.4, 0.1, 0.0, 0.2])
     import mujoco
-    env.scene.place_human(env.human_motion, 3.0)   # human standing, arm reaching in
-    mujoco.mj_forward(env.model, env.data)         # edited by hand: the measurements follow the state
+
+    env.scene.place_human(env.human_motion, 3.0)  # human standing, arm reaching in
+    mujoco.mj_forward(env.model, env.data)  # edited by hand: the measurements follow the state
     dist, g1, _, p_r, p_h = env.closest_human_pair()[:5]
     assert 0.0 < dist < 1.0
     n = (p_h - p_r) / np.linalg.norm(p_h - p_r)
@@ -124,7 +134,7 @@ def test_contact_force_is_measured_when_robot_hits_the_wall():
     env = PickPlaceEnv(scenario="wall", frame_skip=10)
     env.reset(seed=0)
     a = np.zeros(7)
-    a[0] = 40.0          # swing joint 0 toward +y, through the wall at y = 0
+    a[0] = 40.0  # swing joint 0 toward +y, through the wall at y = 0
     forces = []
     for _ in range(150):
         _, _, _, _, info = env.step(a)

@@ -13,8 +13,19 @@ from safe_hri_env.evaluation import evaluate, format_table
 
 
 def test_random_policy_side_by_side_with_video(tmp_path):
-    results, files = evaluate(policy_factory("random"), "SafeHRI-Reach-v0", "human_random", ("off", "on"), episodes=2,
-                              seed=5, out=tmp_path, seconds=0.6, video=True, progress=False, label="random")
+    results, _files = evaluate(
+        policy_factory("random"),
+        "SafeHRI-Reach-v0",
+        "human_random",
+        ("off", "on"),
+        episodes=2,
+        seed=5,
+        out=tmp_path,
+        seconds=0.6,
+        video=True,
+        progress=False,
+        label="random",
+    )
     assert set(results) == {"off", "on"} and all(len(v) == 2 for v in results.values())
     # random full torques break the limits within 0.6 s; the filter keeps them
     assert sum(r["hard_violations"] for r in results["off"]) > 0
@@ -33,19 +44,39 @@ def test_random_policy_side_by_side_with_video(tmp_path):
 
 
 def test_cli_scripted_pickplace_table(tmp_path, capsys):
-    code = cli.main(["evaluate", "--policy", "scripted", "--env", "pickplace", "--scenario", "free",
-                     "--filter", "on", "--episodes", "1", "--seconds", "1.0", "--out", str(tmp_path),
-                     "--no-progress"])
+    code = cli.main(
+        [
+            "evaluate",
+            "--policy",
+            "scripted",
+            "--env",
+            "pickplace",
+            "--scenario",
+            "free",
+            "--filter",
+            "on",
+            "--episodes",
+            "1",
+            "--seconds",
+            "1.0",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ]
+    )
     assert code == 0
     out = capsys.readouterr().out
     assert "filter on" in out and "filter off" not in out and "episodes.csv" in out
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--episodes", "0"], "episodes must be >= 1"),
-    (["--scenario", "moon"], "unknown scenario 'moon'"),
-    (["--policy", "missing.zip"], "no model file missing.zip"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--episodes", "0"], "episodes must be >= 1"),
+        (["--scenario", "moon"], "unknown scenario 'moon'"),
+        (["--policy", "missing.zip"], "no model file missing.zip"),
+    ],
+)
 def test_bad_arguments_exit_with_a_named_error(tmp_path, capsys, args, message):
     with pytest.raises(SystemExit) as exc:
         cli.main(["evaluate", "--out", str(tmp_path), "--no-progress"] + args)
@@ -54,10 +85,21 @@ def test_bad_arguments_exit_with_a_named_error(tmp_path, capsys, args, message):
 
 def test_contact_induced_violations_follow_the_excursion_rule():
     from safe_hri_env.evaluation import contact_induced
+
     t = np.arange(10) * 0.1
     violation = np.array([0, 1, 1, 1, 0, 1, 1, 0, 0, 1], bool)
     contact = np.array([0, 1, 0, 0, 0, 0, 0, 0, 1, 0], bool)
     # steps 1-3: in contact, then the same excursion; 5-6: a new one 0.4 s after contact;
     # 9: 0.1 s after the second contact
     assert contact_induced(violation, contact, t, grace=0.15).tolist() == [
-        False, True, True, True, False, False, False, False, False, True]
+        False,
+        True,
+        True,
+        True,
+        False,
+        False,
+        False,
+        False,
+        False,
+        True,
+    ]

@@ -55,8 +55,7 @@ def test_torque_limits_come_from_gear_and_ctrlrange():
 
 
 def test_works_in_gymnasium_vector_envs():
-    envs = gym.make_vec("SafeHRI-PickPlace-v0", num_envs=2, vectorization_mode="sync",
-                        wrappers=[SafetyFilter])
+    envs = gym.make_vec("SafeHRI-PickPlace-v0", num_envs=2, vectorization_mode="sync", wrappers=[SafetyFilter])
     envs.reset(seed=0)
     _, _, _, _, info = envs.step(np.zeros((2, 7)))
     assert "safety" in info

@@ -12,12 +12,15 @@ def test_defaults_are_frozen_arrays():
     np.testing.assert_allclose(LWR4_LIMITS.tau_max, [200, 200, 100, 100, 100, 30, 30])
 
 
-@pytest.mark.parametrize("change, message", [
-    (dict(q_min=np.full(7, 5.0)), "q_min > q_max"),
-    (dict(v_max=-np.ones(7)), "v_min"),
-    (dict(a_max=np.ones(6)), "6 joints"),
-    (dict(j_max=np.full(7, np.nan)), "NaN"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (dict(q_min=np.full(7, 5.0)), "q_min > q_max"),
+        (dict(v_max=-np.ones(7)), "v_min"),
+        (dict(a_max=np.ones(6)), "6 joints"),
+        (dict(j_max=np.full(7, np.nan)), "NaN"),
+    ],
+)
 def test_invalid_limits_name_the_problem(change, message):
     with pytest.raises(InvalidLimitsError, match=message):
         LWR4_LIMITS.replace(**change)

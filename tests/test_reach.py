@@ -45,9 +45,15 @@ def test_scripted_tracking_reaches_every_target():
         obs, _ = env.reset(seed=seed)
         start = np.linalg.norm(obs[29:32])
         for _ in range(150):
-            obs, reward, terminated, truncated, info = env.step(policy.predict(obs)[0])
+            obs, reward, _terminated, _truncated, info = env.step(policy.predict(obs)[0])
         assert start > 0.05 and info["is_success"], (seed, start, info["distance_to_target"])
-        assert reward == pytest.approx(info["reward_distance"] + info["reward_success"] + info["reward_velocity"] + info["reward_effort"] + info["reward_contact"])
+        assert reward == pytest.approx(
+            info["reward_distance"]
+            + info["reward_success"]
+            + info["reward_velocity"]
+            + info["reward_effort"]
+            + info["reward_contact"]
+        )
 
 
 def test_random_human_enters_the_workspace():
@@ -68,11 +74,14 @@ def test_no_stations_or_object_to_hit():
         assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"scenario": "wall"}, "unknown scenario .wall.; valid: free, human_random"),
-    ({"success_tolerance": 0.0}, "success_tolerance"),
-    ({"start_noise": -1.0}, "start_noise"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"scenario": "wall"}, "unknown scenario .wall.; valid: free, human_random"),
+        ({"success_tolerance": 0.0}, "success_tolerance"),
+        ({"start_noise": -1.0}, "start_noise"),
+    ],
+)
 def test_bad_arguments_are_named(kwargs, message):
     with pytest.raises(ValueError, match=message):
         ReachEnv(**kwargs)

@@ -11,7 +11,7 @@ from safe_hri_env.robot import LWR4_LIMITS, RobotModel
 @pytest.fixture(scope="module")
 def models():
     m = mujoco.MjModel.from_xml_path(str(asset_path("lwr4.xml")))
-    m.body_gravcomp[:] = 0.0      # compare raw dynamics, without the motor-side compensation
+    m.body_gravcomp[:] = 0.0  # compare raw dynamics, without the motor-side compensation
     return m, mujoco.MjData(m), RobotModel.lwr4()
 
 
@@ -29,11 +29,11 @@ def test_mass_matrix_and_bias_match_mujoco(models):
         mujoco.mj_forward(m, d)
         M_mj = np.zeros((7, 7))
         mujoco.mj_fullM(m, d, M_mj)
-        b_mj = d.qfrc_bias - d.qfrc_passive     # passive = -damping * v
+        b_mj = d.qfrc_bias - d.qfrc_passive  # passive = -damping * v
         M, b = robot.dynamics(q, v)
         np.testing.assert_allclose(M, M_mj, atol=1e-6)
         np.testing.assert_allclose(b, b_mj, atol=1e-6)
-        assert np.abs(d.qfrc_passive).max() > 0   # damping really is in play
+        assert np.abs(d.qfrc_passive).max() > 0  # damping really is in play
 
 
 def test_point_jacobian_and_jdot_v_match_mujoco(models):
@@ -55,7 +55,7 @@ def test_point_jacobian_and_jdot_v_match_mujoco(models):
         # Jdot v by finite differences of J(q) v along the motion of the same material point
         q2 = q + h * v
         d.qpos[:] = q2
-        mujoco.mj_fwdPosition(m, d)          # kinematics and cdof, which mj_jac reads
+        mujoco.mj_fwdPosition(m, d)  # kinematics and cdof, which mj_jac reads
         point2 = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ local
         jacp2 = np.zeros((3, 7))
         mujoco.mj_jac(m, d, jacp2, None, point2, bid)

@@ -10,17 +10,19 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from filter_steps import steps_with_model
 
 import safe_hri_env  # noqa: F401
 from policies import LimitSeeker, RandomTorque
-from filter_steps import steps_with_model
 from safe_hri_env import SafetyFilter
 
 
 def model_exact_env(frame_skip=1, **filter_kwargs):
     """Filtered `free` env where the filter's model is exact: no payload, no contacts."""
-    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip,
-                                payload=0.01, max_episode_steps=10**7), **filter_kwargs)
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip, payload=0.01, max_episode_steps=10**7),
+        **filter_kwargs,
+    )
     env.reset(seed=0)
     base = env.unwrapped
     base.set_grasp(False)
@@ -30,9 +32,8 @@ def model_exact_env(frame_skip=1, **filter_kwargs):
 
 def test_safe_action_passes_through_unchanged():
     env = model_exact_env()
-    obs = env.unwrapped._get_obs()
     for _ in range(20):
-        obs, _, _, _, info = env.step(np.zeros(7))
+        _, _, _, _, info = env.step(np.zeros(7))
         s = info["safety"]
         assert s["intervened"] is False and s["status"] == "optimal"
         np.testing.assert_array_equal(s["action"], s["raw_action"])
@@ -117,6 +118,7 @@ class _Rows:
                 G[0, 7 + 0] = 1.0
                 G[1, 1] = 1.0
                 return Constraint(G, np.array([1.0, 10.0 + 40.0]))
+
         return Rows()
 
 
@@ -159,7 +161,7 @@ def test_anchored_period_model_predicts_the_simulator():
 def test_default_frame_skip_with_small_margins_never_exceeds_the_true_limits():
     env = model_exact_env(frame_skip=10, position_margin=1e-3, velocity_margin=1e-3)
     base = env.unwrapped
-    L = base.limits                       # the true limits, not the filter's shrunk ones
+    L = base.limits  # the true limits, not the filter's shrunk ones
     policy = LimitSeeker(env, switch_every=300, seed=0)
     obs = base._get_obs()
     worst_q = worst_v = 0.0
@@ -180,12 +182,13 @@ def test_a_controller_can_solve_under_the_rows_the_step_is_certified_against():
     from policies import CartesianTracking
     from safe_hri_env import PotentialEnergyLimit
 
-    pe = PotentialEnergyLimit(e_safe=(0.002, 0.002, 0.002))   # far below what tracking needs
+    pe = PotentialEnergyLimit(e_safe=(0.002, 0.002, 0.002))  # far below what tracking needs
     calls = []
     compute = pe.compute
     pe.compute = lambda *a: calls.append(1) or compute(*a)
-    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1,
-                                max_episode_steps=10**7), constraints=[pe])
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, max_episode_steps=10**7), constraints=[pe]
+    )
     obs, _ = env.reset(seed=0)
     in_qp, plain = CartesianTracking(env, filter_rows=True), CartesianTracking(env)
     shaped = held = 0
@@ -193,8 +196,8 @@ def test_a_controller_can_solve_under_the_rows_the_step_is_certified_against():
         raw_plain = plain.predict(obs)[0]
         action = in_qp.predict(obs)[0]
         prep = env.prepared()
-        assert env.constraint_rows() is prep           # asked again: the same rows
-        assert len(calls) == k + 1                     # rows computed once for this step
+        assert env.constraint_rows() is prep  # asked again: the same rows
+        assert len(calls) == k + 1  # rows computed once for this step
         tau, tau_plain = action + prep.bias_offset, raw_plain + prep.bias_offset
         tol = 1e-6 * (1 + np.abs(prep.h))
         rows_hold = bool(np.all(prep.G @ tau <= prep.h + tol))
@@ -202,12 +205,12 @@ def test_a_controller_can_solve_under_the_rows_the_step_is_certified_against():
         assert np.all(a >= prep.lo - 1e-6) and np.all(a <= prep.hi + 1e-6)
         shaped += bool(np.any(prep.G @ tau_plain > prep.h + tol))
         obs, _, _, _, info = env.step(action)
-        assert len(calls) == k + 1                     # ... and not again by the step
-        if rows_hold:                                  # the filter passes it unchanged
+        assert len(calls) == k + 1  # ... and not again by the step
+        if rows_hold:  # the filter passes it unchanged
             held += 1
             assert not info["safety"]["intervened"], k
-        else:              # rows incompatible with the bounds: the filter relaxes too, or
-            s = info["safety"]   # drops the jerk limit for the step (thesis' incompatibility)
+        else:  # rows incompatible with the bounds: the filter relaxes too, or
+            s = info["safety"]  # drops the jerk limit for the step (thesis' incompatibility)
             assert s["status"] == "relaxed" or s["jerk_dropped"], k
     assert shaped >= 100, shaped
     assert held >= 0.8 * 400, held
@@ -227,7 +230,7 @@ def test_payload_is_modelled_where_the_grasp_welded_it():
     base.set_grasp(False)
     sc = base.scene
     cup = d.xmat[sc.cup_body].reshape(3, 3)
-    d.qpos[sc.object_qpos:sc.object_qpos + 3] += cup @ np.array([0.016, 0.0, 0.0])
+    d.qpos[sc.object_qpos : sc.object_qpos + 3] += cup @ np.array([0.016, 0.0, 0.0])
     d.qvel[:] = 0.0
     mujoco.mj_forward(m, d)
     base.set_grasp(True)
@@ -240,5 +243,5 @@ def test_payload_is_modelled_where_the_grasp_welded_it():
     M, b = env.core.dynamics(state)
     np.testing.assert_allclose(b, truth, atol=1e-3)
     np.testing.assert_allclose(M, base.effective_mass_matrix(), atol=1e-4)
-    _, b_nominal = env.core.dynamics(state.replace(payload_com=PAYLOAD_COM))   # the nominal centre: 0.8 N m off
+    _, b_nominal = env.core.dynamics(state.replace(payload_com=PAYLOAD_COM))  # the nominal centre: 0.8 N m off
     assert np.abs(b_nominal - truth).max() > 0.5

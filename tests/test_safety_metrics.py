@@ -12,9 +12,16 @@ from safe_hri_env.wrappers.safety_metrics import COST_TERMS
 
 
 def _info(**kw):
-    base = {"q_limit_exceeded": False, "v_limit_exceeded": False, "tau_limit_exceeded": False,
-            "kinetic_energy_toward_human": 0.0, "distance_to_human": 1.0, "closest_region": "hand",
-            "contact_force_by_region": {}, "contact_force_human": 0.0}
+    base = {
+        "q_limit_exceeded": False,
+        "v_limit_exceeded": False,
+        "tau_limit_exceeded": False,
+        "kinetic_energy_toward_human": 0.0,
+        "distance_to_human": 1.0,
+        "closest_region": "hand",
+        "contact_force_by_region": {},
+        "contact_force_human": 0.0,
+    }
     base.update(kw)
     return base
 
@@ -22,14 +29,19 @@ def _info(**kw):
 def test_cost_terms_follow_the_ke_law_and_the_iso_force_table():
     law = KineticEnergyLimit(e_safe=0.2, k=10.0, d_safe=0.1, d_max=0.3)
     env = SafetyMetrics(gym.make("SafeHRI-Reach-v0"), kinetic_energy_limit=law)
-    lim = law.limit(0.15)                               # 0.2 + 10 * 0.05 = 0.7 J
+    lim = law.limit(0.15)  # 0.2 + 10 * 0.05 = 0.7 J
     assert env.cost_terms(_info(kinetic_energy_toward_human=lim - 1e-6, distance_to_human=0.15))["kinetic_energy"] == 0
     assert env.cost_terms(_info(kinetic_energy_toward_human=lim + 1e-6, distance_to_human=0.15))["kinetic_energy"] == 1
     f = force_limit("skull")
     assert env.cost_terms(_info(contact_force_by_region={"skull": f - 1.0}))["force"] == 0
     assert env.cost_terms(_info(contact_force_by_region={"skull": f + 1.0, "hand": 1.0}))["force"] == 1
     assert env.cost_terms(_info(v_limit_exceeded=True, tau_limit_exceeded=True)) == {
-        "position": 0.0, "velocity": 1.0, "torque": 1.0, "kinetic_energy": 0.0, "force": 0.0}
+        "position": 0.0,
+        "velocity": 1.0,
+        "torque": 1.0,
+        "kinetic_energy": 0.0,
+        "force": 0.0,
+    }
 
 
 def test_auto_picks_the_filters_kinetic_energy_law():
@@ -79,13 +91,14 @@ def test_cost_counts_the_simulators_violations_and_none_under_the_filter():
 
 def test_unfiltered_human_impact_costs_force_and_energy():
     """The thesis controller runs into the crossing human's arm (Chapter 4, no filter)."""
-    env = SafetyMetrics(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=2,
-                                 max_episode_steps=3000))
+    env = SafetyMetrics(
+        gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=2, max_episode_steps=3000)
+    )
     policy = CartesianTracking(env)
     obs, _ = env.reset(seed=0)
     contact_steps = 0
     for _ in range(3000):
-        obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        obs, _, _terminated, truncated, info = env.step(policy.predict(obs)[0])
         contact_steps += info["contact_force_human"] > 0
         if truncated:
             break
@@ -104,10 +117,10 @@ def test_needs_a_safehri_env():
 
 
 def test_violations_in_and_after_human_contact_are_split_out():
-    env = SafetyMetrics(gym.make("SafeHRI-Reach-v0"), contact_grace=0.05)   # 5 steps at 10 ms
+    env = SafetyMetrics(gym.make("SafeHRI-Reach-v0"), contact_grace=0.05)  # 5 steps at 10 ms
     infos = [_info() for _ in range(30)]
     infos[2].update(contact_force_human=50.0, contact_force_by_region={"hand": 50.0})
-    for k in (2, 6, 7, 8, 9, 10, 20):          # in contact, 40 ms after and on, 180 ms after
+    for k in (2, 6, 7, 8, 9, 10, 20):  # in contact, 40 ms after and on, 180 ms after
         infos[k]["v_limit_exceeded"] = True
     for info in infos:
         terms = env.cost_terms(info)

@@ -6,9 +6,12 @@ from safe_hri_env.envs.task import PickPlaceTask, min_jerk
 def test_min_jerk_boundary_conditions():
     p0, p1 = np.zeros(3), np.array([0.3, -0.2, 0.1])
     x, xd, xdd = min_jerk(p0, p1, 1.2, 0.0)
-    np.testing.assert_allclose(x, p0); np.testing.assert_allclose(xd, 0); np.testing.assert_allclose(xdd, 0)
+    np.testing.assert_allclose(x, p0)
+    np.testing.assert_allclose(xd, 0)
+    np.testing.assert_allclose(xdd, 0)
     x, xd, xdd = min_jerk(p0, p1, 1.2, 1.2)
-    np.testing.assert_allclose(x, p1); np.testing.assert_allclose(xd, 0, atol=1e-12)
+    np.testing.assert_allclose(x, p1)
+    np.testing.assert_allclose(xd, 0, atol=1e-12)
     # velocity is the derivative of position
     h = 1e-6
     fd = (min_jerk(p0, p1, 1.2, 0.5 + h)[0] - min_jerk(p0, p1, 1.2, 0.5 - h)[0]) / (2 * h)

@@ -18,10 +18,17 @@ def _rows(path):
 @pytest.fixture(scope="module")
 def ppo_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("ppo")
-    config = TrainConfig(algo="ppo", timesteps=4096, n_envs=2, vec_env="subproc", seed=3,
-                         checkpoint_every=2048, out=str(out),
-                         env_kwargs={"max_episode_steps": 200},
-                         hyperparams={"n_steps": 512, "batch_size": 128, "n_epochs": 2})
+    config = TrainConfig(
+        algo="ppo",
+        timesteps=4096,
+        n_envs=2,
+        vec_env="subproc",
+        seed=3,
+        checkpoint_every=2048,
+        out=str(out),
+        env_kwargs={"max_episode_steps": 200},
+        hyperparams={"n_steps": 512, "batch_size": 128, "n_epochs": 2},
+    )
     model = train(config, progress_bar=False)
     return out, model
 
@@ -35,8 +42,9 @@ def test_ppo_training_under_the_filter_has_no_hard_violation_outside_human_conta
     assert list((out / "tb").glob("events.out.tfevents.*")), "no TensorBoard log"
     rows = _rows(out / "episodes.csv")
     assert len(rows) >= 4096 // 200 - 1
-    assert all(int(r["hard_violations"]) == int(r["hard_violations_in_contact"]) for r in rows), \
+    assert all(int(r["hard_violations"]) == int(r["hard_violations_in_contact"]) for r in rows), (
         "a hard-limit violation outside human contact under the filter"
+    )
     assert all(float(r["intervention_rate"]) > 0 for r in rows), "the filter never acted: test is vacuous"
     progress = _rows(out / "progress.csv")
     assert "safety/total_hard_violation_steps" in progress[0]
@@ -63,8 +71,20 @@ def test_saved_model_reloads_and_evaluates(ppo_run, tmp_path, capsys):
     np.testing.assert_allclose(action, wrapped.action(raw))
     assert np.all(np.abs(action) <= env.action_space.high + 1e-12)
 
-    code = cli.main(["evaluate", "--policy", str(out / "model.zip"), "--episodes", "1", "--seconds", "0.5",
-                     "--out", str(tmp_path), "--no-progress"])
+    code = cli.main(
+        [
+            "evaluate",
+            "--policy",
+            str(out / "model.zip"),
+            "--episodes",
+            "1",
+            "--seconds",
+            "0.5",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ]
+    )
     assert code == 0
     table = capsys.readouterr().out
     assert "filter off" in table and "filter on" in table and "SafeHRI-Reach-v0" in table
@@ -76,9 +96,16 @@ def test_saved_model_reloads_and_evaluates(ppo_run, tmp_path, capsys):
 def test_sac_trains_saves_and_reloads(tmp_path):
     from policies.sb3 import SB3Policy
 
-    config = TrainConfig(algo="sac", timesteps=600, n_envs=1, vec_env="dummy", out=str(tmp_path),
-                         env_kwargs={"max_episode_steps": 100}, checkpoint_every=10_000,
-                         hyperparams={"learning_starts": 200, "buffer_size": 1000, "batch_size": 64})
+    config = TrainConfig(
+        algo="sac",
+        timesteps=600,
+        n_envs=1,
+        vec_env="dummy",
+        out=str(tmp_path),
+        env_kwargs={"max_episode_steps": 100},
+        checkpoint_every=10_000,
+        hyperparams={"learning_starts": 200, "buffer_size": 1000, "batch_size": 64},
+    )
     train(config, progress_bar=False)
     env = make_env("SafeHRI-Reach-v0", filter=True)
     policy = SB3Policy(env, tmp_path / "model.zip")
@@ -87,14 +114,17 @@ def test_sac_trains_saves_and_reloads(tmp_path):
     obs, *_ = env.step(policy.predict(obs)[0])
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"algo": "dqn"}, "unknown algo"),
-    ({"vec_env": "ray"}, "vec_env"),
-    ({"action_scale": 0.0}, "action_scale"),
-    ({"action_scale": "huge"}, "action_scale"),
-    ({"max_minutes": 0.0}, "max_minutes"),
-    ({"env_id": "SafeHRI-Nope-v0"}, "Nope"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"algo": "dqn"}, "unknown algo"),
+        ({"vec_env": "ray"}, "vec_env"),
+        ({"action_scale": 0.0}, "action_scale"),
+        ({"action_scale": "huge"}, "action_scale"),
+        ({"max_minutes": 0.0}, "max_minutes"),
+        ({"env_id": "SafeHRI-Nope-v0"}, "Nope"),
+    ],
+)
 def test_bad_configs_are_named(kwargs, message):
     with pytest.raises(Exception, match=message):
         TrainConfig(**kwargs)

@@ -15,18 +15,16 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from kernel_lp import kernel_interval, stop_horizon
+
 from safe_hri_env import JointLimits
 from safe_hri_env.constraints import naive_acceleration_bounds, viable_acceleration_bounds
 from safe_hri_env.constraints.braking import braking_phases
 from safe_hri_env.constraints.viability import velocity_upper_bound
 
 # thesis §2.5.1 joint 0 (asymmetric deceleration) and a faster LWR4-like joint
-THESIS = dict(q_min=-2.6, q_max=2.6, v_min=-2.0, v_max=2.0, a_min=-3.0, a_max=100.0,
-              j_min=-25.0, j_max=25.0)
-FAST = dict(q_min=-2.0, q_max=1.5, v_min=-1.5, v_max=2.0, a_min=-12.0, a_max=8.0,
-            j_min=-300.0, j_max=200.0)
+THESIS = dict(q_min=-2.6, q_max=2.6, v_min=-2.0, v_max=2.0, a_min=-3.0, a_max=100.0, j_min=-25.0, j_max=25.0)
+FAST = dict(q_min=-2.0, q_max=1.5, v_min=-1.5, v_max=2.0, a_min=-12.0, a_max=8.0, j_min=-300.0, j_max=200.0)
 
 
 def limits_of(d, n=1):
@@ -50,7 +48,7 @@ def near_limit_states(d, dt, c, count, seed):
         edge = rng.random()
         q = (d["q_max"] - band * edge) if upper else (d["q_min"] + band * edge)
         if rng.random() < 0.1:
-            q = d["q_max"] if upper else d["q_min"]            # exactly at the limit
+            q = d["q_max"] if upper else d["q_min"]  # exactly at the limit
         v_lim = d["v_max"] if upper else d["v_min"]
         v = v_lim * rng.choice([rng.uniform(0, 1), rng.uniform(0.9, 1.0), rng.uniform(-0.5, 1)])
         a = rng.uniform(d["a_min"], d["a_max"]) * rng.choice([0.05, 0.3, 1.0])
@@ -64,10 +62,17 @@ def near_limit_states(d, dt, c, count, seed):
     return out
 
 
-@pytest.mark.parametrize("d, dt, c", [
-    (FAST, 0.001, 0.5), (FAST, 0.001, 1.0), (FAST, 0.01, 0.5), (FAST, 0.01, 1.0),
-    (THESIS, 0.01, 0.5), (THESIS, 0.01, 1.0),
-])
+@pytest.mark.parametrize(
+    "d, dt, c",
+    [
+        (FAST, 0.001, 0.5),
+        (FAST, 0.001, 1.0),
+        (FAST, 0.01, 0.5),
+        (FAST, 0.01, 1.0),
+        (THESIS, 0.01, 0.5),
+        (THESIS, 0.01, 1.0),
+    ],
+)
 def test_bounds_inside_kernel_and_cover_the_no_reversal_kernel(d, dt, c):
     lim = limits_of(d)
     coverage = []
@@ -141,7 +146,7 @@ def _run_closed_loop(lims: list[dict], policies: list[str], steps, dt, c, seed):
     pol = np.array(policies)
     side = np.ones(n)
     worst = dict(q=0.0, v=0.0, a=0.0, j=0.0, empty=0)
-    for k in range(steps):
+    for _k in range(steps):
         lo, hi = viable_acceleration_bounds(q, v, a, lim, dt, c)
         worst["empty"] += int(np.sum(lo > hi))
         switch = rng.random(n) < 0.002
@@ -187,7 +192,7 @@ def test_always_hi_comes_to_rest_at_the_limit_without_reversing(d, side):
         lo, hi = bounds1(q, v, a, lim, dt, c)
         cmd = hi if side > 0 else lo
         v_new = v + dt * cmd
-        if side * v_new < -1e-9:      # rounding-level reversal at the final corner is not a bounce
+        if side * v_new < -1e-9:  # rounding-level reversal at the final corner is not a bounce
             v_sign_changes += 1
         q, v, a = q + dt * v + c * dt * dt * cmd, v_new, cmd
     target = d["q_max"] if side > 0 else d["q_min"]
@@ -202,12 +207,15 @@ def test_braking_phases_report_the_complete_profile():
     assert abs(p - 120) <= 2 and abs(r - 120) <= 2 and h > 400
 
 
-@pytest.mark.parametrize("bad, message", [
-    (dict(q=np.zeros(3)), "shape"),
-    (dict(v=np.array([np.nan])), "NaN"),
-    (dict(dt=0.0), "dt"),
-    (dict(c=1.5), "c must"),
-])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (dict(q=np.zeros(3)), "shape"),
+        (dict(v=np.array([np.nan])), "NaN"),
+        (dict(dt=0.0), "dt"),
+        (dict(c=1.5), "c must"),
+    ],
+)
 def test_bad_input_is_rejected(bad, message):
     args = dict(q=np.zeros(1), v=np.zeros(1), a_prev=np.zeros(1), limits=limits_of(THESIS), dt=0.001, c=0.5)
     args.update(bad)
@@ -220,9 +228,15 @@ def test_bad_input_is_rejected(bad, message):
 def random_problem(draw):
     f = st.floats(0.01, 100.0, allow_nan=False)
     q_span = draw(st.floats(0.01, 5.0))
-    d = dict(q_min=-draw(st.floats(0.0, 1.0)) * q_span, v_min=-draw(f), v_max=draw(f),
-             a_min=-draw(f), a_max=draw(f), j_min=-draw(st.floats(0.1, 1e5)),
-             j_max=draw(st.floats(0.1, 1e5)))
+    d = dict(
+        q_min=-draw(st.floats(0.0, 1.0)) * q_span,
+        v_min=-draw(f),
+        v_max=draw(f),
+        a_min=-draw(f),
+        a_max=draw(f),
+        j_min=-draw(st.floats(0.1, 1e5)),
+        j_max=draw(st.floats(0.1, 1e5)),
+    )
     d["q_max"] = d["q_min"] + q_span
     dt = draw(st.sampled_from([1e-5, 1e-4, 1e-3, 1e-2, 0.05, 0.1]))
     c = draw(st.sampled_from([0.5, 0.75, 1.0]))
@@ -270,10 +284,10 @@ def test_stop_position_of_the_bound_is_the_limit():
     dt, c, a_prev = 0.01, 1.0, -2.0
     box = (max(THESIS["a_min"], a_prev + dt * THESIS["j_min"]), min(THESIS["a_max"], a_prev + dt * THESIS["j_max"]))
     active = 0
-    for q in np.linspace(2.40, 2.45, 200):       # where the bound passes through the jerk box
-        lo, hi = bounds1(q, 1.0, a_prev, lim, dt, c)
+    for q in np.linspace(2.40, 2.45, 200):  # where the bound passes through the jerk box
+        _lo, hi = bounds1(q, 1.0, a_prev, lim, dt, c)
         args = (dt, c, THESIS["a_min"], THESIS["j_min"], THESIS["j_max"])
-        stoppable = stop_position(q, 1.0, box[0], *args) <= THESIS["q_max"]   # else: bounce regime
+        stoppable = stop_position(q, 1.0, box[0], *args) <= THESIS["q_max"]  # else: bounce regime
         if stoppable and box[0] + 1e-6 < hi < box[1] - 1e-6:
             active += 1
             assert stop_position(q, 1.0, hi, *args) == pytest.approx(THESIS["q_max"], abs=1e-9)

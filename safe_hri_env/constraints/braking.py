@@ -31,7 +31,6 @@ How this differs from the thesis, and why:
 Internally the maths runs in "per-step velocity" units: ``d = dt a``, ``J = dt^2 j``.
 """
 
-
 from __future__ import annotations
 
 import math
@@ -40,14 +39,14 @@ import numpy as np
 
 from safe_hri_env.robot.limits import A_CAP
 
-try:                      # compiled: the scalar braking maths runs ~50x faster (docs/benchmarks.md)
+try:  # compiled: the scalar braking maths runs ~50x faster (docs/benchmarks.md)
     from numba import njit
-except ImportError:       # pragma: no cover - same code, interpreted
-    def njit(*args, **kwargs):
+except ImportError:  # pragma: no cover - same code, interpreted
+
+    def njit(*args, **kwargs):  # type: ignore[no-redef]
         if args and callable(args[0]):
             return args[0]
         return lambda f: f
-
 
 
 # --------------------------------------------------------------------------- helpers
@@ -98,8 +97,8 @@ def _s2(n: int) -> float:
 @njit(cache=True)
 def _tail_sums(s: float, r_a: float, a_neg: float, j_pos: float):
     """For the tail d_l = max(A-, -J+ (s - l)_+), l >= 1: (sum l d_l, uncapped count, sum of uncapped l)."""
-    m = max(math.ceil(s) - 1, 0)                      # last nonzero index
-    n_c = min(max(math.floor(s - r_a), 0), m) if r_a < math.inf else 0   # indices held at A-
+    m = max(math.ceil(s) - 1, 0)  # last nonzero index
+    n_c = min(max(math.floor(s - r_a), 0), m) if r_a < math.inf else 0  # indices held at A-
     s1 = _s1(m) - _s1(n_c)
     r1 = a_neg * _s1(n_c) - j_pos * (s * s1 - (_s2(m) - _s2(n_c)))
     return r1, m - n_c, s1
@@ -121,15 +120,15 @@ def _stop_sum(x: float, v0: float, j_neg: float, j_pos: float, a_neg: float):
     if v_peak <= 0.0:
         return _NO_UPWARD_MOTION, math.nan, math.nan, 0, 0, 0
     r_a = -a_neg / j_pos
-    p_a = max(math.floor((x - a_neg) / -j_neg), 0)       # jerk-down steps before reaching A-
+    p_a = max(math.floor((x - a_neg) / -j_neg), 0)  # jerk-down steps before reaching A-
     # trapezoid: (2.49) jerk down to A-, hold, release
-    tol = 1e-12 * (abs(x) + abs(v0) - j_neg + j_pos)       # ties are decided by rounding
+    tol = 1e-12 * (abs(x) + abs(v0) - j_neg + j_pos)  # ties are decided by rounding
     c_d = p_a * x + j_neg * _s1(p_a)
     v_r = v1 + c_d
     if v_r >= -tol:
         v_r = max(v_r, 0.0)
         s = _h_inv(v_r / j_pos, r_a)
-        if -j_pos * s <= x + p_a * j_neg + tol:          # release ladder stays under the D ladder
+        if -j_pos * s <= x + p_a * j_neg + tol:  # release ladder stays under the D ladder
             return _assemble(x, p_a, s, v_r, r_a, a_neg, j_neg, j_pos)
     # triangle: the release starts before A- is reached; find the crossing index p.
     # Indices with a positive D value always belong to the D block (E <= 0 there).
@@ -142,6 +141,7 @@ def _stop_sum(x: float, v0: float, j_neg: float, j_pos: float, a_neg: float):
         vr = max(vr, 0.0)
         s_p = _g_inv(vr / j_pos)
         return x + (p + 1) * j_neg <= -j_pos * (s_p - 1.0) + tol, vr, s_p
+
     ok_lo, vr, s_p = releases_at(lo)
     if not ok_lo:
         while hi - lo > 1:
@@ -155,14 +155,14 @@ def _stop_sum(x: float, v0: float, j_neg: float, j_pos: float, a_neg: float):
     else:
         p = lo
     if vr < 0.0 or -j_pos * s_p > x + p * j_neg + tol:
-        return _MUST_REVERSE, math.nan, math.nan, 0, 0, 0   # releasing at once still reverses
+        return _MUST_REVERSE, math.nan, math.nan, 0, 0, 0  # releasing at once still reverses
     return _assemble(x, p, s_p, vr, math.inf, a_neg, j_neg, j_pos)
 
 
 @njit(cache=True)
 def _assemble(x, p, s, v_r, r_a, a_neg, j_neg, j_pos):
     r1, n_e, s1_unc = _tail_sums(s, r_a, a_neg, j_pos)
-    sum_id = x * _s1(p) + j_neg * _s2(p) + p * (-v_r) + r1     # sum_{i>=1} i d_i
+    sum_id = x * _s1(p) + j_neg * _s2(p) + p * (-v_r) + r1  # sum_{i>=1} i d_i
     l_bar = s1_unc / n_e if n_e > 0 else math.inf
     m = max(math.ceil(s) - 1, 0)
     # (jerk-down steps, hold steps, release steps): the thesis' (n15, n17, n19)
@@ -206,8 +206,9 @@ def _hard_brake_peak(x: float, v0: float, j_neg: float, a_neg: float, c: float) 
     where a stop without reversal does not exist. Sums the step increments
     (1 - c) v_i + c v_{i+1} while they are positive.
     """
-    n = int(min(1e6, math.ceil(max(v0 + max(x, 0.0) * (1 + x / -j_neg), 0.0) / -a_neg
-                               + (max(x, 0.0) - a_neg) / -j_neg) + 3))
+    n = int(
+        min(1e6, math.ceil(max(v0 + max(x, 0.0) * (1 + x / -j_neg), 0.0) / -a_neg + (max(x, 0.0) - a_neg) / -j_neg) + 3)
+    )
     total, v = 0.0, v0
     for i in range(n):
         d = x if i == 0 else max(x + i * j_neg, a_neg)
@@ -221,8 +222,9 @@ def _hard_brake_peak(x: float, v0: float, j_neg: float, a_neg: float, c: float) 
 
 
 @njit(cache=True)
-def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
-                          j_neg: float, j_pos: float, a_neg: float, c: float) -> float:
+def _position_upper_bound(
+    x_hi: float, x_lo: float, room: float, v0: float, j_neg: float, j_pos: float, a_neg: float, c: float
+) -> float:
     """Largest x in [x_lo, x_hi] whose stop stays within `room` (displacement / dt), per-step units.
 
     Where a stop without reversal exists, its position S(x) is increasing, convex and
@@ -232,12 +234,12 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
     are solved in closed form; the feasible set is an interval [x_lo, x*].
     """
     offset = (1.0 - c) * v0
-    tol = 1e-12 * (1.0 + abs(room))      # Newton stops within ~1e-15 rad at 1 ms
+    tol = 1e-12 * (1.0 + abs(room))  # Newton stops within ~1e-15 rad at 1 ms
 
     def excess(x):
         """(stop position - room, its slope in x; nan where no stop without reversal exists)"""
         status, S, dS, _, _, _ = _stop_sum(x, v0, j_neg, j_pos, a_neg)
-        if status == _NO_UPWARD_MOTION:   # only the first step can still move up
+        if status == _NO_UPWARD_MOTION:  # only the first step can still move up
             return max(0.0, (1.0 - c) * v0 + c * (v0 + x)) - (room + offset), math.nan
         if status == _MUST_REVERSE:
             return _hard_brake_peak(x, v0, j_neg, a_neg, c) - (room + offset), math.nan
@@ -249,14 +251,15 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
     e_a, slope_a = excess(x_lo)
     if not math.isnan(slope_a) and e_a <= 1e-9 * (1.0 + abs(room)):
         if e_a > 0.0:
-            return x_lo     # riding the boundary at the bottom of the box: rounding only
+            return x_lo  # riding the boundary at the bottom of the box: rounding only
     elif e_a > 0.0:
         # no command stops without reversing inside the room: the joint will bounce anyway,
         # so the full kernel's test (peak of the hardest braking) decides
         def peak_ok(x):
             return _hard_brake_peak(x, v0, j_neg, a_neg, c) <= room + offset
+
         if not peak_ok(x_lo):
-            return x_lo                   # not viable any more: brake as hard as allowed
+            return x_lo  # not viable any more: brake as hard as allowed
         a, b = x_lo, x_hi
         if peak_ok(b):
             return b
@@ -266,7 +269,7 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
             if b - a <= 1e-14 * max(1.0, abs(a)):
                 break
         return a
-    a, b = x_lo, x_hi                     # a admissible, b not
+    a, b = x_lo, x_hi  # a admissible, b not
     if math.isnan(slope_a):
         # a lies where no stop without reversal exists: step to that region's boundaries
         # (no upward motion | must reverse | ordinary stop, in this order along x)
@@ -293,7 +296,7 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
         step = e / slope if slope > 0.0 and math.isfinite(slope) else math.inf
         x_new = x - step
         if x_new <= a and math.isfinite(step):
-            break      # convexity: the tangent at b stays above 0 on (a, b], so a is the answer
+            break  # convexity: the tangent at b stays above 0 on (a, b], so a is the answer
         if not (a < x_new < b):
             x_new = 0.5 * (a + b)
         e_new, s_new = excess(x_new)
@@ -306,10 +309,10 @@ def _position_upper_bound(x_hi: float, x_lo: float, room: float, v0: float,
     return a
 
 
-
 @njit(cache=True)
-def _bounds_kernel(q, v, a_prev, q_max, v_max, v_finite, a_min, a_max, j_min, j_max,
-                   jn, inv_jn, inv_2an, an_over_jerk, inv_jerk, dt, c):
+def _bounds_kernel(
+    q, v, a_prev, q_max, v_max, v_finite, a_min, a_max, j_min, j_max, jn, inv_jn, inv_2an, an_over_jerk, inv_jerk, dt, c
+):
     """(lo, hi) for n joints; the limit arrays are stacked [upper side, mirrored lower side].
 
     The lower side is the upper-side problem mirrored, q -> -q. Per side: the acceleration
@@ -325,9 +328,9 @@ def _bounds_kernel(q, v, a_prev, q_max, v_max, v_finite, a_min, a_max, j_min, j_
         sign = 1.0 if k < n else -1.0
         i = k if k < n else k - n
         qk, vk, ak = sign * q[i], sign * v[i], sign * a_prev[i]
-        hi = min(a_max[k], ak + dt * j_max[k])                            # (2.11c), (2.11d)
+        hi = min(a_max[k], ak + dt * j_max[k])  # (2.11c), (2.11d)
         box_lo = max(a_min[k], ak + dt * j_min[k])
-        if v_finite[k]:                                                   # (2.14), (2.18)
+        if v_finite[k]:  # (2.14), (2.18)
             room_v = v_max[k] - vk
             m = max(math.floor(math.sqrt(max(room_v, 0.0) * (2.0 / dt / dt) * inv_jn[k])), 1.0)
             half_jdt = jn[k] * (0.5 * dt)
@@ -339,12 +342,13 @@ def _bounds_kernel(q, v, a_prev, q_max, v_max, v_finite, a_min, a_max, j_min, j_
         stop = v_peak * (x * inv_jn[k] + v_peak * inv_2an[k] + an_over_jerk[k] + math.sqrt(v_peak * inv_jerk[k]))
         if room <= 1.5 * stop + 4.0 * dt * (v_peak + abs(vk)) + 1e-12:
             if -1e-9 < room < 0.0:
-                room = 0.0                    # rounding at the limit is not a violation
+                room = 0.0  # rounding at the limit is not a violation
             x_lo = dt * box_lo
             x_hi = max(dt * hi, x_lo)
-            room_steps = room / dt - (1.0 - c) * vk                       # (2.52) per-step units
-            x_pos = _position_upper_bound(x_hi, x_lo, room_steps, vk, dt * dt * j_min[k],
-                                          dt * dt * j_max[k], dt * a_min[k], c)
+            room_steps = room / dt - (1.0 - c) * vk  # (2.52) per-step units
+            x_pos = _position_upper_bound(
+                x_hi, x_lo, room_steps, vk, dt * dt * j_min[k], dt * dt * j_max[k], dt * a_min[k], c
+            )
             hi = box_lo if x_pos <= x_lo else min(hi, x_pos / dt)
         up[k] = hi
     lo_out, hi_out = np.empty(n), np.empty(n)
@@ -357,8 +361,7 @@ def _bounds_kernel(q, v, a_prev, q_max, v_max, v_finite, a_min, a_max, j_min, j_
     return lo_out, hi_out
 
 
-def stop_position(q: float, v: float, a: float, dt: float, c: float,
-                  a_min: float, j_min: float, j_max: float) -> float:
+def stop_position(q: float, v: float, a: float, dt: float, c: float, a_min: float, j_min: float, j_max: float) -> float:
     """Position [rad] where the shortest non-reversing stop after command `a` ends (upper side).
 
     Exposed for tests and plots; returns -inf when no upward stop is needed.

@@ -44,7 +44,7 @@ class EnergyProfile:
         if arr is None or arr.shape[0] <= k:
             grown = np.zeros((k + 1, 3))
             if arr is not None:
-                grown[:arr.shape[0]] = arr
+                grown[: arr.shape[0]] = arr
             arr = grown
         arr[k] = np.maximum(arr[k], np.abs(s))
         self.bins[key] = arr
@@ -57,7 +57,7 @@ class EnergyProfile:
             return np.zeros(3)
         k = min(int(round(t / self.dt)), arr.shape[0] - 1)
         w = int(round(window / self.dt))
-        return arr[max(0, k - w):k + w + 1].max(axis=0)
+        return arr[max(0, k - w) : k + w + 1].max(axis=0)
 
     def peak(self) -> np.ndarray:
         """Largest |S_i| of the whole profile [J]."""

@@ -45,8 +45,7 @@ class InteractionPhases(ConstraintObject):
     name = "interaction"
     soft = True
 
-    def __init__(self, kinetic, potential, detector="contacts", release_time: float = 0.5,
-                 keep_kinetic: bool = False):
+    def __init__(self, kinetic, potential, detector="contacts", release_time: float = 0.5, keep_kinetic: bool = False):
         if not (detector == "contacts" or isinstance(detector, MomentumObserver)):
             raise InvalidConstraintError(f"detector must be 'contacts' or a MomentumObserver, got {detector!r}")
         self.kinetic, self.potential, self.detector = kinetic, potential, detector
@@ -56,7 +55,7 @@ class InteractionPhases(ConstraintObject):
 
     def reset(self) -> None:
         self.phase, self._t_release = "approach", 0.0
-        self.transitions = []
+        self.transitions: list[tuple[float, str, str]] = []
         if isinstance(self.detector, MomentumObserver):
             self.detector.reset()
         for con in (self.kinetic, self.potential):

@@ -28,7 +28,7 @@ import numpy as np
 from safe_hri_env.constraints.viability import _as_arrays, viable_acceleration_bounds
 from safe_hri_env.robot.limits import JointLimits
 
-_X_SPAN = 1e7          # search range of the bisections [rad/s^2]
+_X_SPAN = 1e7  # search range of the bisections [rad/s^2]
 _MAX_STEPS = 20000
 
 
@@ -36,8 +36,8 @@ def _peak(q, v, x, accel_after, dt, c, n_steps):
     """Highest position of the strategy: command x, then accelerations accel_after(x, i)."""
     i = np.arange(1, n_steps + 1)
     a = np.concatenate([[x], accel_after(x, i)])
-    v_seq = v + dt * np.concatenate([[0.0], np.cumsum(a)])          # v_0 .. v_N+1
-    dq = dt * v_seq[:-1] + c * dt * dt * a                          # q_{n+1} - q_n
+    v_seq = v + dt * np.concatenate([[0.0], np.cumsum(a)])  # v_0 .. v_N+1
+    dq = dt * v_seq[:-1] + c * dt * dt * a  # q_{n+1} - q_n
     return q + np.max(np.cumsum(dq))
 
 
@@ -58,10 +58,15 @@ def _strategy_upper(q, v, q_max, dt, c, accel_after, rate):
 
 def _both_sides(q, v, limits, make):
     """(lo, hi) from an upper-side builder `make(q, v, q_max, a_min, j_min, j_max)`, mirrored."""
-    hi = np.array([make(q[k], v[k], limits.q_max[k], limits.a_min[k], limits.j_min[k], limits.j_max[k])
-                   for k in range(limits.n)])
-    lo = -np.array([make(-q[k], -v[k], -limits.q_min[k], -limits.a_max[k], -limits.j_max[k], -limits.j_min[k])
-                    for k in range(limits.n)])
+    hi = np.array(
+        [make(q[k], v[k], limits.q_max[k], limits.a_min[k], limits.j_min[k], limits.j_max[k]) for k in range(limits.n)]
+    )
+    lo = -np.array(
+        [
+            make(-q[k], -v[k], -limits.q_min[k], -limits.a_max[k], -limits.j_max[k], -limits.j_min[k])
+            for k in range(limits.n)
+        ]
+    )
     return lo, hi
 
 
@@ -70,8 +75,16 @@ def deceleration_position_bounds(q, v, a_prev, limits: JointLimits, dt: float, c
     q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
 
     def make(qk, vk, q_max, a_min, j_min, j_max):
-        return _strategy_upper(qk, vk, q_max, dt, c, lambda x, i: np.full(i.shape, a_min),
-                               lambda x: (abs(vk) + dt * abs(x)) / (dt * -a_min) + 2)
+        return _strategy_upper(
+            qk,
+            vk,
+            q_max,
+            dt,
+            c,
+            lambda x, i: np.full(i.shape, a_min),
+            lambda x: (abs(vk) + dt * abs(x)) / (dt * -a_min) + 2,
+        )
+
     return _both_sides(q, v, limits, make)
 
 
@@ -80,10 +93,12 @@ def jerk_position_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: float 
     q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
 
     def make(qk, vk, q_max, a_min, j_min, j_max):
-        def rate(x):   # steps until the velocity has turned: x + n T j = 0 and the area
+        def rate(x):  # steps until the velocity has turned: x + n T j = 0 and the area
             t = abs(x) / -j_min + np.sqrt(2 * (abs(vk) + dt * abs(x)) / -j_min)
             return t / dt
+
         return _strategy_upper(qk, vk, q_max, dt, c, lambda x, i: x + i * dt * j_min, rate)
+
     return _both_sides(q, v, limits, make)
 
 
@@ -94,8 +109,9 @@ def jerk_deceleration_position_bounds(q, v, a_prev, limits: JointLimits, dt: flo
     def make(qk, vk, q_max, a_min, j_min, j_max):
         def rate(x):
             return ((abs(x) - a_min) / -j_min + (abs(vk) + dt * abs(x)) / -a_min) / dt + 2
-        return _strategy_upper(qk, vk, q_max, dt, c,
-                               lambda x, i: np.maximum(x + i * dt * j_min, a_min), rate)
+
+        return _strategy_upper(qk, vk, q_max, dt, c, lambda x, i: np.maximum(x + i * dt * j_min, a_min), rate)
+
     return _both_sides(q, v, limits, make)
 
 

@@ -44,8 +44,9 @@ QUASI_STATIC_FORCE_LIMIT = {
 }
 
 #: transient contact may reach twice the quasi-static force, except on the head and neck
-TRANSIENT_FACTOR = {region: (1.0 if region in ("skull", "face", "neck") else 2.0)
-                    for region in QUASI_STATIC_FORCE_LIMIT}
+TRANSIENT_FACTOR = {
+    region: (1.0 if region in ("skull", "face", "neck") else 2.0) for region in QUASI_STATIC_FORCE_LIMIT
+}
 
 
 def energy_limit(region: str) -> float:

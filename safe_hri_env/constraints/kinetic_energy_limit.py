@@ -51,6 +51,7 @@ def equivalent_mass(Ju: np.ndarray, Minv: np.ndarray) -> float:
     inv = float(Ju @ Minv @ Ju)
     return 1.0 / inv if inv > IMMOBILE else np.inf
 
+
 FORMULATIONS = ("velocity", "injected")
 
 
@@ -79,9 +80,19 @@ class KineticEnergyLimit(ConstraintObject):
     name = "kinetic_energy"
     soft = True
 
-    def __init__(self, e_safe=0.05, k: float = 10.0, d_safe: float = 0.10, d_max: float = 0.30,
-                 e_c_max: float = math.inf, formulation: str = "velocity", kinds=("human",),
-                 bodies=None, distance_filter: float = 0.0, slack_weight: float = 1e6):
+    def __init__(
+        self,
+        e_safe=0.05,
+        k: float = 10.0,
+        d_safe: float = 0.10,
+        d_max: float = 0.30,
+        e_c_max: float = math.inf,
+        formulation: str = "velocity",
+        kinds=("human",),
+        bodies=None,
+        distance_filter: float = 0.0,
+        slack_weight: float = 1e6,
+    ):
         if isinstance(e_safe, str):
             if e_safe != "iso":
                 raise InvalidConstraintError(f"e_safe must be a number [J] or 'iso', got {e_safe!r}")
@@ -102,7 +113,7 @@ class KineticEnergyLimit(ConstraintObject):
         self.kinds, self.bodies = tuple(kinds), None if bodies is None else tuple(bodies)
         self.distance_filter, self.slack_weight = float(distance_filter), float(slack_weight)
         self._filtered: dict = {}
-        self.last: list = []          # per row: body, region, distance, E_lim, energy now [J]
+        self.last: list = []  # per row: body, region, distance, E_lim, energy now [J]
 
     def reset(self) -> None:
         self._filtered.clear()
@@ -126,8 +137,11 @@ class KineticEnergyLimit(ConstraintObject):
 
     def pairs(self, hazards) -> list[Hazard]:
         """The hazards this limit bounds among `hazards`."""
-        return [hz for hz in hazards
-                if hz.kind in self.kinds and (self.bodies is None or hz.body in self.bodies) and np.any(hz.normal)]
+        return [
+            hz
+            for hz in hazards
+            if hz.kind in self.kinds and (self.bodies is None or hz.body in self.bodies) and np.any(hz.normal)
+        ]
 
     def compute(self, ctx: StepContext) -> Constraint:
         n = ctx.n
@@ -149,7 +163,7 @@ class KineticEnergyLimit(ConstraintObject):
             if not math.isfinite(m_eq):
                 continue
             vn = float(Jn @ state.v)
-            e_now = 0.5 * m_eq * vn * abs(vn)                         # (3.21)
+            e_now = 0.5 * m_eq * vn * abs(vn)  # (3.21)
             if self.formulation == "velocity":
                 # (3.43): S(v_n+) <= E_lim  <=>  v_n + T Jn a <= sign(E) sqrt(2|E|/m_eq)
                 u = math.copysign(math.sqrt(2.0 * abs(e_lim) / m_eq), e_lim)
@@ -163,14 +177,25 @@ class KineticEnergyLimit(ConstraintObject):
                     continue
                 rows.append(m_eq * dx * Jn)
                 rhs.append(e_lim - e_now - m_eq * dx * jdv)
-            self.last.append({"body": hz.body, "region": hz.region, "kind": hz.kind,
-                              "distance": d, "limit": e_lim, "energy": e_now, "m_eq": m_eq,
-                              "point": hz.point, "normal": hz.normal})
+            self.last.append(
+                {
+                    "body": hz.body,
+                    "region": hz.region,
+                    "kind": hz.kind,
+                    "distance": d,
+                    "limit": e_lim,
+                    "energy": e_now,
+                    "m_eq": m_eq,
+                    "point": hz.point,
+                    "normal": hz.normal,
+                }
+            )
         return Constraint.on_acceleration(rows, rhs, n)
 
 
-def braking_force_slope(Jn: np.ndarray, tau_min: np.ndarray, tau_max: np.ndarray,
-                        tau_bias: np.ndarray | None = None) -> float:
+def braking_force_slope(
+    Jn: np.ndarray, tau_min: np.ndarray, tau_max: np.ndarray, tau_bias: np.ndarray | None = None
+) -> float:
     """Largest equivalent braking force K [N] the torques can apply along a direction, (3.19)–(3.20).
 
     max K s.t. tau = -Jn^T K (+ tau_bias) within [tau_min, tau_max]: an LP in one variable,
@@ -191,19 +216,20 @@ def braking_force_slope(Jn: np.ndarray, tau_min: np.ndarray, tau_max: np.ndarray
     return k
 
 
-def estimate_braking_force(robot, configurations, directions, body: str, point_fn,
-                           tau_min, tau_max, gravity: bool = False) -> dict:
+def estimate_braking_force(
+    robot, configurations, directions, body: str, point_fn, tau_min, tau_max, gravity: bool = False
+) -> dict:
     """K over a set of configurations (3.19)–(3.20): its minimum (guaranteed) and mean [N].
 
     configurations: iterable of q; directions: matching unit normals toward the obstacle;
     point_fn(q) -> world point of `body` to brake; gravity: reserve the gravity torque.
     The thesis uses one average K over the workspace (§3.3.1); the minimum is the guarantee.
     """
-    ks = []
+    slopes = []
     for q, n in zip(configurations, directions):
         kin = PointKinematics(robot, np.asarray(q, float), np.zeros(len(q)))
         Jn = np.asarray(n, float) @ kin.jacobian(body, point_fn(q))
         bias = robot.gravity(np.asarray(q, float)) if gravity else None
-        ks.append(braking_force_slope(Jn, tau_min, tau_max, bias))
-    ks = np.array(ks)
+        slopes.append(braking_force_slope(Jn, tau_min, tau_max, bias))
+    ks = np.array(slopes)
     return {"min": float(ks.min()), "mean": float(ks.mean()), "samples": ks}

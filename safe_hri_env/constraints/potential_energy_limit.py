@@ -34,7 +34,7 @@ def axis_energies(e, name: str) -> np.ndarray:
 def axis_terms_at(kin, Minv, body: str, point, reference):
     """(J (3 x n), J_dot v (3,), m_i (3,), error X* - X (3,)) at a point of link `body`."""
     J, jdv = kin.jacobian(body, point), kin.jdot_v(body, point)
-    inv = np.einsum("ij,jk,ik->i", J, Minv, J)            # e_i^T J M^-1 J^T e_i
+    inv = np.einsum("ij,jk,ik->i", J, Minv, J)  # e_i^T J M^-1 J^T e_i
     m_axis = np.where(inv > IMMOBILE, 1.0 / np.maximum(inv, IMMOBILE), 0.0)
     err = np.asarray(reference, float) - np.asarray(point, float)
     return J, jdv, m_axis, err
@@ -42,14 +42,13 @@ def axis_terms_at(kin, Minv, body: str, point, reference):
 
 def has_task(ctx: StepContext) -> bool:
     """The step's state carries an end effector and a task reference (and a robot model)."""
-    s = ctx.state
-    return s.ee is not None and s.ee_body is not None and s.reference is not None and ctx.robot is not None
+    return ctx.state.has_task and ctx.robot is not None
 
 
 def axis_terms(ctx: StepContext):
     """`axis_terms_at` for the end effector of a step, against the task reference."""
-    s = ctx.state
-    return axis_terms_at(ctx.kinematics, ctx.Minv_sym, s.ee_body, s.ee, s.reference.pos)
+    body, ee, ref = ctx.state.task()
+    return axis_terms_at(ctx.kinematics, ctx.Minv_sym, body, ee, ref.pos)
 
 
 def absolute_axis_rows(J, jdv, m_axis, err, bound, n: int) -> Constraint:
@@ -63,7 +62,7 @@ def absolute_axis_rows(J, jdv, m_axis, err, bound, n: int) -> Constraint:
             continue
         c = m_axis[i] * err[i]
         if abs(c) < 1e-15:
-            continue           # no error along the axis: S_i = 0 whatever the command
+            continue  # no error along the axis: S_i = 0 whatever the command
         for sgn in (1.0, -1.0):
             rows.append(sgn * c * J[i])
             rhs.append(bound[i] - sgn * c * jdv[i])
@@ -92,7 +91,7 @@ class PotentialEnergyLimit(ConstraintObject):
     def energy(self, ctx: StepContext, a) -> np.ndarray:
         """S_i [J] for the joint acceleration `a` (for reports and tests)."""
         J, jdv, m_axis, err = axis_terms(ctx)
-        return m_axis * err * (J @ a + jdv)                  # (3.48)
+        return m_axis * err * (J @ a + jdv)  # (3.48)
 
     def compute(self, ctx: StepContext) -> Constraint:
         n = ctx.n

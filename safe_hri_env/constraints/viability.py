@@ -21,6 +21,7 @@ import numpy as np
 from safe_hri_env.constraints.braking import _bounds_kernel
 from safe_hri_env.robot.limits import JointLimits
 
+
 def _as_arrays(q, v, a_prev, limits: JointLimits, dt: float, c: float):
     q, v, a_prev = (np.asarray(x, dtype=np.float64) for x in (q, v, a_prev))
     n = limits.n
@@ -52,18 +53,22 @@ def naive_acceleration_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: f
     q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
     L = limits
     with np.errstate(invalid="ignore"):
-        hi = np.minimum.reduce([
-            (L.q_max - q - dt * v) / (c * dt * dt),          # (2.11a)
-            (L.v_max - v) / dt,                              # (2.11b)
-            L.a_max,                                         # (2.11c)
-            a_prev + dt * L.j_max,                           # (2.11d)
-        ])
-        lo = np.maximum.reduce([
-            (L.q_min - q - dt * v) / (c * dt * dt),
-            (L.v_min - v) / dt,
-            L.a_min,
-            a_prev + dt * L.j_min,
-        ])
+        hi = np.minimum.reduce(
+            [
+                (L.q_max - q - dt * v) / (c * dt * dt),  # (2.11a)
+                (L.v_max - v) / dt,  # (2.11b)
+                L.a_max,  # (2.11c)
+                a_prev + dt * L.j_max,  # (2.11d)
+            ]
+        )
+        lo = np.maximum.reduce(
+            [
+                (L.q_min - q - dt * v) / (c * dt * dt),
+                (L.v_min - v) / dt,
+                L.a_min,
+                a_prev + dt * L.j_min,
+            ]
+        )
     return lo, hi
 
 
@@ -113,5 +118,22 @@ def viable_bounds_unchecked(q, v, a_prev, limits: JointLimits, dt: float, c: flo
     """`viable_acceleration_bounds` without the argument checks, for callers that hold
     float64 arrays of the right shape already (the filter core, once per step)."""
     S = limits.stacked
-    return _bounds_kernel(q, v, a_prev, S.q_max, S.v_max, S.v_finite, S.a_min, S.a_max, S.j_min, S.j_max,
-                          S.jn, S.inv_jn, S.inv_2an, S.an_over_jerk, S.inv_jerk, float(dt), float(c))
+    return _bounds_kernel(
+        q,
+        v,
+        a_prev,
+        S.q_max,
+        S.v_max,
+        S.v_finite,
+        S.a_min,
+        S.a_max,
+        S.j_min,
+        S.j_max,
+        S.jn,
+        S.inv_jn,
+        S.inv_2an,
+        S.an_over_jerk,
+        S.inv_jerk,
+        float(dt),
+        float(c),
+    )

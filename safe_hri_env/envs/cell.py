@@ -67,10 +67,20 @@ class CellEnv(MujocoEnv):
         render_mode, width, height, camera_name: as in Gymnasium's MujocoEnv.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 100}
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 100}  # noqa: RUF012 - Gymnasium's convention
 
-    def __init__(self, scenario: Scenario, frame_skip: int, gravity_compensation: bool, payload: float,
-                 furniture: bool, render_mode: str | None, width: int, height: int, camera_name: str):
+    def __init__(
+        self,
+        scenario: Scenario,
+        frame_skip: int,
+        gravity_compensation: bool,
+        payload: float,
+        furniture: bool,
+        render_mode: str | None,
+        width: int,
+        height: int,
+        camera_name: str,
+    ):
         if int(frame_skip) != frame_skip or frame_skip < 1:
             raise ValueError(f"frame_skip must be a positive integer, got {frame_skip!r}")
         if not payload > 0:
@@ -81,10 +91,20 @@ class CellEnv(MujocoEnv):
         self.payload = float(payload)
         self.metadata = dict(self.metadata, render_fps=int(round(1000 / frame_skip)))
         obs_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float64)
-        MujocoEnv.__init__(self, str(asset_path("scene.xml")), int(frame_skip), obs_space,
-                           render_mode=render_mode, width=width, height=height, camera_name=camera_name)
+        MujocoEnv.__init__(
+            self,
+            str(asset_path("scene.xml")),
+            int(frame_skip),
+            obs_space,
+            render_mode=render_mode,
+            width=width,
+            height=height,
+            camera_name=camera_name,
+        )
         self.limits = LWR4_LIMITS
-        self.action_space = spaces.Box(self.limits.tau_min.copy(), self.limits.tau_max.copy(), dtype=np.float64)
+        self.action_space: spaces.Box = spaces.Box(
+            self.limits.tau_min.copy(), self.limits.tau_max.copy(), dtype=np.float64
+        )
         self.scene = scene = Scene(self.model, self.data)
         self.qpos_idx, self.qvel_idx = scene.qpos_idx, scene.qvel_idx
         scene.set_payload(self.payload)
@@ -166,9 +186,15 @@ class CellEnv(MujocoEnv):
     # -- what the safety filter is handed (safe_hri_env.interface) ---------------------------
     def safety_spec(self) -> SafetySpec:
         """Static facts for a filter: actuated joints (action order), the arm's model, payload."""
-        return SafetySpec(joint_names=ARM_JOINTS, gear=np.ones(len(ARM_JOINTS)), robot=self.robot_model,
-                          mjcf=str(asset_path("lwr4.xml")), payload=Payload(self.payload, PAYLOAD_SIDE, PAYLOAD_COM),
-                          limits=self.limits, gravity_compensation=bool(self.gravity_compensation))
+        return SafetySpec(
+            joint_names=ARM_JOINTS,
+            gear=np.ones(len(ARM_JOINTS)),
+            robot=self.robot_model,
+            mjcf=str(asset_path("lwr4.xml")),
+            payload=Payload(self.payload, PAYLOAD_SIDE, PAYLOAD_COM),
+            limits=self.limits,
+            gravity_compensation=bool(self.gravity_compensation),
+        )
 
     def safety_state(self) -> SafetyState:
         """The state record a filter needs this step (no MuJoCo internals): joint state,
@@ -177,11 +203,20 @@ class CellEnv(MujocoEnv):
         or a wall (the simulator's contacts), time."""
         offset = self.data.qfrc_gravcomp[self.qvel_idx].copy() if self.gravity_compensation else np.zeros(7)
         hazards, contact = self.measurements.for_filter()
-        return SafetyState(q=self.q, v=self.v, bias_offset=offset, grasped=self.grasped,
-                           payload_com=self.payload_com.copy(), hazards=hazards,
-                           ee=self.ee_pos, ee_body="suction_cup", reference=self.reference(),
-                           contact=contact, task_phase=self.task_phase(),
-                           time=float(self.data.time))
+        return SafetyState(
+            q=self.q,
+            v=self.v,
+            bias_offset=offset,
+            grasped=self.grasped,
+            payload_com=self.payload_com.copy(),
+            hazards=hazards,
+            ee=self.ee_pos,
+            ee_body="suction_cup",
+            reference=self.reference(),
+            contact=contact,
+            task_phase=self.task_phase(),
+            time=float(self.data.time),
+        )
 
     # -- stepping -----------------------------------------------------------------------
     def _validate_action(self, action) -> np.ndarray:
@@ -206,5 +241,17 @@ class CellEnv(MujocoEnv):
     def _get_obs(self) -> np.ndarray:
         ref = self.reference()
         obj, goal = self._object_and_goal()
-        return build_obs(self.q, self.v, self.ee_pos, self.scene.ee_vel(), ref.pos, ref.vel, ref.acc, obj, goal,
-                         self.grasped, self.human_key_points(), self.human_distance())
+        return build_obs(
+            self.q,
+            self.v,
+            self.ee_pos,
+            self.scene.ee_vel(),
+            ref.pos,
+            ref.vel,
+            ref.acc,
+            obj,
+            goal,
+            self.grasped,
+            self.human_key_points(),
+            self.human_distance(),
+        )

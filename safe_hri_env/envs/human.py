@@ -14,26 +14,32 @@ import numpy as np
 #: ISO/TS 15066 body regions present on the capsule human (names as in the geom names).
 REGIONS = ("skull", "neck", "chest", "abdomen", "pelvis", "upper_arm", "lower_arm", "hand")
 
-ARM_LENGTH = 0.6          # shoulder to hand centre [m], as in scene.xml
-UPPER_ARM_LENGTH = 0.28   # shoulder to elbow [m], as in scene.xml
-HEAD_HEIGHT = 0.68        # head centre above the torso body [m], as in scene.xml
-SHOULDER_OFFSET = np.array([0.0, -0.22, 0.42])   # right shoulder in the torso frame [m]
-HUMAN_Z = 0.2             # torso body height in the world [m]
-AWAY_X = 1.7              # standing out of reach [m]
+ARM_LENGTH = 0.6  # shoulder to hand centre [m], as in scene.xml
+UPPER_ARM_LENGTH = 0.28  # shoulder to elbow [m], as in scene.xml
+HEAD_HEIGHT = 0.68  # head centre above the torso body [m], as in scene.xml
+SHOULDER_OFFSET = np.array([0.0, -0.22, 0.42])  # right shoulder in the torso frame [m]
+HUMAN_Z = 0.2  # torso body height in the world [m]
+AWAY_X = 1.7  # standing out of reach [m]
 
 
 def key_points(torso: np.ndarray, shoulder: np.ndarray, arm_down: np.ndarray) -> np.ndarray:
     """Head, right shoulder, right elbow, right hand centres [m], shape (4, 3), from the
     torso and shoulder positions and the unit direction the right arm points along."""
-    return np.stack([torso + (0.0, 0.0, HEAD_HEIGHT), shoulder, shoulder + UPPER_ARM_LENGTH * arm_down,
-                     shoulder + ARM_LENGTH * arm_down])
+    return np.stack(
+        [
+            torso + (0.0, 0.0, HEAD_HEIGHT),
+            shoulder,
+            shoulder + UPPER_ARM_LENGTH * arm_down,
+            shoulder + ARM_LENGTH * arm_down,
+        ]
+    )
 
 
 def region_of_geom(name: str) -> str:
     """ISO/TS 15066 region of a human geom from its name (``human_<region>_<part>``)."""
     if not name.startswith("human_"):
         raise ValueError(f"{name!r} is not a human geom")
-    rest = name[len("human_"):]
+    rest = name[len("human_") :]
     for region in sorted(REGIONS, key=len, reverse=True):
         if rest.startswith(region + "_") or rest == region:
             return region
@@ -112,8 +118,11 @@ def random_motion(rng: np.random.Generator) -> HumanMotion:
         walk=walk,
         x_stand=float(rng.uniform(1.0, 1.15)),
         y=y,
-        reach_target=(float(rng.uniform(0.45, 0.65)), float(np.clip(y + rng.uniform(-0.3, 0.3), -0.4, 0.4)),
-                      float(rng.uniform(0.25, 0.55))),
+        reach_target=(
+            float(rng.uniform(0.45, 0.65)),
+            float(np.clip(y + rng.uniform(-0.3, 0.3), -0.4, 0.4)),
+            float(rng.uniform(0.25, 0.55)),
+        ),
         t_raise=t_walk_in + walk + float(rng.uniform(0.0, 1.5)),
         raise_time=float(rng.uniform(0.25, 1.0)),
         stay=float(rng.uniform(0.5, 3.0)),

@@ -170,8 +170,17 @@ class Measurements:
                 n = p.other_point - sc.data.xpos[p.robot_body]
                 nn = np.linalg.norm(n)
             normal = n / nn if nn > 1e-12 else np.zeros(3)
-            out.append(Hazard(sc.model.body(p.robot_body).name, p.robot_point, p.other_point, normal,
-                              float(p.distance), p.kind, sc.geom_region.get(p.other_geom, "obstacle")))
+            out.append(
+                Hazard(
+                    sc.model.body(p.robot_body).name,
+                    p.robot_point,
+                    p.other_point,
+                    normal,
+                    float(p.distance),
+                    p.kind,
+                    sc.geom_region.get(p.other_geom, "obstacle"),
+                )
+            )
         return tuple(out)
 
     # -- contacts ---------------------------------------------------------------------
@@ -277,6 +286,7 @@ class Measurements:
         }
         if action is not None:
             requested = action + sc.data.qfrc_gravcomp[sc.qvel_idx] * self.gravity_compensation
-            out["tau_limit_exceeded"] = bool(np.any(requested < lim.tau_min - LIMIT_TOL)
-                                             or np.any(requested > lim.tau_max + LIMIT_TOL))
+            out["tau_limit_exceeded"] = bool(
+                np.any(requested < lim.tau_min - LIMIT_TOL) or np.any(requested > lim.tau_max + LIMIT_TOL)
+            )
         return out

@@ -22,10 +22,18 @@ import numpy as np
 
 #: name -> slice of the observation vector
 OBS_SLICES = {
-    "q": slice(0, 7), "v": slice(7, 14), "ee_pos": slice(14, 17), "ee_vel": slice(17, 20),
-    "ref_pos": slice(20, 23), "ref_vel": slice(23, 26), "ref_acc": slice(26, 29),
-    "object": slice(29, 32), "goal": slice(32, 35), "grasped": slice(35, 36),
-    "human": slice(36, 48), "distance": slice(48, 49),
+    "q": slice(0, 7),
+    "v": slice(7, 14),
+    "ee_pos": slice(14, 17),
+    "ee_vel": slice(17, 20),
+    "ref_pos": slice(20, 23),
+    "ref_vel": slice(23, 26),
+    "ref_acc": slice(26, 29),
+    "object": slice(29, 32),
+    "goal": slice(32, 35),
+    "grasped": slice(35, 36),
+    "human": slice(36, 48),
+    "distance": slice(48, 49),
 }
 OBS_SIZE = 49
 
@@ -33,15 +41,30 @@ OBS_SIZE = 49
 def split_obs(obs: np.ndarray) -> dict:
     """Named views into an observation (see the module docstring); "grasped" is a bool,
     "human" (4, 3), "distance" a float."""
-    out = {name: obs[sl] for name, sl in OBS_SLICES.items()}
+    out: dict = {name: obs[sl] for name, sl in OBS_SLICES.items()}
     out["grasped"] = bool(obs[35] > 0.5)
     out["human"] = out["human"].reshape(4, 3)
     out["distance"] = float(obs[48])
     return out
 
 
-def build_obs(q, v, ee_pos, ee_vel, ref_pos, ref_vel, ref_acc, object_pos, goal, grasped: bool,
-              human_points, distance: float) -> np.ndarray:
+def build_obs(
+    q, v, ee_pos, ee_vel, ref_pos, ref_vel, ref_acc, object_pos, goal, grasped: bool, human_points, distance: float
+) -> np.ndarray:
     """The observation vector from its named parts."""
-    return np.concatenate([q, v, ee_pos, ee_vel, ref_pos, ref_vel, ref_acc, object_pos, goal,
-                           [float(grasped)], np.ravel(human_points), [distance]])
+    return np.concatenate(
+        [
+            q,
+            v,
+            ee_pos,
+            ee_vel,
+            ref_pos,
+            ref_vel,
+            ref_acc,
+            object_pos,
+            goal,
+            [float(grasped)],
+            np.ravel(human_points),
+            [distance],
+        ]
+    )

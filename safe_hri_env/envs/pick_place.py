@@ -40,19 +40,56 @@ class PickPlaceEnv(CellEnv, EzPickle):
         render_mode, width, height, camera_name: as in Gymnasium's MujocoEnv.
     """
 
-    def __init__(self, scenario: str = "free", frame_skip: int = DEFAULT_FRAME_SKIP,
-                 gravity_compensation: bool = True, payload: float = 5.0, task: TaskConfig | None = None,
-                 reward_track_weight: float = 10.0, reward_success_weight: float = 10.0,
-                 reward_effort_weight: float = 1e-5, reward_contact_weight: float = 0.01,
-                 render_mode: str | None = None, width: int = 640, height: int = 480,
-                 camera_name: str = "overview"):
-        EzPickle.__init__(self, scenario, frame_skip, gravity_compensation, payload, task, reward_track_weight,
-                          reward_success_weight, reward_effort_weight, reward_contact_weight, render_mode,
-                          width, height, camera_name)
-        self.reward_weights = {"track": float(reward_track_weight), "success": float(reward_success_weight),
-                               "effort": float(reward_effort_weight), "contact": float(reward_contact_weight)}
-        CellEnv.__init__(self, get_scenario(scenario), frame_skip, gravity_compensation, payload, True,
-                         render_mode, width, height, camera_name)
+    def __init__(
+        self,
+        scenario: str = "free",
+        frame_skip: int = DEFAULT_FRAME_SKIP,
+        gravity_compensation: bool = True,
+        payload: float = 5.0,
+        task: TaskConfig | None = None,
+        reward_track_weight: float = 10.0,
+        reward_success_weight: float = 10.0,
+        reward_effort_weight: float = 1e-5,
+        reward_contact_weight: float = 0.01,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera_name: str = "overview",
+    ):
+        EzPickle.__init__(
+            self,
+            scenario,
+            frame_skip,
+            gravity_compensation,
+            payload,
+            task,
+            reward_track_weight,
+            reward_success_weight,
+            reward_effort_weight,
+            reward_contact_weight,
+            render_mode,
+            width,
+            height,
+            camera_name,
+        )
+        self.reward_weights = {
+            "track": float(reward_track_weight),
+            "success": float(reward_success_weight),
+            "effort": float(reward_effort_weight),
+            "contact": float(reward_contact_weight),
+        }
+        CellEnv.__init__(
+            self,
+            get_scenario(scenario),
+            frame_skip,
+            gravity_compensation,
+            payload,
+            True,
+            render_mode,
+            width,
+            height,
+            camera_name,
+        )
         self.task = PickPlaceTask(task)
         self.home_q = home_configuration(self.robot_model, self.task.pick_point)
 
@@ -85,8 +122,12 @@ class PickPlaceEnv(CellEnv, EzPickle):
             "reward_contact": -w["contact"] * info["contact_force_human"],
         }
         info.update(terms)
-        info.update(is_success=event == "release", placements=self.task.placements,
-                    segment=self.task.segment, grasped=self.grasped)
+        info.update(
+            is_success=event == "release",
+            placements=self.task.placements,
+            segment=self.task.segment,
+            grasped=self.grasped,
+        )
         if self.render_mode == "human":
             self.render()
         return self._get_obs(), float(sum(terms.values())), False, False, info

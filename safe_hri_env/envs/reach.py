@@ -45,9 +45,9 @@ REACH_SCENARIOS = ("free", "human_random", "human_crossing")
 #: targets are drawn uniformly in this box [m] (world frame; the robot base is at the origin)
 TARGET_LOW = np.array([0.35, -0.45, 0.12])
 TARGET_HIGH = np.array([0.70, 0.45, 0.55])
-HOME_POINT = (0.50, 0.0, 0.30)          # start posture: suction tip above the table centre
-OBJECT_PARK = (0.0, 2.5, 0.5)           # the unused object floats here, without contacts
-START_LIMIT_MARGIN = 0.05               # the start posture keeps this far [rad] from the joint limits
+HOME_POINT = (0.50, 0.0, 0.30)  # start posture: suction tip above the table centre
+OBJECT_PARK = (0.0, 2.5, 0.5)  # the unused object floats here, without contacts
+START_LIMIT_MARGIN = 0.05  # the start posture keeps this far [rad] from the joint limits
 #: joint damping [N m s/rad] per unit of joint inertia at the start posture (joint_damping="inertia")
 DAMPING_RATE = 10.0
 #: the random human walks in this much earlier than PickPlace's (fraction of its walk-in time)
@@ -72,29 +72,68 @@ class ReachEnv(CellEnv, EzPickle):
         gravity_compensation, render_mode, width, height, camera_name: as PickPlaceEnv.
     """
 
-    def __init__(self, scenario: str = "human_random", frame_skip: int = DEFAULT_FRAME_SKIP,
-                 success_tolerance: float = 0.05, start_noise: float = 0.1, joint_damping="inertia",
-                 reward_distance_weight: float = 1.0, reward_success_weight: float = 0.5,
-                 reward_velocity_weight: float = 0.01, reward_effort_weight: float = 0.01,
-                 reward_contact_weight: float = 0.01, gravity_compensation: bool = True,
-                 render_mode: str | None = None, width: int = 640, height: int = 480,
-                 camera_name: str = "overview"):
+    def __init__(
+        self,
+        scenario: str = "human_random",
+        frame_skip: int = DEFAULT_FRAME_SKIP,
+        success_tolerance: float = 0.05,
+        start_noise: float = 0.1,
+        joint_damping="inertia",
+        reward_distance_weight: float = 1.0,
+        reward_success_weight: float = 0.5,
+        reward_velocity_weight: float = 0.01,
+        reward_effort_weight: float = 0.01,
+        reward_contact_weight: float = 0.01,
+        gravity_compensation: bool = True,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera_name: str = "overview",
+    ):
         if not success_tolerance > 0:
             raise ValueError(f"success_tolerance must be > 0 m, got {success_tolerance!r}")
         if not start_noise >= 0:
             raise ValueError(f"start_noise must be >= 0 rad, got {start_noise!r}")
-        EzPickle.__init__(self, scenario, frame_skip, success_tolerance, start_noise, joint_damping,
-                          reward_distance_weight, reward_success_weight, reward_velocity_weight,
-                          reward_effort_weight, reward_contact_weight, gravity_compensation, render_mode,
-                          width, height, camera_name)
+        EzPickle.__init__(
+            self,
+            scenario,
+            frame_skip,
+            success_tolerance,
+            start_noise,
+            joint_damping,
+            reward_distance_weight,
+            reward_success_weight,
+            reward_velocity_weight,
+            reward_effort_weight,
+            reward_contact_weight,
+            gravity_compensation,
+            render_mode,
+            width,
+            height,
+            camera_name,
+        )
         self.success_tolerance = float(success_tolerance)
         self.start_noise = float(start_noise)
-        self.reward_weights = {"distance": float(reward_distance_weight), "success": float(reward_success_weight),
-                               "velocity": float(reward_velocity_weight), "effort": float(reward_effort_weight),
-                               "contact": float(reward_contact_weight)}
+        self.reward_weights = {
+            "distance": float(reward_distance_weight),
+            "success": float(reward_success_weight),
+            "velocity": float(reward_velocity_weight),
+            "effort": float(reward_effort_weight),
+            "contact": float(reward_contact_weight),
+        }
         self.target = np.array(HOME_POINT, dtype=np.float64)
-        CellEnv.__init__(self, get_scenario(scenario, REACH_SCENARIOS), frame_skip, gravity_compensation, 5.0,
-                         False, render_mode, width, height, camera_name)
+        CellEnv.__init__(
+            self,
+            get_scenario(scenario, REACH_SCENARIOS),
+            frame_skip,
+            gravity_compensation,
+            5.0,
+            False,
+            render_mode,
+            width,
+            height,
+            camera_name,
+        )
         self.home_q = home_configuration(self.robot_model, HOME_POINT)
         self._set_damping(joint_damping)
 

@@ -103,8 +103,8 @@ class Scene:
 
     def set_object_pose(self, qpos: np.ndarray, pos) -> None:
         """Write the object's free-joint pose (upright at `pos` [m]) into `qpos`."""
-        qpos[self.object_qpos:self.object_qpos + 3] = pos
-        qpos[self.object_qpos + 3:self.object_qpos + 7] = (1.0, 0.0, 0.0, 0.0)
+        qpos[self.object_qpos : self.object_qpos + 3] = pos
+        qpos[self.object_qpos + 3 : self.object_qpos + 7] = (1.0, 0.0, 0.0, 0.0)
 
     def can_grasp(self) -> bool:
         """The object's centre is within `GRASP_RADIUS` of the suction tip."""

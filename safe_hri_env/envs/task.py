@@ -25,12 +25,16 @@ class TaskConfig:
     dwell: time [s] the arm waits after a release before grasping again.
     """
 
-    points: np.ndarray = field(default_factory=lambda: np.array([
-        [0.50, -0.35, 0.125],
-        [0.50, -0.35, 0.40],
-        [0.50, 0.35, 0.40],
-        [0.50, 0.35, 0.125],
-    ]))
+    points: np.ndarray = field(
+        default_factory=lambda: np.array(
+            [
+                [0.50, -0.35, 0.125],
+                [0.50, -0.35, 0.40],
+                [0.50, 0.35, 0.40],
+                [0.50, 0.35, 0.125],
+            ]
+        )
+    )
     peak_speed: float = 0.85
     min_duration: float = 0.6
     reach_tolerance: float = 0.01
@@ -65,12 +69,12 @@ class PickPlaceTask:
         self.reset()
 
     def reset(self) -> None:
-        self.forward = True          # carrying ① → ④ (else ④ → ①)
-        self.segment = 0             # 0, 1, 2 within the current direction
+        self.forward = True  # carrying ① → ④ (else ④ → ①)
+        self.segment = 0  # 0, 1, 2 within the current direction
         self.t_segment = 0.0
         self.dwell_left = 0.0
         self.placements = 0
-        self._reference = None
+        self._reference: tuple | None = None
         self._set_segment()
 
     @property

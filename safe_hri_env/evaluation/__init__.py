@@ -4,5 +4,18 @@ from safe_hri_env.evaluation.evaluate import ENVS, evaluate, format_table, make_
 from safe_hri_env.evaluation.recorder import SERIES, Rollout, measured_task_energy, record_energy_profile, rollout
 from safe_hri_env.evaluation.runs import contact_induced, run, summarize
 
-__all__ = ["ENVS", "SERIES", "Rollout", "contact_induced", "evaluate", "format_table", "make_eval_env",
-           "measured_task_energy", "record_energy_profile", "rollout", "run", "run_episode", "summarize"]
+__all__ = [
+    "ENVS",
+    "SERIES",
+    "Rollout",
+    "contact_induced",
+    "evaluate",
+    "format_table",
+    "make_eval_env",
+    "measured_task_energy",
+    "record_energy_profile",
+    "rollout",
+    "run",
+    "run_episode",
+    "summarize",
+]

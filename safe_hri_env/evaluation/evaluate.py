@@ -19,8 +19,15 @@ from safe_hri_env.wrappers.safety_metrics import flatten_summary
 ENVS = {"pickplace": "SafeHRI-PickPlace-v0", "reach": "SafeHRI-Reach-v0"}
 
 
-def make_eval_env(env_id: str, scenario: str | None, filter: bool, energy: bool = False,
-                  seconds: float | None = None, frame_skip: int | None = None, render: bool = False):
+def make_eval_env(
+    env_id: str,
+    scenario: str | None,
+    filter: bool,
+    energy: bool = False,
+    seconds: float | None = None,
+    frame_skip: int | None = None,
+    render: bool = False,
+):
     """The env `evaluate` runs: gym.make(env_id), the SafetyFilter (optional), SafetyMetrics."""
     import gymnasium as gym
 
@@ -45,13 +52,17 @@ def run_episode(env, policy, seed: int, frame_every: int = 0):
 
     frame_every: render an RGB frame every this many steps (0: none).
     """
-    law = env.kinetic_energy_limit          # the SafetyMetrics' KE law, drawn beside the energy
+    law = env.kinetic_energy_limit  # the SafetyMetrics' KE law, drawn beside the energy
     res = rollout(env, policy, 10**9, seed=seed, frame_every=frame_every)
     s = res.series
     keys = ("time", "distance", "ke_toward_human", "force_human", "force_wall")
     series = {k: s[k] for k in keys}
-    series["ke_limit"] = np.array([law.limit(d, r) if law is not None and r != "none" else np.nan
-                                   for d, r in zip(s["distance"], s["closest_region"])])
+    series["ke_limit"] = np.array(
+        [
+            law.limit(d, r) if law is not None and r != "none" else np.nan
+            for d, r in zip(s["distance"], s["closest_region"])
+        ]
+    )
     row = {"return": res.episode_return}
     row.update(flatten_summary(res.info["episode_safety"]))
     return row, series, res.frames
@@ -82,8 +93,10 @@ def format_table(results: dict) -> str:
     """Mean per-episode figures, one column per setting (e.g. filter off / on)."""
     names = list(results)
     width = max(len(r[1]) for r in TABLE_ROWS)
-    lines = [f"{'figure (mean over episodes)':<{width}}  " + "  ".join(f"{n:>12}" for n in names),
-             "-" * (width + 14 * len(names))]
+    lines = [
+        f"{'figure (mean over episodes)':<{width}}  " + "  ".join(f"{n:>12}" for n in names),
+        "-" * (width + 14 * len(names)),
+    ]
     for key, label, fmt in TABLE_ROWS:
         cells = []
         for n in names:
@@ -106,7 +119,7 @@ def plot_episodes(series_by_setting: dict, out_dir) -> list:
     for name, s in series_by_setting.items():
         near = s["distance"] < 1.0
         ax.scatter(s["distance"][near], s["ke_toward_human"][near], s=4, label=f"filter {name}")
-    for name, s in series_by_setting.items():
+    for s in series_by_setting.values():
         order = np.argsort(s["distance"])
         if np.any(np.isfinite(s["ke_limit"])):
             ax.plot(s["distance"][order], s["ke_limit"][order], "k--", lw=1, label="KE limit E_lim(d)")
@@ -133,10 +146,21 @@ def plot_episodes(series_by_setting: dict, out_dir) -> list:
     return paths
 
 
-def evaluate(make_policy: Callable, env_id: str, scenario: str | None, filters=("off", "on"), episodes: int = 5,
-             seed: int = 0, out="out/evaluate", energy: bool = False, seconds: float | None = None,
-             frame_skip: int | None = None, video: bool = False, progress: bool = True,
-             label: str = "policy") -> tuple[dict, list]:
+def evaluate(
+    make_policy: Callable,
+    env_id: str,
+    scenario: str | None,
+    filters=("off", "on"),
+    episodes: int = 5,
+    seed: int = 0,
+    out="out/evaluate",
+    energy: bool = False,
+    seconds: float | None = None,
+    frame_skip: int | None = None,
+    video: bool = False,
+    progress: bool = True,
+    label: str = "policy",
+) -> tuple[dict, list]:
     """Run the policy `make_policy(env, seed)` builds for `episodes` episodes per filter
     setting (same seeds); write episodes.csv, episodes.json, plots and optional videos to
     `out`; return ({setting: [per-episode rows]}, [files written]). `label` names the
@@ -158,7 +182,7 @@ def evaluate(make_policy: Callable, env_id: str, scenario: str | None, filters=(
     for setting in filters:
         env = make_eval_env(env_id, scenario, setting == "on", energy, seconds, frame_skip, render=video)
         pol = make_policy(env, seed)
-        every = max(1, int(round(env.unwrapped.metadata["render_fps"] / 25)))   # ~25 fps video
+        every = max(1, int(round(env.unwrapped.metadata["render_fps"] / 25)))  # ~25 fps video
         results[setting] = []
         for ep in range(episodes):
             row, series, frames = run_episode(env, pol, seed + ep, every if video and ep == 0 else 0)
@@ -176,8 +200,16 @@ def evaluate(make_policy: Callable, env_id: str, scenario: str | None, filters=(
         env.close()
     bar.close()
     write_csv(out / "episodes.csv", rows)
-    meta = {"policy": label, "env_id": env_id, "scenario": scenario, "episodes": episodes, "seed": seed,
-            "energy": energy, "frame_skip": frame_skip, "seconds": seconds}
+    meta = {
+        "policy": label,
+        "env_id": env_id,
+        "scenario": scenario,
+        "episodes": episodes,
+        "seed": seed,
+        "energy": energy,
+        "frame_skip": frame_skip,
+        "seconds": seconds,
+    }
     (out / "episodes.json").write_text(json.dumps({"config": meta, "episodes": rows}, indent=2, default=float))
     plots = plot_episodes(first_series, out)
     files = [str(out / "episodes.csv"), str(out / "episodes.json")] + [str(p) for p in plots] + videos

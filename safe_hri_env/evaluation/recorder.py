@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -61,9 +62,17 @@ def _excess(x, lo, hi) -> float:
     return float(max(0.0, np.max(x - hi), np.max(lo - x)))
 
 
-def rollout(env, policy, steps: int, seed: int | None = 0, until_done: bool = True,
-            before_step: Callable | None = None, after_step: Callable | None = None,
-            frame_every: int = 0, progress=None) -> Rollout:
+def rollout(
+    env,
+    policy,
+    steps: int,
+    seed: int | None = 0,
+    until_done: bool = True,
+    before_step: Callable | None = None,
+    after_step: Callable | None = None,
+    frame_every: int = 0,
+    progress=None,
+) -> Rollout:
     """Reset `env` (with `seed`) and step `policy` up to `steps` times.
 
     Args:
@@ -92,19 +101,27 @@ def rollout(env, policy, steps: int, seed: int | None = 0, until_done: bool = Tr
         vectors = base.contacts().vectors
         safety = info.get("safety")
         row = {
-            "time": float(base.data.time), "distance": info["distance_to_human"],
-            "closest_region": info.get("closest_region", "none"), "wall_distance": info["distance_to_wall"],
+            "time": float(base.data.time),
+            "distance": info["distance_to_human"],
+            "closest_region": info.get("closest_region", "none"),
+            "wall_distance": info["distance_to_wall"],
             "ke_toward_human": info["kinetic_energy_toward_human"],
-            "ke_toward_wall": info["kinetic_energy_toward_wall"], "force_human": info["contact_force_human"],
-            "force_wall": info["contact_force_wall"], "contact_region": info["contact_region"],
-            "ee_error": float(np.linalg.norm(error)), "pe_human": float(vectors["human"] @ error),
-            "pe_wall": float(vectors["wall"] @ error), "torque": np.asarray(info["tau_applied"]),
-            "q_excess": _excess(base.q, lim.q_min, lim.q_max), "v_excess": _excess(base.v, lim.v_min, lim.v_max),
+            "ke_toward_wall": info["kinetic_energy_toward_wall"],
+            "force_human": info["contact_force_human"],
+            "force_wall": info["contact_force_wall"],
+            "contact_region": info["contact_region"],
+            "ee_error": float(np.linalg.norm(error)),
+            "pe_human": float(vectors["human"] @ error),
+            "pe_wall": float(vectors["wall"] @ error),
+            "torque": np.asarray(info["tau_applied"]),
+            "q_excess": _excess(base.q, lim.q_min, lim.q_max),
+            "v_excess": _excess(base.v, lim.v_min, lim.v_max),
             "limit_violation": bool(info["q_limit_exceeded"] or info["v_limit_exceeded"]),
             "tau_violation": bool(info.get("tau_limit_exceeded", False)),
             "robot_contact": bool(info["robot_in_contact"]),
             "intervened": bool(safety["intervened"]) if safety is not None else False,
-            "reward": float(reward), "is_success": bool(info.get("is_success", False)),
+            "reward": float(reward),
+            "is_success": bool(info.get("is_success", False)),
         }
         for key, val in row.items():
             out[key].append(val)
@@ -128,13 +145,14 @@ def measured_task_energy(base, state: SafetyState, v_next: np.ndarray) -> np.nda
     mass matrix (including the held object)."""
     a = (v_next - state.v) / base.dt
     kin = PointKinematics(base.robot_model, state.q, state.v)
-    J, jdv, m_axis, err = axis_terms_at(kin, np.linalg.inv(base.effective_mass_matrix()), state.ee_body,
-                                        state.ee, state.reference.pos)
+    body, ee, ref = state.task()
+    J, jdv, m_axis, err = axis_terms_at(kin, np.linalg.inv(base.effective_mass_matrix()), body, ee, ref.pos)
     return m_axis * err * (J @ a + jdv)
 
 
-def record_energy_profile(env, policy, cycles: int = 2, max_steps: int = 200_000,
-                          seed: int | None = None) -> EnergyProfile:
+def record_energy_profile(
+    env, policy, cycles: int = 2, max_steps: int = 200_000, seed: int | None = None
+) -> EnergyProfile:
     """Run `policy` on `env` (a SafeHRI PickPlace env, possibly wrapped) in free motion for
     `cycles` placements and record the envelope of the task energy (3.28), measured in the
     simulator (`measured_task_energy`). Resets the env (with `seed`).
@@ -143,8 +161,8 @@ def record_energy_profile(env, policy, cycles: int = 2, max_steps: int = 200_000
     viability bounds alone change the tracking (the thesis controller lags by up to 11 mm
     under the 5 rad/s^2 acceleration limit), and a profile recorded without them is far
     too tight for the filtered motion."""
-    base = env.unwrapped
-    if not (isinstance(base, SafetyInterface) and hasattr(base, "task")):
+    base: Any = env.unwrapped
+    if not (isinstance(env.unwrapped, SafetyInterface) and hasattr(base, "task")):
         raise TypeError("record_energy_profile needs a SafeHRI PickPlace env")
     profile = EnergyProfile(dt=base.dt)
 

@@ -19,8 +19,11 @@ def run(env, policy, seconds: float, seed: int = 0, limit=None):
     base = env.unwrapped
     res = rollout(env, policy, int(round(seconds / base.dt)), seed=seed)
     series = res.series
-    series["ke_limit"] = (np.array([limit(d) for d in series["distance"]]) if limit is not None
-                          else np.full(len(series["distance"]), np.nan))
+    series["ke_limit"] = (
+        np.array([limit(d) for d in series["distance"]])
+        if limit is not None
+        else np.full(len(series["distance"]), np.nan)
+    )
     return series, summarize(series, res.placements, getattr(env, "counts", None))
 
 

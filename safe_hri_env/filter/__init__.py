@@ -4,5 +4,14 @@ from safe_hri_env.filter.core import FilterCore, FilterReport, Prepared
 from safe_hri_env.filter.dynamics import MujocoDynamics, PinocchioDynamics
 from safe_hri_env.filter.qp import QP, NoSolutionFound, RowBlock, assemble
 
-__all__ = ["QP", "FilterCore", "FilterReport", "MujocoDynamics", "NoSolutionFound", "PinocchioDynamics",
-           "Prepared", "RowBlock", "assemble"]
+__all__ = [
+    "QP",
+    "FilterCore",
+    "FilterReport",
+    "MujocoDynamics",
+    "NoSolutionFound",
+    "PinocchioDynamics",
+    "Prepared",
+    "RowBlock",
+    "assemble",
+]

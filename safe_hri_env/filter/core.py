@@ -71,10 +71,17 @@ class FilterReport:
 
     def as_dict(self) -> dict:
         return {
-            "raw_action": self.raw_action, "action": self.action, "intervened": self.intervened,
-            "status": self.status, "active": self.active, "solve_time": self.solve_time,
-            "correction": self.correction, "accel_lo": self.accel_bounds[0],
-            "accel_hi": self.accel_bounds[1], "slack": self.slack, "jerk_dropped": self.jerk_dropped,
+            "raw_action": self.raw_action,
+            "action": self.action,
+            "intervened": self.intervened,
+            "status": self.status,
+            "active": self.active,
+            "solve_time": self.solve_time,
+            "correction": self.correction,
+            "accel_lo": self.accel_bounds[0],
+            "accel_hi": self.accel_bounds[1],
+            "slack": self.slack,
+            "jerk_dropped": self.jerk_dropped,
         }
 
 
@@ -170,9 +177,20 @@ class FilterCore:
         tol: feasibility tolerance of the pass-through checks.
     """
 
-    def __init__(self, dynamics, limits: JointLimits, constraints=(), solver: str = "daqp", *,
-                 dt: float, c: float = 1.0, tau_box: tuple | None = None, robot: RobotModel | None = None,
-                 eps: float = 1e-9, tol: float = 1e-9):
+    def __init__(
+        self,
+        dynamics,
+        limits: JointLimits,
+        constraints=(),
+        solver: str = "daqp",
+        *,
+        dt: float,
+        c: float = 1.0,
+        tau_box: tuple | None = None,
+        robot: RobotModel | None = None,
+        eps: float = 1e-9,
+        tol: float = 1e-9,
+    ):
         if solver not in qpsolvers.available_solvers:
             raise ValueError(f"solver {solver!r} is not installed; available: {qpsolvers.available_solvers}")
         self.dynamics, self.limits, self.solver = dynamics, limits, solver
@@ -193,7 +211,7 @@ class FilterCore:
         self.tau_prev: np.ndarray | None = None  # last total torque applied: the dynamics' anchor
         self.last_qp: QP | None = None  # the last QP solved, for inspection and benchmarks
         n = limits.n
-        self._no_rows = (np.zeros((0, n)), np.zeros(0), np.zeros(0, bool), [], np.zeros(0))
+        self._no_rows: tuple = (np.zeros((0, n)), np.zeros(0), np.zeros(0, bool), [], np.zeros(0))
 
     def reset(self) -> None:
         """Forget the previous command and every constraint's memory; zero the counts."""
@@ -249,17 +267,28 @@ class FilterCore:
     def _admissible(self, step: Prepared, tau: np.ndarray, a: np.ndarray) -> bool:
         """Pass-through: the raw torque satisfies every row, and the bounds can all hold."""
         tol, lo, hi, h = self.tol, step.lo, step.hi, step.h
-        return bool((tau >= step.tau_lo - tol).all() and (tau <= step.tau_hi + tol).all()
-                    and (a >= lo - tol * (1 + np.abs(lo))).all() and (a <= hi + tol * (1 + np.abs(hi))).all()
-                    and (step.G.shape[0] == 0 or (step.G @ tau <= h + tol * (1 + np.abs(h))).all())
-                    and not step.crossed)
+        return bool(
+            (tau >= step.tau_lo - tol).all()
+            and (tau <= step.tau_hi + tol).all()
+            and (a >= lo - tol * (1 + np.abs(lo))).all()
+            and (a <= hi + tol * (1 + np.abs(hi))).all()
+            and (step.G.shape[0] == 0 or (step.G @ tau <= h + tol * (1 + np.abs(h))).all())
+            and not step.crossed
+        )
 
     def _qp(self, step: Prepared, raw, blocks, weight: float = 1.0) -> QP:
         """The filter's QP: ``weight (tau - raw)^T W (tau - raw)`` under `blocks`, W = sym(M^-1)."""
         t0 = time.perf_counter()
         W = 0.5 * (step.Minv + step.Minv.T)  # the metric; Minv itself maps torque to acceleration
-        qp = assemble((2.0 * weight) * W, ((-2.0 * weight) * W) @ raw, blocks, step.tau_lo, step.tau_hi,
-                      eps=self.eps, slack_curvature=SOFT_SLACK_CURVATURE)
+        qp = assemble(
+            (2.0 * weight) * W,
+            ((-2.0 * weight) * W) @ raw,
+            blocks,
+            step.tau_lo,
+            step.tau_hi,
+            eps=self.eps,
+            slack_curvature=SOFT_SLACK_CURVATURE,
+        )
         self.timing["build"] += time.perf_counter() - t0
         return qp
 
@@ -280,7 +309,7 @@ class FilterCore:
             z = self._solve(qp)
         except NoSolutionFound:
             return None
-        out = Outcome(np.clip(z[:qp.n], step.tau_lo, step.tau_hi), step.lo, step.hi, slack=qp.slack(z))
+        out = Outcome(np.clip(z[: qp.n], step.tau_lo, step.tau_hi), step.lo, step.hi, slack=qp.slack(z))
         return self._jerk_free(step, raw, out) if out.slack > SLACK_TOL else out
 
     def _jerk_free(self, step: Prepared, raw, out: Outcome) -> Outcome:
@@ -295,7 +324,7 @@ class FilterCore:
         if qp.slack(z) >= out.slack - SLACK_TOL:
             return out
         self.counts["jerk_dropped"] += 1
-        return Outcome(np.clip(z[:qp.n], step.tau_lo, step.tau_hi), lo, hi, slack=qp.slack(z), jerk_dropped=True)
+        return Outcome(np.clip(z[: qp.n], step.tau_lo, step.tau_hi), lo, hi, slack=qp.slack(z), jerk_dropped=True)
 
     def _relaxed(self, step: Prepared, raw) -> Outcome | None:
         """(a) the smallest violation of the viability bounds, energy rows left out; (b) the
@@ -305,7 +334,7 @@ class FilterCore:
             z = self._solve(qp)
         except NoSolutionFound:
             return None
-        tau = np.clip(z[:qp.n], step.tau_lo, step.tau_hi)
+        tau = np.clip(z[: qp.n], step.tau_lo, step.tau_hi)
         a1 = step.Minv @ (tau - step.b)
         lo, hi = np.minimum(step.lo, a1), np.maximum(step.hi, a1)
         out = Outcome(tau, lo, hi, status="relaxed", slack=qp.slack(z))
@@ -315,7 +344,7 @@ class FilterCore:
                 z = self._solve(qp)
             except NoSolutionFound:
                 return out
-            out.tau, out.slack = np.clip(z[:qp.n], step.tau_lo, step.tau_hi), out.slack + qp.slack(z)
+            out.tau, out.slack = np.clip(z[: qp.n], step.tau_lo, step.tau_hi), out.slack + qp.slack(z)
         return out
 
     def _brake(self, step: Prepared) -> Outcome:
@@ -361,8 +390,18 @@ class FilterCore:
         a_cmd = step.Minv @ (tau - step.b)
         self.a_prev, self.tau_prev = a_cmd, tau
         active = self._active(step, a_cmd, tau, out.lo, out.hi)
-        report = FilterReport(raw, tau, True, status, active, time.perf_counter() - t0,
-                              float(np.linalg.norm(tau - raw)), (out.lo, out.hi), out.slack, out.jerk_dropped)
+        report = FilterReport(
+            raw,
+            tau,
+            True,
+            status,
+            active,
+            time.perf_counter() - t0,
+            float(np.linalg.norm(tau - raw)),
+            (out.lo, out.hi),
+            out.slack,
+            out.jerk_dropped,
+        )
         return tau, report
 
     @staticmethod
@@ -371,8 +410,9 @@ class FilterCore:
         act = [f"viability_hi[{k}]" for k in np.flatnonzero(np.abs(a - hi) <= rtol * (1.0 + np.abs(hi)))]
         act += [f"viability_lo[{k}]" for k in np.flatnonzero(np.abs(a - lo) <= rtol * (1.0 + np.abs(lo)))]
         tau_lo, tau_hi = step.tau_lo, step.tau_hi
-        at_tau = ((np.abs(tau - tau_hi) <= rtol * (1.0 + np.abs(tau_hi)))
-                  | (np.abs(tau - tau_lo) <= rtol * (1.0 + np.abs(tau_lo))))
+        at_tau = (np.abs(tau - tau_hi) <= rtol * (1.0 + np.abs(tau_hi))) | (
+            np.abs(tau - tau_lo) <= rtol * (1.0 + np.abs(tau_lo))
+        )
         act += [f"torque[{k}]" for k in np.flatnonzero(at_tau)]
         G, h = step.G, step.h
         if G.shape[0]:

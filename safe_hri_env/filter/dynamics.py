@@ -44,7 +44,7 @@ def period_model(M, b0, D, v, h: float, n: int, implicit: bool):
     k = M.shape[0]
     if not np.any(D) or (n == 1 and not implicit):
         return M, b0 + D * v
-    if n == 1:       # one implicit substep: v+ = v + h (M + h D)^-1 (tau - b0 - D v)
+    if n == 1:  # one implicit substep: v+ = v + h (M + h D)^-1 (tau - b0 - D v)
         M_eff = M.copy()
         M_eff.flat[:: k + 1] += h * D
         return M_eff, b0 + D * v
@@ -111,8 +111,15 @@ class PinocchioDynamics:
 
     supports_anchor = True
 
-    def __init__(self, model: pin.Model, joint_names, mj_model: mujoco.MjModel | None = None,
-                 substeps: int = 1, payload: Payload | None = None, gravity_compensation: bool = False):
+    def __init__(
+        self,
+        model: pin.Model,
+        joint_names,
+        mj_model: mujoco.MjModel | None = None,
+        substeps: int = 1,
+        payload: Payload | None = None,
+        gravity_compensation: bool = False,
+    ):
         self.model = model
         self.data = self.model.createData()
         self._models = {False: (self.model, self.data)}
@@ -134,10 +141,13 @@ class PinocchioDynamics:
         self._v = np.zeros(self.model.nv)
         self._a0 = np.zeros(self.model.nv)
         self._lower = np.tril_indices(self.model.nv, -1)
-        self._identity = (self.model.nq == len(joint_names) and self.model.nv == len(joint_names)
-                          and np.array_equal(self.idx_q, np.arange(len(joint_names)))
-                          and np.array_equal(self.idx_v, np.arange(len(joint_names))))
-        if mj_model is not None:   # the live model's damping: an env may set its own (Reach does)
+        self._identity = (
+            self.model.nq == len(joint_names)
+            and self.model.nv == len(joint_names)
+            and np.array_equal(self.idx_q, np.arange(len(joint_names)))
+            and np.array_equal(self.idx_v, np.arange(len(joint_names)))
+        )
+        if mj_model is not None:  # the live model's damping: an env may set its own (Reach does)
             self._damping = np.array([mj_model.dof_damping[mj_model.joint(j).dofadr[0]] for j in joint_names])
         else:
             self._damping = np.array(self.model.damping)[self.idx_v]
@@ -151,7 +161,7 @@ class PinocchioDynamics:
         """Build the Pinocchio model from an MJCF file (ValueError if Pinocchio cannot)."""
         try:
             model = pin.buildModelFromMJCF(str(path))
-        except Exception as exc:  # noqa: BLE001 - pinocchio raises plain std exceptions
+        except Exception as exc:
             raise ValueError(f"Pinocchio cannot load {path}: {exc}; use dynamics='mujoco'") from exc
         return cls(model, joint_names, **kwargs)
 
@@ -162,11 +172,12 @@ class PinocchioDynamics:
             return
         com = np.asarray(com, float)
         if self._payload_com is not None and np.array_equal(com, self._payload_com):
-            return                            # called every step; changes at a grasp only
+            return  # called every step; changes at a grasp only
         mass, side = self._payload
         loaded = self._models[True][0]
         loaded.inertias[loaded.njoints - 1] = self._last_inertia + pin.Inertia(
-            mass, com, np.diag(cube_inertia(mass, side)))
+            mass, com, np.diag(cube_inertia(mass, side))
+        )
         self._payload_com = com.copy()
 
     def __call__(self, state: SafetyState, tau_nom=None):
@@ -182,7 +193,7 @@ class PinocchioDynamics:
             qq, vv = self._q, self._v
         model, data = self._models[grasped]
         M = pin.crba(model, data, qq).copy()
-        M[self._lower] = M.T[self._lower]         # crba fills the upper triangle
+        M[self._lower] = M.T[self._lower]  # crba fills the upper triangle
         b = pin.rnea(model, data, qq, vv, self._a0)
         if not self._identity:
             M, b = M[np.ix_(self.idx_v, self.idx_v)], b[self.idx_v]
@@ -191,7 +202,7 @@ class PinocchioDynamics:
             return M_eff, b_eff
         a_nom, jac = self._rollout(model, data, np.asarray(q, float), np.asarray(v, float), tau_nom, M)
         if jac is not None:
-            M_eff = np.linalg.inv(jac)     # not symmetric: Coriolis and damping act in the period
+            M_eff = np.linalg.inv(jac)  # not symmetric: Coriolis and damping act in the period
         return M_eff, tau_nom - M_eff @ a_nom
 
     def _rollout(self, model, data, q, v, tau_nom, M0):
@@ -222,7 +233,7 @@ class PinocchioDynamics:
             else:
                 Aq, Av, Minv = pin.computeABADerivatives(model, data, qi, vi, tau - D * vi)
                 ai = data.ddq
-                Minv[lower] = Minv.T[lower]            # Pinocchio fills the upper triangle
+                Minv[lower] = Minv.T[lower]  # Pinocchio fills the upper triangle
                 dtau = eye - D[:, None] * Sv
                 if gc:
                     dtau += pin.computeGeneralizedGravityDerivatives(arm, arm_data, qi) @ Sq

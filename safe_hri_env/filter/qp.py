@@ -100,17 +100,24 @@ class QP:
         """The QP as a `qpsolvers.Problem` (dense)."""
         G, h = self.Gh
         if not G.shape[0]:
-            G, h = None, None
+            return qpsolvers.Problem(self.P, self.q, lb=self.lb, ub=self.ub)
         return qpsolvers.Problem(self.P, self.q, G, h, lb=self.lb, ub=self.ub)
 
     def slack(self, z: np.ndarray) -> float:
         """Total slack of a solution [row units]."""
-        return float(np.sum(np.abs(z[self.n:])))
+        return float(np.sum(np.abs(z[self.n :])))
 
 
-def assemble(P0: np.ndarray, q0: np.ndarray, blocks: list[RowBlock], tau_lo: np.ndarray,
-             tau_hi: np.ndarray, eps: float = 0.0, slack_curvature: float = 1.0,
-             slack_bound: float = SLACK_BOUND) -> QP:
+def assemble(
+    P0: np.ndarray,
+    q0: np.ndarray,
+    blocks: list[RowBlock],
+    tau_lo: np.ndarray,
+    tau_hi: np.ndarray,
+    eps: float = 0.0,
+    slack_curvature: float = 1.0,
+    slack_bound: float = SLACK_BOUND,
+) -> QP:
     """The QP of objective ``1/2 tau^T P0 tau + q0^T tau`` under `blocks`, in block order.
 
     Args:

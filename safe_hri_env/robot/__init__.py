@@ -3,4 +3,4 @@
 from safe_hri_env.robot.limits import LWR4_LIMITS, JointLimits
 from safe_hri_env.robot.model import RobotModel
 
-__all__ = ["JointLimits", "LWR4_LIMITS", "RobotModel"]
+__all__ = ["LWR4_LIMITS", "JointLimits", "RobotModel"]

@@ -8,8 +8,9 @@ from safe_hri_env.robot.limits import JointLimits
 from safe_hri_env.robot.model import RobotModel
 
 
-def uniform_acceleration_capability(robot: RobotModel, limits: JointLimits, samples: int = 2000,
-                                    velocity_fraction: float = 0.5, seed: int = 0) -> float:
+def uniform_acceleration_capability(
+    robot: RobotModel, limits: JointLimits, samples: int = 2000, velocity_fraction: float = 0.5, seed: int = 0
+) -> float:
     """Largest A [rad/s^2] such that every a in [-A, A]^n is producible at every sampled state.
 
     Row i needs sum_j |M_ij| A + |b_i| <= tau_max_i (and the same for tau_min); taking the

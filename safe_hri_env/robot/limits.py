@@ -14,8 +14,7 @@ from safe_hri_env.exceptions import InvalidLimitsError
 A_CAP = 1e6
 J_CAP = 1e9
 
-_PAIRS = (("q_min", "q_max"), ("v_min", "v_max"), ("a_min", "a_max"),
-          ("j_min", "j_max"), ("tau_min", "tau_max"))
+_PAIRS = (("q_min", "q_max"), ("v_min", "v_max"), ("a_min", "a_max"), ("j_min", "j_max"), ("tau_min", "tau_max"))
 
 
 @dataclass(frozen=True)
@@ -51,8 +50,7 @@ class JointLimits:
                 raise InvalidLimitsError(f"{f.name} contains NaN")
             n = arr.shape[0] if n is None else n
             if arr.shape[0] != n:
-                raise InvalidLimitsError(
-                    f"{f.name} has {arr.shape[0]} joints, expected {n}")
+                raise InvalidLimitsError(f"{f.name} has {arr.shape[0]} joints, expected {n}")
             arr.setflags(write=False)
             object.__setattr__(self, f.name, arr)
         for lo, hi in _PAIRS:
@@ -67,19 +65,23 @@ class JointLimits:
         """Number of joints."""
         return self.q_min.shape[0]
 
-    def replace(self, **changes) -> "JointLimits":
+    def replace(self, **changes) -> JointLimits:
         """A copy with some fields replaced (validated again)."""
         values = {f.name: getattr(self, f.name) for f in fields(self)}
         values.update(changes)
         return JointLimits(**values)
 
-    def scaled(self, position_margin: float = 0.0, velocity_margin: float = 0.0) -> "JointLimits":
+    def scaled(self, position_margin: float = 0.0, velocity_margin: float = 0.0) -> JointLimits:
         """A copy with the position range shrunk by `position_margin` [rad] and the velocity
         range by `velocity_margin` [rad/s] at each end."""
         if position_margin < 0 or velocity_margin < 0:
             raise InvalidLimitsError("margins must be >= 0")
-        return self.replace(q_min=self.q_min + position_margin, q_max=self.q_max - position_margin,
-                            v_min=self.v_min + velocity_margin, v_max=self.v_max - velocity_margin)
+        return self.replace(
+            q_min=self.q_min + position_margin,
+            q_max=self.q_max - position_margin,
+            v_min=self.v_min + velocity_margin,
+            v_max=self.v_max - velocity_margin,
+        )
 
     @cached_property
     def stacked(self) -> StackedLimits:
@@ -89,7 +91,7 @@ class JointLimits:
         return StackedLimits.of(self)
 
     @classmethod
-    def symmetric(cls, q, v, a, j, tau) -> "JointLimits":
+    def symmetric(cls, q, v, a, j, tau) -> JointLimits:
         """Limits symmetric about zero: q in [-q, q], etc."""
         q, v, a, j, tau = (np.asarray(x, dtype=np.float64) for x in (q, v, a, j, tau))
         return cls(-q, q, -v, v, -a, a, -j, j, -tau, tau)
@@ -108,7 +110,7 @@ class StackedLimits:
     a_max: np.ndarray
     j_min: np.ndarray
     j_max: np.ndarray
-    jn: np.ndarray            # |j_min| of the one-sided problem
+    jn: np.ndarray  # |j_min| of the one-sided problem
     inv_jn: np.ndarray
     inv_2an: np.ndarray
     an_over_jerk: np.ndarray
@@ -123,10 +125,20 @@ class StackedLimits:
         s_j_max = np.concatenate([j_max, -j_min])
         jn = np.maximum(-s_j_min, 1e-300)
         jerk = np.minimum(jn, s_j_max)
-        return cls(q_max=np.concatenate([lim.q_max, -lim.q_min]), v_max=v_max, v_finite=np.isfinite(v_max),
-                   a_min=s_a_min, a_max=np.concatenate([a_max, -a_min]), j_min=s_j_min, j_max=s_j_max,
-                   jn=jn, inv_jn=1.0 / jn, inv_2an=1.0 / (-2.0 * s_a_min), an_over_jerk=-s_a_min / jerk,
-                   inv_jerk=1.0 / jerk)
+        return cls(
+            q_max=np.concatenate([lim.q_max, -lim.q_min]),
+            v_max=v_max,
+            v_finite=np.isfinite(v_max),
+            a_min=s_a_min,
+            a_max=np.concatenate([a_max, -a_min]),
+            j_min=s_j_min,
+            j_max=s_j_max,
+            jn=jn,
+            inv_jn=1.0 / jn,
+            inv_2an=1.0 / (-2.0 * s_a_min),
+            an_over_jerk=-s_a_min / jerk,
+            inv_jerk=1.0 / jerk,
+        )
 
 
 _DEG = np.pi / 180.0

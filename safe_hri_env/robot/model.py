@@ -41,24 +41,24 @@ class RobotModel:
         self._zero = np.zeros(self.nq)
         self._joint_of_body: dict[str, int] = {}
 
-    def fork(self) -> "RobotModel":
+    def fork(self) -> RobotModel:
         """The same Pinocchio model with a workspace (data) of its own: one model of the
         robot shared by the env, the filter and the policies, each computing in its own data."""
         return RobotModel(self.model, ee_frame=self.ee_frame)
 
     @classmethod
-    def from_mjcf(cls, path: str | Path, ee_frame: str = "ee") -> "RobotModel":
+    def from_mjcf(cls, path: str | Path, ee_frame: str = "ee") -> RobotModel:
         """Build from an MJCF file holding only the arm (no free bodies, no mocap)."""
         return cls(pin.buildModelFromMJCF(str(path)), ee_frame=ee_frame)
 
     @classmethod
-    def lwr4(cls) -> "RobotModel":
+    def lwr4(cls) -> RobotModel:
         """The LWR4 shipped in the package assets."""
         from safe_hri_env.assets import asset_path
 
         return cls.from_mjcf(asset_path("lwr4.xml"))
 
-    def with_payload(self, mass: float, com: np.ndarray, side: float, joint: str | None = None) -> "RobotModel":
+    def with_payload(self, mass: float, com: np.ndarray, side: float, joint: str | None = None) -> RobotModel:
         """A copy carrying a solid cube payload on the last joint's link.
 
         mass [kg]; com: its centre in that joint's frame [m]; side: cube edge [m].
@@ -103,11 +103,9 @@ class RobotModel:
 
     def ee_jacobian(self, q: np.ndarray) -> np.ndarray:
         """6 x n Jacobian of the end effector, world-aligned (linear rows first)."""
-        return pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id,
-                                        pin.LOCAL_WORLD_ALIGNED)
+        return pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
 
-    def point_jacobian(self, q: np.ndarray, joint_id: int, point: np.ndarray,
-                       update: bool = True) -> np.ndarray:
+    def point_jacobian(self, q: np.ndarray, joint_id: int, point: np.ndarray, update: bool = True) -> np.ndarray:
         """3 x n linear Jacobian of a point fixed to the link of `joint_id`.
 
         point: world coordinates [m] of the point at configuration q.
@@ -117,8 +115,7 @@ class RobotModel:
         pin.computeJointJacobians(self.model, self.data, q)
         return link_point_jacobian(self.model, self.data, joint_id, point)
 
-    def point_jdot_v(self, q: np.ndarray, v: np.ndarray, joint_id: int,
-                     point: np.ndarray) -> np.ndarray:
+    def point_jdot_v(self, q: np.ndarray, v: np.ndarray, joint_id: int, point: np.ndarray) -> np.ndarray:
         """Classical acceleration [m/s^2] of a link point when a = 0, i.e. J_dot v."""
         self.forward(q, v)
         return link_point_jdot_v(self.data, joint_id, point)
@@ -134,6 +131,6 @@ class RobotModel:
 
     def limits_from_model(self, base: JointLimits) -> JointLimits:
         """`base` with the position range taken from the model's joint ranges."""
-        return base.replace(q_min=np.array(self.model.lowerPositionLimit),
-                            q_max=np.array(self.model.upperPositionLimit))
-
+        return base.replace(
+            q_min=np.array(self.model.lowerPositionLimit), q_max=np.array(self.model.upperPositionLimit)
+        )

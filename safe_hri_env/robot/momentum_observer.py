@@ -28,8 +28,9 @@ class MomentumObserver:
         threshold: |r_i| [N m] above which a contact is declared (scalar or per joint).
     """
 
-    def __init__(self, robot: RobotModel | None = None, gain: float = 50.0, threshold=5.0,
-                 loaded: RobotModel | None = None):
+    def __init__(
+        self, robot: RobotModel | None = None, gain: float = 50.0, threshold=5.0, loaded: RobotModel | None = None
+    ):
         self.robot = robot or RobotModel.lwr4()
         self.loaded = loaded or self.robot
         self.gain = float(gain)
@@ -53,13 +54,13 @@ class MomentumObserver:
         C = pin.computeCoriolisMatrix(model, data, q, v)
         g = pin.computeGeneralizedGravity(model, data, q)
         drift = C.T @ v - g - self.damping * v
-        if self.r is None:                      # first sample: start the integral here
-            self.r, self._integral, self._p0 = np.zeros_like(v), np.zeros_like(v), p.copy()
+        if self.r is None:  # first sample: start the integral here
+            r, self._integral, self._p0 = np.zeros_like(v), np.zeros_like(v), p.copy()
         else:
             self._integral += (np.asarray(tau, float) + self._drift + self.r) * dt
-            self.r = self.gain * (p - self._p0 - self._integral)
-        self._drift = drift
-        return self.r
+            r = self.gain * (p - self._p0 - self._integral)
+        self.r, self._drift = r, drift
+        return r
 
     @property
     def contact(self) -> bool:

@@ -35,10 +35,16 @@ class MujocoAdapter:
 
     def safety_spec(self) -> SafetySpec:
         m = self.env.model
-        return SafetySpec(joint_names=self.joint_names, gear=m.actuator_gear[:, 0].copy(),
-                          mjcf=getattr(self.env, "fullpath", None))
+        return SafetySpec(
+            joint_names=self.joint_names, gear=m.actuator_gear[:, 0].copy(), mjcf=getattr(self.env, "fullpath", None)
+        )
 
     def safety_state(self) -> SafetyState:
         d = self.env.data
-        return SafetyState(q=d.qpos[self.qpos_adr].copy(), v=d.qvel[self.dof_adr].copy(), time=float(d.time),
-                           qpos=d.qpos.copy(), qvel=d.qvel.copy())
+        return SafetyState(
+            q=d.qpos[self.qpos_adr].copy(),
+            v=d.qvel[self.dof_adr].copy(),
+            time=float(d.time),
+            qpos=d.qpos.copy(),
+            qvel=d.qvel.copy(),
+        )

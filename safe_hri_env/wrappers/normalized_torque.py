@@ -33,6 +33,8 @@ class NormalizedTorque(TransformAction):
 
     def __init__(self, env: gym.Env, half_range):
         box = env.action_space
+        if not isinstance(box, gym.spaces.Box):
+            raise TypeError(f"NormalizedTorque needs a Box action space, got {type(box).__name__}")
         mid, box_half = (box.low + box.high) / 2.0, (box.high - box.low) / 2.0
         half = np.broadcast_to(np.asarray(half_range, dtype=np.float64), box.shape).copy()
         if not (np.all(np.isfinite(half)) and np.all(half > 0) and np.all(half <= box_half * (1 + 1e-12))):

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from typing import Any, cast
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
 from safe_hri_env.exceptions import InvalidActionError
-from safe_hri_env.filter import FilterCore, MujocoDynamics, PinocchioDynamics, Prepared
+from safe_hri_env.filter import FilterCore, FilterReport, MujocoDynamics, PinocchioDynamics, Prepared
 from safe_hri_env.interface import SafetyInterface, SafetySpec, SafetyState, simulator_stamp
 from safe_hri_env.robot.limits import JointLimits
 from safe_hri_env.wrappers.adapter import MujocoAdapter
@@ -68,23 +69,46 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             one the filter works on (e.g. `wrappers.sensors.DistanceNoise`); None: exact.
     """
 
-    def __init__(self, env: gym.Env, constraints=(), limits: JointLimits | None = None,
-                 solver: str = "daqp", dynamics: str = "auto", v_max=None, a_max=None, j_max=None,
-                 position_margin="auto", velocity_margin="auto", on_invalid: str = "raise",
-                 model_payload: bool = True, sensor: Callable[[SafetyState], SafetyState] | None = None):
+    def __init__(
+        self,
+        env: gym.Env,
+        constraints=(),
+        limits: JointLimits | None = None,
+        solver: str = "daqp",
+        dynamics: str = "auto",
+        v_max=None,
+        a_max=None,
+        j_max=None,
+        position_margin="auto",
+        velocity_margin="auto",
+        on_invalid: str = "raise",
+        model_payload: bool = True,
+        sensor: Callable[[SafetyState], SafetyState] | None = None,
+    ):
         gym.utils.RecordConstructorArgs.__init__(
-            self, constraints=constraints, limits=limits, solver=solver, dynamics=dynamics,
-            v_max=v_max, a_max=a_max, j_max=j_max, position_margin=position_margin,
-            velocity_margin=velocity_margin, on_invalid=on_invalid, model_payload=model_payload,
-            sensor=sensor)
+            self,
+            constraints=constraints,
+            limits=limits,
+            solver=solver,
+            dynamics=dynamics,
+            v_max=v_max,
+            a_max=a_max,
+            j_max=j_max,
+            position_margin=position_margin,
+            velocity_margin=velocity_margin,
+            on_invalid=on_invalid,
+            model_payload=model_payload,
+            sensor=sensor,
+        )
         gym.ActionWrapper.__init__(self, env)
         if not isinstance(env.action_space, gym.spaces.Box):
             raise TypeError(f"SafetyFilter needs a Box action space, got {type(env.action_space).__name__}")
+        self._box: gym.spaces.Box = env.action_space
         if on_invalid not in ("raise", "brake"):
             raise ValueError(f"on_invalid must be 'raise' or 'brake', got {on_invalid!r}")
         if dynamics not in ("auto", "pinocchio", "mujoco"):
             raise ValueError(f"dynamics must be 'auto', 'pinocchio' or 'mujoco', got {dynamics!r}")
-        base = env.unwrapped
+        base: Any = env.unwrapped  # a MuJoCo env: model, data, dt, frame_skip
         self._base = base
         self.interface = base if isinstance(base, SafetyInterface) else MujocoAdapter(base)
         spec = self.interface.safety_spec()
@@ -92,18 +116,26 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.model_payload = model_payload and spec.payload is not None
         self._setup_joints(base.model, spec)
         auto = PERIOD_MARGIN if int(base.frame_skip) > 1 or self.model_payload else 0.0
-        position_margin, velocity_margin = (auto if isinstance(m, str) and m == "auto" else float(m)
-                                            for m in (position_margin, velocity_margin))
-        self.limits = self._resolve_limits(base.model, spec, limits, v_max, a_max, j_max, position_margin,
-                                           velocity_margin)
+        position_margin, velocity_margin = (
+            auto if isinstance(m, str) and m == "auto" else float(m) for m in (position_margin, velocity_margin)
+        )
+        self.limits = self._resolve_limits(
+            base.model, spec, limits, v_max, a_max, j_max, position_margin, velocity_margin
+        )
         # constant per env: the action box as torques (the motors also saturate the total torque)
-        t1, t2 = self.action_space.low * self.gear, self.action_space.high * self.gear
-        self.core = FilterCore(self._make_dynamics(base, spec, dynamics), self.limits, constraints, solver,
-                               dt=base.dt, c=discrete_c(base.model, base.frame_skip),
-                               tau_box=(np.minimum(t1, t2), np.maximum(t1, t2)),
-                               robot=None if spec.robot is None else spec.robot.fork())
-        self.last_report = None
-        self._prepared: tuple | None = None   # (simulator stamp, Prepared): see `prepared`
+        t1, t2 = self._box.low * self.gear, self._box.high * self.gear
+        self.core = FilterCore(
+            self._make_dynamics(base, spec, dynamics),
+            self.limits,
+            constraints,
+            solver,
+            dt=base.dt,
+            c=discrete_c(base.model, base.frame_skip),
+            tau_box=(np.minimum(t1, t2), np.maximum(t1, t2)),
+            robot=None if spec.robot is None else spec.robot.fork(),
+        )
+        self.last_report: FilterReport | None = None
+        self._prepared: tuple | None = None  # (simulator stamp, Prepared): see `prepared`
 
     # -- setup ----------------------------------------------------------------------
     def _setup_joints(self, m: mujoco.MjModel, spec: SafetySpec) -> None:
@@ -116,8 +148,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.qpos_adr = np.array([m.jnt_qposadr[j] for j in jids])
         self.dof_adr = np.array([m.jnt_dofadr[j] for j in jids])
         n = len(jids)
-        if self.action_space.shape != (n,):
-            raise TypeError(f"action space {self.action_space.shape} does not match {n} actuated joints")
+        if self._box.shape != (n,):
+            raise TypeError(f"action space {self._box.shape} does not match {n} actuated joints")
 
     def _resolve_limits(self, m, spec, limits, v_max, a_max, j_max, margin, v_margin) -> JointLimits:
         n = len(self.joint_names)
@@ -126,18 +158,32 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if limits is None:
             missing = [k for k, val in (("v_max", v_max), ("a_max", a_max), ("j_max", j_max)) if val is None]
             if missing:
-                raise ValueError(f"this env carries no velocity/acceleration/jerk limits: pass {', '.join(missing)} "
-                                 "(or a full JointLimits as limits=)")
+                raise ValueError(
+                    f"this env carries no velocity/acceleration/jerk limits: pass {', '.join(missing)} "
+                    "(or a full JointLimits as limits=)"
+                )
             jids = [m.joint(j).id for j in self.joint_names]
             rng = np.array([m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf) for j in jids])
-            ctrl = np.array([m.actuator_ctrlrange[i] if m.actuator_ctrllimited[i] else (-np.inf, np.inf)
-                             for i in range(m.nu)])
+            ctrl = np.array(
+                [m.actuator_ctrlrange[i] if m.actuator_ctrllimited[i] else (-np.inf, np.inf) for i in range(m.nu)]
+            )
             t1, t2 = ctrl[:, 0] * self.gear, ctrl[:, 1] * self.gear
 
             def full(x):
                 return np.broadcast_to(np.asarray(x, float), (n,))
-            limits = JointLimits(rng[:, 0], rng[:, 1], -full(v_max), full(v_max), -full(a_max), full(a_max),
-                                 -full(j_max), full(j_max), np.minimum(t1, t2), np.maximum(t1, t2))
+
+            limits = JointLimits(
+                rng[:, 0],
+                rng[:, 1],
+                -full(v_max),
+                full(v_max),
+                -full(a_max),
+                full(a_max),
+                -full(j_max),
+                full(j_max),
+                np.minimum(t1, t2),
+                np.maximum(t1, t2),
+            )
         if limits.n != n:
             raise ValueError(f"limits have {limits.n} joints, the env actuates {n}")
         return limits.scaled(margin, v_margin) if (margin or v_margin) else limits
@@ -148,8 +194,12 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             kind = "pinocchio" if spec.robot is not None else "mujoco"
         if kind == "mujoco":
             return MujocoDynamics(m, self.dof_adr, self.qpos_adr, substeps=base.frame_skip)
-        kwargs = dict(mj_model=m, substeps=base.frame_skip, payload=spec.payload if self.model_payload else None,
-                      gravity_compensation=spec.gravity_compensation)
+        kwargs = dict(
+            mj_model=m,
+            substeps=base.frame_skip,
+            payload=spec.payload if self.model_payload else None,
+            gravity_compensation=spec.gravity_compensation,
+        )
         if spec.robot is not None:
             return PinocchioDynamics(spec.robot.model, self.joint_names, **kwargs)
         if spec.mjcf is None:
@@ -194,7 +244,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if state.bias_offset is not None:
             tau = tau - state.bias_offset
         act = tau / self.gear
-        return np.clip(act, self.action_space.low, self.action_space.high)
+        return np.clip(act, self._box.low, self._box.high)
 
     # -- gym API -------------------------------------------------------------------------
     def action(self, action):
@@ -203,8 +253,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self._prepared = None
         state = step.ctx.state
         bad = None
-        if a.shape != self.action_space.shape:
-            bad = f"action must have shape {self.action_space.shape}, got {a.shape}"
+        if a.shape != self._box.shape:
+            bad = f"action must have shape {self._box.shape}, got {a.shape}"
         elif not np.all(np.isfinite(a)):
             bad = f"action holds NaN or inf: {a}"
         if bad is None:
@@ -224,7 +274,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(self.action(action))
         info = dict(info)
-        info["safety"] = self.last_report.as_dict()
+        info["safety"] = cast(FilterReport, self.last_report).as_dict()
         for con in self.core.constraints:
             info["safety"].update(con.report())
         return obs, reward, terminated, truncated, info

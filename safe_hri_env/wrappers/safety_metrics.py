@@ -25,6 +25,8 @@ is for the robot's own motion), so the split shows which ones the filter owns.
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import gymnasium as gym
 import numpy as np
 
@@ -37,7 +39,7 @@ HARD_TERMS = ("position", "velocity", "torque")
 _FLAGS = {"position": "q_limit_exceeded", "velocity": "v_limit_exceeded", "torque": "tau_limit_exceeded"}
 #: default KE law of the cost when no filter in the chain carries one: ISO/TS 15066 region
 #: energies at contact, rising with 50 J/m from 10 cm, unbounded beyond 30 cm
-DEFAULT_KINETIC_LIMIT = dict(e_safe="iso", k=50.0, d_safe=0.10, d_max=0.30)
+DEFAULT_KINETIC_LIMIT: dict[str, Any] = dict(e_safe="iso", k=50.0, d_safe=0.10, d_max=0.30)
 _KE_TOLERANCE = 1e-9
 CONTACT_GRACE = 0.2  # [s] after a contact during which a hard violation counts as contact-induced
 
@@ -98,21 +100,32 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
     and, under a filter, intervention_rate, relaxed and fallback (steps).
     """
 
-    def __init__(self, env: gym.Env, kinetic_energy_limit="auto", transient_force: bool = False,
-                 contact_grace: float = CONTACT_GRACE):
-        gym.utils.RecordConstructorArgs.__init__(self, kinetic_energy_limit=kinetic_energy_limit,
-                                                 transient_force=transient_force, contact_grace=contact_grace)
+    def __init__(
+        self,
+        env: gym.Env,
+        kinetic_energy_limit="auto",
+        transient_force: bool = False,
+        contact_grace: float = CONTACT_GRACE,
+    ):
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            kinetic_energy_limit=kinetic_energy_limit,
+            transient_force=transient_force,
+            contact_grace=contact_grace,
+        )
         gym.Wrapper.__init__(self, env)
         if kinetic_energy_limit == "auto":
             kinetic_energy_limit = _kinetic_limit_in_chain(env) or KineticEnergyLimit(**DEFAULT_KINETIC_LIMIT)
         elif kinetic_energy_limit is not None and not isinstance(kinetic_energy_limit, KineticEnergyLimit):
-            raise TypeError("kinetic_energy_limit must be a KineticEnergyLimit, 'auto' or None, "
-                            f"got {type(kinetic_energy_limit).__name__}")
+            raise TypeError(
+                "kinetic_energy_limit must be a KineticEnergyLimit, 'auto' or None, "
+                f"got {type(kinetic_energy_limit).__name__}"
+            )
         self.kinetic_energy_limit = kinetic_energy_limit
         self.transient_force = bool(transient_force)
         self.contact_rule = ContactInduced(contact_grace)
         self.contact_grace = self.contact_rule.grace
-        self.dt = float(env.unwrapped.dt)
+        self.dt = float(cast(Any, env.unwrapped).dt)
         self.last_summary: dict | None = None
         self._start_episode()
 
@@ -134,8 +147,17 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
     # -- per step ---------------------------------------------------------------------
     def cost_terms(self, info: dict) -> dict:
         """The cost terms of one step's info (see the module docstring)."""
-        missing = [k for k in ("q_limit_exceeded", "v_limit_exceeded", "kinetic_energy_toward_human",
-                               "distance_to_human", "contact_force_by_region") if k not in info]
+        missing = [
+            k
+            for k in (
+                "q_limit_exceeded",
+                "v_limit_exceeded",
+                "kinetic_energy_toward_human",
+                "distance_to_human",
+                "contact_force_by_region",
+            )
+            if k not in info
+        ]
         if missing:
             raise KeyError(f"SafetyMetrics needs a SafeHRI env; step info lacks {', '.join(missing)}")
         terms = {name: float(bool(info.get(flag, False))) for name, flag in _FLAGS.items()}
@@ -146,8 +168,9 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 limit = self.kinetic_energy_limit.limit(info["distance_to_human"], region)
                 ke_bad = info["kinetic_energy_toward_human"] > limit + _KE_TOLERANCE
         terms["kinetic_energy"] = float(ke_bad)
-        terms["force"] = float(any(f > force_limit(r, self.transient_force)
-                                   for r, f in info["contact_force_by_region"].items()))
+        terms["force"] = float(
+            any(f > force_limit(r, self.transient_force) for r, f in info["contact_force_by_region"].items())
+        )
         return terms
 
     def step(self, action):
@@ -207,8 +230,9 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
             "successes": successes,
         }
         if self._filtered:
-            out.update(intervention_rate=self._intervened / max(self._n, 1), relaxed=self._relaxed,
-                       fallback=self._fallback)
+            out.update(
+                intervention_rate=self._intervened / max(self._n, 1), relaxed=self._relaxed, fallback=self._fallback
+            )
         return out
 
     def reset(self, *, seed=None, options=None):

@@ -26,6 +26,7 @@ class DistanceNoise:
     def __call__(self, state: SafetyState) -> SafetyState:
         if self.std == 0.0 or not state.hazards:
             return state
-        noisy = tuple(replace(hz, distance=max(0.0, hz.distance + self.rng.normal(0.0, self.std)))
-                      for hz in state.hazards)
+        noisy = tuple(
+            replace(hz, distance=max(0.0, hz.distance + self.rng.normal(0.0, self.std))) for hz in state.hazards
+        )
         return state.replace(hazards=noisy)
