@@ -17,7 +17,7 @@ import numpy as np
 from policies import CartesianTracking
 from safe_hri_env import KineticEnergyLimit, SafetyFilter
 from safe_hri_env.envs.scene import PHYSICS_STEP
-from safe_hri_env.evaluation import rollout
+from safe_hri_env.evaluation import contact_induced, rollout
 
 logger = logging.getLogger(__name__)
 
@@ -50,7 +50,7 @@ def _run(setting: str, args, law: KineticEnergyLimit, video: bool, bar):
     return res, counts
 
 
-def _table(results: dict, counts: dict) -> list[tuple]:
+def _table(results: dict, counts: dict, law: KineticEnergyLimit) -> list[tuple]:
     rows = [("figure", *results)]
 
     def add(label, fn):
@@ -61,10 +61,23 @@ def _table(results: dict, counts: dict) -> list[tuple]:
         return f"{s['ke_toward_human'][max(idx[0] - 1, 0)]:.3f}" if idx.size else "no contact"
 
     add("kinetic energy toward the human at contact [J]", impact)
-    add("peak kinetic energy toward the human [J]", lambda s, r, c: f"{s['ke_toward_human'].max():.3f}")
+    def near(s, r, c):
+        zone = s["distance"] <= law.d_max
+        return f"{s['ke_toward_human'][zone].max():.3f}" if zone.any() else "-"
+
+    def over(s, r, c):
+        excess = s["ke_toward_human"] - np.array([law.limit(d) for d in s["distance"]])
+        return f"{max(float(excess.max()), 0.0):.3f}"
+
+    def limits(s, r, c):
+        induced = contact_induced(s["limit_violation"], s["robot_contact"], s["time"])
+        return f"{int(s['limit_violation'].sum())} ({int((s['limit_violation'] & ~induced).sum())})"
+
+    add(f"max kinetic energy toward the human within {law.d_max} m [J]", near)
+    add("max kinetic energy over the law E_lim(d) [J]", over)
     add("peak contact force on the human [N]", lambda s, r, c: f"{s['force_human'].max():.1f}")
     add("min distance to the human [m]", lambda s, r, c: f"{s['distance'].min():.3f}")
-    add("steps past a joint limit", lambda s, r, c: f"{int(s['limit_violation'].sum())}")
+    add("steps past a joint limit (not contact-induced)", limits)
     add(
         "worst position / velocity excess [rad, rad/s]",
         lambda s, r, c: f"{s['q_excess'].max():.3g} / {s['v_excess'].max():.3g}",
@@ -129,7 +142,7 @@ def run_demo(args) -> int:
                 logger.warning("rendering failed (%s); running without video", exc)
                 video = False
                 results[setting], counts[setting] = _run(setting, args, law, video, bar)
-    rows = _table(results, counts)
+    rows = _table(results, counts, law)
     print(
         f"thesis controller, scenario {args.scenario}, {args.seconds:g} s at {1000 / args.frame_skip:g} Hz; "
         f"filtered = joint viability + KineticEnergyLimit(E_safe {law.e_safe} J, K {law.k:g} N, "
