@@ -70,46 +70,20 @@ def _enum_upper(q, v, a_prev, q_max, a_min, a_max, j_min, j_max, dt, c, N1, N2):
     return min(a_max, float(np.min(bound)))
 
 
+def _side(k, sign, q, v, a_prev, lim):
+    """(q, v, a_prev, q_max, a_min, a_max, j_min, j_max) of joint k's upper side (sign 1) or of
+    its lower side mirrored q -> -q (sign -1)."""
+    if sign > 0:
+        return q[k], v[k], a_prev[k], lim.q_max[k], lim.a_min[k], lim.a_max[k], lim.j_min[k], lim.j_max[k]
+    return -q[k], -v[k], -a_prev[k], -lim.q_min[k], -lim.a_max[k], -lim.a_min[k], -lim.j_max[k], -lim.j_min[k]
+
+
 def thesis_enumeration_bounds(q, v, a_prev, lim, dt, c=0.5):
     """(lo, hi) of Algorithm 4 (position part, smallest bound over the grid), per joint."""
     N1, N2 = enumeration_sizes(lim, dt)
-    hi = np.array(
-        [
-            _enum_upper(
-                q[k],
-                v[k],
-                a_prev[k],
-                lim.q_max[k],
-                lim.a_min[k],
-                lim.a_max[k],
-                lim.j_min[k],
-                lim.j_max[k],
-                dt,
-                c,
-                N1[k],
-                N2[k],
-            )
-            for k in range(lim.n)
-        ]
-    )
-    lo = -np.array(
-        [
-            _enum_upper(
-                -q[k],
-                -v[k],
-                -a_prev[k],
-                -lim.q_min[k],
-                -lim.a_max[k],
-                -lim.a_min[k],
-                -lim.j_max[k],
-                -lim.j_min[k],
-                dt,
-                c,
-                N1[k],
-                N2[k],
-            )
-            for k in range(lim.n)
-        ]
+    hi, lo = (
+        sign * np.array([_enum_upper(*_side(k, sign, q, v, a_prev, lim), dt, c, N1[k], N2[k]) for k in range(lim.n)])
+        for sign in (1.0, -1.0)
     )
     return lo, hi
 
@@ -120,26 +94,7 @@ def thesis_enumeration_direct(q, v, a_prev, lim, dt, c=0.5):
     out_hi, out_lo = np.empty(lim.n), np.empty(lim.n)
     for k in range(lim.n):
         for side, store in ((1.0, out_hi), (-1.0, out_lo)):
-            if side > 0:
-                qq, vv, qm, am, aM, jm, jM = (
-                    q[k],
-                    v[k],
-                    lim.q_max[k],
-                    lim.a_min[k],
-                    lim.a_max[k],
-                    lim.j_min[k],
-                    lim.j_max[k],
-                )
-            else:
-                qq, vv, qm, am, aM, jm, jM = (
-                    -q[k],
-                    -v[k],
-                    -lim.q_min[k],
-                    -lim.a_max[k],
-                    -lim.a_min[k],
-                    -lim.j_max[k],
-                    -lim.j_min[k],
-                )
+            qq, vv, _, qm, am, aM, jm, jM = _side(k, side, q, v, a_prev, lim)
             T = dt
             n19 = -am / (jM * T)
             k19 = int(np.floor(n19))

@@ -85,21 +85,12 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         model_payload: bool = True,
         sensor: Callable[[SafetyState], SafetyState] | None = None,
     ):
+        # fmt: off
         gym.utils.RecordConstructorArgs.__init__(
-            self,
-            constraints=constraints,
-            limits=limits,
-            solver=solver,
-            dynamics=dynamics,
-            v_max=v_max,
-            a_max=a_max,
-            j_max=j_max,
-            position_margin=position_margin,
-            velocity_margin=velocity_margin,
-            on_invalid=on_invalid,
-            model_payload=model_payload,
-            sensor=sensor,
-        )
+            self, constraints=constraints, limits=limits, solver=solver, dynamics=dynamics, v_max=v_max,
+            a_max=a_max, j_max=j_max, position_margin=position_margin, velocity_margin=velocity_margin,
+            on_invalid=on_invalid, model_payload=model_payload, sensor=sensor)
+        # fmt: on
         gym.ActionWrapper.__init__(self, env)
         if not isinstance(env.action_space, gym.spaces.Box):
             raise TypeError(f"SafetyFilter needs a Box action space, got {type(env.action_space).__name__}")
