@@ -24,11 +24,11 @@ from safe_hri_env import SafetyFilter
 from safe_hri_env.envs import split_obs
 
 
-def excess(env, base):
-    L = env.limits
-    q, v = base.q, base.v
-    raw = base.limits
-    return (max(0.0, np.max(q - raw.q_max), np.max(raw.q_min - q)), max(0.0, np.max(v - L.v_max), np.max(L.v_min - v)))
+def excess(base):
+    """(position, velocity) excess over the robot's true limits (not the filter's, which the
+    margins shrink)."""
+    q, v, L = base.q, base.v, base.limits
+    return (max(0.0, np.max(q - L.q_max), np.max(L.q_min - q)), max(0.0, np.max(v - L.v_max), np.max(L.v_min - v)))
 
 
 def run_payload(model_payload, seconds):
@@ -43,7 +43,7 @@ def run_payload(model_payload, seconds):
     placements = 0
     for _ in range(int(seconds / base.dt)):
         obs, _, _, _, info = env.step(policy.predict(obs)[0])
-        eq, ev = excess(env, base)
+        eq, ev = excess(base)
         wq, wv = max(wq, eq), max(wv, ev)
         o = split_obs(obs)
         err = max(err, float(np.linalg.norm(o["ee_pos"] - o["ref_pos"])))
@@ -68,7 +68,7 @@ def run_period(anchor, margin, v_margin, steps):
     wq = wv = 0.0
     for _ in range(steps):
         obs, *_ = env.step(policy.predict(obs)[0])
-        eq, ev = excess(env, base)
+        eq, ev = excess(base)
         wq, wv = max(wq, eq), max(wv, ev)
     return wq, wv, env.counts
 
@@ -86,7 +86,7 @@ def main():
     for mp in (True, False):
         wq, wv, err, pl, c = run_payload(mp, args.seconds)
         print(f"   {mp!s:<18}{wq:>15.2e}{wv:>18.2e}{1000 * err:>19.2f}{pl:>11d}{c['relaxed']:>9d}{c['intervened']:>9d}")
-    print("2. default frame_skip 10, LimitSeeker, model-exact; excess over the model's limits")
+    print("2. default frame_skip 10, LimitSeeker, model-exact; excess over the robot's true limits")
     print(
         f"   {'period model':<14}{'margins [rad, rad/s]':<22}{'q excess [rad]':>15}{'v excess [rad/s]':>18}"
         f"{'relaxed':>9}"

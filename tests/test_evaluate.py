@@ -103,3 +103,33 @@ def test_contact_induced_violations_follow_the_excursion_rule():
         False,
         True,
     ]
+
+
+def test_demo_prints_the_side_by_side_table_and_writes_the_figure(tmp_path, capsys):
+    from safe_hri_cli import main as cli
+
+    code = cli.main(["demo", "--seconds", "0.3", "--no-video", "--no-progress", "--out", str(tmp_path)])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "unfiltered" in out and "filtered" in out and "placements" in out
+    assert (tmp_path / "demo_human_crossing.png").stat().st_size > 1000
+
+
+def test_layers_import_downward_only():
+    """safe_hri_env never imports the policies or the console script (no package loop),
+    and policies never import the console script."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    rules = {"safe_hri_env": ("policies", "safe_hri_cli"), "policies": ("safe_hri_cli",)}
+    for package, forbidden in rules.items():
+        for path in (root / package).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                names = (
+                    [a.name for a in node.names]
+                    if isinstance(node, ast.Import)
+                    else ([node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+                )
+                for name in names:
+                    assert name.split(".")[0] not in forbidden, f"{path} imports {name}"

@@ -245,3 +245,30 @@ def test_payload_is_modelled_where_the_grasp_welded_it():
     np.testing.assert_allclose(M, base.effective_mass_matrix(), atol=1e-4)
     _, b_nominal = env.core.dynamics(state.replace(payload_com=PAYLOAD_COM))  # the nominal centre: 0.8 N m off
     assert np.abs(b_nominal - truth).max() > 0.5
+
+
+def test_one_assembly_two_solvers_agree():
+    """The filter's QP (`filter.qp.assemble`) solved through DAQP's two-sided interface and
+    as a qpsolvers.Problem (quadprog) gives the same torque, and that torque satisfies the
+    viability and torque rows it was assembled from."""
+    from safe_hri_env.filter.qp import assemble, solve_daqp, solve_qp
+
+    env = model_exact_env()
+    rng = np.random.default_rng(7)
+    solved = 0
+    for _ in range(50):
+        env.step(rng.uniform(env.action_space.low, env.action_space.high))
+        step = env.prepared()
+        W = 0.5 * (step.Minv + step.Minv.T)
+        raw = step.b + step.M @ rng.uniform(-30.0, 30.0, 7)
+        qp = assemble(2.0 * W, -2.0 * W @ raw, step.blocks(), step.tau_lo, step.tau_hi, eps=1e-9)
+        direct = solve_daqp(qp)
+        if direct is None:
+            continue
+        general = solve_qp(qp, ["quadprog"])
+        np.testing.assert_allclose(direct, general, atol=1e-7)
+        a = step.Minv @ (direct - step.b)
+        assert np.all(a >= step.lo - 1e-7) and np.all(a <= step.hi + 1e-7)
+        assert np.all(direct >= step.tau_lo - 1e-9) and np.all(direct <= step.tau_hi + 1e-9)
+        solved += 1
+    assert solved >= 40, solved
