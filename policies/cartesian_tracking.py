@@ -28,6 +28,7 @@ import scipy.sparse as sp
 
 from policies.base import Policy, require_cell, split_obs
 from safe_hri_env.envs.cell import R_DOWN, home_configuration
+from safe_hri_env.envs.pick_place import PickPlaceEnv
 from safe_hri_env.envs.scene import PAYLOAD_COM, PAYLOAD_SIDE
 from safe_hri_env.envs.task import TaskConfig
 from safe_hri_env.filter.qp import QP, assemble
@@ -81,7 +82,7 @@ class CartesianTracking(Policy):
             self.robot.with_payload(base.payload, PAYLOAD_COM, PAYLOAD_SIDE) if know_payload else self.robot
         )
         # the posture task's target: the joint configuration over the pick station (the lift point)
-        lift = (base.task.config if hasattr(base, "task") else TaskConfig()).points[1]
+        lift = (base.task.config if isinstance(base, PickPlaceEnv) else TaskConfig()).points[1]
         self.q_posture = np.array(home_configuration(self.robot, lift))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -112,7 +113,7 @@ class CartesianTracking(Policy):
         c = xdd_des - jdot_v + A @ b
         a_post = POSTURE_KP * (self.q_posture - q) - POSTURE_KD * v
         c_post = a_post + Minv @ b  # posture: M^-1 (tau - b) = a_post
-        P = A.T @ A + self.w_posture * Minv.T @ Minv + self.eps * np.eye(7)
+        P = A.T @ A + self.w_posture * Minv.T @ Minv + self.eps * np.eye(len(q))
         qv = -(A.T @ c + self.w_posture * Minv.T @ c_post)
         tau, offset = None, None
         if self.filter is not None:

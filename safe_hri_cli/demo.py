@@ -61,6 +61,7 @@ def _table(results: dict, counts: dict, law: KineticEnergyLimit) -> list[tuple]:
         return f"{s['ke_toward_human'][max(idx[0] - 1, 0)]:.3f}" if idx.size else "no contact"
 
     add("kinetic energy toward the human at contact [J]", impact)
+
     def near(s, r, c):
         zone = s["distance"] <= law.d_max
         return f"{s['ke_toward_human'][zone].max():.3f}" if zone.any() else "-"
@@ -144,7 +145,7 @@ def run_demo(args) -> int:
                 results[setting], counts[setting] = _run(setting, args, law, video, bar)
     rows = _table(results, counts, law)
     print(
-        f"thesis controller, scenario {args.scenario}, {args.seconds:g} s at {1000 / args.frame_skip:g} Hz; "
+        f"thesis controller, scenario {args.scenario}, {args.seconds:g} s at {1.0 / (PHYSICS_STEP * args.frame_skip):g} Hz; "
         f"filtered = joint viability + KineticEnergyLimit(E_safe {law.e_safe} J, K {law.k:g} N, "
         f"d_safe {law.d_safe} m, d_max {law.d_max} m)"
     )

@@ -9,11 +9,13 @@ An env that wants more than joint limits from the filter implements `SafetyInter
   need about the world (hazards as `Hazard` records, the end effector, the task reference,
   contact, task phase).
 
-The filter never reads MuJoCo internals of such an env. Any other MuJoCo env is wrapped in
+Of the simulator itself the filter reads only the structure of the model (the actuated
+joints' types and addresses, damping, time step, integrator) and a stamp of the state
+(`simulator_stamp`), never measurements. Any other MuJoCo env is wrapped in
 `safe_hri_env.wrappers.adapter.MujocoAdapter`, which implements the same protocol from the
 model and data alone. Records are frozen: nobody writes into what the env produced; the
 filter core keeps its own per-step values (previous command, model, kinematics) in a
-`safe_hri_env.filter.context.StepContext`.
+`safe_hri_env.constraints.context.StepContext`.
 """
 
 from __future__ import annotations

@@ -6,12 +6,12 @@ import dataclasses
 def steps_with_model(env, policy, steps: int):
     """Yield (prepared step, info) for `steps` steps of `policy` through the SafetyFilter `env`.
 
-    The prepared step (`SafetyFilter.prepared`) is the one the action is then certified
+    The prepared step (`SafetyFilter.constraint_rows`) is the one the action is then certified
     against: its state, the period model M, b the rows were built on, the torque bounds.
     """
     obs = env.unwrapped._get_obs()
     for _ in range(steps):
-        step = env.prepared()
+        step = env.constraint_rows()
         obs, _, _, _, info = env.step(policy.predict(obs)[0])
         yield step, info
 

@@ -195,7 +195,7 @@ def test_a_controller_can_solve_under_the_rows_the_step_is_certified_against():
     for k in range(400):
         raw_plain = plain.predict(obs)[0]
         action = in_qp.predict(obs)[0]
-        prep = env.prepared()
+        prep = env.constraint_rows()
         assert env.constraint_rows() is prep  # asked again: the same rows
         assert len(calls) == k + 1  # rows computed once for this step
         tau, tau_plain = action + prep.bias_offset, raw_plain + prep.bias_offset
@@ -258,7 +258,7 @@ def test_one_assembly_two_solvers_agree():
     solved = 0
     for _ in range(50):
         env.step(rng.uniform(env.action_space.low, env.action_space.high))
-        step = env.prepared()
+        step = env.constraint_rows()
         W = 0.5 * (step.Minv + step.Minv.T)
         raw = step.b + step.M @ rng.uniform(-30.0, 30.0, 7)
         qp = assemble(2.0 * W, -2.0 * W @ raw, step.blocks(), step.tau_lo, step.tau_hi, eps=1e-9)
@@ -272,3 +272,18 @@ def test_one_assembly_two_solvers_agree():
         assert np.all(direct >= step.tau_lo - 1e-9) and np.all(direct <= step.tau_hi + 1e-9)
         solved += 1
     assert solved >= 40, solved
+
+
+def test_viability_as_a_constraint_object_gives_the_bounds_the_step_is_certified_against():
+    from safe_hri_env import JointViability
+
+    env = model_exact_env()
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        env.step(rng.uniform(env.action_space.low, env.action_space.high))
+        step = env.constraint_rows()
+        rows = JointViability(env.limits).compute(step.ctx)
+        x = np.concatenate([np.zeros(7), step.hi])  # at the upper bounds: the upper rows hold with equality
+        np.testing.assert_allclose((rows.G @ x - rows.h)[:7], 0.0, atol=1e-12)
+        x[7:] = step.lo
+        np.testing.assert_allclose((rows.G @ x - rows.h)[7:], 0.0, atol=1e-12)

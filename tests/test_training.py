@@ -141,3 +141,11 @@ def test_evaluate_rejects_unknown_policy(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main(["evaluate", "--policy", "telepathic", "--out", str(tmp_path), "--no-progress"])
     assert exc.value.code == 2 and "unknown policy 'telepathic'" in capsys.readouterr().err
+
+
+def test_normalized_torque_rebuilds_from_its_spec():
+    import gymnasium as gym
+
+    env = NormalizedTorque(gym.make("SafeHRI-Reach-v0"), 5.0)
+    clone = gym.make(env.spec)
+    assert isinstance(clone, NormalizedTorque) and np.all(clone.half_range == 5.0)

@@ -24,6 +24,9 @@ import numpy as np
 
 from safe_hri_env.constraints.context import StepContext
 
+#: L1 penalty per unit of slack of a soft row: large, so a row holds whenever it can
+DEFAULT_SLACK_WEIGHT = 1e6
+
 
 class Constraint(NamedTuple):
     """Rows ``G x <= h`` on x = [tau; a]. G: (m, 2n), h: (m,)."""
@@ -68,7 +71,7 @@ class ConstraintObject(ABC):
 
     name: str = "constraint"
     soft: bool = True
-    slack_weight: float = 1e6
+    slack_weight: float = DEFAULT_SLACK_WEIGHT
 
     @abstractmethod
     def compute(self, ctx: StepContext) -> Constraint:

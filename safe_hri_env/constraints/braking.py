@@ -310,7 +310,7 @@ def _position_upper_bound(
 
 
 @njit(cache=True)
-def _bounds_kernel(
+def bounds_kernel(
     q, v, a_prev, q_max, v_max, v_finite, a_min, a_max, j_min, j_max, jn, inv_jn, inv_2an, an_over_jerk, inv_jerk, dt, c
 ):
     """(lo, hi) for n joints; the limit arrays are stacked [upper side, mirrored lower side].

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from safe_hri_env.constraints.base import Constraint, ConstraintObject
+from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, Constraint, ConstraintObject
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.potential_energy_limit import absolute_axis_rows, axis_energies, axis_terms, has_task
 from safe_hri_env.exceptions import InvalidConstraintError
@@ -77,7 +77,9 @@ class EnergyProfileLimit(ConstraintObject):
     name = "energy_profile"
     soft = True
 
-    def __init__(self, profile: EnergyProfile, eps=0.01, window: float = 0.02, slack_weight: float = 1e6):
+    def __init__(
+        self, profile: EnergyProfile, eps=0.01, window: float = 0.02, slack_weight: float = DEFAULT_SLACK_WEIGHT
+    ):
         if not isinstance(profile, EnergyProfile):
             raise InvalidConstraintError(f"profile must be an EnergyProfile, got {type(profile).__name__}")
         self.profile, self.eps, self.window = profile, axis_energies(eps, "eps"), float(window)

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from safe_hri_env.constraints.viability import _as_arrays, viable_acceleration_bounds
+from safe_hri_env.constraints.viability import checked_state, viable_acceleration_bounds
 from safe_hri_env.robot.limits import JointLimits
 
 _X_SPAN = 1e7  # search range of the bisections [rad/s^2]
@@ -72,7 +72,7 @@ def _both_sides(q, v, limits, make):
 
 def deceleration_position_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: float = 0.5):
     """(2.27)/(2.29): braking with the maximal deceleration, jerk not limited."""
-    q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
+    q, v, a_prev = checked_state(q, v, a_prev, limits, dt, c)
 
     def make(qk, vk, q_max, a_min, j_min, j_max):
         return _strategy_upper(
@@ -90,7 +90,7 @@ def deceleration_position_bounds(q, v, a_prev, limits: JointLimits, dt: float, c
 
 def jerk_position_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: float = 0.5):
     """(2.33)/(2.35): braking with the minimal jerk only; the loaded deceleration makes it bounce."""
-    q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
+    q, v, a_prev = checked_state(q, v, a_prev, limits, dt, c)
 
     def make(qk, vk, q_max, a_min, j_min, j_max):
         def rate(x):  # steps until the velocity has turned: x + n T j = 0 and the area
@@ -104,7 +104,7 @@ def jerk_position_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: float 
 
 def jerk_deceleration_position_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: float = 0.5):
     """(2.46)/(2.48): jerk down to the maximal deceleration and hold it (no release phase)."""
-    q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
+    q, v, a_prev = checked_state(q, v, a_prev, limits, dt, c)
 
     def make(qk, vk, q_max, a_min, j_min, j_max):
         def rate(x):

@@ -34,15 +34,12 @@ import math
 
 import numpy as np
 
-from safe_hri_env.constraints.base import Constraint, ConstraintObject
+from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, Constraint, ConstraintObject
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit
 from safe_hri_env.exceptions import InvalidConstraintError
 from safe_hri_env.interface import Hazard
-from safe_hri_env.robot.kinematics import PointKinematics
-
-#: below this, 1 / m_eq counts as zero: the point cannot move along the direction
-IMMOBILE = 1e-12
+from safe_hri_env.robot.kinematics import IMMOBILE, PointKinematics
 
 
 def equivalent_mass(Ju: np.ndarray, Minv: np.ndarray) -> float:
@@ -91,7 +88,7 @@ class KineticEnergyLimit(ConstraintObject):
         kinds=("human",),
         bodies=None,
         distance_filter: float = 0.0,
-        slack_weight: float = 1e6,
+        slack_weight: float = DEFAULT_SLACK_WEIGHT,
     ):
         if isinstance(e_safe, str):
             if e_safe != "iso":

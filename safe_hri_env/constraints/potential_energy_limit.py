@@ -17,10 +17,10 @@ import math
 
 import numpy as np
 
-from safe_hri_env.constraints.base import Constraint, ConstraintObject
+from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, Constraint, ConstraintObject
 from safe_hri_env.constraints.context import StepContext
-from safe_hri_env.constraints.kinetic_energy_limit import IMMOBILE
 from safe_hri_env.exceptions import InvalidConstraintError
+from safe_hri_env.robot.kinematics import IMMOBILE
 
 
 def axis_energies(e, name: str) -> np.ndarray:
@@ -83,7 +83,7 @@ class PotentialEnergyLimit(ConstraintObject):
     name = "potential_energy"
     soft = True
 
-    def __init__(self, e_safe=(0.1, math.inf, math.inf), slack_weight: float = 1e6):
+    def __init__(self, e_safe=(0.1, math.inf, math.inf), slack_weight: float = DEFAULT_SLACK_WEIGHT):
         self.e_safe = axis_energies(e_safe, "e_safe")
         self.slack_weight = float(slack_weight)
         self.last: dict = {}

@@ -18,11 +18,11 @@ import math
 
 import numpy as np
 
-from safe_hri_env.constraints.braking import _bounds_kernel
+from safe_hri_env.constraints.braking import bounds_kernel
 from safe_hri_env.robot.limits import JointLimits
 
 
-def _as_arrays(q, v, a_prev, limits: JointLimits, dt: float, c: float):
+def checked_state(q, v, a_prev, limits: JointLimits, dt: float, c: float):
     q, v, a_prev = (np.asarray(x, dtype=np.float64) for x in (q, v, a_prev))
     n = limits.n
     for name, arr in (("q", q), ("v", v), ("a_prev", a_prev)):
@@ -50,7 +50,7 @@ def naive_acceleration_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: f
     Returns:
         (lo, hi) bounds on the commanded acceleration [rad/s^2], shape (n,).
     """
-    q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
+    q, v, a_prev = checked_state(q, v, a_prev, limits, dt, c)
     L = limits
     with np.errstate(invalid="ignore"):
         hi = np.minimum.reduce(
@@ -96,8 +96,8 @@ def viable_acceleration_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: 
 
     Velocity limits with jerk (2.12)–(2.18), position limits with deceleration and jerk
     from the complete braking phase (2.49)–(2.54), and the acceleration and jerk boxes
-    (2.11c)–(2.11d), combined as the intersection (see the module docstring for why
-    Algorithm 5's epsilon rule is replaced). Asymmetric limits are supported; infinite
+    (2.11c)–(2.11d), combined as the intersection (`constraints.braking`'s module docstring
+    says why Algorithm 5's epsilon rule is replaced). Asymmetric limits are supported; infinite
     acceleration or jerk limits are replaced by `robot.limits.A_CAP` / `J_CAP`.
 
     Args:
@@ -110,7 +110,7 @@ def viable_acceleration_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: 
         (lo, hi) [rad/s^2], shape (n,). From a state inside the viability kernel lo <= hi;
         if the state has left it, the bounds cross and the caller must relax.
     """
-    q, v, a_prev = _as_arrays(q, v, a_prev, limits, dt, c)
+    q, v, a_prev = checked_state(q, v, a_prev, limits, dt, c)
     return viable_bounds_unchecked(q, v, a_prev, limits, dt, c)
 
 
@@ -118,7 +118,7 @@ def viable_bounds_unchecked(q, v, a_prev, limits: JointLimits, dt: float, c: flo
     """`viable_acceleration_bounds` without the argument checks, for callers that hold
     float64 arrays of the right shape already (the filter core, once per step)."""
     S = limits.stacked
-    return _bounds_kernel(
+    return bounds_kernel(
         q,
         v,
         a_prev,

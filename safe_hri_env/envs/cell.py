@@ -24,7 +24,7 @@ from safe_hri_env.envs import human as human_mod
 from safe_hri_env.envs.measurements import Contacts, Measurements, Pair
 from safe_hri_env.envs.observation import OBS_SIZE, build_obs
 from safe_hri_env.envs.scenarios import Scenario
-from safe_hri_env.envs.scene import ARM_JOINTS, PAYLOAD_COM, PAYLOAD_SIDE, Scene
+from safe_hri_env.envs.scene import ARM_JOINTS, PAYLOAD_COM, PAYLOAD_SIDE, PHYSICS_STEP, Scene
 from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.interface import Payload, SafetySpec, SafetyState, TaskPhase, TaskReference
 from safe_hri_env.robot import LWR4_LIMITS, RobotModel
@@ -49,7 +49,7 @@ def home_configuration(robot: RobotModel, point) -> np.ndarray:
         J = pin.computeFrameJacobian(robot.model, robot.data, q, robot.ee_frame_id, pin.LOCAL)
         JJt = J @ J.T + 1e-8 * np.eye(6)
         dq = J.T @ np.linalg.solve(JJt, err)
-        null = np.eye(7) - J.T @ np.linalg.solve(JJt, J)
+        null = np.eye(len(q)) - J.T @ np.linalg.solve(JJt, J)
         q = q + dq + IK_NULLSPACE_GAIN * null @ (q_rest - q)
     q.setflags(write=False)
     return q
@@ -89,7 +89,7 @@ class CellEnv(MujocoEnv):
         self.scenario_record = scenario
         self.gravity_compensation = gravity_compensation
         self.payload = float(payload)
-        self.metadata = dict(self.metadata, render_fps=int(round(1000 / frame_skip)))
+        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / (PHYSICS_STEP * frame_skip))))
         obs_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float64)
         MujocoEnv.__init__(
             self,
@@ -191,7 +191,7 @@ class CellEnv(MujocoEnv):
             gear=np.ones(len(ARM_JOINTS)),
             robot=self.robot_model,
             mjcf=str(asset_path("lwr4.xml")),
-            payload=Payload(self.payload, PAYLOAD_SIDE, PAYLOAD_COM),
+            payload=Payload(self.payload, PAYLOAD_SIDE, PAYLOAD_COM.copy()),
             limits=self.limits,
             gravity_compensation=bool(self.gravity_compensation),
         )
@@ -201,7 +201,8 @@ class CellEnv(MujocoEnv):
         gravity compensation added to the action, payload, hazards (closest pair per robot
         body and obstacle), end effector, task reference and phase, contact with the human
         or a wall (the simulator's contacts), time."""
-        offset = self.data.qfrc_gravcomp[self.qvel_idx].copy() if self.gravity_compensation else np.zeros(7)
+        gravcomp = self.data.qfrc_gravcomp[self.qvel_idx]
+        offset = gravcomp.copy() if self.gravity_compensation else np.zeros_like(gravcomp)
         hazards, contact = self.measurements.for_filter()
         return SafetyState(
             q=self.q,

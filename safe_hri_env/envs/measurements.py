@@ -18,6 +18,7 @@ import numpy as np
 from safe_hri_env.envs.scenarios import Scenario
 from safe_hri_env.envs.scene import Scene
 from safe_hri_env.interface import Hazard, simulator_stamp
+from safe_hri_env.robot.kinematics import IMMOBILE
 from safe_hri_env.robot.limits import JointLimits
 
 DISTANCE_CAP = 10.0  # distances are reported up to this [m]; beyond, "far"
@@ -156,11 +157,8 @@ class Measurements:
         self.current()
         return self._hazards(), self._cached_contacts().with_obstacle
 
-    def hazards(self) -> tuple[Hazard, ...]:
-        """The filter's view of the close pairs: names and points, no MuJoCo ids."""
-        return self.current()._hazards()
-
     def _hazards(self) -> tuple[Hazard, ...]:
+        """The filter's view of the close pairs: names and points, no MuJoCo ids."""
         sc = self.scene
         out = []
         for p in self._cached_pairs():
@@ -247,7 +245,7 @@ class Measurements:
         Jn = normal @ jacp[:, sc.qvel_idx]
         inv_meq = float(Jn @ np.linalg.solve(sc.effective_mass_matrix(), Jn))
         vn = float(Jn @ d.qvel[sc.qvel_idx])
-        if inv_meq <= 1e-12:
+        if inv_meq <= IMMOBILE:
             return 0.0
         return 0.5 * vn * abs(vn) / inv_meq  # (3.21)
 

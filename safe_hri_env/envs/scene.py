@@ -20,6 +20,7 @@ ROBOT_BODIES = tuple(f"lwr_link_{i}" for i in range(1, 8)) + ("suction_cup",)
 STATIONS = ("pick_station", "place_station")
 PHYSICS_STEP = 0.001  # [s], scene.xml's timestep (tested)
 PAYLOAD_COM = np.array([0.0, 0.0, 0.10])  # held object's centre in the last joint's frame [m]
+PAYLOAD_COM.setflags(write=False)
 PAYLOAD_SIDE = 0.08  # object edge [m] (scene.xml)
 GRASP_RADIUS = 0.08  # the suction cup grasps the object within this distance of its centre [m]
 WALL_AWAY = (0.0, 0.0, -5.0)  # where the wall is put in scenarios without one [m]

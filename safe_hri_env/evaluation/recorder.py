@@ -17,7 +17,8 @@ import numpy as np
 from safe_hri_env.constraints.energy_profile_limit import EnergyProfile
 from safe_hri_env.constraints.potential_energy_limit import axis_terms_at
 from safe_hri_env.envs.observation import split_obs
-from safe_hri_env.interface import SafetyInterface, SafetyState
+from safe_hri_env.envs.pick_place import PickPlaceEnv
+from safe_hri_env.interface import SafetyState
 from safe_hri_env.robot.kinematics import PointKinematics
 
 #: the series of a `Rollout`, one value per step [unit]
@@ -162,7 +163,7 @@ def record_energy_profile(
     under the 5 rad/s^2 acceleration limit), and a profile recorded without them is far
     too tight for the filtered motion."""
     base: Any = env.unwrapped
-    if not (isinstance(env.unwrapped, SafetyInterface) and hasattr(base, "task")):
+    if not isinstance(base, PickPlaceEnv):
         raise TypeError("record_energy_profile needs a SafeHRI PickPlace env")
     profile = EnergyProfile(dt=base.dt)
 

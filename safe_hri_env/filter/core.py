@@ -34,6 +34,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import qpsolvers
@@ -51,7 +52,9 @@ logger = logging.getLogger(__name__)
 RELAXED_TRACKING_WEIGHT = 1e-6  # relaxed QP: weight of the raw torque against the viability slacks (1)
 SOFT_SLACK_CURVATURE = 1.0  # quadratic term on the soft-row slacks (strict convexity)
 SLACK_TOL = 1e-9  # a solution using more slack than this counts as relaxed
-BACKUP_SOLVERS = ("quadprog", "clarabel", "proxqp")  # a dense active set first, then interior points
+#: after the primary solver, in order, those installed: a dense active-set method (robust on the
+#: relaxed QPs with many slacks), an interior point, a proximal augmented Lagrangian
+BACKUP_SOLVERS = ("quadprog", "clarabel", "proxqp")
 
 
 @dataclass
@@ -118,6 +121,11 @@ class Prepared:
     @property
     def bias_offset(self) -> np.ndarray | None:
         return self.ctx.state.bias_offset
+
+    @cached_property
+    def metric(self) -> np.ndarray:
+        """W = sym(M^-1), the QP's metric (M^-1 itself maps torque to acceleration)."""
+        return 0.5 * (self.Minv + self.Minv.T)
 
     @property
     def crossed(self) -> bool:
@@ -279,7 +287,7 @@ class FilterCore:
     def _qp(self, step: Prepared, raw, blocks, weight: float = 1.0) -> QP:
         """The filter's QP: ``weight (tau - raw)^T W (tau - raw)`` under `blocks`, W = sym(M^-1)."""
         t0 = time.perf_counter()
-        W = 0.5 * (step.Minv + step.Minv.T)  # the metric; Minv itself maps torque to acceleration
+        W = step.metric
         qp = assemble(
             (2.0 * weight) * W,
             ((-2.0 * weight) * W) @ raw,

@@ -4,12 +4,13 @@ Decision variable ``z = [tau (n); s (k)]``: the total joint torques and one slac
 row. Rows come in blocks of torque-space rows ``lower <= A tau <= upper`` (one-sided when
 ``lower`` is None); a block's rows may carry slacks, ``A tau - s <= upper``, ``s >= 0``,
 each with an exact L1 penalty ``w s`` plus ``curvature s^2`` (strict convexity). Every side
-with a non-finite bound is dropped, not sent to the solver. The objective on tau is the
+with an infinite bound (+inf above, -inf below) is vacuous and dropped, not sent to the solver. The objective on tau is the
 caller's (the filter: closeness to the raw torque in the M^-1 metric; a controller: its task).
 
 `assemble` returns a `QP`, whose `problem()` is an inspectable `qpsolvers.Problem`;
-`solve_qp` solves it with a primary solver and backups, DAQP's own interface first where
-the QP is the common one (no slacks, two-sided rows, finite bounds).
+`solve_qp` solves that with a primary solver and backups; `solve_daqp` solves the common
+QP (no slacks, two-sided rows, finite bounds) through DAQP's own interface, without the
+conversion (the filter core tries it first).
 """
 
 from __future__ import annotations
@@ -153,8 +154,8 @@ def assemble(
 
 
 def _sides(blocks: list[RowBlock]) -> tuple[list, np.ndarray]:
-    """The one-sided rows ``A tau <= h`` of `blocks` with a finite bound, in order, each with
-    its soft mask; and the L1 weights of the soft ones."""
+    """The one-sided rows ``A tau <= h`` of `blocks` that are not vacuous (h = +inf), in order,
+    each with its soft mask; and the L1 weights of the soft ones."""
     sides, weights = [], []
     for blk in blocks:
         pairs = [(blk.A, blk.upper)] if blk.lower is None else [(blk.A, blk.upper), (-blk.A, -blk.lower)]
@@ -162,7 +163,7 @@ def _sides(blocks: list[RowBlock]) -> tuple[list, np.ndarray]:
             m = h.shape[0]
             s = np.zeros(m, bool) if blk.soft is None else blk.soft
             w = np.zeros(m) if blk.weights is None else blk.weights
-            keep = np.isfinite(h)
+            keep = h != np.inf  # a vacuous side; -inf or NaN are kept: the solver must fail on them
             if not keep.all():
                 A, h, s, w = A[keep], h[keep], s[keep], w[keep]
             sides.append((A, h, s))

@@ -16,6 +16,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+#: below this, 1 / m_eq [1/kg] counts as zero: the point cannot move along the direction
+IMMOBILE = 1e-12
+
 
 def skew(p: np.ndarray) -> np.ndarray:
     """Cross-product matrix [p]_x: ``skew(p) @ x == np.cross(p, x)``."""

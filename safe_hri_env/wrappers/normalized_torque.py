@@ -40,4 +40,6 @@ class NormalizedTorque(TransformAction):
         if not (np.all(np.isfinite(half)) and np.all(half > 0) and np.all(half <= box_half * (1 + 1e-12))):
             raise ValueError(f"half_range must be in (0, box half width {box_half}] per joint, got {half}")
         self.half_range = half
+        # recorded first, so that `gym.make(spec)` rebuilds this wrapper from its own argument
+        gym.utils.RecordConstructorArgs.__init__(self, half_range=half_range)
         super().__init__(env, _ToTorque(mid, half), gym.spaces.Box(-1.0, 1.0, shape=box.shape, dtype=np.float32))

@@ -126,7 +126,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             robot=None if spec.robot is None else spec.robot.fork(),
         )
         self.last_report: FilterReport | None = None
-        self._prepared: tuple | None = None  # (simulator stamp, Prepared): see `prepared`
+        self._prepared: tuple | None = None  # (simulator stamp, Prepared): see `constraint_rows`
 
     # -- setup ----------------------------------------------------------------------
     def _setup_joints(self, m: mujoco.MjModel, spec: SafetySpec) -> None:
@@ -203,29 +203,24 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         state = self.interface.safety_state()
         return state if self.sensor is None else self.sensor(state)
 
-    def prepared(self) -> Prepared:
-        """What the next action will be certified against (a `filter.core.Prepared`).
+    def constraint_rows(self) -> Prepared:
+        """What the next action will be certified against (a `filter.core.Prepared`): the
+        filter's model of the total torque (M, b, M^-1), the viability bounds lo <= a <= hi,
+        the torque bounds and the constraint rows ``G tau <= h`` in total-torque space;
+        `Prepared.blocks()` gives them as QP row blocks (`safe_hri_env.filter.qp.assemble`).
 
-        Computed once per simulator state: a step prepared before an action (e.g. handed to
-        a controller by `constraint_rows`) serves that action if the simulator has not moved
-        since, and is dropped once used, so stateful constraints advance once per step."""
+        For controllers that solve their own QP under the same rows (the thesis puts the
+        energy constraints inside the controller, e.g. `CartesianTracking(filter_rows=True)`).
+        Total torque = action * gear + `Prepared.bias_offset` (the env's gravity compensation).
+        Computed once per simulator state: a step prepared before an action serves that action
+        if the simulator has not moved since, and is dropped once used, so stateful
+        constraints advance once per step."""
         stamp = simulator_stamp(self._base.data)
         if self._prepared is not None and self._prepared[0] == stamp:
             return self._prepared[1]
         step = self.core.prepare(self.filter_state())
         self._prepared = (stamp, step)
         return step
-
-    def constraint_rows(self) -> Prepared:
-        """The rows the next action will be certified against: the filter's model of the
-        total torque (M, b, M^-1), the viability bounds lo <= a <= hi, the torque bounds and
-        the constraint rows ``G tau <= h`` in total-torque space; `Prepared.blocks()` gives
-        them as QP row blocks (`safe_hri_env.filter.qp.assemble`).
-
-        For controllers that solve their own QP under the same rows (the thesis puts the
-        energy constraints inside the controller, e.g. `CartesianTracking(filter_rows=True)`).
-        Total torque = action * gear + `Prepared.bias_offset` (the env's gravity compensation)."""
-        return self.prepared()
 
     def _to_torque(self, action, state: SafetyState):
         tau = action * self.gear
@@ -240,18 +235,18 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     # -- gym API -------------------------------------------------------------------------
     def action(self, action):
         a = np.asarray(action, dtype=np.float64)
-        step = self.prepared()
-        self._prepared = None
-        state = step.ctx.state
         bad = None
         if a.shape != self._box.shape:
             bad = f"action must have shape {self._box.shape}, got {a.shape}"
         elif not np.all(np.isfinite(a)):
             bad = f"action holds NaN or inf: {a}"
+        if bad is not None and self.on_invalid == "raise":
+            raise InvalidActionError(bad)  # before the step is prepared: no constraint advances
+        step = self.constraint_rows()
+        self._prepared = None
+        state = step.ctx.state
         if bad is None:
             tau, report = self.core.certify_prepared(step, self._to_torque(a, state))
-        elif self.on_invalid == "raise":
-            raise InvalidActionError(bad)
         else:
             logger.warning("invalid action replaced by braking: %s", bad)
             tau, report = self.core.certify_invalid(step)
