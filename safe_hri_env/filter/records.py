@@ -1,0 +1,124 @@
+"""What one filter step is certified against (`Prepared`), what a strategy decided
+(`Outcome`), and what the filter reports (`FilterReport`, ``info["safety"]``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from safe_hri_env.constraints.context import StepContext
+from safe_hri_env.filter.qp import RowBlock
+
+
+@dataclass
+class FilterReport:
+    """What the filter did this step (`info["safety"]`)."""
+
+    raw_action: np.ndarray
+    action: np.ndarray
+    intervened: bool
+    status: str  # "optimal" | "relaxed" | "fallback"
+    active: list
+    solve_time: float  # [s], 0 on the pass-through
+    correction: float  # |action - raw_action| [N m]
+    accel_bounds: tuple
+    slack: float = 0.0
+    jerk_dropped: bool = False  # the jerk limit was dropped for an energy row this step
+
+    def as_dict(self) -> dict:
+        return {
+            "raw_action": self.raw_action,
+            "action": self.action,
+            "intervened": self.intervened,
+            "status": self.status,
+            "active": self.active,
+            "solve_time": self.solve_time,
+            "correction": self.correction,
+            "accel_lo": self.accel_bounds[0],
+            "accel_hi": self.accel_bounds[1],
+            "slack": self.slack,
+            "jerk_dropped": self.jerk_dropped,
+        }
+
+
+@dataclass
+class Prepared:
+    """What one step is certified against: its context (state, period model M, b), the
+    viability bounds on the acceleration (lo > hi somewhere when they cannot all hold), the
+    torque bounds, and the other constraints' rows in torque space ``G tau <= h`` (soft
+    mask, names, slack weights). Total torque = action * gear + `bias_offset`."""
+
+    ctx: StepContext
+    lo: np.ndarray
+    hi: np.ndarray
+    tau_lo: np.ndarray
+    tau_hi: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    soft: np.ndarray
+    names: list
+    weights: np.ndarray
+
+    @property
+    def M(self) -> np.ndarray:
+        return self.ctx.M
+
+    @property
+    def b(self) -> np.ndarray:
+        return self.ctx.b
+
+    @property
+    def Minv(self) -> np.ndarray:
+        return self.ctx.Minv
+
+    @property
+    def bias_offset(self) -> np.ndarray | None:
+        return self.ctx.state.bias_offset
+
+    @cached_property
+    def metric(self) -> np.ndarray:
+        """W = sym(M^-1), the QP's metric (M^-1 itself maps torque to acceleration)."""
+        return 0.5 * (self.Minv + self.Minv.T)
+
+    @property
+    def crossed(self) -> bool:
+        """The viability bounds cannot all hold (the state has left the kernel)."""
+        return not bool((self.lo <= self.hi).all())
+
+    def viability_block(self, lo=None, hi=None, margin: float = 0.0) -> RowBlock:
+        """``lo <= M^-1 (tau - b) <= hi`` as torque rows, tightened by `margin` (relative)."""
+        lo = self.lo if lo is None else lo
+        hi = self.hi if hi is None else hi
+        if margin:
+            lo_m, hi_m = lo + margin * (1 + np.abs(lo)), hi - margin * (1 + np.abs(hi))
+            mid = 0.5 * (lo + hi)  # a bound pinned to one value stays pinned
+            lo, hi = np.where(lo_m > hi_m, mid, lo_m), np.where(lo_m > hi_m, mid, hi_m)
+        Mb = self.Minv @ self.b
+        return RowBlock(self.Minv, hi + Mb, lo + Mb)
+
+    def rows_block(self, margin: float = 0.0) -> RowBlock | None:
+        """The constraint rows (None if there are none), tightened by `margin` (relative)."""
+        if not self.G.shape[0]:
+            return None
+        h = self.h - margin * (1 + np.abs(self.h)) if margin else self.h
+        return RowBlock(self.G, h, soft=self.soft, weights=self.weights)
+
+    def blocks(self, lo=None, hi=None, margin: float = 0.0, viability: bool = True) -> list[RowBlock]:
+        """Viability rows (optional), then the constraint rows."""
+        out = [self.viability_block(lo, hi, margin)] if viability else []
+        rows = self.rows_block(margin)
+        return out if rows is None else [*out, rows]
+
+
+@dataclass
+class Outcome:
+    """What a strategy decided: the total torque and how it was reached."""
+
+    tau: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    status: str = "optimal"
+    slack: float = 0.0
+    jerk_dropped: bool = False
