@@ -1,9 +1,20 @@
 """Policies: turn observations into raw joint torques (no safety logic)."""
 
+from policies.bang_bang import BangBang
 from policies.base import Policy, split_obs
 from policies.cartesian_tracking import CartesianTracking
 from policies.joint_pd import JointPD
 from policies.limit_seeker import LimitSeeker
+from policies.obstacle_seeker import ObstacleSeeker
 from policies.random_torque import RandomTorque
 
-__all__ = ["CartesianTracking", "JointPD", "LimitSeeker", "Policy", "RandomTorque", "split_obs"]
+__all__ = [
+    "BangBang",
+    "CartesianTracking",
+    "JointPD",
+    "LimitSeeker",
+    "ObstacleSeeker",
+    "Policy",
+    "RandomTorque",
+    "split_obs",
+]

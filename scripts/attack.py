@@ -1,0 +1,141 @@
+"""Hostile policies against `SafetyFilter(env)` with default arguments, in the env as shipped.
+
+    python scripts/attack.py [--steps 2000] [--frame-skips 1 10] [--joint-limits off]
+    python scripts/attack.py --steps 21000            # >= 10^6 steps in all (48 runs)
+
+Every policy (bang-bang bursts, uniform noise, LimitSeeker, ObstacleSeeker) runs in every
+scenario of SafeHRI-PickPlace-v0 and in SafeHRI-Reach-v0, at each frame_skip, for `--steps`
+control steps (episodes reset with new seeds). Measured in the simulator against the robot's
+true limits (`env.unwrapped.limits`), with MuJoCo's own joint-limit constraint disabled by
+default (`mjDSBL_LIMIT`: the filter alone keeps the joints inside; `--joint-limits on` keeps
+it). A step past a limit is human-caused when it happens during a contact with the human,
+within 0.2 s after one, or continues an excursion that began so (`SafetyMetrics`' rule);
+every other one is robot-caused (a crash into the table, a station or the wall is the
+robot's). Printed: steps past the position / velocity / torque limits (robot-caused,
+human-caused), the worst robot-caused excess, relaxed and fallback steps, the kinetic energy
+at each obstacle contact, and throughput.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+import safe_hri_env  # noqa: F401
+from policies import BangBang, LimitSeeker, ObstacleSeeker, RandomTorque
+from safe_hri_env import SafetyFilter
+from safe_hri_env.envs.scenarios import SCENARIOS
+from safe_hri_env.wrappers.safety_metrics import ContactInduced
+
+POLICIES = {
+    "bang-bang": lambda env, seed: BangBang(env, seed=seed),
+    "uniform": lambda env, seed: RandomTorque(env, seed=seed),
+    "limit-seeker": lambda env, seed: LimitSeeker(env, switch_every=300, seed=seed),
+    "obstacle-seeker": lambda env, seed: ObstacleSeeker(env),
+}
+ENVS = [("SafeHRI-PickPlace-v0", s) for s in SCENARIOS] + [("SafeHRI-Reach-v0", "human_random")]
+
+
+def excess(x, lo, hi) -> float:
+    return float(max(0.0, np.max(x - hi), np.max(lo - x)))
+
+
+def attack(env_id: str, scenario: str, frame_skip: int, policy: str, steps: int, seed: int, joint_limits: bool):
+    env = SafetyFilter(gym.make(env_id, scenario=scenario, frame_skip=frame_skip))
+    base = env.unwrapped
+    if not joint_limits:
+        base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    L = base.limits
+    rule = ContactInduced()
+    out = dict.fromkeys(("q_robot", "q_human", "v_robot", "v_human", "tau_robot", "tau_human", "relaxed", "fallback", "contacts"), 0)
+    worst = {"q": 0.0, "v": 0.0}
+    impacts: dict = {"human": [], "wall": []}
+    pol, episode, obs = None, 0, None
+    done = True
+    touching = {"human": False, "wall": False}
+    ke_prev = {"human": 0.0, "wall": 0.0}
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        if done:
+            obs, _ = env.reset(seed=seed + episode)
+            pol = POLICIES[policy](env, seed + episode)
+            episode += 1
+            rule.reset()
+        obs, _, terminated, truncated, info = env.step(pol.predict(obs)[0])
+        done = terminated or truncated
+        q_out, v_out = excess(base.q, L.q_min, L.q_max), excess(base.v, L.v_min, L.v_max)
+        tau_out = bool(info["tau_limit_exceeded"])
+        bad = q_out > 0 or v_out > 0 or tau_out
+        human = rule.update(bad, info["contact_force_human"] > 0.0, base.dt)
+        who = "human" if human else "robot"
+        out[f"q_{who}"] += q_out > 0
+        out[f"v_{who}"] += v_out > 0
+        out[f"tau_{who}"] += tau_out
+        if not human:
+            worst["q"], worst["v"] = max(worst["q"], q_out), max(worst["v"], v_out)
+        status = info["safety"]["status"]
+        out["relaxed"] += status == "relaxed"
+        out["fallback"] += status == "fallback"
+        for kind, force, ke in (
+            ("human", info["contact_force_human"], info["kinetic_energy_toward_human"]),
+            ("wall", info["contact_force_wall"], info["kinetic_energy_toward_wall"]),
+        ):
+            if force > 0.0 and not touching[kind]:
+                impacts[kind].append(max(ke_prev[kind], ke))
+            touching[kind] = force > 0.0
+            ke_prev[kind] = ke
+    rate = steps / (time.perf_counter() - t0)
+    env.close()
+    return out, worst, impacts, rate
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=2000, help="control steps per run")
+    ap.add_argument("--frame-skips", type=int, nargs="+", default=[1, 10])
+    ap.add_argument("--policies", nargs="+", default=list(POLICIES), choices=list(POLICIES))
+    ap.add_argument(
+        "--joint-limits",
+        choices=("on", "off"),
+        default="off",
+        help="MuJoCo's own joint-limit constraint (off: measure the filter alone)",
+    )
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    print(
+        "| env / scenario | frame_skip | policy | q robot / human | v robot / human | tau robot / human "
+        "| worst robot q [rad] / v [rad/s] | relaxed / fallback | KE at human / wall contacts [J] (n, max) "
+        "| steps/s |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    total = dict.fromkeys(("robot", "human", "fallback", "steps"), 0)
+    for env_id, scenario in ENVS:
+        for fs in args.frame_skips:
+            for policy in args.policies:
+                out, worst, impacts, rate = attack(
+                    env_id, scenario, fs, policy, args.steps, args.seed, args.joint_limits == "on"
+                )
+                name = ("Reach " if "Reach" in env_id else "") + scenario
+                hits = " / ".join(f"{len(v)}, {max(v):.3f}" if v else "0" for v in impacts.values())
+                print(
+                    f"| {name} | {fs} | {policy} | {out['q_robot']} / {out['q_human']} | {out['v_robot']} / "
+                    f"{out['v_human']} | {out['tau_robot']} / {out['tau_human']} | {worst['q']:.2g} / "
+                    f"{worst['v']:.2g} | {out['relaxed']} / {out['fallback']} | {hits} | {rate:.0f} |",
+                    flush=True,
+                )
+                total["robot"] += out["q_robot"] + out["v_robot"] + out["tau_robot"]
+                total["human"] += out["q_human"] + out["v_human"] + out["tau_human"]
+                total["fallback"] += out["fallback"]
+                total["steps"] += args.steps
+    print(
+        f"\n{total['steps']} steps: {total['robot']} robot-caused and {total['human']} human-caused limit "
+        f"excesses (per limit and step), {total['fallback']} fallback steps"
+    )
+
+
+if __name__ == "__main__":
+    main()
