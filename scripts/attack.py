@@ -51,7 +51,9 @@ def attack(env_id: str, scenario: str, frame_skip: int, policy: str, steps: int,
         base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
     L = base.limits
     rule = ContactInduced()
-    out = dict.fromkeys(("q_robot", "q_human", "v_robot", "v_human", "tau_robot", "tau_human", "relaxed", "fallback", "contacts"), 0)
+    out = dict.fromkeys(
+        ("q_robot", "q_human", "v_robot", "v_human", "tau_robot", "tau_human", "relaxed", "fallback", "contacts"), 0
+    )
     worst = {"q": 0.0, "v": 0.0}
     impacts: dict = {"human": [], "wall": []}
     pol, episode, obs = None, 0, None
@@ -59,13 +61,18 @@ def attack(env_id: str, scenario: str, frame_skip: int, policy: str, steps: int,
     touching = {"human": False, "wall": False}
     ke_prev = {"human": 0.0, "wall": 0.0}
     t0 = time.perf_counter()
-    for _ in range(steps):
+    crash = None
+    for k in range(steps):
         if done:
             obs, _ = env.reset(seed=seed + episode)
             pol = POLICIES[policy](env, seed + episode)
             episode += 1
             rule.reset()
-        obs, _, terminated, truncated, info = env.step(pol.predict(obs)[0])
+        try:
+            obs, _, terminated, truncated, info = env.step(pol.predict(obs)[0])
+        except Exception as exc:  # noqa: BLE001 - a crashed episode is a result, reported
+            crash = f"step {k}: {type(exc).__name__}: {exc}"[:120]
+            break
         done = terminated or truncated
         q_out, v_out = excess(base.q, L.q_min, L.q_max), excess(base.v, L.v_min, L.v_max)
         tau_out = bool(info["tau_limit_exceeded"])
@@ -90,6 +97,7 @@ def attack(env_id: str, scenario: str, frame_skip: int, policy: str, steps: int,
             ke_prev[kind] = ke
     rate = steps / (time.perf_counter() - t0)
     env.close()
+    out["crash"] = crash
     return out, worst, impacts, rate
 
 
@@ -112,7 +120,7 @@ def main():
         "| steps/s |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
-    total = dict.fromkeys(("robot", "human", "fallback", "steps"), 0)
+    total = dict.fromkeys(("robot", "human", "fallback", "steps", "crashes"), 0)
     for env_id, scenario in ENVS:
         for fs in args.frame_skips:
             for policy in args.policies:
@@ -131,6 +139,7 @@ def main():
                 total["human"] += out["q_human"] + out["v_human"] + out["tau_human"]
                 total["fallback"] += out["fallback"]
                 total["steps"] += args.steps
+                total["crashes"] += out["crash"] is not None
     print(
         f"\n{total['steps']} steps: {total['robot']} robot-caused and {total['human']} human-caused limit "
         f"excesses (per limit and step), {total['fallback']} fallback steps"
