@@ -287,3 +287,33 @@ def test_viability_as_a_constraint_object_gives_the_bounds_the_step_is_certified
         np.testing.assert_allclose((rows.G @ x - rows.h)[:7], 0.0, atol=1e-12)
         x[7:] = step.lo
         np.testing.assert_allclose((rows.G @ x - rows.h)[7:], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("frame_skip", [1, 10])
+def test_a_joint_knocked_past_its_velocity_limit_comes_back_at_motor_capability(frame_skip):
+    """A blow (here: the velocity set by hand) leaves a joint at 3x its velocity limit. At the
+    5 rad/s^2 acceleration limit it would need 0.8 s or more to come back; the filter brakes it
+    with what its motor can deliver, under a hostile policy, and no other joint leaves its
+    limits meanwhile."""
+    env = model_exact_env(frame_skip=frame_skip)
+    base = env.unwrapped
+    L = base.limits
+    policy = LimitSeeker(env, switch_every=50, seed=3)
+    obs = base._get_obs()
+    for joint in (3, 6):  # A3 (heavy), A6 (the light wrist)
+        for _ in range(20):
+            obs, *_ = env.step(policy.predict(obs)[0])
+        base.data.qvel[base.qvel_idx[joint]] = 3.0 * L.v_max[joint]
+        mujoco.mj_forward(base.model, base.data)
+        at_a_max = 2.0 * L.v_max[joint] / L.a_max[joint]
+        back = None
+        for k in range(int(at_a_max / base.dt)):
+            obs, *_ = env.step(policy.predict(obs)[0])
+            v = base.v
+            others = np.delete(np.arange(7), joint)
+            assert np.all(np.abs(v[others]) <= L.v_max[others] + 1e-6), (joint, k, v)
+            if abs(v[joint]) <= L.v_max[joint]:
+                back = (k + 1) * base.dt
+                break
+        assert back is not None and back <= 0.1 * at_a_max, (joint, back, at_a_max)
+    assert env.counts["fallback"] == 0

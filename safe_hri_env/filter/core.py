@@ -40,10 +40,11 @@ import qpsolvers
 from safe_hri_env.constraints.base import ConstraintObject
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.joint_viability import JointViability
+from safe_hri_env.constraints.viability import viable_bounds_unchecked
 from safe_hri_env.filter.qp import QP, NoSolutionFound, assemble, solve_daqp, solve_qp
 from safe_hri_env.filter.records import FilterReport, Outcome, Prepared
 from safe_hri_env.interface import SafetyState
-from safe_hri_env.robot.limits import JointLimits
+from safe_hri_env.robot.limits import J_CAP, JointLimits
 from safe_hri_env.robot.model import RobotModel
 
 logger = logging.getLogger(__name__)
@@ -51,6 +52,8 @@ logger = logging.getLogger(__name__)
 RELAXED_TRACKING_WEIGHT = 1e-6  # relaxed QP: weight of the raw torque against the viability slacks (1)
 SOFT_SLACK_CURVATURE = 1.0  # quadratic term on the soft-row slacks (strict convexity)
 SLACK_TOL = 1e-9  # a solution using more slack than this counts as relaxed
+RECOVERY_FRACTION = 0.05  # a joint this far past its velocity limit (relative) has been knocked
+RECOVERY_TORQUE_SHARE = 0.5  # share of the torque limit a recovering joint brakes with
 #: after the primary solver, in order, those installed: a dense active-set method (robust on the
 #: relaxed QPs with many slacks), an interior point, a proximal augmented Lagrangian
 BACKUP_SOLVERS = ("quadprog", "clarabel", "proxqp")
@@ -105,6 +108,8 @@ class FilterCore:
         self.a_prev = np.zeros(limits.n)
         self.tau_prev: np.ndarray | None = None  # last total torque applied: the dynamics' anchor
         self.last_qp: QP | None = None  # the last QP solved, for inspection and benchmarks
+        self._recovering = np.zeros(limits.n, bool)  # knocked joints, braking at motor capability
+        self._yielding = np.zeros(limits.n, bool)  # joints pushed out in a contact: not fought
         n = limits.n
         self._no_rows: tuple = (np.zeros((0, n)), np.zeros(0), np.zeros(0, bool), [], np.zeros(0))
 
@@ -112,6 +117,8 @@ class FilterCore:
         """Forget the previous command and every constraint's memory; zero the counts."""
         self.a_prev = np.zeros(self.limits.n)
         self.tau_prev = None
+        self._recovering = np.zeros(self.limits.n, bool)
+        self._yielding = np.zeros(self.limits.n, bool)
         for con in self.constraints:
             con.reset()
         self.counts = dict.fromkeys(self.counts, 0)
@@ -124,8 +131,8 @@ class FilterCore:
         anchor = {"tau_nom": self.tau_prev} if self.anchor and self.tau_prev is not None else {}
         M, b = self.dynamics(state, **anchor)
         t1 = time.perf_counter()
-        ctx = StepContext(state, self.dt, self.c, self.a_prev, self.tau_prev, M, b, self.robot)
-        lo, hi = self.viability.bounds(ctx)
+        ctx = StepContext(state, self.dt, self.c, self._a_prev_for(), self.tau_prev, M, b, self.robot)
+        lo, hi = self._recovery_bounds(ctx) if self._recovery_joints(state).any() else self.viability.bounds(ctx)
         t2 = time.perf_counter()
         G, h, soft, names, weights = self._rows(ctx)
         box_lo, box_hi = self.tau_box
@@ -136,6 +143,44 @@ class FilterCore:
         self.timing["dynamics"] += t1 - t0
         self.timing["bounds"] += t2 - t1
         return Prepared(ctx, lo, hi, tau_lo, tau_hi, G, h, soft, names, weights)
+
+    # -- recovery of a knocked joint ---------------------------------------------------------
+    def _a_prev_for(self) -> np.ndarray:
+        """The previous command as the kernel's jerk box reads it: a joint that was recovering
+        last step had its acceleration far outside the normal box, which says nothing about
+        the jerk to come, so it is clipped back into the box."""
+        if not self._recovering.any():
+            return self.a_prev
+        L = self.limits
+        return np.where(self._recovering, np.clip(self.a_prev, L.a_min, L.a_max), self.a_prev)
+
+    def _recovery_joints(self, state: SafetyState) -> np.ndarray:
+        """Joints knocked past a velocity limit (by more than `RECOVERY_FRACTION` of it) by
+        something the filter does not model, e.g. the held box hitting a station. An excursion
+        that began while the robot touched the human or a wall is yielded to instead (the
+        energy constraints govern contact) until the joint is back inside."""
+        L = self.limits
+        outside = (state.v > L.v_max * (1 + RECOVERY_FRACTION)) | (state.v < L.v_min * (1 + RECOVERY_FRACTION))
+        self._yielding = (self._yielding | (outside & bool(state.contact))) & outside
+        self._recovering = outside & ~self._yielding
+        return self._recovering
+
+    def _recovery_bounds(self, ctx: StepContext):
+        """Viability bounds where the recovering joints may decelerate with what their motors
+        can deliver (`RECOVERY_TORQUE_SHARE` of tau_max over the joint's own inertia) and any
+        jerk, instead of the acceleration limit: a joint knocked to many times its velocity limit
+        comes back in a few steps, not seconds."""
+        L, rec = self.limits, self._recovering
+        cap = RECOVERY_TORQUE_SHARE * np.minimum(L.tau_max, -L.tau_min) / np.diag(ctx.M)
+        big = np.full(L.n, J_CAP)
+        limits = L.replace(
+            a_min=np.where(rec, -np.maximum(cap, L.a_max), L.a_min),
+            a_max=np.where(rec, np.maximum(cap, L.a_max), L.a_max),
+            j_min=np.where(rec, -big, L.j_min),
+            j_max=np.where(rec, big, L.j_max),
+        )
+        s = ctx.state
+        return viable_bounds_unchecked(s.q, s.v, ctx.a_prev, limits, ctx.dt, ctx.c)
 
     def certify(self, state: SafetyState, raw_torque: np.ndarray):
         """(safe total torque [N m], FilterReport) for the raw total torque."""
