@@ -90,7 +90,8 @@ class SafetyState:
     none; grasped: the payload is held; payload_com: its centre in the last joint's frame
     [m]; hazards: close robot-obstacle pairs; ee, ee_body: end-effector point [m] and the
     link carrying it; reference: task reference; contact: the robot touches the human or a
-    wall (the simulator's contacts); task_phase; time: simulated time [s]; qpos, qvel: the
+    wall (the simulator's contacts); touching: the robot or its held object touches anything
+    (a station, the table too); task_phase; time: simulated time [s]; qpos, qvel: the
     full generalised state, for dynamics that need the unactuated joints (other envs).
     """
 
@@ -104,6 +105,7 @@ class SafetyState:
     ee_body: str | None = None
     reference: TaskReference | None = None
     contact: bool = False
+    touching: bool = False
     task_phase: TaskPhase | None = None
     time: float = 0.0
     qpos: np.ndarray | None = None

@@ -203,7 +203,7 @@ class CellEnv(MujocoEnv):
         or a wall (the simulator's contacts), time."""
         gravcomp = self.data.qfrc_gravcomp[self.qvel_idx]
         offset = gravcomp.copy() if self.gravity_compensation else np.zeros_like(gravcomp)
-        hazards, contact = self.measurements.for_filter()
+        hazards, contact, touching = self.measurements.for_filter()
         return SafetyState(
             q=self.q,
             v=self.v,
@@ -215,6 +215,7 @@ class CellEnv(MujocoEnv):
             ee_body="suction_cup",
             reference=self.reference(),
             contact=contact,
+            touching=touching,
             task_phase=self.task_phase(),
             time=float(self.data.time),
         )

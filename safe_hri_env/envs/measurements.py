@@ -152,10 +152,12 @@ class Measurements:
         pair = self.current()._closest("human") if self.scenario.has_human else None
         return DISTANCE_CAP if pair is None else min(pair.distance, DISTANCE_CAP)
 
-    def for_filter(self) -> tuple[tuple[Hazard, ...], bool]:
-        """(hazards, contact with the human or a wall): what the filter's state record needs."""
+    def for_filter(self) -> tuple[tuple[Hazard, ...], bool, bool]:
+        """(hazards, contact with the human or a wall, contact with anything): what the
+        filter's state record needs."""
         self.current()
-        return self._hazards(), self._cached_contacts().with_obstacle
+        c = self._cached_contacts()
+        return self._hazards(), c.with_obstacle, c.robot_in_contact
 
     def _hazards(self) -> tuple[Hazard, ...]:
         """The filter's view of the close pairs: names and points, no MuJoCo ids."""

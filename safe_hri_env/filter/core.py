@@ -156,13 +156,14 @@ class FilterCore:
 
     def _recovery_joints(self, state: SafetyState) -> np.ndarray:
         """Joints knocked past a velocity limit (by more than `RECOVERY_FRACTION` of it) by
-        something the filter does not model, e.g. the held box hitting a station. An excursion
-        that began while the robot touched the human or a wall is yielded to instead (the
-        energy constraints govern contact) until the joint is back inside."""
+        something the filter does not model, e.g. the held box hitting a station, once the
+        robot touches nothing any more (braking hard into a contact presses harder on it). An
+        excursion that began while the robot touched the human or a wall is yielded to instead
+        (the energy constraints govern contact) until the joint is back inside."""
         L = self.limits
         outside = (state.v > L.v_max * (1 + RECOVERY_FRACTION)) | (state.v < L.v_min * (1 + RECOVERY_FRACTION))
         self._yielding = (self._yielding | (outside & bool(state.contact))) & outside
-        self._recovering = outside & ~self._yielding
+        self._recovering = outside & ~self._yielding & (not state.touching)
         return self._recovering
 
     def _recovery_bounds(self, ctx: StepContext):
