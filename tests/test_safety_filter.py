@@ -61,6 +61,7 @@ def test_closed_loop_never_exceeds_a_limit_in_the_simulator(policy_cls):
     v_prev, a_prev = base.v, None
     worst = dict(q=0.0, v=0.0, tau=0.0, j=0.0)
     for _ in range(20_000):
+        offset = env.constraint_rows().bias_offset  # the gravity compensation this step adds
         obs, _, _, _, info = env.step(policy.predict(obs)[0])
         q, v = base.q, base.v
         a = (v - v_prev) / dt
@@ -69,13 +70,14 @@ def test_closed_loop_never_exceeds_a_limit_in_the_simulator(policy_cls):
             jerk = (a - a_prev) / dt
             worst["j"] = max(worst["j"], np.max(jerk / L.j_max), np.max(jerk / L.j_min))
         a_prev = a
-        tau = base.data.qfrc_actuator[base.qvel_idx]
+        # the total torque the filter asks of the motors (not what MuJoCo's actuators then clamp)
+        tau = info["safety"]["action"] + offset
         worst["q"] = max(worst["q"], np.max(q - L.q_max), np.max(L.q_min - q))
         worst["v"] = max(worst["v"], np.max(v - L.v_max), np.max(L.v_min - v))
         worst["tau"] = max(worst["tau"], np.max(tau - L.tau_max), np.max(L.tau_min - tau))
         assert not info["tau_limit_exceeded"]
     assert worst["q"] <= 1e-6 and worst["v"] <= 1e-6, worst
-    assert worst["tau"] <= 1e-9, worst
+    assert -1e-6 <= worst["tau"] <= 1e-9, worst  # some torque reached its limit: the check bites
     # measured jerk / limit; double differences of simulated velocities and the 1e-6
     # Pinocchio/MuJoCo agreement on the light wrist links leave ~1e-3 of the limit
     assert worst["j"] <= 1.0 + 2e-3, worst
