@@ -64,7 +64,10 @@ class ConstraintObject(ABC):
     """Base class of the constraint families passed to the filter (`constraints=[...]`).
 
     Subclasses implement `compute(ctx) -> Constraint`. `soft` rows carry a slack with the
-    penalty `slack_weight` when the QP must relax them. `reset` clears what a constraint
+    penalty `slack_weight` when the QP must relax them; `drops_jerk`: when one of its rows
+    needs slack, the filter may drop the jerk limit for the step to shrink it (the thesis'
+    rule for the human, §3.7; a jerk-free step can leave the jerk-aware viability kernel, so
+    rows that protect objects rather than people keep it). `reset` clears what a constraint
     remembers between steps (filtered distances, phases) at an episode's start; `report`
     returns what it adds to ``info["safety"]`` after each step.
     """
@@ -72,6 +75,7 @@ class ConstraintObject(ABC):
     name: str = "constraint"
     soft: bool = True
     slack_weight: float = DEFAULT_SLACK_WEIGHT
+    drops_jerk: bool = True
 
     @abstractmethod
     def compute(self, ctx: StepContext) -> Constraint:

@@ -32,7 +32,9 @@ class StepContext:
     discrete model (docs/design.md); a_prev: the acceleration commanded last step [rad/s^2];
     tau_prev: the total torque applied last step [N m], None at an episode's start; M, b:
     the period model ``tau = M a + b`` of this step; robot: the arm's model for kinematics
-    (None for envs without one: constraints that need kinematics are then inactive).
+    (None for envs without one: constraints that need kinematics are then inactive);
+    drift: the period's position drift [rad], what the held torque moves the joints beyond
+    ``dt v + c dt^2 a`` (the acceleration varies inside a long period), or None (zero).
     """
 
     state: SafetyState
@@ -43,6 +45,13 @@ class StepContext:
     M: np.ndarray
     b: np.ndarray
     robot: RobotModel | None = None
+    drift: np.ndarray | None = None
+
+    @property
+    def q_model(self) -> np.ndarray:
+        """The position the discrete model starts the period from: q plus the drift, so that
+        ``q + drift + dt v + c dt^2 a`` is where the period ends."""
+        return self.state.q if self.drift is None else self.state.q + self.drift
 
     @property
     def n(self) -> int:

@@ -34,13 +34,11 @@ class JointViability(ConstraintObject):
 
     def bounds(self, ctx: StepContext) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) [rad/s^2]; lo > hi somewhere when the state has left the kernel."""
-        s = ctx.state
-        return viable_bounds_unchecked(s.q, s.v, ctx.a_prev, self.limits, ctx.dt, ctx.c)
+        return viable_bounds_unchecked(ctx.q_model, ctx.state.v, ctx.a_prev, self.limits, ctx.dt, ctx.c)
 
     def jerk_free_bounds(self, ctx: StepContext) -> tuple[np.ndarray, np.ndarray]:
         """The bounds without the jerk limit (the thesis drops it where an energy row needs it)."""
-        s = ctx.state
-        return viable_acceleration_bounds(s.q, s.v, ctx.a_prev, self.jerk_free_limits, ctx.dt, ctx.c)
+        return viable_acceleration_bounds(ctx.q_model, ctx.state.v, ctx.a_prev, self.jerk_free_limits, ctx.dt, ctx.c)
 
     @staticmethod
     def rows(lo: np.ndarray, hi: np.ndarray) -> Constraint:

@@ -17,8 +17,8 @@ directions: the filter prefers to change the motion of light links.
 
 1. pass-through: the raw torque satisfies every row: returned unchanged, no solve;
 2. strict: one QP; soft rows carry a slack with an exact L1 penalty (`slack_weight`) plus a
-   small quadratic term, so they hold whenever they can. When an energy row needs slack,
-   the jerk limit is dropped for the step if that removes or shrinks the slack (thesis
+   small quadratic term, so they hold whenever they can. When a row of a constraint with
+   `drops_jerk` (the human's energy rows; not the obstacles') needs slack, the jerk limit is dropped for the step if that removes or shrinks the slack (thesis
    §3.7: jerk and energy rows can be incompatible), counted in ``counts["jerk_dropped"]``;
 3. relaxed (the viability bounds cross: the state left the kernel by model error; or the
    strict QP is infeasible): a QP without the energy rows minimises the viability slacks
@@ -52,6 +52,8 @@ logger = logging.getLogger(__name__)
 RELAXED_TRACKING_WEIGHT = 1e-6  # relaxed QP: weight of the raw torque against the viability slacks (1)
 SOFT_SLACK_CURVATURE = 1.0  # quadratic term on the soft-row slacks (strict convexity)
 SLACK_TOL = 1e-9  # a solution using more slack than this counts as relaxed
+#: long periods: a command this close to a viability bound [rad/s^2] gets its own drift (`_reanchored`)
+DRIFT_BAND = 0.5
 RECOVERY_FRACTION = 0.05  # a joint this far past its velocity limit (relative) has been knocked
 RECOVERY_TORQUE_SHARE = 0.5  # share of the torque limit a recovering joint brakes with
 #: after the primary solver, in order, those installed: a dense active-set method (robust on the
@@ -97,13 +99,22 @@ class FilterCore:
             if not isinstance(con, ConstraintObject):
                 raise TypeError(f"{con!r} is not a ConstraintObject")
         self.viability = JointViability(limits)
+        self._jerk_droppers = {con.name for con in self.constraints if con.soft and con.drops_jerk}
         self.dt, self.c, self.robot = float(dt), float(c), robot
         self.tau_box = (limits.tau_min, limits.tau_max) if tau_box is None else tau_box
         self.eps, self.tol = eps, tol
         self.solvers = [solver] + [s for s in BACKUP_SOLVERS if s in qpsolvers.available_solvers and s != solver]
         self.direct = solver == "daqp"  # the common QP through DAQP's own interface
         self.anchor = getattr(dynamics, "supports_anchor", False)
-        self.counts = {"steps": 0, "intervened": 0, "relaxed": 0, "fallback": 0, "retries": 0, "jerk_dropped": 0}
+        self.counts = {
+            "steps": 0,
+            "intervened": 0,
+            "relaxed": 0,
+            "fallback": 0,
+            "retries": 0,
+            "jerk_dropped": 0,
+            "reanchored": 0,
+        }
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
         self.a_prev = np.zeros(limits.n)
         self.tau_prev: np.ndarray | None = None  # last total torque applied: the dynamics' anchor
@@ -131,7 +142,8 @@ class FilterCore:
         anchor = {"tau_nom": self.tau_prev} if self.anchor and self.tau_prev is not None else {}
         M, b = self.dynamics(state, **anchor)
         t1 = time.perf_counter()
-        ctx = StepContext(state, self.dt, self.c, self._a_prev_for(), self.tau_prev, M, b, self.robot)
+        drift = getattr(self.dynamics, "drift", None) if anchor else None
+        ctx = StepContext(state, self.dt, self.c, self._a_prev_for(), self.tau_prev, M, b, self.robot, drift)
         lo, hi = self._recovery_bounds(ctx) if self._recovery_joints(state).any() else self.viability.bounds(ctx)
         t2 = time.perf_counter()
         G, h, soft, names, weights = self._rows(ctx)
@@ -180,8 +192,7 @@ class FilterCore:
             j_min=np.where(rec, -big, L.j_min),
             j_max=np.where(rec, big, L.j_max),
         )
-        s = ctx.state
-        return viable_bounds_unchecked(s.q, s.v, ctx.a_prev, limits, ctx.dt, ctx.c)
+        return viable_bounds_unchecked(ctx.q_model, ctx.state.v, ctx.a_prev, limits, ctx.dt, ctx.c)
 
     def certify(self, state: SafetyState, raw_torque: np.ndarray):
         """(safe total torque [N m], FilterReport) for the raw total torque."""
@@ -191,11 +202,19 @@ class FilterCore:
         """`certify` on a step already prepared (e.g. handed to a controller first)."""
         self.counts["steps"] += 1
         a_raw = step.Minv @ (raw_torque - step.b)
-        if self._admissible(step, raw_torque, a_raw):
-            self.a_prev, self.tau_prev = a_raw, raw_torque
-            return raw_torque, FilterReport(raw_torque, raw_torque, False, "optimal", [], 0.0, 0.0, (step.lo, step.hi))
         t0 = time.perf_counter()
+        if self._admissible(step, raw_torque, a_raw):
+            passed = Outcome(raw_torque, step.lo, step.hi)
+            out = self._reanchored(step, raw_torque, passed)
+            if out is passed:
+                self.a_prev, self.tau_prev = a_raw, raw_torque
+                return raw_torque, FilterReport(
+                    raw_torque, raw_torque, False, "optimal", [], 0.0, 0.0, (step.lo, step.hi)
+                )
+            return self._finish(step, raw_torque, out, t0)
         out = self._strict(step, raw_torque) or self._relaxed(step, raw_torque) or self._brake(step)
+        if out.status == "optimal" and not out.jerk_dropped:
+            out = self._reanchored(step, raw_torque, out)
         return self._finish(step, raw_torque, out, t0)
 
     def certify_invalid(self, step: Prepared):
@@ -251,7 +270,17 @@ class FilterCore:
         except NoSolutionFound:
             return None
         out = Outcome(np.clip(z[: qp.n], step.tau_lo, step.tau_hi), step.lo, step.hi, slack=qp.slack(z))
-        return self._jerk_free(step, raw, out) if out.slack > SLACK_TOL else out
+        return (
+            self._jerk_free(step, raw, out) if out.slack > SLACK_TOL and self._slack_drops_jerk(step, out.tau) else out
+        )
+
+    def _slack_drops_jerk(self, step: Prepared, tau: np.ndarray) -> bool:
+        """A row that needed slack at `tau` belongs to a constraint that may drop the jerk limit."""
+        if not self._jerk_droppers:
+            return False
+        h = step.h
+        over = np.flatnonzero(step.G @ tau > h + self.tol * (1.0 + np.abs(h)))
+        return any(step.names[r] in self._jerk_droppers for r in over)
 
     def _jerk_free(self, step: Prepared, raw, out: Outcome) -> Outcome:
         """An energy row needed slack: drop the jerk limit for this step, as the thesis does,
@@ -266,6 +295,36 @@ class FilterCore:
             return out
         self.counts["jerk_dropped"] += 1
         return Outcome(np.clip(z[: qp.n], step.tau_lo, step.tau_hi), lo, hi, slack=qp.slack(z), jerk_dropped=True)
+
+    def _reanchored(self, step: Prepared, raw, out: Outcome) -> Outcome:
+        """Long periods: the position drift was predicted for last step's torque; near a
+        viability bound, predict it for `out`'s torque instead (`period_drift`) and, if the
+        bounds it gives exclude that torque, solve again under them. The drift's dependence
+        on the torque is second order, so one correction suffices (docs/design.md)."""
+        drift_of = getattr(self.dynamics, "period_drift", None)
+        ctx = step.ctx
+        if drift_of is None or ctx.drift is None or self._recovering.any():
+            return out
+        a = step.Minv @ (out.tau - step.b)
+        if not ((a >= step.hi - DRIFT_BAND).any() or (a <= step.lo + DRIFT_BAND).any()):
+            return out
+        drift = drift_of(ctx.state, out.tau)
+        if drift is None:
+            return out
+        self.counts["reanchored"] += 1
+        lo, hi = viable_bounds_unchecked(ctx.state.q + drift, ctx.state.v, ctx.a_prev, self.limits, ctx.dt, ctx.c)
+        tol = self.tol
+        if (lo > hi).any() or ((a >= lo - tol * (1 + np.abs(lo))).all() and (a <= hi + tol * (1 + np.abs(hi))).all()):
+            return out
+        qp = self._qp(step, raw, step.blocks(lo, hi))
+        try:
+            z = self._solve(qp)
+        except NoSolutionFound:
+            return out
+        slack = qp.slack(z)
+        if slack > out.slack + SLACK_TOL:
+            return out
+        return Outcome(np.clip(z[: qp.n], step.tau_lo, step.tau_hi), lo, hi, slack=slack)
 
     def _relaxed(self, step: Prepared, raw) -> Outcome | None:
         """(a) the smallest violation of the viability bounds, energy rows left out; (b) the

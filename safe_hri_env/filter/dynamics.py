@@ -21,6 +21,14 @@ rollout's mean acceleration ``a_nom`` is exact for ``tau_nom``, and
 ``b_eff = tau_nom - M_eff a_nom`` with the slope ``M_eff`` the inverse of the rollout's exact
 Jacobian (ABA derivatives carried through the substeps). The error left is second order
 in ``tau - tau_nom``: 2e-3 rad/s^2 against 0.5 frozen (tests/test_safety_filter.py).
+
+The mean acceleration fixes the period's velocity, not its position: inside a 10 ms period
+a light wrist joint's acceleration can ramp from 4 to 6 rad/s^2 under a held torque (the
+other joints' Coriolis coupling), which moves it ~2e-5 rad beyond ``T v + c T^2 a_nom``
+per period; a 60-period braking manoeuvre at the kernel's edge sums that to 1 mrad past
+the limit. The rollout's end position gives this *drift* exactly for ``tau_nom``
+(`PinocchioDynamics.drift`, the filter starts its position model from ``q + drift``); it
+differs for another torque only by the second-order change of the acceleration's shape.
 """
 
 from __future__ import annotations
@@ -110,6 +118,8 @@ class PinocchioDynamics:
     """
 
     supports_anchor = True
+    #: position drift of the last anchored period [rad] (module doc), None when not anchored
+    drift: np.ndarray | None = None
 
     def __init__(
         self,
@@ -198,16 +208,33 @@ class PinocchioDynamics:
         if not self._identity:
             M, b = M[np.ix_(self.idx_v, self.idx_v)], b[self.idx_v]
         M_eff, b_eff = period_model(M, b, self._damping, v, self._h, self._n, self._implicit)
+        self.drift = None
         if tau_nom is None or self._n == 1 or not self._identity:
             return M_eff, b_eff
-        a_nom, jac = self._rollout(model, data, np.asarray(q, float), np.asarray(v, float), tau_nom, M)
+        q, v = np.asarray(q, float), np.asarray(v, float)
+        a_nom, jac, q_end = self._rollout(model, data, q, v, tau_nom, M)
+        T, c = self._n * self._h, (self._n + 1) / (2.0 * self._n)
+        self.drift = q_end - q - T * v - c * T * T * a_nom
         if jac is not None:
             M_eff = np.linalg.inv(jac)  # not symmetric: Coriolis and damping act in the period
         return M_eff, tau_nom - M_eff @ a_nom
 
-    def _rollout(self, model, data, q, v, tau_nom, M0):
-        """Mean acceleration [rad/s^2] of n substeps of MuJoCo's Euler with tau_nom held, and
-        (explicit damping) its exact Jacobian in tau_nom, or None.
+    def period_drift(self, state: SafetyState, tau: np.ndarray) -> np.ndarray | None:
+        """The position drift [rad] of one period with the total torque `tau` held (module
+        doc), from a rollout; None where this model does not anchor (frame_skip 1)."""
+        if self._n == 1 or not self._identity:
+            return None
+        grasped = bool(state.grasped) and self._payload is not None
+        model, data = self._models[grasped]
+        q, v = np.asarray(state.q, float), np.asarray(state.v, float)
+        M = pin.crba(model, data, q)
+        a, _, q_end = self._rollout(model, data, q, v, np.asarray(tau, float), M, jacobian=False)
+        T, c = self._n * self._h, (self._n + 1) / (2.0 * self._n)
+        return q_end - q - T * v - c * T * T * a
+
+    def _rollout(self, model, data, q, v, tau_nom, M0, jacobian: bool = True):
+        """Mean acceleration [rad/s^2] of n substeps of MuJoCo's Euler with tau_nom held,
+        (explicit damping) its exact Jacobian in tau_nom, or None, and the end position [rad].
 
         The sensitivities ``S_q = dq_i/dtau``, ``S_v = dv_i/dtau`` are carried through the
         substeps with Pinocchio's analytical ABA derivatives:
@@ -225,11 +252,12 @@ class PinocchioDynamics:
         lower = self._lower
         for i in range(self._n):
             tau = tau_nom if g0 is None else tau_nom + pin.computeGeneralizedGravity(arm, arm_data, qi) - g0
-            if self._implicit:
+            if self._implicit or not jacobian:
                 Mi = M0 if i == 0 else pin.crba(model, data, qi)
                 Mi = np.triu(Mi) + np.triu(Mi, 1).T
                 bi = pin.rnea(model, data, qi, vi, self._a0)
-                vi = vi + h * np.linalg.solve(Mi + h * np.diag(D), tau - bi - D * vi)
+                Md = Mi + h * np.diag(D) if self._implicit else Mi
+                vi = vi + h * np.linalg.solve(Md, tau - bi - D * vi)
             else:
                 Aq, Av, Minv = pin.computeABADerivatives(model, data, qi, vi, tau - D * vi)
                 ai = data.ddq
@@ -242,4 +270,4 @@ class PinocchioDynamics:
                 vi = vi + h * ai
             qi = qi + h * vi
         T = self._n * h
-        return (vi - v) / T, (None if self._implicit else Sv / T)
+        return (vi - v) / T, (None if self._implicit or not jacobian else Sv / T), qi
