@@ -3,8 +3,8 @@
      kinematic (mocap-driven) human made of capsules. Every human geom is named
      human_<ISO/TS 15066 region>_<part>; safe_hri_env.envs.human maps names to regions.
      Collision classes: robot contype 1 / conaffinity 2; world (human, wall, table,
-     object) contype 2 / conaffinity 1, so robot and world touch and the world does
-     not collide with itself. -->
+     stations) contype 2 / conaffinity 1, so robot and world touch and the world does
+     not collide with itself; the object (contype 3 / conaffinity 3) touches both. -->
 <mujoco model="safe_hri_pick_place">
   <include file="lwr4.xml"/>
   <option timestep="0.001" integrator="Euler" cone="elliptic">
@@ -34,7 +34,7 @@
     <camera name="side" pos="0.6 -2.2 0.7" xyaxes="1 0 0 0 0.2 1"/>
     <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 -0.75" material="floor" class="world" contype="0" conaffinity="0"/>
     <body name="table" pos="0.45 0 -0.02">
-      <geom name="table_top" class="world" type="box" size="0.55 0.7 0.02" rgba="0.55 0.4 0.25 1" contype="0" conaffinity="0"/>
+      <geom name="table_top" class="world" type="box" size="0.55 0.7 0.02" rgba="0.55 0.4 0.25 1"/>
     </body>
     <body name="pick_station" pos="0.5 -0.35 0.02">
       <geom name="pick_station" class="world" type="box" size="0.1 0.1 0.02" rgba="0.2 0.5 0.8 1"/>
@@ -70,6 +70,8 @@
   <contact>
     <exclude body1="suction_cup" body2="object"/>
     <exclude body1="lwr_link_7" body2="object"/>
+    <!-- the robot's base is bolted onto the table -->
+    <exclude body1="lwr_link_0" body2="table"/>
   </contact>
   <equality>
     <weld name="grasp" body1="suction_cup" body2="object" active="false" solref="0.002 1" solimp="0.99 0.999 0.001"/>

@@ -18,17 +18,23 @@ class ObstacleSeeker(Policy):
 
     Args:
         env: a SafeHRI env (PickPlace or Reach, possibly wrapped).
+        kinds: the obstacle kinds sought ("human", "wall", "table", "station"); None: any.
     """
 
-    def __init__(self, env):
+    def __init__(self, env, kinds=None):
         super().__init__(env)
+        self.kinds = None if kinds is None else tuple(kinds)
         self.base = require_cell(env)
         self.robot = self.base.robot_model.fork()
         self.cup_joint = self.robot.joint_id_of_body("suction_cup")
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         base = self.base
-        pairs = [p for p in base.measurements.pairs() if base.model.body(p.robot_body).name == "suction_cup"]
+        pairs = [
+            p
+            for p in base.measurements.pairs()
+            if base.model.body(p.robot_body).name == "suction_cup" and (self.kinds is None or p.kind in self.kinds)
+        ]
         if pairs:
             p = min(pairs, key=lambda p: p.distance)
             point, n = p.robot_point, p.other_point - p.robot_point

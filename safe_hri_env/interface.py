@@ -136,7 +136,8 @@ class SafetySpec:
     if any; payload: what the arm may hold, or None; gear: torque per unit of action, per
     joint; limits: the robot's joint limits, or None (the user gives velocity, acceleration
     and jerk limits); gravity_compensation: the env adds the arm's gravity torque at every
-    physics substep.
+    physics substep; obstacle_kinds: the kinds of solid obstacle (other than the human) the
+    env reports hazards for, which the filter's default `ObstacleLimit` bounds.
     """
 
     joint_names: tuple[str, ...]
@@ -146,6 +147,7 @@ class SafetySpec:
     payload: Payload | None = None
     limits: JointLimits | None = None
     gravity_compensation: bool = False
+    obstacle_kinds: tuple[str, ...] = ()
 
 
 def simulator_stamp(data) -> tuple:

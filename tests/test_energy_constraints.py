@@ -113,7 +113,9 @@ def test_kinetic_energy_rows_hold_for_every_filtered_action(formulation):
 
 def test_potential_energy_rows_hold():
     pe = PotentialEnergyLimit(e_safe=(0.01, 0.005, 0.02))
-    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", frame_skip=1), constraints=[pe])
+    # the PE rows alone: the default obstacle rows need slack on a few random steps, which
+    # would hide whether these rows ever needed it
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", frame_skip=1), constraints=[pe], obstacles=False)
     env.reset(seed=0)
     checked = shaped = 0
     for step, info in steps_with_model(env, RandomTorque(env, seed=4), 200):

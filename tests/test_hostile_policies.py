@@ -25,7 +25,7 @@ def test_bang_bang_saturates_every_joint_and_reverses_in_bursts():
 def test_obstacle_seeker_drives_the_cup_into_the_wall():
     env = gym.make("SafeHRI-PickPlace-v0", scenario="wall", frame_skip=10)
     obs, _ = env.reset(seed=0)
-    policy = ObstacleSeeker(env)
+    policy = ObstacleSeeker(env, kinds=("wall",))
     start = env.unwrapped.measurements.closest("wall").distance
     for _ in range(60):
         obs, _, _, _, info = env.step(policy.predict(obs)[0])

@@ -252,10 +252,11 @@ def test_payload_is_modelled_where_the_grasp_welded_it():
 def test_one_assembly_two_solvers_agree():
     """The filter's QP (`filter.qp.assemble`) solved through DAQP's two-sided interface and
     as a qpsolvers.Problem (quadprog) gives the same torque, and that torque satisfies the
-    viability and torque rows it was assembled from."""
+    viability and torque rows it was assembled from (the common QP: no obstacle rows, which
+    carry slacks)."""
     from safe_hri_env.filter.qp import assemble, solve_daqp, solve_qp
 
-    env = model_exact_env()
+    env = model_exact_env(obstacles=False)
     rng = np.random.default_rng(7)
     solved = 0
     for _ in range(50):

@@ -16,6 +16,7 @@ from safe_hri_env.constraints.kinetic_energy_limit import (
     braking_force_slope,
     estimate_braking_force,
 )
+from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
 from safe_hri_env.constraints.potential_energy_limit import PotentialEnergyLimit
 from safe_hri_env.constraints.viability import naive_acceleration_bounds, viable_acceleration_bounds
 
@@ -27,6 +28,7 @@ __all__ = [
     "InteractionPhases",
     "JointViability",
     "KineticEnergyLimit",
+    "ObstacleLimit",
     "PotentialEnergyLimit",
     "StepContext",
     "braking_force_slope",

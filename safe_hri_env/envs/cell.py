@@ -194,6 +194,7 @@ class CellEnv(MujocoEnv):
             payload=Payload(self.payload, PAYLOAD_SIDE, PAYLOAD_COM.copy()),
             limits=self.limits,
             gravity_compensation=bool(self.gravity_compensation),
+            obstacle_kinds=self.measurements.obstacle_kinds,
         )
 
     def safety_state(self) -> SafetyState:

@@ -73,9 +73,9 @@ class Measurements:
         self.scene, self.scenario, self.limits = scene, scenario, limits
         self.gravity_compensation = gravity_compensation
         others = [(int(g), "human") for g in scene.human_geoms] if scenario.has_human else []
-        if scenario.wall is not None:
-            others.append((int(scene.wall_geom), "wall"))
-        self._others = others
+        self._others = others + scene.obstacles()
+        #: the kinds of obstacle other than the human the cell measures distances to
+        self.obstacle_kinds = tuple(dict.fromkeys(kind for _, kind in scene.obstacles()))
         self._stamp: tuple | None = None
         self._pairs: list[Pair] | None = None
         self._contacts: Contacts | None = None

@@ -86,6 +86,15 @@ class Scene:
             m.geom_contype[g] = m.geom_conaffinity[g] = 0
             m.geom_rgba[g, 3] = 0.0
 
+    def obstacles(self) -> list[tuple[int, str]]:
+        """(geom, kind) of every solid obstacle of the cell other than the human: the table
+        ("table"), the stations ("station") and the wall ("wall"), those that collide."""
+        m = self.model
+        out = [(m.geom("table_top").id, "table")]
+        out += [(m.geom(name).id, "station") for name in STATIONS]
+        out.append((self.wall_geom, "wall"))
+        return [(int(g), kind) for g, kind in out if m.geom_contype[g] or m.geom_conaffinity[g]]
+
     # -- state -------------------------------------------------------------------------
     @property
     def grasped(self) -> bool:

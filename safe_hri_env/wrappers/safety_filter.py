@@ -17,6 +17,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
 from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.filter import FilterCore, FilterReport, MujocoDynamics, PinocchioDynamics, Prepared
 from safe_hri_env.interface import SafetyInterface, SafetySpec, SafetyState, simulator_stamp
@@ -67,6 +68,10 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             the action by a braking command and report status "fallback").
         sensor: what the filter perceives: a callable mapping the env's `SafetyState` to the
             one the filter works on (e.g. `wrappers.sensors.DistanceNoise`); None: exact.
+        obstacles: the default rows that keep every robot body and the held object off the
+            env's solid obstacles (`SafetySpec.obstacle_kinds`: table, stations, wall): "auto"
+            (an `ObstacleLimit` on them, when the env reports any), an `ObstacleLimit` of your
+            own, or False (none: e.g. to reproduce the thesis' configurations exactly).
     """
 
     def __init__(
@@ -84,12 +89,13 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         on_invalid: str = "raise",
         model_payload: bool = True,
         sensor: Callable[[SafetyState], SafetyState] | None = None,
+        obstacles="auto",
     ):
         # fmt: off
         gym.utils.RecordConstructorArgs.__init__(
             self, constraints=constraints, limits=limits, solver=solver, dynamics=dynamics, v_max=v_max,
             a_max=a_max, j_max=j_max, position_margin=position_margin, velocity_margin=velocity_margin,
-            on_invalid=on_invalid, model_payload=model_payload, sensor=sensor)
+            on_invalid=on_invalid, model_payload=model_payload, sensor=sensor, obstacles=obstacles)
         # fmt: on
         gym.ActionWrapper.__init__(self, env)
         if not isinstance(env.action_space, gym.spaces.Box):
@@ -113,6 +119,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.limits = self._resolve_limits(
             base.model, spec, limits, v_max, a_max, j_max, position_margin, velocity_margin
         )
+        constraints = list(constraints) + self._obstacle_rows(spec, obstacles)
         # constant per env: the action box as torques (the motors also saturate the total torque)
         t1, t2 = self._box.low * self.gear, self._box.high * self.gear
         self.core = FilterCore(
@@ -129,6 +136,16 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self._prepared: tuple | None = None  # (simulator stamp, Prepared): see `constraint_rows`
 
     # -- setup ----------------------------------------------------------------------
+    @staticmethod
+    def _obstacle_rows(spec: SafetySpec, obstacles) -> list:
+        if obstacles is False or obstacles is None:
+            return []
+        if isinstance(obstacles, ObstacleLimit):
+            return [obstacles]
+        if isinstance(obstacles, str) and obstacles == "auto":
+            return [ObstacleLimit(kinds=spec.obstacle_kinds)] if spec.obstacle_kinds else []
+        raise ValueError(f"obstacles must be 'auto', False or an ObstacleLimit, got {obstacles!r}")
+
     def _setup_joints(self, m: mujoco.MjModel, spec: SafetySpec) -> None:
         self.joint_names = list(spec.joint_names)
         self.gear = np.asarray(spec.gear, dtype=np.float64)
