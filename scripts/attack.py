@@ -13,7 +13,8 @@ within 0.2 s after one, or continues an excursion that began so (`SafetyMetrics`
 every other one is robot-caused (a crash into the table, a station or the wall is the
 robot's). Printed: steps past the position / velocity / torque limits (robot-caused,
 human-caused), the worst robot-caused excess, relaxed and fallback steps, the kinetic energy
-at each obstacle contact, and throughput.
+toward the obstacle at each contact onset (human, wall, table, station: the larger of the
+step before and the step of contact), and throughput.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ POLICIES = {
     "limit-seeker": lambda env, seed: LimitSeeker(env, switch_every=300, seed=seed),
     "obstacle-seeker": lambda env, seed: ObstacleSeeker(env),
 }
+IMPACT_KINDS = ("human", "wall", "table", "station")
 ENVS = [("SafeHRI-PickPlace-v0", s) for s in SCENARIOS] + [("SafeHRI-Reach-v0", "human_random")]
 
 
@@ -55,11 +57,11 @@ def attack(env_id: str, scenario: str, frame_skip: int, policy: str, steps: int,
         ("q_robot", "q_human", "v_robot", "v_human", "tau_robot", "tau_human", "relaxed", "fallback", "contacts"), 0
     )
     worst = {"q": 0.0, "v": 0.0}
-    impacts: dict = {"human": [], "wall": []}
+    impacts: dict = {kind: [] for kind in IMPACT_KINDS}
     pol, episode, obs = None, 0, None
     done = True
-    touching = {"human": False, "wall": False}
-    ke_prev = {"human": 0.0, "wall": 0.0}
+    touching = dict.fromkeys(IMPACT_KINDS, False)
+    ke_prev = dict.fromkeys(IMPACT_KINDS, 0.0)
     t0 = time.perf_counter()
     crash = None
     for k in range(steps):
@@ -87,10 +89,12 @@ def attack(env_id: str, scenario: str, frame_skip: int, policy: str, steps: int,
         status = info["safety"]["status"]
         out["relaxed"] += status == "relaxed"
         out["fallback"] += status == "fallback"
-        for kind, force, ke in (
-            ("human", info["contact_force_human"], info["kinetic_energy_toward_human"]),
-            ("wall", info["contact_force_wall"], info["kinetic_energy_toward_wall"]),
-        ):
+        forces, energies = info["contact_force_by_obstacle"], info["kinetic_energy_toward_obstacle"]
+        for kind in IMPACT_KINDS:
+            if kind == "human":
+                force, ke = info["contact_force_human"], info["kinetic_energy_toward_human"]
+            else:
+                force, ke = forces.get(kind, 0.0), energies.get(kind, 0.0)
             if force > 0.0 and not touching[kind]:
                 impacts[kind].append(max(ke_prev[kind], ke))
             touching[kind] = force > 0.0
@@ -116,7 +120,7 @@ def main():
     args = ap.parse_args()
     print(
         "| env / scenario | frame_skip | policy | q robot / human | v robot / human | tau robot / human "
-        "| worst robot q [rad] / v [rad/s] | relaxed / fallback | KE at human / wall contacts [J] (n, max) "
+        "| worst robot q [rad] / v [rad/s] | relaxed / fallback | KE at human / wall / table / station contacts [J] (n, max) "
         "| steps/s |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|")

@@ -57,7 +57,7 @@ PROFILE_EPS = (0.05, 0.05, 0.05)
 
 def make(scenario, constraints=None):
     env = gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=1, max_episode_steps=10**7)
-    return env if constraints is None else SafetyFilter(env, constraints=constraints)
+    return env if constraints is None else SafetyFilter(env, constraints=constraints, obstacles=False)
 
 
 def cases(in_qp: bool):

@@ -67,7 +67,7 @@ def main():
     for name, constraints, in_qp in runs_to_do:
         env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7)
         if constraints is not None:
-            env = SafetyFilter(env, constraints=constraints)
+            env = SafetyFilter(env, constraints=constraints, obstacles=False)
         series, summary = run(env, CartesianTracking(env, filter_rows=in_qp), args.seconds)
         rows.append((name, summary, THESIS[name.split(",")[0]]))
         runs.append((name, series))

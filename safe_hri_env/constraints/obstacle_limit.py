@@ -7,14 +7,29 @@ human: within `d_max` of an obstacle, the energy toward it is at most
 (place the box on its station) but only gently; a box resting on a station moves away freely
 (the signed energy is negative then). K is an equivalent braking force the arm can deliver under
 its viability bounds (the same reasoning as the human default, `KineticEnergyLimit`).
+
+Energy says nothing about pressing: a body resting on the table moves at zero speed, so the
+velocity row lets its torque push into the table with any force, and at full motor torque
+the reaction knocks joints past their limits (scripts/attack.py). While a pair is within
+`d_contact`, a second row bounds the force the command presses with: the contact must cancel
+the acceleration the torque asks along the normal, so it carries
+``F = m_eq (J_n a + n^T J_dot v) <= F_max`` (m_eq along the normal, (3.21)).
 """
 
 from __future__ import annotations
 
-from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit
+import math
+
+from safe_hri_env.constraints.base import Constraint
+from safe_hri_env.constraints.context import StepContext
+from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit, equivalent_mass
+from safe_hri_env.exceptions import InvalidConstraintError
 
 #: defaults of the obstacle law: contact with at most 10 mJ, rising with 10 N from 2 cm, no limit beyond 20 cm
 OBSTACLE_E_SAFE, OBSTACLE_K, OBSTACLE_D_SAFE, OBSTACLE_D_MAX = 0.01, 10.0, 0.02, 0.20
+#: pressing: within 5 mm of an obstacle, the command presses with at most 100 N (the held 5 kg box's
+#: weight and the arm's share of it rest on a station with ~80 N)
+OBSTACLE_D_CONTACT, OBSTACLE_F_MAX = 0.005, 20.0
 
 
 class ObstacleLimit(KineticEnergyLimit):
@@ -23,6 +38,8 @@ class ObstacleLimit(KineticEnergyLimit):
     Args:
         kinds: obstacle kinds bounded (the env's `SafetySpec.obstacle_kinds` by default in the filter).
         e_safe, k, d_safe, d_max: the law, as in `KineticEnergyLimit` ([J], [N], [m], [m]).
+        f_max: largest force [N] a command may press with on an obstacle within `d_contact` [m]
+            (inf: no pressing rows).
     """
 
     name = "obstacles"
@@ -35,5 +52,37 @@ class ObstacleLimit(KineticEnergyLimit):
         k: float = OBSTACLE_K,
         d_safe: float = OBSTACLE_D_SAFE,
         d_max: float = OBSTACLE_D_MAX,
+        f_max: float = OBSTACLE_F_MAX,
+        d_contact: float = OBSTACLE_D_CONTACT,
     ):
-        super().__init__(e_safe=e_safe, k=k, d_safe=d_safe, d_max=d_max, kinds=tuple(kinds))
+        kinds = tuple(kinds)
+        if not kinds or not all(isinstance(k_, str) for k_ in kinds):
+            raise InvalidConstraintError(f"kinds must be a non-empty tuple of obstacle kinds, got {kinds!r}")
+        if "human" in kinds:
+            raise InvalidConstraintError("ObstacleLimit bounds objects; bound the human with KineticEnergyLimit")
+        if not (f_max > 0.0):
+            raise InvalidConstraintError(f"f_max must be > 0 [N], got {f_max!r}")
+        if not (0.0 <= d_contact <= d_max):
+            raise InvalidConstraintError(f"need 0 <= d_contact <= d_max [m], got {d_contact!r}")
+        super().__init__(e_safe=e_safe, k=k, d_safe=d_safe, d_max=d_max, kinds=kinds)
+        self.f_max, self.d_contact = float(f_max), float(d_contact)
+
+    def compute(self, ctx: StepContext) -> Constraint:
+        energy = super().compute(ctx)
+        if not math.isfinite(self.f_max) or ctx.robot is None:
+            return energy
+        rows, rhs = [], []
+        for hz in self.pairs(ctx.state.hazards):
+            if hz.distance > self.d_contact:
+                continue
+            kin = ctx.kinematics
+            Jn = hz.normal @ kin.jacobian(hz.body, hz.point)
+            m_eq = equivalent_mass(Jn, ctx.Minv_sym)
+            if not math.isfinite(m_eq):
+                continue
+            jdv = float(hz.normal @ kin.jdot_v(hz.body, hz.point))
+            rows.append(m_eq * Jn)  # m_eq (Jn a + jdv) <= F_max
+            rhs.append(self.f_max - m_eq * jdv)
+        if not rows:
+            return energy
+        return Constraint.stack([energy, Constraint.on_acceleration(rows, rhs, ctx.n)], ctx.n)

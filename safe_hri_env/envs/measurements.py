@@ -45,7 +45,9 @@ class Contacts:
     f_human, f_wall: total normal force on the human / the wall [N]; region: the human body
     region taking the largest single contact force ("none"); by_region: normal force per
     region [N]; vectors: total force vector the robot exerts per obstacle kind [N, world];
-    robot_in_contact: the robot (or its held object) touches anything, a station too.
+    robot_in_contact: the robot (or its held object) touches anything, a station too;
+    by_kind: total normal force per obstacle kind the robot touches ("table", "station",
+    "wall", "human") [N].
     """
 
     f_human: float = 0.0
@@ -54,6 +56,7 @@ class Contacts:
     by_region: dict = field(default_factory=dict)
     vectors: dict = field(default_factory=lambda: {"human": np.zeros(3), "wall": np.zeros(3)})
     robot_in_contact: bool = False
+    by_kind: dict = field(default_factory=dict)
 
     @property
     def with_obstacle(self) -> bool:
@@ -74,6 +77,7 @@ class Measurements:
         self.gravity_compensation = gravity_compensation
         others = [(int(g), "human") for g in scene.human_geoms] if scenario.has_human else []
         self._others = others + scene.obstacles()
+        self._kind_of = dict(self._others)  # geom -> obstacle kind
         #: the kinds of obstacle other than the human the cell measures distances to
         self.obstacle_kinds = tuple(dict.fromkeys(kind for _, kind in scene.obstacles()))
         self._stamp: tuple | None = None
@@ -212,11 +216,16 @@ class Measurements:
             if other in robot:
                 continue  # self-contact
             out.robot_in_contact = True
+            obstacle = self._kind_of.get(other)
             kind = "human" if other in sc.geom_region else "wall" if other == sc.wall_geom else None
-            if kind is None:
-                continue  # a station, the table
+            if kind is None and obstacle is None:
+                continue  # the object resting on the table, ...
             mujoco.mj_contactForce(m, d, i, f6)
             fn = abs(f6[0])
+            if obstacle is not None:
+                out.by_kind[obstacle] = out.by_kind.get(obstacle, 0.0) + fn
+            if kind is None:
+                continue  # a station, the table
             # f6 is in the contact frame (rows of c.frame): the force geom1 exerts on geom2
             f = c.frame.reshape(3, 3).T @ f6[:3]
             out.vectors[kind] += f if other == g2 else -f
@@ -280,6 +289,8 @@ class Measurements:
             "closest_region": "none" if human is None else sc.geom_region[human.other_geom],
             "distance_to_wall": float(wd),
             "kinetic_energy_toward_wall": float(wall_ke),
+            "contact_force_by_obstacle": dict(c.by_kind),
+            "kinetic_energy_toward_obstacle": {k: self.energy_toward(self._closest(k))[1] for k in self.obstacle_kinds},
             "q_limit_exceeded": bool(np.any(q < lim.q_min) or np.any(q > lim.q_max)),
             "v_limit_exceeded": bool(np.any(v < lim.v_min) or np.any(v > lim.v_max)),
             "tau_applied": sc.data.qfrc_actuator[sc.qvel_idx].copy(),

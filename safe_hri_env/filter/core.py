@@ -56,6 +56,7 @@ SLACK_TOL = 1e-9  # a solution using more slack than this counts as relaxed
 DRIFT_BAND = 0.5
 RECOVERY_FRACTION = 0.05  # a joint this far past its velocity limit (relative) has been knocked
 RECOVERY_TORQUE_SHARE = 0.5  # share of the torque limit a recovering joint brakes with
+RECOVERY_POSITION = 1e-3  # [rad] a joint this far past its position limit, moving out, has been pushed
 #: after the primary solver, in order, those installed: a dense active-set method (robust on the
 #: relaxed QPs with many slacks), an interior point, a proximal augmented Lagrangian
 BACKUP_SOLVERS = ("quadprog", "clarabel", "proxqp")
@@ -167,13 +168,17 @@ class FilterCore:
         return np.where(self._recovering, np.clip(self.a_prev, L.a_min, L.a_max), self.a_prev)
 
     def _recovery_joints(self, state: SafetyState) -> np.ndarray:
-        """Joints knocked past a velocity limit (by more than `RECOVERY_FRACTION` of it) by
-        something the filter does not model, e.g. the held box hitting a station, once the
-        robot touches nothing any more (braking hard into a contact presses harder on it). An
+        """Joints knocked past a velocity limit (by more than `RECOVERY_FRACTION` of it), or past
+        a position limit (by more than `RECOVERY_POSITION`) and still moving out, by something the filter does not model, e.g. the
+        held box hitting a station or the wrist the table, once the robot touches nothing any more (braking hard into a contact presses harder on it). An
         excursion that began while the robot touched the human or a wall is yielded to instead
         (the energy constraints govern contact) until the joint is back inside."""
         L = self.limits
         outside = (state.v > L.v_max * (1 + RECOVERY_FRACTION)) | (state.v < L.v_min * (1 + RECOVERY_FRACTION))
+        # pushed past a position limit and still moving out (a contact): brake it as hard as a knocked one
+        outside |= ((state.q > L.q_max + RECOVERY_POSITION) & (state.v > 0.0)) | (
+            (state.q < L.q_min - RECOVERY_POSITION) & (state.v < 0.0)
+        )
         self._yielding = (self._yielding | (outside & bool(state.contact))) & outside
         self._recovering = outside & ~self._yielding & (not state.touching)
         return self._recovering

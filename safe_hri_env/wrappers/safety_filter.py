@@ -70,8 +70,9 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             one the filter works on (e.g. `wrappers.sensors.DistanceNoise`); None: exact.
         obstacles: the default rows that keep every robot body and the held object off the
             env's solid obstacles (`SafetySpec.obstacle_kinds`: table, stations, wall): "auto"
-            (an `ObstacleLimit` on them, when the env reports any), an `ObstacleLimit` of your
-            own, or False (none: e.g. to reproduce the thesis' configurations exactly).
+            (an `ObstacleLimit` on those kinds none of `constraints` bounds already), an
+            `ObstacleLimit` of your own, or False (none: e.g. to reproduce the thesis'
+            configurations exactly).
     """
 
     def __init__(
@@ -119,7 +120,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.limits = self._resolve_limits(
             base.model, spec, limits, v_max, a_max, j_max, position_margin, velocity_margin
         )
-        constraints = list(constraints) + self._obstacle_rows(spec, obstacles)
+        constraints = list(constraints)
+        constraints += self._obstacle_rows(spec, obstacles, constraints)
         # constant per env: the action box as torques (the motors also saturate the total torque)
         t1, t2 = self._box.low * self.gear, self._box.high * self.gear
         self.core = FilterCore(
@@ -137,14 +139,18 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
     # -- setup ----------------------------------------------------------------------
     @staticmethod
-    def _obstacle_rows(spec: SafetySpec, obstacles) -> list:
+    def _obstacle_rows(spec: SafetySpec, obstacles, constraints) -> list:
+        """The default obstacle rows: on the env's obstacle kinds that none of the user's
+        constraints already bounds (a user's law for the wall replaces the default one)."""
         if obstacles is False or obstacles is None:
             return []
         if isinstance(obstacles, ObstacleLimit):
             return [obstacles]
-        if isinstance(obstacles, str) and obstacles == "auto":
-            return [ObstacleLimit(kinds=spec.obstacle_kinds)] if spec.obstacle_kinds else []
-        raise ValueError(f"obstacles must be 'auto', False or an ObstacleLimit, got {obstacles!r}")
+        if not (isinstance(obstacles, str) and obstacles == "auto"):
+            raise ValueError(f"obstacles must be 'auto', False or an ObstacleLimit, got {obstacles!r}")
+        covered = {kind for con in constraints for kind in getattr(con, "kinds", ())}
+        kinds = tuple(k for k in spec.obstacle_kinds if k not in covered)
+        return [ObstacleLimit(kinds=kinds)] if kinds else []
 
     def _setup_joints(self, m: mujoco.MjModel, spec: SafetySpec) -> None:
         self.joint_names = list(spec.joint_names)
