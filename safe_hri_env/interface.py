@@ -137,7 +137,9 @@ class SafetySpec:
     joint; limits: the robot's joint limits, or None (the user gives velocity, acceleration
     and jerk limits); gravity_compensation: the env adds the arm's gravity torque at every
     physics substep; obstacle_kinds: the kinds of solid obstacle (other than the human) the
-    env reports hazards for, which the filter's default `ObstacleLimit` bounds.
+    env reports hazards for, which the filter's default `ObstacleLimit` bounds; hazard_kinds:
+    every kind of hazard the env reports in its present configuration (the human if there is
+    one, and the obstacle kinds).
     """
 
     joint_names: tuple[str, ...]
@@ -148,6 +150,7 @@ class SafetySpec:
     limits: JointLimits | None = None
     gravity_compensation: bool = False
     obstacle_kinds: tuple[str, ...] = ()
+    hazard_kinds: tuple[str, ...] = ()
 
 
 def simulator_stamp(data) -> tuple:

@@ -76,6 +76,8 @@ class ConstraintObject(ABC):
     soft: bool = True
     slack_weight: float = DEFAULT_SLACK_WEIGHT
     drops_jerk: bool = True
+    #: its rows need the arm's kinematics (`StepContext.kinematics`): refused on envs without a robot model
+    needs_robot: bool = False
 
     @abstractmethod
     def compute(self, ctx: StepContext) -> Constraint:

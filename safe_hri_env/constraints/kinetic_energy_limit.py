@@ -76,6 +76,7 @@ class KineticEnergyLimit(ConstraintObject):
 
     name = "kinetic_energy"
     soft = True
+    needs_robot = True
 
     def __init__(
         self,
@@ -101,6 +102,10 @@ class KineticEnergyLimit(ConstraintObject):
             raise InvalidConstraintError(f"need 0 <= d_safe <= d_max [m], got {d_safe!r}, {d_max!r}")
         if e_safe == "iso" and any(kind != "human" for kind in kinds):
             raise InvalidConstraintError("e_safe='iso' needs a body region: use it with kinds=('human',)")
+        if math.isnan(e_c_max) or e_c_max < 0.0:
+            raise InvalidConstraintError(f"e_c_max must be >= 0 [J] (inf: no rows beyond d_max), got {e_c_max!r}")
+        if not kinds or not all(isinstance(kind, str) for kind in kinds):
+            raise InvalidConstraintError(f"kinds must be a non-empty tuple of hazard kinds, got {kinds!r}")
         if formulation not in FORMULATIONS:
             raise InvalidConstraintError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
         if distance_filter < 0.0:

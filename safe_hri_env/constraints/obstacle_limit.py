@@ -10,10 +10,11 @@ its viability bounds (the same reasoning as the human default, `KineticEnergyLim
 
 Energy says nothing about pressing: a body resting on the table moves at zero speed, so the
 velocity row lets its torque push into the table with any force, and at full motor torque
-the reaction knocks joints past their limits (scripts/attack.py). While a pair is within
-`d_contact`, a second row bounds the force the command presses with: the contact must cancel
-the acceleration the torque asks along the normal, so it carries
-``F = m_eq (J_n a + n^T J_dot v) <= F_max`` (m_eq along the normal, (3.21)).
+the reaction knocks joints past their limits (scripts/attack.py). With a finite `f_max`, while a
+pair is within `d_contact`, a second row bounds the force the command presses with: the
+contact must cancel the acceleration the torque asks along the normal, so it carries
+``F = m_eq (J_n a + n^T J_dot v) <= F_max`` (m_eq along the normal, (3.21)). It is off by
+default: measured, it does more harm than good (`OBSTACLE_F_MAX`).
 """
 
 from __future__ import annotations
@@ -27,9 +28,10 @@ from safe_hri_env.exceptions import InvalidConstraintError
 
 #: defaults of the obstacle law: contact with at most 10 mJ, rising with 10 N from 2 cm, no limit beyond 20 cm
 OBSTACLE_E_SAFE, OBSTACLE_K, OBSTACLE_D_SAFE, OBSTACLE_D_MAX = 0.01, 10.0, 0.02, 0.20
-#: pressing: within 5 mm of an obstacle, the command presses with at most 100 N (the held 5 kg box's
-#: weight and the arm's share of it rest on a station with ~80 N)
-OBSTACLE_D_CONTACT, OBSTACLE_F_MAX = 0.005, 20.0
+#: pressing rows: within 5 mm of an obstacle; off by default (f_max = inf): at 1 kHz a 20 N bound
+#: *added* limit excesses under hostile torques (ObstacleSeeker, `free`: 0 -> 230 steps past a
+#: position limit in 3000; the arm may no longer let the held box's weight rest on the station)
+OBSTACLE_D_CONTACT, OBSTACLE_F_MAX = 0.005, math.inf
 
 
 class ObstacleLimit(KineticEnergyLimit):
@@ -39,7 +41,7 @@ class ObstacleLimit(KineticEnergyLimit):
         kinds: obstacle kinds bounded (the env's `SafetySpec.obstacle_kinds` by default in the filter).
         e_safe, k, d_safe, d_max: the law, as in `KineticEnergyLimit` ([J], [N], [m], [m]).
         f_max: largest force [N] a command may press with on an obstacle within `d_contact` [m]
-            (inf: no pressing rows).
+            (inf, the default: no pressing rows).
     """
 
     name = "obstacles"
@@ -60,7 +62,7 @@ class ObstacleLimit(KineticEnergyLimit):
             raise InvalidConstraintError(f"kinds must be a non-empty tuple of obstacle kinds, got {kinds!r}")
         if "human" in kinds:
             raise InvalidConstraintError("ObstacleLimit bounds objects; bound the human with KineticEnergyLimit")
-        if not (f_max > 0.0):
+        if math.isnan(f_max) or f_max <= 0.0:
             raise InvalidConstraintError(f"f_max must be > 0 [N], got {f_max!r}")
         if not (0.0 <= d_contact <= d_max):
             raise InvalidConstraintError(f"need 0 <= d_contact <= d_max [m], got {d_contact!r}")

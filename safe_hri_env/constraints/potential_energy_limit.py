@@ -81,6 +81,7 @@ class PotentialEnergyLimit(ConstraintObject):
     """
 
     name = "potential_energy"
+    needs_robot = True
     soft = True
 
     def __init__(self, e_safe=(0.1, math.inf, math.inf), slack_weight: float = DEFAULT_SLACK_WEIGHT):

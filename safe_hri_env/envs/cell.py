@@ -195,6 +195,7 @@ class CellEnv(MujocoEnv):
             limits=self.limits,
             gravity_compensation=bool(self.gravity_compensation),
             obstacle_kinds=self.measurements.obstacle_kinds,
+            hazard_kinds=self.measurements.hazard_kinds,
         )
 
     def safety_state(self) -> SafetyState:

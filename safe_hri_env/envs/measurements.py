@@ -80,6 +80,8 @@ class Measurements:
         self._kind_of = dict(self._others)  # geom -> obstacle kind
         #: the kinds of obstacle other than the human the cell measures distances to
         self.obstacle_kinds = tuple(dict.fromkeys(kind for _, kind in scene.obstacles()))
+        #: every kind of hazard reported: the human (if any) and the obstacles
+        self.hazard_kinds = tuple(dict.fromkeys(kind for _, kind in self._others))
         self._stamp: tuple | None = None
         self._pairs: list[Pair] | None = None
         self._contacts: Contacts | None = None

@@ -14,7 +14,9 @@ from safe_hri_env.filter.qp import RowBlock
 
 @dataclass
 class FilterReport:
-    """What the filter did this step (`info["safety"]`)."""
+    """What the filter did this step (`info["safety"]`, except `solve_time`: a wall-clock time
+    differs between two identical steps, so it stays on `SafetyFilter.last_report`, and the
+    info of a deterministic env stays deterministic, as Gymnasium's `check_env` requires)."""
 
     raw_action: np.ndarray
     action: np.ndarray
@@ -34,7 +36,6 @@ class FilterReport:
             "intervened": self.intervened,
             "status": self.status,
             "active": self.active,
-            "solve_time": self.solve_time,
             "correction": self.correction,
             "accel_lo": self.accel_bounds[0],
             "accel_hi": self.accel_bounds[1],

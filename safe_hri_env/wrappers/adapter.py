@@ -14,6 +14,19 @@ import numpy as np
 from safe_hri_env.interface import SafetySpec, SafetyState
 
 
+def _actuator_kind(m: mujoco.MjModel, i: int) -> str:
+    """ "motor" (force = gain x control: fixed gain, no bias, no activation dynamics) or what
+    else the actuator is (position/velocity servo, general affine, with dynamics)."""
+    if int(m.actuator_dyntype[i]) != int(mujoco.mjtDyn.mjDYN_NONE):
+        return "actuator with activation dynamics"
+    if int(m.actuator_gaintype[i]) != int(mujoco.mjtGain.mjGAIN_FIXED):
+        return "actuator with a state-dependent gain"
+    if int(m.actuator_biastype[i]) == int(mujoco.mjtBias.mjBIAS_NONE) or not np.any(m.actuator_biasprm[i, :3]):
+        return "motor"
+    kp, kv = -m.actuator_biasprm[i, 1], -m.actuator_biasprm[i, 2]
+    return "position servo" if kp > 0 else "velocity servo" if kv > 0 else "general actuator with an affine bias"
+
+
 class MujocoAdapter:
     """Implements `safety_spec()` / `safety_state()` from an env's `model` and `data`.
 
@@ -27,6 +40,13 @@ class MujocoAdapter:
         m = env.model
         if np.any(m.actuator_trntype != int(mujoco.mjtTrn.mjTRN_JOINT)):
             raise TypeError("SafetyFilter supports joint actuators only")
+        for i in range(m.nu):
+            kind = _actuator_kind(m, i)
+            if kind != "motor":
+                raise TypeError(
+                    f"actuator {m.actuator(i).name or i} is a {kind}: its control is not a joint force (ctrlrange "
+                    "would be misread as torque limits); SafetyFilter supports force actuators (motors) only"
+                )
         self.env = env
         self.joint_names = tuple(m.joint(j).name for j in m.actuator_trnid[:, 0])
         jids = [m.joint(j).id for j in self.joint_names]

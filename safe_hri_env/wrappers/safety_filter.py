@@ -10,6 +10,8 @@ and ctrlrange give the torque limits, the model's joint ranges the position limi
 from __future__ import annotations
 
 import logging
+import math
+import warnings
 from collections.abc import Callable
 from typing import Any, cast
 
@@ -17,6 +19,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from safe_hri_env.constraints.base import ConstraintObject
 from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
 from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.filter import FilterCore, FilterReport, MujocoDynamics, PinocchioDynamics, Prepared
@@ -108,6 +111,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(f"dynamics must be 'auto', 'pinocchio' or 'mujoco', got {dynamics!r}")
         base: Any = env.unwrapped  # a MuJoCo env: model, data, dt, frame_skip
         self._base = base
+        _check_action_space(env, base)
         self.interface = base if isinstance(base, SafetyInterface) else MujocoAdapter(base)
         spec = self.interface.safety_spec()
         self.safety_spec, self.on_invalid, self.sensor = spec, on_invalid, sensor
@@ -115,12 +119,14 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self._setup_joints(base.model, spec)
         auto = PERIOD_MARGIN if int(base.frame_skip) > 1 or self.model_payload else 0.0
         position_margin, velocity_margin = (
-            auto if isinstance(m, str) and m == "auto" else float(m) for m in (position_margin, velocity_margin)
+            auto if isinstance(m, str) and m == "auto" else _margin(name, m)
+            for name, m in (("position_margin", position_margin), ("velocity_margin", velocity_margin))
         )
         self.limits = self._resolve_limits(
             base.model, spec, limits, v_max, a_max, j_max, position_margin, velocity_margin
         )
         constraints = list(constraints)
+        _check_constraints(constraints, spec)
         constraints += self._obstacle_rows(spec, obstacles, constraints)
         # constant per env: the action box as torques (the motors also saturate the total torque)
         t1, t2 = self._box.low * self.gear, self._box.high * self.gear
@@ -167,8 +173,15 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
     def _resolve_limits(self, m, spec, limits, v_max, a_max, j_max, margin, v_margin) -> JointLimits:
         n = len(self.joint_names)
-        if limits is None:
+        given = {k: _per_joint(k, val, n) for k, val in (("v_max", v_max), ("a_max", a_max), ("j_max", j_max))}
+        given = {k: val for k, val in given.items() if val is not None}
+        if limits is not None and given:
+            raise ValueError(f"pass either limits= or {', '.join(given)}, not both")
+        if limits is None and spec.limits is not None:
             limits = spec.limits
+            if given:  # the user's limits, which may only tighten the robot's own
+                limits = _tightened(limits, given)
+            given = {}
         if limits is None:
             missing = [k for k, val in (("v_max", v_max), ("a_max", a_max), ("j_max", j_max)) if val is None]
             if missing:
@@ -183,18 +196,16 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             )
             t1, t2 = ctrl[:, 0] * self.gear, ctrl[:, 1] * self.gear
 
-            def full(x):
-                return np.broadcast_to(np.asarray(x, float), (n,))
-
+            vm, am, jm = given["v_max"], given["a_max"], given["j_max"]
             limits = JointLimits(
                 rng[:, 0],
                 rng[:, 1],
-                -full(v_max),
-                full(v_max),
-                -full(a_max),
-                full(a_max),
-                -full(j_max),
-                full(j_max),
+                -vm,
+                vm,
+                -am,
+                am,
+                -jm,
+                jm,
                 np.minimum(t1, t2),
                 np.maximum(t1, t2),
             )
@@ -292,7 +303,23 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.core.reset()
         self.last_report = None
         self._prepared = None
-        return self.env.reset(seed=seed, options=options)
+        out = self.env.reset(seed=seed, options=options)
+        self._warn_if_outside(self.filter_state())
+        return out
+
+    def _warn_if_outside(self, state: SafetyState) -> None:
+        """An episode that starts outside the limits in force cannot be kept inside them from
+        its first step: say so (the steps report "relaxed" until the joints are back)."""
+        L = self.limits
+        q_out = np.flatnonzero((state.q < L.q_min) | (state.q > L.q_max))
+        v_out = np.flatnonzero((state.v < L.v_min) | (state.v > L.v_max))
+        if q_out.size or v_out.size:
+            warnings.warn(
+                f"the episode starts outside the filter's limits: positions of joints {q_out.tolist()} "
+                f"{state.q[q_out].round(4).tolist()}, velocities of joints {v_out.tolist()} "
+                f"{state.v[v_out].round(4).tolist()} (limits in force: filter.limits)",
+                stacklevel=2,
+            )
 
     def __reduce__(self):
         # rebuild from the (picklable, EzPickle) inner env and the constructor arguments,
@@ -303,6 +330,94 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     def counts(self) -> dict:
         """Steps, interventions, relaxed and fallback counts since the last reset."""
         return dict(self.core.counts)
+
+
+def _per_joint(name: str, value, n: int) -> np.ndarray | None:
+    """A user's symmetric limit as n positive finite values, or None; ValueError naming it."""
+    if value is None:
+        return None
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or {n} numbers, got {value!r}") from None
+    if arr.ndim > 1 or (arr.ndim == 1 and arr.shape[0] != n):
+        raise ValueError(f"{name} must be a number or {n} numbers (one per actuated joint), got shape {arr.shape}")
+    if not (np.all(np.isfinite(arr)) and np.all(arr > 0.0)):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return np.broadcast_to(arr, (n,)).copy()
+
+
+def _margin(name: str, value) -> float:
+    try:
+        m = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be 'auto' or a number >= 0, got {value!r}") from None
+    if not (math.isfinite(m) and m >= 0.0):
+        raise ValueError(f"{name} must be 'auto' or a number >= 0, got {value!r}")
+    return m
+
+
+def _tightened(limits: JointLimits, given: dict) -> JointLimits:
+    """The env's limits with the user's v_max / a_max / j_max in their place; a user's limit
+    above the robot's own is refused (the robot cannot do more than its limits)."""
+    own = {
+        "v_max": (limits.v_min, limits.v_max),
+        "a_max": (limits.a_min, limits.a_max),
+        "j_max": (limits.j_min, limits.j_max),
+    }
+    fields = {}
+    for name, val in given.items():
+        lo, hi = own[name]
+        over = np.flatnonzero((val > hi + 1e-12) | (-val < lo - 1e-12))
+        if over.size:
+            raise ValueError(
+                f"{name}={val[over].tolist()} exceeds the robot's own limit {hi[over].tolist()} on joints "
+                f"{over.tolist()}: a filter can only tighten the robot's limits"
+            )
+        key = name[0]
+        fields[f"{key}_min"], fields[f"{key}_max"] = -val, val
+    return limits.replace(**fields)
+
+
+def _check_action_space(env, base) -> None:
+    """The filter reads actions as the base env's (joint torques x gear): a wrapper between
+    them that changes the action space (RescaleAction, NormalizedTorque, ...) would make it
+    filter the wrong quantity, so it is refused with the fix."""
+    outer, inner = env.action_space, getattr(base, "action_space", None)
+    if env is base or inner is None:
+        return
+    if not isinstance(inner, gym.spaces.Box) or not (
+        outer.shape == inner.shape and np.array_equal(outer.low, inner.low) and np.array_equal(outer.high, inner.high)
+    ):
+        raise ValueError(
+            f"SafetyFilter must wrap an env whose actions are the base env's: {type(env).__name__} changes the "
+            f"action space ({inner} -> {outer}). Put the action wrapper outside the filter, e.g. "
+            "RescaleAction(SafetyFilter(env), -1, 1)"
+        )
+
+
+def _check_constraints(constraints: list, spec: SafetySpec) -> None:
+    """Constraints that could never act here are refused; those whose hazards are absent
+    from the env's present configuration (a human limit in the `free` scenario) are warned of."""
+    for con in constraints:
+        if not isinstance(con, ConstraintObject):
+            raise TypeError(f"{con!r} is not a ConstraintObject")
+        if con.needs_robot and spec.robot is None:
+            raise ValueError(
+                f"{type(con).__name__} needs the arm's kinematics, which this env does not hand the filter "
+                "(no robot model): it could never act here"
+            )
+        kinds = tuple(getattr(con, "kinds", ()))
+        if not kinds:
+            continue
+        if not spec.hazard_kinds:
+            raise ValueError(f"{type(con).__name__} bounds hazards {kinds}, and this env reports none")
+        if not set(kinds) & set(spec.hazard_kinds):
+            warnings.warn(
+                f"{type(con).__name__} bounds hazards {kinds}; this env reports only {spec.hazard_kinds}: "
+                "its rows will stay empty",
+                stacklevel=3,
+            )
 
 
 def find_safety_filter(env):
