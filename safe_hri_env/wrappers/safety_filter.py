@@ -173,8 +173,11 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
     def _resolve_limits(self, m, spec, limits, v_max, a_max, j_max, margin, v_margin) -> JointLimits:
         n = len(self.joint_names)
-        given = {k: _per_joint(k, val, n) for k, val in (("v_max", v_max), ("a_max", a_max), ("j_max", j_max))}
-        given = {k: val for k, val in given.items() if val is not None}
+        given: dict[str, np.ndarray] = {}
+        for k, val in (("v_max", v_max), ("a_max", a_max), ("j_max", j_max)):
+            arr = _per_joint(k, val, n)
+            if arr is not None:
+                given[k] = arr
         if limits is not None and given:
             raise ValueError(f"pass either limits= or {', '.join(given)}, not both")
         if limits is None and spec.limits is not None:
