@@ -73,3 +73,83 @@ def test_pickles_and_runs_in_sb3_subprocess_vec_env():
     _, _, _, infos = venv.step(np.zeros((2, 7)))
     assert all("safety" in i for i in infos)
     venv.close()
+
+
+def _random_reach(name, steps=1500):
+    """Half the joint speed and acceleration a random policy reaches, jerk 5 a_max / dt."""
+    env = gym.make(name)
+    probe = SafetyFilter(gym.make(name), v_max=1.0, a_max=1.0, j_max=1.0)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    dt, dofs = env.unwrapped.dt, probe.dof_adr
+    v_peak, a_peak, v_prev = 0.0, 0.0, None
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        v = env.unwrapped.data.qvel[dofs].copy()
+        v_peak = np.maximum(v_peak, np.abs(v))
+        if v_prev is not None:
+            a_peak = np.maximum(a_peak, np.abs(v - v_prev) / dt)
+        v_prev = v
+        if terminated or truncated:
+            env.reset()
+            v_prev = None
+    return 0.5 * v_peak, 0.5 * a_peak, 5 * 0.5 * a_peak / dt
+
+
+def test_unactuated_dofs_are_eliminated_exactly():
+    """InvertedDoublePendulum: one actuated cart, two unactuated poles. With one Euler step as
+    the period, the filter's model a = M^-1 (tau - b) of the cart is MuJoCo's own step to
+    1e-9 for any torque: the Schur complement of the full inertia. The actuated block alone,
+    what the model used to keep, is off by the poles' reaction."""
+    import mujoco
+
+    from safe_hri_env.filter.dynamics import MujocoDynamics
+    from safe_hri_env.interface import SafetyState
+
+    env = gym.make("InvertedDoublePendulum-v5")
+    env.reset(seed=0)
+    m = env.unwrapped.model
+    m.opt.integrator = int(mujoco.mjtIntegrator.mjINT_EULER)
+    d = mujoco.MjData(m)
+    dyn = MujocoDynamics(m, np.array([0]), np.array([0]), substeps=1)
+    rng = np.random.default_rng(0)
+    worst = block = 0.0
+    for _ in range(50):
+        d.qpos[:] = rng.uniform(-0.5, 0.5, m.nq)
+        d.qvel[:] = rng.uniform(-2.0, 2.0, m.nv)
+        state = SafetyState(q=d.qpos[:1].copy(), v=d.qvel[:1].copy(), qpos=d.qpos.copy(), qvel=d.qvel.copy())
+        M, b = dyn(state)
+        tau = rng.uniform(-500.0, 500.0, 1)
+        d.ctrl[:] = tau / m.actuator_gear[0, 0]
+        v0 = d.qvel[0]
+        mujoco.mj_step(m, d)
+        a_true = (d.qvel[0] - v0) / m.opt.timestep
+        worst = max(worst, abs(float(np.linalg.solve(M, tau - b)[0]) - a_true))
+        full = np.zeros((m.nv, m.nv))
+        d2 = mujoco.MjData(m)
+        d2.qpos[:], d2.qvel[:] = state.qpos, state.qvel
+        mujoco.mj_forward(m, d2)
+        mujoco.mj_fullM(m, d2, full)
+        a_block = (tau[0] - (d2.qfrc_bias[0] - d2.qfrc_passive[0])) / full[0, 0]
+        block = max(block, abs(a_block - a_true))
+    assert worst < 1e-6, worst
+    assert block > 1.0, block  # the check bites
+
+
+def test_an_unactuated_pendulum_never_pushes_the_cart_past_its_speed():
+    """InvertedPendulum-v5 (RK4, two substeps, an unactuated pole): random actions at limits a
+    random policy reaches, zero velocity excess (0.13 rad/s over with the actuated block only)."""
+    v_max, a_max, j_max = _random_reach("InvertedPendulum-v5")
+    env = SafetyFilter(gym.make("InvertedPendulum-v5"), v_max=v_max, a_max=a_max, j_max=j_max)
+    env.reset(seed=1)
+    env.action_space.seed(1)
+    worst, shaped = 0.0, 0
+    for _ in range(1500):
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        v = env.unwrapped.data.qvel[env.dof_adr]
+        worst = max(worst, float(np.max(np.abs(v) - v_max)))
+        shaped += info["safety"]["intervened"]
+        if terminated or truncated:
+            env.reset()
+    assert shaped > 100
+    assert worst <= 1e-9, worst

@@ -31,6 +31,7 @@ directions: the filter prefers to change the motion of light links.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 
@@ -54,6 +55,7 @@ SOFT_SLACK_CURVATURE = 1.0  # quadratic term on the soft-row slacks (strict conv
 SLACK_TOL = 1e-9  # a solution using more slack than this counts as relaxed
 #: long periods: a command this close to a viability bound [rad/s^2] gets its own drift (`_reanchored`)
 DRIFT_BAND = 0.5
+DRIFT_BAND_SHARE = 0.1  # ... or this share of its acceleration limit, if larger
 RECOVERY_FRACTION = 0.05  # a joint this far past its velocity limit (relative) has been knocked
 RECOVERY_TORQUE_SHARE = 0.5  # share of the torque limit a recovering joint brakes with
 RECOVERY_POSITION = 1e-3  # [rad] a joint this far past its position limit, moving out, has been pushed
@@ -302,22 +304,27 @@ class FilterCore:
         return Outcome(np.clip(z[: qp.n], step.tau_lo, step.tau_hi), lo, hi, slack=qp.slack(z), jerk_dropped=True)
 
     def _reanchored(self, step: Prepared, raw, out: Outcome) -> Outcome:
-        """Long periods: the position drift was predicted for last step's torque; near a
-        viability bound, predict it for `out`'s torque instead (`period_drift`) and, if the
-        bounds it gives exclude that torque, solve again under them. The drift's dependence
-        on the torque is second order, so one correction suffices (docs/design.md)."""
-        drift_of = getattr(self.dynamics, "period_drift", None)
+        """Long periods: the period model was anchored on last step's torque. Near a viability
+        bound, anchor it on `out`'s torque instead (`dynamics.reanchor`: the position drift,
+        and for MuJoCo's model the bias too) and, if the bounds it gives exclude that torque,
+        solve again under them. What is left depends on the torque at second order, so one
+        correction suffices (docs/design.md)."""
+        reanchor = getattr(self.dynamics, "reanchor", None)
         ctx = step.ctx
-        if drift_of is None or ctx.drift is None or self._recovering.any():
+        if reanchor is None or ctx.drift is None or self._recovering.any():
             return out
         a = step.Minv @ (out.tau - step.b)
-        if not ((a >= step.hi - DRIFT_BAND).any() or (a <= step.lo + DRIFT_BAND).any()):
+        band = np.maximum(DRIFT_BAND, DRIFT_BAND_SHARE * self.limits.a_max)
+        if not ((a >= step.hi - band).any() or (a <= step.lo + band).any()):
             return out
-        drift = drift_of(ctx.state, out.tau)
+        b, drift = reanchor(ctx.state, out.tau)
         if drift is None:
             return out
         self.counts["reanchored"] += 1
         lo, hi = viable_bounds_unchecked(ctx.state.q + drift, ctx.state.v, ctx.a_prev, self.limits, ctx.dt, ctx.c)
+        if b is not None:
+            step = dataclasses.replace(step, ctx=dataclasses.replace(ctx, b=b, drift=drift), lo=lo, hi=hi)
+            a = step.Minv @ (out.tau - step.b)
         tol = self.tol
         if (lo > hi).any() or ((a >= lo - tol * (1 + np.abs(lo))).all() and (a <= hi + tol * (1 + np.abs(hi))).all()):
             return out

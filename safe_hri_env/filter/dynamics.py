@@ -70,18 +70,67 @@ def period_model(M, b0, D, v, h: float, n: int, implicit: bool):
     return T * Ginv, b0 - Ginv @ ((Phi - np.eye(k)) @ v)
 
 
+FD_STEP = 1e-4  # relative torque step of MujocoDynamics' finite-difference slope
+
+
+def _can_touch(m: mujoco.MjModel, moved: np.ndarray) -> bool:
+    """Some geom of the bodies in `moved` can collide with a geom of another body."""
+    ct, ca, body = m.geom_contype, m.geom_conaffinity, m.geom_bodyid
+    mine = np.flatnonzero(moved[body])
+    for g in mine:
+        hit = ((ct[g] & ca) | (ca[g] & ct)) != 0
+        hit &= body != body[g]
+        if hit.any():
+            return True
+    return False
+
+
 class MujocoDynamics:
-    """M and b of the actuated dofs from a private MjData copy of the env's model."""
+    """M and b of the actuated dofs from a private MjData copy of the env's model.
 
-    supports_anchor = False
+    Dofs no actuator drives (unactuated joints, a floating base) are eliminated exactly: they
+    accelerate under their own bias and passive forces only, so the actuated joints see the
+    Schur complement of the full inertia (module doc of `MujocoDynamics.__call__`). Contacts
+    are not in the model."""
 
-    def __init__(self, model: mujoco.MjModel, dofs: np.ndarray, qpos_adr: np.ndarray, substeps: int = 1):
+    #: anchored on a rollout of MuJoCo itself (contacts off) when the period is not one Euler step
+    supports_anchor = True
+    drift: np.ndarray | None = None
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        dofs: np.ndarray,
+        qpos_adr: np.ndarray,
+        substeps: int = 1,
+        gear: np.ndarray | None = None,
+        c: float = 0.5,
+    ):
         self.model = model
         self.data = mujoco.MjData(model)
+        self._roll = mujoco.MjData(model)
+        self._gear = np.ones(len(dofs)) if gear is None else np.asarray(gear, float)
+        self._c = float(c)
+        hi = np.where(model.actuator_ctrllimited, model.actuator_ctrlrange[:, 1], np.inf) * self._gear
+        lo = np.where(model.actuator_ctrllimited, model.actuator_ctrlrange[:, 0], -np.inf) * self._gear
+        self._tau_hi = np.maximum(hi, lo)
+        rk4 = int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4)
+        # bodies the actuated joints move: themselves and their subtrees
+        moved = np.zeros(model.nbody, bool)
+        actuated = set(np.asarray(dofs).tolist())
+        moved[model.jnt_bodyid[[j for j in range(model.njnt) if model.jnt_dofadr[j] in actuated]]] = True
+        for b in range(1, model.nbody):  # parents come before children
+            moved[b] |= moved[model.body_parentid[b]]
+        # anchoring only where the arm can never touch anything: through contacts it was
+        # measured worse than the frozen model (Pusher-v5: 0.019 rad past the range against 0)
+        self._anchor = (int(substeps) > 1 or rk4) and not _can_touch(model, moved)
         self.dofs, self.qpos_adr = np.asarray(dofs), np.asarray(qpos_adr)
         self._full = np.zeros((model.nv, model.nv))
         self._damping = model.dof_damping[self.dofs].copy()
         self._h, self._n, self._implicit = model.opt.timestep, int(substeps), implicit_damping(model)
+        #: the dofs no actuator drives (a pendulum's pole, a swimmer's free body, a floating base)
+        self.others = np.setdiff1d(np.arange(model.nv), self.dofs)
+        self._other_damping = model.dof_damping[self.others].copy()
 
     def __call__(self, state: SafetyState, tau_nom=None):
         d = self.data
@@ -94,14 +143,72 @@ class MujocoDynamics:
         mujoco.mj_fwdPosition(self.model, d)
         mujoco.mj_fwdVelocity(self.model, d)
         mujoco.mj_fullM(self.model, d, self._full)
-        idx = np.ix_(self.dofs, self.dofs)
-        M = self._full[idx]
+        a, u = self.dofs, self.others
+        M = self._full[np.ix_(a, a)]
         # passive = -D v + springs...: keep what is not damping in b0
-        b0 = d.qfrc_bias[self.dofs] - d.qfrc_passive[self.dofs] - self._damping * v
-        # no anchoring here (supports_anchor is False): anchoring on a MuJoCo rollout, with a
-        # finite-difference slope, was measured *worse* on Pusher-v5 (0.019 rad past the
-        # range vs 0 frozen), likely through contacts inside the rollout
-        return period_model(M, b0, self._damping, v, self._h, self._n, self._implicit)
+        b0 = d.qfrc_bias[a] - d.qfrc_passive[a] - self._damping * v
+        if u.size:
+            # the unactuated dofs move with no applied force: M_ua a_a + M_uu a_u + b_u = 0, so
+            # the actuated ones see the Schur complement M_aa - M_au M_uu^-1 M_ua and the bias
+            # b_a - M_au M_uu^-1 b_u (b_u with all its passive forces, damping included)
+            M_au = self._full[np.ix_(a, u)]
+            b_u = d.qfrc_bias[u] - d.qfrc_passive[u]
+            M_uu = self._full[np.ix_(u, u)]
+            if self._implicit:  # MuJoCo's Euler damps every dof implicitly: (M + h D) a = ...
+                M_uu = M_uu + self._h * np.diag(self._other_damping)
+            X = np.linalg.solve(M_uu, np.column_stack([M_au.T, b_u]))
+            M = M - M_au @ X[:, :-1]
+            M = 0.5 * (M + M.T)
+            b0 = b0 - M_au @ X[:, -1]
+        M_eff, b_eff = period_model(M, b0, self._damping, v, self._h, self._n, self._implicit)
+        self.drift = None
+        if tau_nom is None or not self._anchor:
+            return M_eff, b_eff
+        # anchored (arms that cannot touch anything): slope and offset from rollouts of MuJoCo
+        # itself (its integrator, substeps, damping, RK4), exact for tau_nom
+        tau_nom = np.asarray(tau_nom, float)
+        a_nom, self.drift = self._rollout(state, tau_nom)
+        # the slope of the period's mean acceleration in the torque, by forward differences of
+        # the same rollout (the frozen M_eff misses what moves inside the period)
+        eps = FD_STEP * np.maximum(1.0, np.abs(tau_nom))
+        eps = np.where(tau_nom + eps > self._tau_hi, -eps, eps)  # stay inside ctrlrange (clamped)
+        J = np.empty((len(self.dofs), len(self.dofs)))
+        for k in range(len(self.dofs)):
+            t = tau_nom.copy()
+            t[k] += eps[k]
+            J[:, k] = (self._rollout(state, t)[0] - a_nom) / eps[k]
+        M_eff = np.linalg.inv(J)
+        self._M_eff = M_eff
+        return M_eff, tau_nom - M_eff @ a_nom
+
+    def reanchor(self, state: SafetyState, tau: np.ndarray):
+        """(bias, position drift) of the model anchored on `tau` instead, same slope; call after
+        `__call__` on the same state."""
+        if not self._anchor:
+            return None, None
+        a, drift = self._rollout(state, tau)
+        return np.asarray(tau, float) - self._M_eff @ a, drift
+
+    def _rollout(self, state: SafetyState, tau) -> tuple[np.ndarray, np.ndarray]:
+        """(mean acceleration, position drift) of the actuated dofs over one period of MuJoCo
+        steps with the controls giving `tau` held, contacts off."""
+        m, r = self.model, self._roll
+        src = self.data  # holds the state (set in __call__)
+        r.qpos[:], r.qvel[:], r.time = src.qpos, src.qvel, 0.0
+        if m.na:
+            r.act[:] = 0.0
+        r.ctrl[:] = np.asarray(tau, float) / self._gear
+        flags = m.opt.disableflags
+        m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        try:
+            for _ in range(self._n):
+                mujoco.mj_step(m, r)
+        finally:
+            m.opt.disableflags = flags
+        q0, v0 = state.q, state.v
+        T = self._n * self._h
+        a = (r.qvel[self.dofs] - v0) / T
+        return a, r.qpos[self.qpos_adr] - q0 - T * v0 - self._c * T * T * a
 
 
 class PinocchioDynamics:
@@ -218,6 +325,10 @@ class PinocchioDynamics:
         if jac is not None:
             M_eff = np.linalg.inv(jac)  # not symmetric: Coriolis and damping act in the period
         return M_eff, tau_nom - M_eff @ a_nom
+
+    def reanchor(self, state: SafetyState, tau: np.ndarray):
+        """(None: the bias is kept, the position drift [rad] of a period with `tau` held)."""
+        return None, self.period_drift(state, tau)
 
     def period_drift(self, state: SafetyState, tau: np.ndarray) -> np.ndarray | None:
         """The position drift [rad] of one period with the total torque `tau` held (module

@@ -221,7 +221,14 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if kind == "auto":
             kind = "pinocchio" if spec.robot is not None else "mujoco"
         if kind == "mujoco":
-            return MujocoDynamics(m, self.dof_adr, self.qpos_adr, substeps=base.frame_skip)
+            return MujocoDynamics(
+                m,
+                self.dof_adr,
+                self.qpos_adr,
+                substeps=base.frame_skip,
+                gear=self.gear,
+                c=discrete_c(m, base.frame_skip),
+            )
         kwargs = dict(
             mj_model=m,
             substeps=base.frame_skip,
