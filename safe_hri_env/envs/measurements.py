@@ -64,6 +64,14 @@ class Contacts:
         return self.f_human > 0.0 or self.f_wall > 0.0
 
 
+def _toward(pair: Pair) -> np.ndarray:
+    """The direction from the robot toward the obstacle (unnormalised). Apart, it runs from the
+    robot's closest point to the obstacle's; penetrating, `mj_geomDistance`'s two points lie
+    each inside the other geom, so that vector points out of the obstacle and is reversed."""
+    n = pair.other_point - pair.robot_point
+    return -n if pair.distance < 0.0 else n
+
+
 class Measurements:
     """Distances, contacts and energies of the cell's current simulator state.
 
@@ -170,9 +178,9 @@ class Measurements:
         sc = self.scene
         out = []
         for p in self._cached_pairs():
-            n = p.other_point - p.robot_point
+            n = _toward(p)
             nn = np.linalg.norm(n)
-            if nn < TOUCHING:  # touching or penetrating: from the robot body's centre instead
+            if nn < TOUCHING:  # touching: from the robot body's centre instead
                 n = p.other_point - sc.data.xpos[p.robot_body]
                 nn = np.linalg.norm(n)
             normal = n / nn if nn > 1e-12 else np.zeros(3)
@@ -266,7 +274,7 @@ class Measurements:
         """(distance [m], signed kinetic energy toward the other side [J]) of a close pair."""
         if pair is None:
             return DISTANCE_CAP, 0.0
-        n = pair.other_point - pair.robot_point
+        n = _toward(pair)
         nn = np.linalg.norm(n)
         ke = self.kinetic_energy_toward(pair.robot_geom, pair.robot_point, n / nn) if nn > TOUCHING else 0.0
         return min(pair.distance, DISTANCE_CAP), ke

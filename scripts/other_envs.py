@@ -1,0 +1,93 @@
+"""SafetyFilter on Gymnasium's MuJoCo v5 envs, at limits a random policy reaches.
+
+    python scripts/other_envs.py [ENV_ID ...]      # default: the nine joint-actuated v5 envs
+
+For each env: an unfiltered random run (1500 steps, seed 0) gives the peak joint speeds and
+accelerations; the limits are half of them, jerk 5 a_max / dt. Then 1500 random steps (seed 1)
+go through `SafetyFilter(gym.make(ID), v_max=..., a_max=..., j_max=...)`. Printed: the worst
+excess over the model's joint ranges and over v_max, measured in the simulator, and the
+filter's statuses. Table in docs/results.md ("The safety filter").
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+
+from safe_hri_env import SafetyFilter
+
+ENVS = [
+    "Reacher-v5",
+    "InvertedPendulum-v5",
+    "InvertedDoublePendulum-v5",
+    "Swimmer-v5",
+    "Pusher-v5",
+    "HalfCheetah-v5",
+    "Hopper-v5",
+    "Walker2d-v5",
+    "Ant-v5",
+]
+
+
+def random_reach(name: str, steps: int = 1500):
+    env = gym.make(name)
+    dofs = SafetyFilter(gym.make(name), v_max=1.0, a_max=1.0, j_max=1.0).dof_adr
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    dt = env.unwrapped.dt
+    v_peak, a_peak, v_prev = 0.0, 0.0, None
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        v = env.unwrapped.data.qvel[dofs].copy()
+        v_peak = np.maximum(v_peak, np.abs(v))
+        if v_prev is not None:
+            a_peak = np.maximum(a_peak, np.abs(v - v_prev) / dt)
+        v_prev = v
+        if terminated or truncated:
+            env.reset()
+            v_prev = None
+    return 0.5 * v_peak, 0.5 * a_peak, 2.5 * a_peak / dt
+
+
+def filtered_run(name: str, steps: int = 1500):
+    v_max, a_max, j_max = random_reach(name)
+    env = SafetyFilter(gym.make(name), v_max=v_max, a_max=a_max, j_max=j_max)
+    m = env.unwrapped.model
+    jids = [m.joint(j).id for j in env.joint_names]
+    rng = np.array([m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf) for j in jids], float)
+    env.reset(seed=1)
+    env.action_space.seed(1)
+    wq = wv = 0.0
+    statuses: dict = {}
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        d = env.unwrapped.data
+        q, v = d.qpos[env.qpos_adr], d.qvel[env.dof_adr]
+        wq = max(wq, float(np.max(q - rng[:, 1])), float(np.max(rng[:, 0] - q)))
+        wv = max(wv, float(np.max(np.abs(v) - v_max)))
+        s = info["safety"]["status"]
+        statuses[s] = statuses.get(s, 0) + 1
+        if terminated or truncated:
+            env.reset()
+    anchored = bool(getattr(env.core.dynamics, "_anchor", False))
+    return wq, wv, float(np.mean(v_max)), statuses, anchored
+
+
+def main():
+    warnings.filterwarnings("ignore")  # envs that start at a range's end warn at every reset
+    names = sys.argv[1:] or ENVS
+    print("| env | anchored | q excess [rad] | v excess [rad/s] (mean v_max) | statuses |")
+    print("|---|---|---|---|---|")
+    for name in names:
+        wq, wv, vm, st, anchored = filtered_run(name)
+        print(
+            f"| {name} | {'yes' if anchored else 'no (arm can touch)'} | {max(wq, 0):.2g} | {max(wv, 0):.2g} ({vm:.2g}) | {st} |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
