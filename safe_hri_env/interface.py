@@ -139,7 +139,8 @@ class SafetySpec:
     physics substep; obstacle_kinds: the kinds of solid obstacle (other than the human) the
     env reports hazards for, which the filter's default `ObstacleLimit` bounds; hazard_kinds:
     every kind of hazard the env reports in its present configuration (the human if there is
-    one, and the obstacle kinds).
+    one, and the obstacle kinds); tool_bodies: the robot bodies that touch the task's
+    stations by design (the tool, with the box it holds).
     """
 
     joint_names: tuple[str, ...]
@@ -151,6 +152,7 @@ class SafetySpec:
     gravity_compensation: bool = False
     obstacle_kinds: tuple[str, ...] = ()
     hazard_kinds: tuple[str, ...] = ()
+    tool_bodies: tuple[str, ...] = ()
 
 
 def simulator_stamp(data) -> tuple:

@@ -126,6 +126,10 @@ def test_the_users_own_wall_law_replaces_the_default_obstacle_rows_for_the_wall(
         gym.make("SafeHRI-PickPlace-v0", scenario="wall"), constraints=[KineticEnergyLimit(kinds=("human", "wall"))]
     )
     default = [c for c in env.core.constraints if isinstance(c, ObstacleLimit)]
-    assert len(default) == 1 and "wall" not in default[0].kinds and "table" in default[0].kinds
+    kinds = [k for c in default for k in c.kinds]
+    assert "wall" not in kinds and "table" in kinds and "station" in kinds, kinds
+    # the stations bound every body but the tool, which places the box on them
+    (stations,) = [c for c in default if "station" in c.kinds]
+    assert stations.except_bodies == env.safety_spec.tool_bodies == ("suction_cup",)
     none = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="wall"), obstacles=False)
     assert not any(isinstance(c, ObstacleLimit) for c in none.core.constraints)

@@ -44,6 +44,8 @@ class ObstacleLimit(KineticEnergyLimit):
         e_safe, k, d_safe, d_max: the law, as in `KineticEnergyLimit` ([J], [N], [m], [m]).
         f_max: largest force [N] a command may press with on an obstacle within `d_contact` [m]
             (inf, the default: no pressing rows).
+        except_bodies: robot bodies left out (the filter's default station rows leave out the
+            tool, which carries the box onto its stations).
     """
 
     name = "obstacles"
@@ -58,6 +60,7 @@ class ObstacleLimit(KineticEnergyLimit):
         d_max: float = OBSTACLE_D_MAX,
         f_max: float = OBSTACLE_F_MAX,
         d_contact: float = OBSTACLE_D_CONTACT,
+        except_bodies=(),
     ):
         kinds = tuple(kinds)
         if not kinds or not all(isinstance(k_, str) for k_ in kinds):
@@ -70,6 +73,10 @@ class ObstacleLimit(KineticEnergyLimit):
             raise InvalidConstraintError(f"need 0 <= d_contact <= d_max [m], got {d_contact!r}")
         super().__init__(e_safe=e_safe, k=k, d_safe=d_safe, d_max=d_max, kinds=kinds)
         self.f_max, self.d_contact = float(f_max), float(d_contact)
+        self.except_bodies = tuple(except_bodies)
+
+    def pairs(self, hazards) -> list:
+        return [hz for hz in super().pairs(hazards) if hz.body not in self.except_bodies]
 
     def compute(self, ctx: StepContext) -> Constraint:
         energy = super().compute(ctx)

@@ -196,6 +196,7 @@ class CellEnv(MujocoEnv):
             gravity_compensation=bool(self.gravity_compensation),
             obstacle_kinds=self.measurements.obstacle_kinds,
             hazard_kinds=self.measurements.hazard_kinds,
+            tool_bodies=("suction_cup",),
         )
 
     def safety_state(self) -> SafetyState:

@@ -108,7 +108,8 @@ class PickPlaceEnv(CellEnv, EzPickle):
     # -- gym API ---------------------------------------------------------------------
     def step(self, action):
         a = self._advance(action)
-        event = self.task.update(self.ee_pos, self.dt)
+        landed = self.grasped and self.measurements.contacts().by_kind.get("station", 0.0) > 0.0
+        event = self.task.update(self.ee_pos, self.dt, landed)
         if event == "release":
             self.set_grasp(False)
         elif event == "grasp" and self.scene.can_grasp():

@@ -112,9 +112,13 @@ class PickPlaceTask:
             self._reference = ref
         return self._reference
 
-    def update(self, ee_pos: np.ndarray, dt: float) -> str | None:
+    def update(self, ee_pos: np.ndarray, dt: float, landed: bool = False) -> str | None:
         """Advance by dt [s] given the measured end-effector position.
 
+        `landed`: the held object rests on a station. The last segment (the descent onto the
+        place station) also ends there once its time is up, as a real placement releases on
+        contact: a box held a little lower than nominal (the grasp is a compliant weld) lands
+        before the end effector reaches the nominal end, which then is never reached.
         Returns "release" when the object must be released at the goal, "grasp" when it
         must be grasped for the next carry, else None.
         """
@@ -127,7 +131,8 @@ class PickPlaceTask:
             return None
         self.t_segment += dt
         done = self.t_segment >= self.duration
-        if done and np.linalg.norm(ee_pos - self.end) < self.config.reach_tolerance:
+        reached = np.linalg.norm(ee_pos - self.end) < self.config.reach_tolerance
+        if done and (reached or (landed and self.segment == 2)):
             if self.segment < 2:
                 self.segment += 1
                 self._set_segment()

@@ -73,7 +73,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             one the filter works on (e.g. `wrappers.sensors.DistanceNoise`); None: exact.
         obstacles: the default rows that keep every robot body and the held object off the
             env's solid obstacles (`SafetySpec.obstacle_kinds`: table, stations, wall): "auto"
-            (an `ObstacleLimit` on those kinds none of `constraints` bounds already), an
+            (`ObstacleLimit`s on those kinds none of `constraints` bounds already; the
+            stations bound every body but the tool, `SafetySpec.tool_bodies`), an
             `ObstacleLimit` of your own, or False (none: e.g. to reproduce the thesis'
             configurations exactly).
     """
@@ -156,7 +157,14 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(f"obstacles must be 'auto', False or an ObstacleLimit, got {obstacles!r}")
         covered = {kind for con in constraints for kind in getattr(con, "kinds", ())}
         kinds = tuple(k for k in spec.obstacle_kinds if k not in covered)
-        return [ObstacleLimit(kinds=kinds)] if kinds else []
+        # the tool and its box must touch the stations to pick and place: there the rows bound
+        # the arm's links only (bounding the tool too slowed placing by 14 % and let the
+        # contact whip the wrist: docs/results.md)
+        rest, stations = tuple(k for k in kinds if k != "station"), "station" in kinds
+        out = [ObstacleLimit(kinds=rest)] if rest else []
+        if stations:
+            out.append(ObstacleLimit(kinds=("station",), except_bodies=spec.tool_bodies))
+        return out
 
     def _setup_joints(self, m: mujoco.MjModel, spec: SafetySpec) -> None:
         self.joint_names = list(spec.joint_names)
