@@ -89,12 +89,13 @@ def attack(env_id: str, scenario: str, frame_skip: int, policy: str, steps: int,
         status = info["safety"]["status"]
         out["relaxed"] += status == "relaxed"
         out["fallback"] += status == "fallback"
-        forces, energies = info["contact_force_by_obstacle"], info["kinetic_energy_toward_obstacle"]
+        forces, meas = info["contact_force_by_obstacle"], base.measurements
         for kind in IMPACT_KINDS:
             if kind == "human":
                 force, ke = info["contact_force_human"], info["kinetic_energy_toward_human"]
             else:
-                force, ke = forces.get(kind, 0.0), energies.get(kind, 0.0)
+                force = forces.get(kind, 0.0)
+                ke = meas.energy_toward(meas.closest(kind))[1] if kind in meas.hazard_kinds else 0.0
             if force > 0.0 and not touching[kind]:
                 impacts[kind].append(max(ke_prev[kind], ke))
             touching[kind] = force > 0.0

@@ -58,7 +58,8 @@ def _seek_obstacles(filtered: bool, frame_skip: int, steps: int, kinds=("table",
         wv = max(wv, np.max(base.v - L.v_max), np.max(L.v_min - base.v))
         for kind in kinds:
             force = info["contact_force_by_obstacle"].get(kind, 0.0)
-            ke = info["kinetic_energy_toward_obstacle"].get(kind, 0.0)
+            meas = base.measurements
+            ke = meas.energy_toward(meas.closest(kind))[1] if kind in meas.hazard_kinds else 0.0
             if force > 0.0 and not touching.get(kind, False):
                 onsets.append(max(ke, ke_prev.get(kind, 0.0)))
             touching[kind], ke_prev[kind] = force > 0.0, ke

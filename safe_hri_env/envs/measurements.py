@@ -22,6 +22,7 @@ from safe_hri_env.robot.kinematics import IMMOBILE
 from safe_hri_env.robot.limits import JointLimits
 
 DISTANCE_CAP = 10.0  # distances are reported up to this [m]; beyond, "far"
+INFO_KINDS = ("human", "wall")  # the kinds the step info reports distances and energies for
 TOUCHING = 1e-9  # closest points closer than this [m]: the pair touches or penetrates
 LIMIT_TOL = 1e-9  # torque asked beyond its limit by more than this [N m] counts as excess
 
@@ -86,19 +87,26 @@ class Measurements:
         others = [(int(g), "human") for g in scene.human_geoms] if scenario.has_human else []
         self._others = others + scene.obstacles()
         self._kind_of = dict(self._others)  # geom -> obstacle kind
+        # two groups of pairs, each computed when first asked for in a state: what the step
+        # info reports (the human, the wall) and the other obstacles (table, stations), which
+        # only the filter's hazards need (an unfiltered env does not pay for them)
+        self._groups = (
+            [(g, k) for g, k in self._others if k in INFO_KINDS],
+            [(g, k) for g, k in self._others if k not in INFO_KINDS],
+        )
         #: the kinds of obstacle other than the human the cell measures distances to
         self.obstacle_kinds = tuple(dict.fromkeys(kind for _, kind in scene.obstacles()))
         #: every kind of hazard reported: the human (if any) and the obstacles
         self.hazard_kinds = tuple(dict.fromkeys(kind for _, kind in self._others))
         self._stamp: tuple | None = None
-        self._pairs: list[Pair] | None = None
+        self._pairs: list[list[Pair] | None] = [None, None]
         self._contacts: Contacts | None = None
 
     def current(self) -> Measurements:
         """Validate the cache against the simulator state (the public methods do)."""
         stamp = simulator_stamp(self.scene.data)
         if stamp != self._stamp:
-            self._stamp, self._pairs, self._contacts = stamp, None, None
+            self._stamp, self._pairs, self._contacts = stamp, [None, None], None
         return self
 
     # -- distances ----------------------------------------------------------------------
@@ -106,18 +114,23 @@ class Measurements:
         """Closest pair per robot body and obstacle kind (within `DISTANCE_CAP`), cached."""
         return self.current()._cached_pairs()
 
-    def _cached_pairs(self) -> list[Pair]:
-        if self._pairs is None:
-            self._pairs = self._closest_pairs(DISTANCE_CAP)
-        return self._pairs
+    def _cached_pairs(self, kind: str | None = None) -> list[Pair]:
+        """The pairs of every kind, or of the group holding `kind`."""
+        groups = (0, 1) if kind is None else ((0,) if kind in INFO_KINDS else (1,))
+        out: list[Pair] = []
+        for i in groups:
+            pairs = self._pairs[i]
+            if pairs is None:
+                pairs = self._pairs[i] = self._closest_pairs(DISTANCE_CAP, self._groups[i])
+            out += pairs
+        return out
 
-    def _closest_pairs(self, max_distance: float) -> list[Pair]:
+    def _closest_pairs(self, max_distance: float, others: list) -> list[Pair]:
         """At most one pair per (robot body, kind); the held object counts as part of the
         cup. Exact distances (`mj_geomDistance`) are computed only for pairs whose bounding
         spheres could still beat the closest pair found so far for that body and kind."""
         sc = self.scene
         m, d = sc.model, sc.data
-        others = self._others
         if not others:
             return []
         robot = sc.robot_side_geoms()
@@ -158,7 +171,7 @@ class Measurements:
         return self.current()._closest(kind)
 
     def _closest(self, kind: str) -> Pair | None:
-        of_kind = [p for p in self._cached_pairs() if p.kind == kind]
+        of_kind = [p for p in self._cached_pairs(kind) if p.kind == kind]
         return min(of_kind, key=lambda p: p.distance) if of_kind else None
 
     def human_distance(self) -> float:
@@ -300,7 +313,6 @@ class Measurements:
             "distance_to_wall": float(wd),
             "kinetic_energy_toward_wall": float(wall_ke),
             "contact_force_by_obstacle": dict(c.by_kind),
-            "kinetic_energy_toward_obstacle": {k: self.energy_toward(self._closest(k))[1] for k in self.obstacle_kinds},
             "q_limit_exceeded": bool(np.any(q < lim.q_min) or np.any(q > lim.q_max)),
             "v_limit_exceeded": bool(np.any(v < lim.v_min) or np.any(v > lim.v_max)),
             "tau_applied": sc.data.qfrc_actuator[sc.qvel_idx].copy(),
