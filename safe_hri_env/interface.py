@@ -140,7 +140,8 @@ class SafetySpec:
     env reports hazards for, which the filter's default `ObstacleLimit` bounds; hazard_kinds:
     every kind of hazard the env reports in its present configuration (the human if there is
     one, and the obstacle kinds); tool_bodies: the robot bodies that touch the task's
-    stations by design (the tool, with the box it holds).
+    stations by design (the tool, with the box it holds); obstacle_range: the distance [m]
+    within which the obstacles other than the human and the wall are reported.
     """
 
     joint_names: tuple[str, ...]
@@ -153,6 +154,7 @@ class SafetySpec:
     obstacle_kinds: tuple[str, ...] = ()
     hazard_kinds: tuple[str, ...] = ()
     tool_bodies: tuple[str, ...] = ()
+    obstacle_range: float = float("inf")
 
 
 def simulator_stamp(data) -> tuple:

@@ -82,6 +82,8 @@ def test_constraints_that_cannot_act_are_refused_or_warned():
         ObstacleLimit(kinds=("human",))
     with pytest.raises(InvalidConstraintError, match="f_max"):
         ObstacleLimit(f_max=0.0)
+    with pytest.raises(ValueError, match=r"reports its obstacles within 0\.5 m"):
+        SafetyFilter(gym.make("SafeHRI-Reach-v0"), obstacles=False, constraints=[ObstacleLimit(d_max=1.0)])
 
 
 def test_position_servos_are_not_read_as_torque_motors():

@@ -26,10 +26,10 @@ from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit, equivalent_mass
 from safe_hri_env.exceptions import InvalidConstraintError
 
-#: defaults of the obstacle law: contact with at most 10 mJ, rising with 10 N from 2 cm, up to 1 m (with
-#: d_max 0.2 m the held box entered the zone faster than the law allows there; relaxed steps of the
-#: thesis controller in 30 s: 1834 at 0.2 m, 1725 at 1 m: most relax inside, where it cannot brake in time)
-OBSTACLE_E_SAFE, OBSTACLE_K, OBSTACLE_D_SAFE, OBSTACLE_D_MAX = 0.01, 10.0, 0.02, 1.0
+#: defaults of the obstacle law: contact with at most 10 mJ, rising with 10 N from 2 cm, up to 20 cm
+#: (the env reports the table and the stations within 0.5 m; longer laws placed faster but let the
+#: place contact push a joint out: docs/results.md)
+OBSTACLE_E_SAFE, OBSTACLE_K, OBSTACLE_D_SAFE, OBSTACLE_D_MAX = 0.01, 10.0, 0.02, 0.20
 #: pressing rows: within 5 mm of an obstacle; off by default (f_max = inf): at 1 kHz a 20 N bound
 #: *added* limit excesses under hostile torques (ObstacleSeeker, `free`: 0 -> 230 steps past a
 #: position limit in 3000; the arm may no longer let the held box's weight rest on the station)

@@ -21,7 +21,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from safe_hri_env.assets import asset_path
 from safe_hri_env.envs import human as human_mod
-from safe_hri_env.envs.measurements import Contacts, Measurements, Pair
+from safe_hri_env.envs.measurements import OBSTACLE_RANGE, Contacts, Measurements, Pair
 from safe_hri_env.envs.observation import OBS_SIZE, build_obs
 from safe_hri_env.envs.scenarios import Scenario
 from safe_hri_env.envs.scene import ARM_JOINTS, PAYLOAD_COM, PAYLOAD_SIDE, PHYSICS_STEP, Scene
@@ -197,6 +197,7 @@ class CellEnv(MujocoEnv):
             obstacle_kinds=self.measurements.obstacle_kinds,
             hazard_kinds=self.measurements.hazard_kinds,
             tool_bodies=("suction_cup",),
+            obstacle_range=OBSTACLE_RANGE,
         )
 
     def safety_state(self) -> SafetyState:

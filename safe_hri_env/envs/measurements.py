@@ -23,6 +23,7 @@ from safe_hri_env.robot.limits import JointLimits
 
 DISTANCE_CAP = 10.0  # distances are reported up to this [m]; beyond, "far"
 INFO_KINDS = ("human", "wall")  # the kinds the step info reports distances and energies for
+OBSTACLE_RANGE = 0.5  # the other obstacles (table, stations) are reported within this distance [m]
 TOUCHING = 1e-9  # closest points closer than this [m]: the pair touches or penetrates
 LIMIT_TOL = 1e-9  # torque asked beyond its limit by more than this [N m] counts as excess
 
@@ -121,7 +122,8 @@ class Measurements:
         for i in groups:
             pairs = self._pairs[i]
             if pairs is None:
-                pairs = self._pairs[i] = self._closest_pairs(DISTANCE_CAP, self._groups[i])
+                cap = DISTANCE_CAP if i == 0 else OBSTACLE_RANGE
+                pairs = self._pairs[i] = self._closest_pairs(cap, self._groups[i])
             out += pairs
         return out
 

@@ -152,6 +152,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if obstacles is False or obstacles is None:
             return []
         if isinstance(obstacles, ObstacleLimit):
+            _check_constraints([obstacles], spec)
             return [obstacles]
         if not (isinstance(obstacles, str) and obstacles == "auto"):
             raise ValueError(f"obstacles must be 'auto', False or an ObstacleLimit, got {obstacles!r}")
@@ -424,6 +425,11 @@ def _check_constraints(constraints: list, spec: SafetySpec) -> None:
             raise ValueError(
                 f"{type(con).__name__} needs the arm's kinematics, which this env does not hand the filter "
                 "(no robot model): it could never act here"
+            )
+        if isinstance(con, ObstacleLimit) and con.d_max > spec.obstacle_range:
+            raise ValueError(
+                f"ObstacleLimit d_max={con.d_max} m: this env reports its obstacles within "
+                f"{spec.obstacle_range} m only, so the law would stop there"
             )
         kinds = tuple(getattr(con, "kinds", ()))
         if not kinds:
