@@ -15,9 +15,10 @@ import warnings
 
 import gymnasium as gym
 import numpy as np
-from other_envs import ENVS, random_reach
+from other_envs import ENVS
 
 from safe_hri_env import SafetyFilter
+from safe_hri_env.evaluation import random_reach_limits
 
 
 def rate(env, actions) -> float:
@@ -40,7 +41,7 @@ def main():
     print("| env | unfiltered steps/s | filtered steps/s | filtered ÷ unfiltered |")
     print("|---|---|---|---|")
     for name in args.envs or ENVS:
-        v_max, a_max, j_max = random_reach(name)
+        v_max, a_max, j_max = random_reach_limits(name)
         plain = gym.make(name)
         filtered = SafetyFilter(gym.make(name), v_max=v_max, a_max=a_max, j_max=j_max)
         rng = np.random.default_rng(0)

@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from safe_hri_env import SafetyFilter
+from safe_hri_env.evaluation import random_reach_limits
 
 ENVS = [
     "Reacher-v5",
@@ -32,28 +33,8 @@ ENVS = [
 ]
 
 
-def random_reach(name: str, steps: int = 1500):
-    env = gym.make(name)
-    dofs = SafetyFilter(gym.make(name), v_max=1.0, a_max=1.0, j_max=1.0).dof_adr
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    dt = env.unwrapped.dt
-    v_peak, a_peak, v_prev = 0.0, 0.0, None
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        v = env.unwrapped.data.qvel[dofs].copy()
-        v_peak = np.maximum(v_peak, np.abs(v))
-        if v_prev is not None:
-            a_peak = np.maximum(a_peak, np.abs(v - v_prev) / dt)
-        v_prev = v
-        if terminated or truncated:
-            env.reset()
-            v_prev = None
-    return 0.5 * v_peak, 0.5 * a_peak, 2.5 * a_peak / dt
-
-
 def filtered_run(name: str, steps: int = 1500):
-    v_max, a_max, j_max = random_reach(name)
+    v_max, a_max, j_max = random_reach_limits(name)
     env = SafetyFilter(gym.make(name), v_max=v_max, a_max=a_max, j_max=j_max)
     m = env.unwrapped.model
     jids = [m.joint(j).id for j in env.joint_names]

@@ -75,27 +75,6 @@ def test_pickles_and_runs_in_sb3_subprocess_vec_env():
     venv.close()
 
 
-def _random_reach(name, steps=1500):
-    """Half the joint speed and acceleration a random policy reaches, jerk 5 a_max / dt."""
-    env = gym.make(name)
-    probe = SafetyFilter(gym.make(name), v_max=1.0, a_max=1.0, j_max=1.0)
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    dt, dofs = env.unwrapped.dt, probe.dof_adr
-    v_peak, a_peak, v_prev = 0.0, 0.0, None
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        v = env.unwrapped.data.qvel[dofs].copy()
-        v_peak = np.maximum(v_peak, np.abs(v))
-        if v_prev is not None:
-            a_peak = np.maximum(a_peak, np.abs(v - v_prev) / dt)
-        v_prev = v
-        if terminated or truncated:
-            env.reset()
-            v_prev = None
-    return 0.5 * v_peak, 0.5 * a_peak, 5 * 0.5 * a_peak / dt
-
-
 def test_unactuated_dofs_are_eliminated_exactly():
     """InvertedDoublePendulum: one actuated cart, two unactuated poles. With one Euler step as
     the period, the filter's model a = M^-1 (tau - b) of the cart is MuJoCo's own step to
@@ -139,7 +118,9 @@ def test_unactuated_dofs_are_eliminated_exactly():
 def test_an_unactuated_pendulum_never_pushes_the_cart_past_its_speed():
     """InvertedPendulum-v5 (RK4, two substeps, an unactuated pole): random actions at limits a
     random policy reaches, zero velocity excess (0.13 rad/s over with the actuated block only)."""
-    v_max, a_max, j_max = _random_reach("InvertedPendulum-v5")
+    from safe_hri_env.evaluation import random_reach_limits
+
+    v_max, a_max, j_max = random_reach_limits("InvertedPendulum-v5")
     env = SafetyFilter(gym.make("InvertedPendulum-v5"), v_max=v_max, a_max=a_max, j_max=j_max)
     env.reset(seed=1)
     env.action_space.seed(1)

@@ -241,15 +241,13 @@ class Measurements:
             if other in robot:
                 continue  # self-contact
             out.robot_in_contact = True
-            obstacle = self._kind_of.get(other)
-            kind = "human" if other in sc.geom_region else "wall" if other == sc.wall_geom else None
-            if kind is None and obstacle is None:
-                continue  # the object resting on the table, ...
+            kind = self._kind_of.get(other)
+            if kind is None:
+                continue  # e.g. the released object
             mujoco.mj_contactForce(m, d, i, f6)
             fn = abs(f6[0])
-            if obstacle is not None:
-                out.by_kind[obstacle] = out.by_kind.get(obstacle, 0.0) + fn
-            if kind is None:
+            out.by_kind[kind] = out.by_kind.get(kind, 0.0) + fn
+            if kind not in INFO_KINDS:
                 continue  # a station, the table
             # f6 is in the contact frame (rows of c.frame): the force geom1 exerts on geom2
             f = c.frame.reshape(3, 3).T @ f6[:3]

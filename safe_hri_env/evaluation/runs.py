@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from typing import Any
+
+import gymnasium as gym
 import numpy as np
 
 from safe_hri_env.envs.measurements import DISTANCE_CAP
 from safe_hri_env.evaluation.recorder import rollout
+from safe_hri_env.wrappers.adapter import MujocoAdapter
 from safe_hri_env.wrappers.safety_metrics import CONTACT_GRACE, ContactInduced
 
 
@@ -69,3 +73,30 @@ def summarize(series: dict, placements: int, counts: dict | None, obstacle: str 
     if counts:
         out.update({f"filter_{k}": v for k, v in counts.items()})
     return out
+
+
+def random_reach_limits(env_id: str, steps: int = 1500, seed: int = 0):
+    """(v_max, a_max, j_max) per actuated joint for a MuJoCo env without its own: half the
+    joint speeds and accelerations an unfiltered uniform-random policy reaches in `steps`
+    steps, jerk 5 a_max / dt. Limits a random policy does reach, so a test or benchmark at
+    them makes the filter act."""
+    env = gym.make(env_id)
+    base: Any = env.unwrapped  # a MuJoCo env: model, data, dt
+    dofs = MujocoAdapter(base).dof_adr
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    dt = base.dt
+    v_peak = a_peak = np.zeros(len(dofs))
+    v_prev = None
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        v = base.data.qvel[dofs].copy()
+        v_peak = np.maximum(v_peak, np.abs(v))
+        if v_prev is not None:
+            a_peak = np.maximum(a_peak, np.abs(v - v_prev) / dt)
+        v_prev = v
+        if terminated or truncated:
+            env.reset()
+            v_prev = None
+    env.close()
+    return 0.5 * v_peak, 0.5 * a_peak, 2.5 * a_peak / dt

@@ -18,7 +18,8 @@ directions: the filter prefers to change the motion of light links.
 1. pass-through: the raw torque satisfies every row: returned unchanged, no solve;
 2. strict: one QP; soft rows carry a slack with an exact L1 penalty (`slack_weight`) plus a
    small quadratic term, so they hold whenever they can. When a row of a constraint with
-   `drops_jerk` (the human's energy rows; not the obstacles') needs slack, the jerk limit is dropped for the step if that removes or shrinks the slack (thesis
+   `drops_jerk` (the human's energy rows; not the obstacles') needs slack, the jerk limit
+   is dropped for the step if that removes or shrinks the slack (thesis
    §3.7: jerk and energy rows can be incompatible), counted in ``counts["jerk_dropped"]``;
 3. relaxed (the viability bounds cross: the state left the kernel by model error; or the
    strict QP is infeasible): a QP without the energy rows minimises the viability slacks
@@ -102,6 +103,7 @@ class FilterCore:
             if not isinstance(con, ConstraintObject):
                 raise TypeError(f"{con!r} is not a ConstraintObject")
         self.viability = JointViability(limits)
+        self._drift_band = np.maximum(DRIFT_BAND, DRIFT_BAND_SHARE * limits.a_max)
         self._jerk_droppers = {con.name for con in self.constraints if con.soft and con.drops_jerk}
         self.dt, self.c, self.robot = float(dt), float(c), robot
         self.tau_box = (limits.tau_min, limits.tau_max) if tau_box is None else tau_box
@@ -314,7 +316,7 @@ class FilterCore:
         if reanchor is None or ctx.drift is None or self._recovering.any():
             return out
         a = step.Minv @ (out.tau - step.b)
-        band = np.maximum(DRIFT_BAND, DRIFT_BAND_SHARE * self.limits.a_max)
+        band = self._drift_band
         if not ((a >= step.hi - band).any() or (a <= step.lo + band).any()):
             return out
         b, drift = reanchor(ctx.state, out.tau)

@@ -19,7 +19,6 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from safe_hri_env.constraints.base import ConstraintObject
 from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
 from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.filter import FilterCore, FilterReport, MujocoDynamics, PinocchioDynamics, Prepared
@@ -418,10 +417,8 @@ def _check_action_space(env, base) -> None:
 def _check_constraints(constraints: list, spec: SafetySpec) -> None:
     """Constraints that could never act here are refused; those whose hazards are absent
     from the env's present configuration (a human limit in the `free` scenario) are warned of."""
-    for con in constraints:
-        if not isinstance(con, ConstraintObject):
-            raise TypeError(f"{con!r} is not a ConstraintObject")
-        if con.needs_robot and spec.robot is None:
+    for con in constraints:  # (FilterCore refuses what is not a ConstraintObject)
+        if getattr(con, "needs_robot", False) and spec.robot is None:
             raise ValueError(
                 f"{type(con).__name__} needs the arm's kinematics, which this env does not hand the filter "
                 "(no robot model): it could never act here"
