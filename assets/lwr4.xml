@@ -12,7 +12,9 @@
   <default>
     <default class="lwr">
       <joint type="hinge" limited="true" actuatorfrclimited="true" actuatorgravcomp="true"/>
-      <geom type="capsule" contype="1" conaffinity="2" group="0" rgba="1 0.45 0.05 1"
+      <!-- conaffinity 3: the links also collide with each other (MuJoCo skips a body and
+           its parent) -->
+      <geom type="capsule" contype="1" conaffinity="3" group="0" rgba="1 0.45 0.05 1"
             solref="0.01 1" solimp="0.9 0.95 0.001"/>
     </default>
   </default>
@@ -63,6 +65,13 @@
       </body>
     </body>
   </worldbody>
+  <contact>
+    <!-- the base is welded to the world, so MuJoCo's parent filter does not cover link 1 -->
+    <exclude body1="lwr_link_0" body2="lwr_link_1"/>
+    <!-- the capsules overestimate link 5's housing at the wrist: at a5's limits they overlap
+         the cup by 2 mm where the real flange clears it -->
+    <exclude body1="lwr_link_5" body2="suction_cup"/>
+  </contact>
   <actuator>
     <motor name="m_a1" joint="a1" gear="1" ctrlrange="-200 200"/>
     <motor name="m_a2" joint="a2" gear="1" ctrlrange="-200 200"/>

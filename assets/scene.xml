@@ -1,10 +1,12 @@
 <!-- Pick-and-place cell: the LWR4 (lwr4.xml) on a table, pick and place stations, a 5 kg
-     object held by a suction weld, a wall for the thesis obstacle cases O1/O2, and a
+     object the suction cup grasps, a wall for the thesis obstacle cases O1/O2, and a
      kinematic (mocap-driven) human made of capsules. Every human geom is named
      human_<ISO/TS 15066 region>_<part>; safe_hri_env.envs.human maps names to regions.
-     Collision classes: robot contype 1 / conaffinity 2; world (human, wall, table,
-     stations) contype 2 / conaffinity 1, so robot and world touch and the world does
-     not collide with itself; the object (contype 3 / conaffinity 3) touches both. -->
+     Collision classes: robot contype 1 / conaffinity 3 (its non-adjacent links collide);
+     world (human, wall, table, stations) contype 2 / conaffinity 1, so robot and world
+     touch and the world does not collide with itself; the object (contype 3 /
+     conaffinity 3) touches both. The env adds a body "payload" to the suction cup that
+     holds the object rigidly while it is grasped (safe_hri_env.envs.scene.load_model). -->
 <mujoco model="safe_hri_pick_place">
   <include file="lwr4.xml"/>
   <option timestep="0.001" integrator="Euler" cone="elliptic">
@@ -68,12 +70,7 @@
     </body>
   </worldbody>
   <contact>
-    <exclude body1="suction_cup" body2="object"/>
-    <exclude body1="lwr_link_7" body2="object"/>
     <!-- the robot's base is bolted onto the table -->
     <exclude body1="lwr_link_0" body2="table"/>
   </contact>
-  <equality>
-    <weld name="grasp" body1="suction_cup" body2="object" active="false" solref="0.002 1" solimp="0.99 0.999 0.001"/>
-  </equality>
 </mujoco>

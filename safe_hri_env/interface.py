@@ -157,10 +157,14 @@ class SafetySpec:
     obstacle_range: float = float("inf")
 
 
-def simulator_stamp(data) -> tuple:
-    """What identifies a MuJoCo simulator state (an `MjData`): time, joint state, mocap poses
-    and active equality constraints. Per-state caches are valid while it is unchanged."""
+def simulator_stamp(model, data) -> tuple:
+    """What identifies a MuJoCo simulator state: time, joint state, mocap poses, active
+    equality constraints, and the masses and contact classes of the model (an env may edit
+    them: a rigid grasp moves the payload into the arm). Per-state caches are valid while it
+    is unchanged."""
     return (
+        model.body_mass.tobytes(),
+        model.geom_contype.tobytes(),
         float(data.time),
         data.qpos.tobytes(),
         data.qvel.tobytes(),

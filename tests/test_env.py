@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 import safe_hri_env  # noqa: F401
 from safe_hri_env.envs import SCENARIOS, PickPlaceEnv
 from safe_hri_env.envs.human import REGIONS, region_of_geom
+from safe_hri_env.envs.scene import PAYLOAD_SIDE
 
 
 def test_check_env_passes():
@@ -148,3 +149,102 @@ def test_env_pickles_for_subprocess_vector_envs():
     clone = pickle.loads(pickle.dumps(env))
     assert clone.scenario == "human_random" and clone.frame_skip == 5
     assert clone.reset(seed=1)[0].tolist() == env.reset(seed=1)[0].tolist()
+
+
+def _acceleration_errors(env, steps, policy):
+    """Per step, |the filter's predicted joint acceleration - the simulator's| [rad/s^2] at
+    1 kHz, split by whether the box was held; steps touching anything (before or after) are
+    left out: contact forces are not in the filter's model."""
+    obs, _ = env.reset(seed=0)
+    base = env.unwrapped
+    errors: dict[bool, list] = {True: [], False: []}
+    for _ in range(steps):
+        rows = env.constraint_rows()
+        v0, held, touching = base.v, base.grasped, base.contacts().robot_in_contact
+        obs, *_, info = env.step(policy.predict(obs)[0])
+        tau = info["safety"]["action"] + rows.bias_offset
+        a_pred = rows.Minv @ (tau - rows.b)
+        if not (touching or base.contacts().robot_in_contact):
+            errors[held].append(float(np.max(np.abs(a_pred - (base.v - v0) / base.dt))))
+    return {k: np.array(v) for k, v in errors.items()}
+
+
+def test_held_box_is_the_rigid_payload_the_filter_models():
+    """The thesis controller carries the 5 kg box through the filter, placing it and picking
+    it up again: while it is held, the filter's prediction of the joint accelerations is as
+    exact as with nothing held (the compliant suction weld this replaced was off by up to
+    21.6 rad/s^2, 0.1 at the 99th percentile)."""
+    from policies import CartesianTracking
+    from safe_hri_env import SafetyFilter
+
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, max_episode_steps=10**6))
+    errors = _acceleration_errors(env, 7000, CartesianTracking(env))
+    assert env.unwrapped.task.placements >= 2, "the box was never placed: the test would prove nothing"
+    assert len(errors[True]) > 3000 and len(errors[False]) > 300
+    assert errors[True].max() < 1e-9, errors[True].max()
+    assert errors[True].max() < 10 * max(errors[False].max(), 1e-12)
+
+
+def test_release_hands_the_box_its_velocity_and_a_grasp_takes_it_where_it_is():
+    import mujoco
+
+    env = PickPlaceEnv(scenario="free", frame_skip=1)
+    env.reset(seed=0)
+    sc, m, d = env.scene, env.model, env.data
+    d.qvel[env.qvel_idx] = np.array([0.4, -0.3, 0.2, 0.5, -0.2, 0.6, 0.8])
+    mujoco.mj_forward(m, d)
+    moving = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, sc.payload_body, moving, 0)
+    pos, quat = d.xpos[sc.payload_body].copy(), d.xquat[sc.payload_body].copy()
+    env.set_grasp(False)
+    assert not env.grasped and m.body_mass[sc.payload_body] == 0.0
+    after = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, sc.object_body, after, 0)
+    np.testing.assert_allclose(after, moving, atol=1e-12)
+    np.testing.assert_allclose(d.xpos[sc.object_body], pos, atol=1e-12)
+    np.testing.assert_allclose(np.abs(d.xquat[sc.object_body] @ quat), 1.0, atol=1e-12)
+    # a grasp takes the free box where it is (the arm has moved on): same pose, the arm's velocity
+    d.qpos[env.qpos_idx] += 0.01
+    mujoco.mj_forward(m, d)
+    pos = d.xpos[sc.object_body].copy()
+    env.set_grasp(True)
+    np.testing.assert_allclose(sc.object_pos(), pos, atol=1e-12)
+    assert m.body_mass[sc.payload_body] == env.payload
+    # the parked object is out of the world while the box is held
+    assert m.geom_contype[sc.object_geom] == m.geom_conaffinity[sc.object_geom] == 0
+
+
+def test_held_box_and_links_collide_with_the_table_and_each_other():
+    """The table is solid to the arm and the held box; non-adjacent links, and the box and
+    a link, collide (a folded arm drives the box into link 1); the shipped poses touch
+    nothing."""
+    import mujoco
+
+    env = PickPlaceEnv(scenario="free", frame_skip=1)
+    env.reset(seed=0)
+    m, d, sc = env.model, env.data, env.scene
+    assert d.ncon == 0
+    ids = [m.joint(j).qposadr[0] for j in ("a1", "a2", "e1", "a3", "a4", "a5", "a6")]
+    d.qpos[ids] = [-0.09, 2.01, 2.74, 2.09, 0.24, -2.09, -2.01]  # the box folded into link 1
+    mujoco.mj_forward(m, d)
+    pairs = {frozenset((m.geom(c.geom1).name, m.geom(c.geom2).name)) for c in d.contact}
+    assert frozenset(("lwr_geom_1", "payload")) in pairs
+    assert env.contacts().by_kind.get("self", 0.0) > 0.0
+    # the tip put 1 cm lower than the box's bottom on the table top, between the stations:
+    # the box and the table touch
+    from safe_hri_env.envs.cell import home_configuration
+
+    d.qpos[ids] = home_configuration(env.robot_model, (0.5, 0.0, PAYLOAD_SIDE - 0.01))
+    mujoco.mj_forward(m, d)
+    touching = [c for c in d.contact if {c.geom1, c.geom2} == {sc.payload_geom, m.geom("table_top").id}]
+    assert touching and min(c.dist for c in touching) < -0.005
+    assert env.contacts().by_kind.get("table", 0.0) > 0.0
+    # and the links: the arm stretched down onto the table
+    env.set_grasp(False)
+    d.qpos[ids] = [0.0, -1.9, 0.0, 0.0, 0.0, 0.0, 0.0]
+    mujoco.mj_forward(m, d)
+    assert any(
+        m.geom(c.geom2).name.startswith("lwr_geom") or m.geom(c.geom1).name.startswith("lwr_geom")
+        for c in d.contact
+        if "table_top" in (m.geom(c.geom1).name, m.geom(c.geom2).name)
+    )

@@ -220,9 +220,10 @@ def test_a_controller_can_solve_under_the_rows_the_step_is_certified_against():
         CartesianTracking(gym.make("SafeHRI-PickPlace-v0"), filter_rows=True)
 
 
-def test_payload_is_modelled_where_the_grasp_welded_it():
+def test_payload_is_modelled_where_the_grasp_holds_it():
     """A re-grasp off-centre moves the payload: the filter models it there (its gravity torque
-    matches the simulator's arm + welded object), not at the nominal centre."""
+    and inertia match the simulator's arm with the rigidly held object), not at the nominal
+    centre."""
     from safe_hri_env.envs.scene import PAYLOAD_COM
 
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, payload=5.0))
@@ -238,10 +239,10 @@ def test_payload_is_modelled_where_the_grasp_welded_it():
     base.set_grasp(True)
     state = env.filter_state().replace(v=np.zeros(7))
     assert np.linalg.norm(base.payload_com - PAYLOAD_COM) > 0.015
-    # ground truth at rest: the arm's gravity plus the object's weight through its centre
-    jacp = np.zeros((3, m.nv))
-    mujoco.mj_jac(m, d, jacp, None, d.xipos[sc.object_body], sc.cup_body)
-    truth = d.qfrc_bias[base.qvel_idx] - jacp[:, base.qvel_idx].T @ (m.body_mass[sc.object_body] * m.opt.gravity)
+    # ground truth at rest: the simulator's gravity torque of the arm and the held payload
+    # (the held box is a body of the arm's tree; the free object is parked, massless to it)
+    assert m.body_mass[sc.payload_body] == 5.0
+    truth = d.qfrc_bias[base.qvel_idx]
     M, b = env.core.dynamics(state)
     np.testing.assert_allclose(b, truth, atol=1e-3)
     np.testing.assert_allclose(M, base.effective_mass_matrix(), atol=1e-4)

@@ -24,7 +24,7 @@ from safe_hri_env.envs import human as human_mod
 from safe_hri_env.envs.measurements import OBSTACLE_RANGE, Contacts, Measurements, Pair
 from safe_hri_env.envs.observation import OBS_SIZE, build_obs
 from safe_hri_env.envs.scenarios import Scenario
-from safe_hri_env.envs.scene import ARM_JOINTS, PAYLOAD_COM, PAYLOAD_SIDE, PHYSICS_STEP, Scene
+from safe_hri_env.envs.scene import ARM_JOINTS, PAYLOAD_COM, PAYLOAD_SIDE, PHYSICS_STEP, Scene, load_model
 from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.interface import Payload, SafetySpec, SafetyState, TaskPhase, TaskReference
 from safe_hri_env.robot import LWR4_LIMITS, RobotModel
@@ -107,21 +107,25 @@ class CellEnv(MujocoEnv):
         )
         self.scene = scene = Scene(self.model, self.data)
         self.qpos_idx, self.qvel_idx = scene.qpos_idx, scene.qvel_idx
+        # the mass edit also recomputes the constants MuJoCo derives from the masses at
+        # compile time (invweight0: the contacts' softness), for the object free and held
         scene.set_payload(self.payload)
         if not gravity_compensation:
             self.model.body_gravcomp[:] = 0.0
         scene.apply(scenario)
         if not furniture:
             scene.remove_furniture()
-        # the payload edit changes the object's mass: recompute the constants the constraint
-        # solver derives from the masses at compile time (invweight0), or the suction weld
-        # is solved with the XML's 5 kg object whatever the payload (measured: a 0.01 kg
-        # payload then pushed the arm off the filter's model by up to 12 rad/s^2)
-        mujoco.mj_setConst(self.model, self.data)
         self.robot_model = RobotModel.lwr4()  # the one model of the arm: the filter and policies fork it
         self.measurements = Measurements(scene, scenario, self.limits, gravity_compensation)
         self.human_motion = human_mod.CROSSING if scenario.human == "crossing" else None
         self.payload_com = PAYLOAD_COM.copy()
+
+    def _initialize_simulation(self):
+        """MujocoEnv's, with the scene compiled by `scene.load_model` (the payload body)."""
+        model = load_model(self.fullpath)
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        return model, mujoco.MjData(model)
 
     # -- state ----------------------------------------------------------------------
     @property
@@ -141,8 +145,8 @@ class CellEnv(MujocoEnv):
         return self.scene.grasped
 
     def set_grasp(self, active: bool) -> None:
-        """Grasp the object where it lies (weld it to the cup) or release it."""
-        com = self.scene.weld(active)
+        """Grasp the object rigidly where it lies, or release it with the cup's velocity."""
+        com = self.scene.hold(active)
         if com is not None:
             self.payload_com = com
 

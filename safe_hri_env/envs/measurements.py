@@ -3,7 +3,7 @@
 `Measurements` computes the closest robot-obstacle pairs and the contacts of the current
 simulator state once, caches them, and serves the step info, the observation and the
 filter's state record from that one computation. Its cache has one rule: it is valid while
-the simulator state (`simulator_stamp`: time, joint state, mocap poses, active welds) is
+the simulator state (`simulator_stamp`: time, joint state, mocap poses, masses, contact classes) is
 unchanged, so hand edits of the state need no explicit invalidation.
 """
 
@@ -49,7 +49,7 @@ class Contacts:
     region [N]; vectors: total force vector the robot exerts per obstacle kind [N, world];
     robot_in_contact: the robot (or its held object) touches anything, a station too;
     by_kind: total normal force per obstacle kind the robot touches ("table", "station",
-    "wall", "human") [N].
+    "wall", "human"; "self": between two of its links, or the held box and a link) [N].
     """
 
     f_human: float = 0.0
@@ -105,7 +105,7 @@ class Measurements:
 
     def current(self) -> Measurements:
         """Validate the cache against the simulator state (the public methods do)."""
-        stamp = simulator_stamp(self.scene.data)
+        stamp = simulator_stamp(self.scene.model, self.scene.data)
         if stamp != self._stamp:
             self._stamp, self._pairs, self._contacts = stamp, [None, None], None
         return self
@@ -145,7 +145,7 @@ class Measurements:
         lower[(r_robot <= 0.0)[:, None] | (r_other <= 0.0)[None, :]] = -np.inf
         order = np.argsort(lower, axis=1, kind="stable").tolist()
         lower = lower.tolist()
-        bodies = [sc.cup_body if g == sc.object_geom else int(m.geom_bodyid[g]) for g in robot]
+        bodies = [sc.cup_body if g == sc.payload_geom else int(m.geom_bodyid[g]) for g in robot]
         best: dict = {}
         fromto = np.zeros(6)
         for i, g1 in enumerate(robot.tolist()):
@@ -238,9 +238,11 @@ class Measurements:
                 other = g1
             else:
                 continue
-            if other in robot:
-                continue  # self-contact
             out.robot_in_contact = True
+            if other in robot:  # self-contact: two links, or the held box and a link
+                mujoco.mj_contactForce(m, d, i, f6)
+                out.by_kind["self"] = out.by_kind.get("self", 0.0) + abs(f6[0])
+                continue
             kind = self._kind_of.get(other)
             if kind is None:
                 continue  # e.g. the released object
@@ -272,7 +274,7 @@ class Measurements:
         sc = self.scene
         m, d = sc.model, sc.data
         body = m.geom_bodyid[geom]
-        if body == sc.object_body:
+        if body == sc.payload_body:
             body = sc.cup_body  # the held object moves with the cup
         jacp = np.zeros((3, m.nv))
         mujoco.mj_jac(m, d, jacp, None, point, body)

@@ -134,6 +134,7 @@ class PickPlaceEnv(CellEnv, EzPickle):
         return self._get_obs(), float(sum(terms.values())), False, False, info
 
     def reset_model(self):
+        self.set_grasp(False)  # the free object is put back on the pick station below
         self.task.reset()
         if self.scenario_record.human == "random":
             self.human_motion = human_mod.random_motion(self.np_random)

@@ -1,9 +1,16 @@
 """The cell's MuJoCo scene: names and ids of what the envs use, and every edit of the model.
 
-`Scene` owns the scene file's structure: the arm's joints, the suction cup and its grasp
-weld, the object, the stations, the wall, the mocap human. It applies a `Scenario` (wall
+`Scene` owns the scene file's structure: the arm's joints, the suction cup and what it
+holds, the object, the stations, the wall, the mocap human. It applies a `Scenario` (wall
 placement), the payload mass, the removal of the pick-and-place furniture (Reach), and the
 human's pose, so the envs never index the model themselves.
+
+The grasp is rigid. `load_model` adds a body "payload" to the suction cup, a copy of the
+object's box with no mass and no contacts. A grasp gives it the object's pose (relative to
+the cup), mass, inertia and contacts, and parks the free object (no contacts, gravity
+compensated, hidden); a release hands the free object back the payload's pose and velocity
+and empties the payload again. While held, the box is part of the arm's kinematic tree: the
+rigid payload the filter models, with no weld compliance between them.
 """
 
 from __future__ import annotations
@@ -26,6 +33,33 @@ GRASP_RADIUS = 0.08  # the suction cup grasps the object within this distance of
 WALL_AWAY = (0.0, 0.0, -5.0)  # where the wall is put in scenarios without one [m]
 
 
+def load_model(path: str) -> mujoco.MjModel:
+    """The scene file compiled with the empty payload body on the suction cup (see the module
+    docstring): the box geom copies the object's, with contacts off until a grasp."""
+    spec = mujoco.MjSpec.from_file(path)
+    obj = spec.geom("object")
+    body = spec.body("suction_cup").add_body(name="payload", gravcomp=0.0)
+    body.explicitinertial = True
+    body.mass, body.inertia = 0.0, [0.0, 0.0, 0.0]
+    body.add_geom(
+        name="payload",
+        type=obj.type,
+        size=obj.size,
+        rgba=obj.rgba,
+        friction=obj.friction,
+        solref=obj.solref,
+        solimp=obj.solimp,
+        condim=obj.condim,
+        contype=0,
+        conaffinity=0,
+    )
+    return spec.compile()  # no contact with the cup or link 7: one rigid body with them
+
+
+#: model constants MuJoCo derives from the masses (`mj_setConst`); swapped at a grasp
+_MASS_CONSTANTS = ("body_subtreemass", "body_invweight0", "dof_invweight0", "actuator_acc0")
+
+
 class Scene:
     """Ids of the cell's parts in `model`, and the edits the envs make to it.
 
@@ -43,13 +77,20 @@ class Scene:
         self.cup_body = m.body("suction_cup").id
         self.last_link_body = m.body("lwr_link_7").id
         self.ee_site = m.site("ee").id
-        self.grasp_eq = m.equality("grasp").id
+        self.payload_body = m.body("payload").id
+        self.payload_geom = m.geom("payload").id
+        self.object_dof = m.joint("object_free").dofadr[0]
         self.wall_body = m.body("wall").id
         self.human_mocap = m.body_mocapid[m.body("human").id]
         self.arm_mocap = m.body_mocapid[m.body("human_arm").id]
         robot_bodies = {m.body(b).id for b in ROBOT_BODIES}
         self.robot_geoms = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] in robot_bodies])
         self.object_geom = m.geom("object").id
+        self._object_collides = (int(m.geom_contype[self.object_geom]), int(m.geom_conaffinity[self.object_geom]))
+        self._object_gravcomp = float(m.body_gravcomp[self.object_body])
+        self._alpha = float(m.geom_rgba[self.object_geom, 3])
+        self._held = False
+        self._constants: dict[bool, dict[str, np.ndarray]] = {}
         self.wall_geom = m.geom("wall").id
         names = [m.geom(g).name for g in range(m.ngeom)]
         self.human_geoms = np.array([g for g, n in enumerate(names) if n.startswith("human_")])
@@ -57,10 +98,17 @@ class Scene:
 
     # -- model edits at construction --------------------------------------------------
     def set_payload(self, mass: float) -> None:
-        """The object's mass [kg] and its solid-cube inertia."""
+        """The object's mass [kg] and its solid-cube inertia; the mass constants of the
+        model with the object free and with it held (`mj_setConst`, run on a scratch copy)."""
         m = self.model
         m.body_mass[self.object_body] = mass
         m.body_inertia[self.object_body] = cube_inertia(mass, PAYLOAD_SIDE)
+        scratch = mujoco.MjData(m)
+        for held in (True, False):
+            self._load(held, np.array([0.0, 0.0, PAYLOAD_COM[2]]), np.array([1.0, 0.0, 0.0, 0.0]))
+            mujoco.mj_setConst(m, scratch)
+            self._constants[held] = {k: getattr(m, k).copy() for k in _MASS_CONSTANTS}
+        self._load(False, None, None)
 
     def apply(self, scenario: Scenario) -> None:
         """Place the wall of `scenario`, or remove it (out of the way, without contacts)."""
@@ -71,19 +119,18 @@ class Scene:
             m.body_quat[self.wall_body] = quat
         else:
             m.body_pos[self.wall_body] = WALL_AWAY
-            m.geom_contype[self.wall_geom] = 0
-            m.geom_conaffinity[self.wall_geom] = 0
+            self._collides(self.wall_geom, 0, 0)
 
     def remove_furniture(self) -> None:
         """No stations and no object to carry (Reach): the stations are hidden without
         contacts, the object floats without contacts (gravity-compensated)."""
         m = self.model
-        m.geom_contype[self.object_geom] = 0
-        m.geom_conaffinity[self.object_geom] = 0
+        self._collides(self.object_geom, 0, 0)
         m.body_gravcomp[self.object_body] = 1.0
+        self._object_collides, self._object_gravcomp = (0, 0), 1.0
         for name in STATIONS:
             g = m.geom(name).id
-            m.geom_contype[g] = m.geom_conaffinity[g] = 0
+            self._collides(g, 0, 0)
             m.geom_rgba[g, 3] = 0.0
 
     def obstacles(self) -> list[tuple[int, str]]:
@@ -98,7 +145,7 @@ class Scene:
     # -- state -------------------------------------------------------------------------
     @property
     def grasped(self) -> bool:
-        return bool(self.data.eq_active[self.grasp_eq])
+        return self._held
 
     def ee_pos(self) -> np.ndarray:
         return self.data.site_xpos[self.ee_site].copy()
@@ -107,9 +154,6 @@ class Scene:
         jacp = np.zeros((3, self.model.nv))
         mujoco.mj_jacSite(self.model, self.data, jacp, None, self.ee_site)
         return jacp @ self.data.qvel
-
-    def object_pos(self) -> np.ndarray:
-        return self.data.xpos[self.object_body].copy()
 
     def set_object_pose(self, qpos: np.ndarray, pos) -> None:
         """Write the object's free-joint pose (upright at `pos` [m]) into `qpos`."""
@@ -120,33 +164,81 @@ class Scene:
         """The object's centre is within `GRASP_RADIUS` of the suction tip."""
         return bool(np.linalg.norm(self.object_pos() - self.ee_pos()) < GRASP_RADIUS)
 
-    def weld(self, active: bool) -> np.ndarray | None:
-        """Grasp (weld the object where it is now) or release it. Returns, at a grasp, where
-        the weld holds the object's centre in the last link's frame [m] (a re-grasp
-        off-centre moves it: the filter models the payload there)."""
+    def object_pos(self) -> np.ndarray:
+        """The object's centre [m]: the payload's while it is held."""
+        body = self.payload_body if self._held else self.object_body
+        return self.data.xpos[body].copy()
+
+    def hold(self, active: bool) -> np.ndarray | None:
+        """Grasp the object rigidly where it is now, or release it (module docstring).
+        Returns, at a grasp, the object's centre in the last link's frame [m] (a re-grasp
+        off-centre moves it: the filter models the payload there). Kinematics are brought to
+        the new state (`mj_forward`)."""
         m, d = self.model, self.data
         com = None
         if active:
-            # relative pose of body2 (object) in body1 (cup)
+            if self._held:
+                self.hold(False)
             R1 = d.xmat[self.cup_body].reshape(3, 3)
             rel_pos = R1.T @ (d.xpos[self.object_body] - d.xpos[self.cup_body])
-            q1inv = np.zeros(4)
+            q1inv, rel_quat = np.zeros(4), np.zeros(4)
             mujoco.mju_negQuat(q1inv, d.xquat[self.cup_body])
-            rel_quat = np.zeros(4)
             mujoco.mju_mulQuat(rel_quat, q1inv, d.xquat[self.object_body])
-            m.eq_data[self.grasp_eq, 0:3] = 0.0
-            m.eq_data[self.grasp_eq, 3:6] = rel_pos
-            m.eq_data[self.grasp_eq, 6:10] = rel_quat
-            m.eq_data[self.grasp_eq, 10] = 1.0
+            self._load(True, rel_pos, rel_quat)
+            d.qvel[self.object_dof : self.object_dof + 6] = 0.0
+        elif self._held:
+            # the free object takes over the payload's pose and velocity
+            b = self.payload_body
+            vel = np.zeros(6)  # [angular, linear] at the body's origin, world axes
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, b, vel, 0)
+            R = d.xmat[b].reshape(3, 3)
+            d.qpos[self.object_qpos : self.object_qpos + 3] = d.xpos[b]
+            d.qpos[self.object_qpos + 3 : self.object_qpos + 7] = d.xquat[b]
+            d.qvel[self.object_dof : self.object_dof + 3] = vel[3:]
+            d.qvel[self.object_dof + 3 : self.object_dof + 6] = R.T @ vel[:3]  # free joints: body axes
+            self._load(False, None, None)
+        self._held = bool(active)
+        mujoco.mj_forward(m, d)
+        if active:
             l7 = self.last_link_body
-            com = d.xmat[l7].reshape(3, 3).T @ (d.xipos[self.object_body] - d.xpos[l7])
-        d.eq_active[self.grasp_eq] = 1 if active else 0
+            com = d.xmat[l7].reshape(3, 3).T @ (d.xipos[self.payload_body] - d.xpos[l7])
         return com
+
+    def _load(self, held: bool, rel_pos, rel_quat) -> None:
+        """Fill the payload body with the object (at `rel_pos`, `rel_quat` in the cup's frame)
+        and park the free object, or the reverse; swap the mass constants."""
+        m = self.model
+        obj, pay = self.object_body, self.payload_body
+        og, pg = self.object_geom, self.payload_geom
+        if held:
+            m.body_pos[pay], m.body_quat[pay] = rel_pos, rel_quat
+            m.body_mass[pay], m.body_inertia[pay] = m.body_mass[obj], m.body_inertia[obj]
+            self._collides(pg, *self._object_collides)
+            self._collides(og, 0, 0)
+        else:
+            m.body_mass[pay], m.body_inertia[pay] = 0.0, 0.0
+            self._collides(pg, 0, 0)
+            self._collides(og, *self._object_collides)
+        # the parked object floats where it was, out of sight
+        m.body_gravcomp[obj] = 1.0 if held else self._object_gravcomp
+        m.geom_rgba[pg, 3], m.geom_rgba[og, 3] = (self._alpha, 0.0) if held else (0.0, self._alpha)
+        for k, value in self._constants.get(held, {}).items():
+            getattr(m, k)[:] = value
+
+    def _collides(self, geom: int, contype: int, conaffinity: int) -> None:
+        """Set a geom's contact classes, and its body's (MuJoCo's broad phase skips a body
+        by the union of its geoms' classes, computed at compile time)."""
+        m = self.model
+        m.geom_contype[geom], m.geom_conaffinity[geom] = contype, conaffinity
+        body = m.geom_bodyid[geom]
+        geoms = range(m.body_geomadr[body], m.body_geomadr[body] + m.body_geomnum[body])
+        m.body_contype[body] = np.bitwise_or.reduce([int(m.geom_contype[g]) for g in geoms])
+        m.body_conaffinity[body] = np.bitwise_or.reduce([int(m.geom_conaffinity[g]) for g in geoms])
 
     def robot_side_geoms(self) -> np.ndarray:
         """The robot's geoms, and the object's while it is held."""
         if self.grasped:
-            return np.append(self.robot_geoms, self.object_geom)
+            return np.append(self.robot_geoms, self.payload_geom)
         return self.robot_geoms
 
     def effective_mass_matrix(self) -> np.ndarray:
@@ -154,15 +246,7 @@ class Scene:
         m, d = self.model, self.data
         M = np.zeros((m.nv, m.nv))
         mujoco.mj_fullM(m, d, M)
-        Ma = M[np.ix_(self.qvel_idx, self.qvel_idx)]
-        if self.grasped:
-            jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-            mujoco.mj_jac(m, d, jacp, jacr, d.xipos[self.object_body], self.cup_body)
-            Jp, Jr = jacp[:, self.qvel_idx], jacr[:, self.qvel_idx]
-            R = d.ximat[self.object_body].reshape(3, 3)
-            I_w = R @ np.diag(m.body_inertia[self.object_body]) @ R.T
-            Ma = Ma + m.body_mass[self.object_body] * Jp.T @ Jp + Jr.T @ I_w @ Jr
-        return Ma
+        return M[np.ix_(self.qvel_idx, self.qvel_idx)]  # the held payload is in the arm's tree
 
     # -- the human ------------------------------------------------------------------------
     def place_human(self, motion: human_mod.HumanMotion | None, t: float) -> None:

@@ -16,6 +16,7 @@ conversion (the filter core tries it first).
 from __future__ import annotations
 
 import logging
+import warnings
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -208,7 +209,11 @@ def solve_qp(qp: QP, solvers: list[str], counts: dict | None = None) -> np.ndarr
         if i and counts is not None:
             counts["retries"] += 1
         try:
-            sol = qpsolvers.solve_problem(problem, solver=solver)
+            # a backend's own warnings (an infeasible problem, a sparse conversion) are not the
+            # user's business: the filter reports what it did with the failure (counts, status)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                sol = qpsolvers.solve_problem(problem, solver=solver)
         except Exception as exc:  # noqa: BLE001 - a backend error is a failed solve, not a crash
             logger.debug("%s raised %s", solver, exc)
             continue

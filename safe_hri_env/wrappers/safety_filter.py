@@ -60,8 +60,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         position_margin: shrink the position range by this much [rad] at both ends, to
             absorb model error. "auto": `PERIOD_MARGIN` when the env holds the torque over
             several physics steps (frame_skip > 1), where the period model leaves up to
-            0.3 mrad (docs/results.md), or when an env's payload is modelled (the compliant
-            suction weld left 1e-4 rad/s), else 0.
+            0.3 mrad (docs/results.md), or when an env's payload is modelled (placing it
+            presses it on a station: a contact outside the model), else 0.
         velocity_margin: shrink the velocity range by this much [rad/s] at both ends;
             "auto" as for position_margin.
         model_payload: add the env's held object to the filter's model while it is grasped
@@ -267,7 +267,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         Computed once per simulator state: a step prepared before an action serves that action
         if the simulator has not moved since, and is dropped once used, so stateful
         constraints advance once per step."""
-        stamp = simulator_stamp(self._base.data)
+        stamp = simulator_stamp(self._base.model, self._base.data)
         if self._prepared is not None and self._prepared[0] == stamp:
             return self._prepared[1]
         step = self.core.prepare(self.filter_state())
