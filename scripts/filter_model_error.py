@@ -57,14 +57,12 @@ def run_period(anchor, margin, v_margin, steps):
         gym.make("SafeHRI-PickPlace-v0", scenario="free", payload=0.01, max_episode_steps=10**7),
         position_margin=margin,
         velocity_margin=v_margin,
+        period_model="anchored" if anchor else "frozen",
     )
-    env.core.anchor = anchor
-    env.reset(seed=0)
+    obs, _ = env.reset(seed=0, options={"grasped": False})
     base = env.unwrapped
-    base.set_grasp(False)
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     policy = LimitSeeker(env, switch_every=300, seed=0)
-    obs = base._get_obs()
     wq = wv = 0.0
     for _ in range(steps):
         obs, *_ = env.step(policy.predict(obs)[0])

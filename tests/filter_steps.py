@@ -9,7 +9,7 @@ def steps_with_model(env, policy, steps: int):
     The prepared step (`SafetyFilter.constraint_rows`) is the one the action is then certified
     against: its state, the period model M, b the rows were built on, the torque bounds.
     """
-    obs = env.unwrapped._get_obs()
+    obs = env.unwrapped.observation()
     for _ in range(steps):
         step = env.constraint_rows()
         obs, _, _, _, info = env.step(policy.predict(obs)[0])

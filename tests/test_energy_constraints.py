@@ -273,7 +273,7 @@ class _Push:
         from safe_hri_env.envs import human
 
         self.hand0, self.dir, self.speed, self.t_push = hand0, direction, speed, t_push
-        self.quat = human._quat_from_to(np.array([0.0, 0.0, -1.0]), direction, 1.0)
+        self.quat = human.quat_from_to(np.array([0.0, 0.0, -1.0]), direction, 1.0)
         self.arm, self.offset = human.ARM_LENGTH, human.SHOULDER_OFFSET
 
     def pose(self, t):
@@ -301,7 +301,7 @@ def _pushed(constraints, seconds=3.0, speed=0.05):
     base.human_motion = _Push(cup - 0.12 * d, d, speed, 0.2)
     base.scene.place_human(base.human_motion, 0.0)
     mujoco.mj_forward(base.model, base.data)
-    obs = base._get_obs()
+    obs = base.observation()
     policy = CartesianTracking(env)
     force, disp = [], []
     for _ in range(int(round(seconds / base.dt))):

@@ -41,9 +41,8 @@ def test_a_users_velocity_limit_on_a_safehri_env_is_the_one_in_force():
     """It used to be dropped silently for the LWR4's own 1.96 rad/s."""
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free"), v_max=0.1, velocity_margin=0.0)
     np.testing.assert_allclose(env.limits.v_max, 0.1)
-    obs, _ = env.reset(seed=0)
-    base = env.unwrapped
-    base.set_grasp(False)  # and no contacts: the released box would knock the arm (not this test)
+    obs, _ = env.reset(seed=0, options={"grasped": False})  # the bare arm,
+    base = env.unwrapped  # and no contacts: the arm would knock the box (not this test)
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     policy = LimitSeeker(env, switch_every=200, seed=0)
     worst = 0.0

@@ -48,8 +48,7 @@ def test_joint_pd_holds_its_target():
     # no payload (the env compensates the arm's gravity only), grasp released; gains within
     # the explicit-PD stability bound kd dt / I < 2 of each joint (a6: I = 1.7e-4 kg m^2)
     env = gym.make("SafeHRI-PickPlace-v0", scenario="free", payload=0.01, frame_skip=1)
-    obs, _ = env.reset(seed=0)
-    env.unwrapped.set_grasp(False)
+    obs, _ = env.reset(seed=0, options={"grasped": False})
     target = obs[:7] + 0.1
     policy = JointPD(env, target, kp=[300, 300, 100, 100, 30, 30, 1], kd=[40, 40, 10, 10, 2, 2, 0.05])
     for _ in range(2000):

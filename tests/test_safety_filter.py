@@ -23,10 +23,8 @@ def model_exact_env(frame_skip=1, **filter_kwargs):
         gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip, payload=0.01, max_episode_steps=10**7),
         **filter_kwargs,
     )
-    env.reset(seed=0)
-    base = env.unwrapped
-    base.set_grasp(False)
-    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    env.reset(seed=0, options={"grasped": False})
+    env.unwrapped.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     return env
 
 
@@ -56,7 +54,7 @@ def test_closed_loop_never_exceeds_a_limit_in_the_simulator(policy_cls):
     policy = policy_cls(env, seed=0)
     L = env.limits
     base = env.unwrapped
-    obs = base._get_obs()
+    obs = base.observation()
     dt = base.dt
     v_prev, a_prev = base.v, None
     worst = dict(q=0.0, v=0.0, tau=0.0, j=0.0)
@@ -138,17 +136,16 @@ def test_constraint_object_rows_are_satisfied():
 
 def _prediction_error(anchor: bool, steps: int = 300) -> float:
     """Worst |measured - predicted| mean acceleration over a period [rad/s^2], frame_skip 10."""
-    env = model_exact_env(frame_skip=10)
-    env.core.anchor = anchor
+    env = model_exact_env(frame_skip=10, period_model="anchored" if anchor else "frozen")
     base = env.unwrapped
     policy = LimitSeeker(env, switch_every=40, seed=2)
-    obs = base._get_obs()
+    obs = base.observation()
     worst = 0.0
     for _ in range(steps):
         v0 = base.v
-        obs, *_ = env.step(policy.predict(obs)[0])
+        obs, *_, info = env.step(policy.predict(obs)[0])
         measured = (base.v - v0) / base.dt
-        worst = max(worst, float(np.max(np.abs(measured - env.core.a_prev))))
+        worst = max(worst, float(np.max(np.abs(measured - info["safety"]["accel"]))))
     return worst
 
 
@@ -165,7 +162,7 @@ def test_default_frame_skip_with_small_margins_never_exceeds_the_true_limits():
     base = env.unwrapped
     L = base.limits  # the true limits, not the filter's shrunk ones
     policy = LimitSeeker(env, switch_every=300, seed=0)
-    obs = base._get_obs()
+    obs = base.observation()
     worst_q = worst_v = 0.0
     for _ in range(4000):
         obs, _, _, _, info = env.step(policy.predict(obs)[0])
@@ -303,7 +300,7 @@ def test_a_joint_knocked_past_its_velocity_limit_comes_back_at_motor_capability(
     base = env.unwrapped
     L = base.limits
     policy = LimitSeeker(env, switch_every=50, seed=3)
-    obs = base._get_obs()
+    obs = base.observation()
     for joint in (3, 6):  # A3 (heavy), A6 (the light wrist)
         for _ in range(20):
             obs, *_ = env.step(policy.predict(obs)[0])

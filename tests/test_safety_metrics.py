@@ -123,8 +123,7 @@ def test_violations_in_and_after_human_contact_are_split_out():
     for k in (2, 6, 7, 8, 9, 10, 20):  # in contact, 40 ms after and on, 180 ms after
         infos[k]["v_limit_exceeded"] = True
     for info in infos:
-        terms = env.cost_terms(info)
-        env._record(info, terms, sum(terms.values()))
+        env.record(info)
     s = env.summary()
     # 6 is within the grace time, 7-10 continue its excursion; 20 is a new one
     assert s["hard_violations"] == 7 and s["hard_violations_in_contact"] == 6

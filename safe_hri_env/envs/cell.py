@@ -248,6 +248,11 @@ class CellEnv(MujocoEnv):
         mujoco.mj_forward(self.model, self.data)
         return a
 
+    def observation(self) -> np.ndarray:
+        """The observation of the current simulator state (for instance after editing
+        `data` by hand and `mujoco.mj_forward`)."""
+        return self._get_obs()
+
     def _get_obs(self) -> np.ndarray:
         ref = self.reference()
         obj, goal = self._object_and_goal()

@@ -51,7 +51,7 @@ def _smooth(s: float) -> float:
     return s * s * (3.0 - 2.0 * s)
 
 
-def _quat_from_to(a: np.ndarray, b: np.ndarray, fraction: float) -> np.ndarray:
+def quat_from_to(a: np.ndarray, b: np.ndarray, fraction: float) -> np.ndarray:
     """Quaternion (w, x, y, z) rotating unit vector a toward b by `fraction` of the angle."""
     axis = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
     s = float(np.sqrt(axis @ axis))
@@ -100,7 +100,7 @@ class HumanMotion:
         direction = target - shoulder
         norm = np.linalg.norm(direction)
         direction = direction / norm if norm > 1e-9 else np.array([0.0, 0.0, -1.0])
-        quat = _quat_from_to(np.array([0.0, 0.0, -1.0]), direction, self.arm_fraction(t))
+        quat = quat_from_to(np.array([0.0, 0.0, -1.0]), direction, self.arm_fraction(t))
         return torso, shoulder, quat
 
 

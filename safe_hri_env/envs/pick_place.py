@@ -5,6 +5,10 @@ reference, object, goal, grasp flag, human key points, distance to the human). A
 torques added to gravity compensation (`safe_hri_env.envs.cell`). Scenarios:
 `safe_hri_env.envs.scenarios`.
 
+Reset options: ``{"grasped": False}`` starts with the box resting on the pick station, not
+held: the bare arm, for studies and tests of the filter where its model is exact (the task's
+reference runs as usual). Default True: held, the task's first carry under way.
+
 Reward = reward_track + reward_success + reward_effort + reward_contact (all in `info`):
 ``-reward_track_weight |EE - X*|`` [m], ``+reward_success_weight`` at each placement,
 ``-reward_effort_weight |action|^2``, ``-reward_contact_weight`` x human contact force [N].
@@ -56,6 +60,7 @@ class PickPlaceEnv(CellEnv, EzPickle):
         height: int = 480,
         camera_name: str = "overview",
     ):
+        self._start_grasped = True  # the reset option "grasped"
         EzPickle.__init__(
             self,
             scenario,
@@ -133,6 +138,16 @@ class PickPlaceEnv(CellEnv, EzPickle):
             self.render()
         return self._get_obs(), float(sum(terms.values())), False, False, info
 
+    def reset(self, *, seed=None, options=None):
+        options = dict(options or {})
+        grasped = options.pop("grasped", True)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}; PickPlace takes 'grasped'")
+        if not isinstance(grasped, (bool, np.bool_)):
+            raise ValueError(f"reset option 'grasped' must be a bool, got {grasped!r}")
+        self._start_grasped = bool(grasped)
+        return super().reset(seed=seed)
+
     def reset_model(self):
         self.set_grasp(False)  # the free object is put back on the pick station below
         self.task.reset()
@@ -146,7 +161,8 @@ class PickPlaceEnv(CellEnv, EzPickle):
         self.set_state(qpos, qvel)
         self.scene.place_human(self.human_motion, 0.0)
         mujoco.mj_forward(self.model, self.data)
-        self.set_grasp(True)
+        if self._start_grasped:
+            self.set_grasp(True)
         return self._get_obs()
 
 

@@ -218,7 +218,7 @@ class FilterCore:
             if out is passed:
                 self.a_prev, self.tau_prev = a_raw, raw_torque
                 return raw_torque, FilterReport(
-                    raw_torque, raw_torque, False, "optimal", [], 0.0, 0.0, (step.lo, step.hi)
+                    raw_torque, raw_torque, False, "optimal", [], 0.0, 0.0, (step.lo, step.hi), accel=a_raw
                 )
             return self._finish(step, raw_torque, out, t0)
         out = self._strict(step, raw_torque) or self._relaxed(step, raw_torque) or self._brake(step)
@@ -415,6 +415,7 @@ class FilterCore:
             (out.lo, out.hi),
             out.slack,
             out.jerk_dropped,
+            a_cmd,
         )
         return tau, report
 

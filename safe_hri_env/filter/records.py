@@ -28,6 +28,7 @@ class FilterReport:
     accel_bounds: tuple
     slack: float = 0.0
     jerk_dropped: bool = False  # the jerk limit was dropped for an energy row this step
+    accel: np.ndarray | None = None  # the model's joint acceleration for the action [rad/s^2]
 
     def as_dict(self) -> dict:
         return {
@@ -41,6 +42,7 @@ class FilterReport:
             "accel_hi": self.accel_bounds[1],
             "slack": self.slack,
             "jerk_dropped": self.jerk_dropped,
+            "accel": self.accel,
         }
 
 

@@ -76,6 +76,10 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             stations bound every body but the tool, `SafetySpec.tool_bodies`), an
             `ObstacleLimit` of your own, or False (none: e.g. to reproduce the thesis'
             configurations exactly).
+        period_model: over a control period of several physics steps, "anchored" (M, b
+            anchored on a simulator rollout of the last torque, with the position drift the
+            held torque adds) or "frozen" (M, b of the period's start held over it: the
+            comparison in docs/results.md). The same at 1 kHz.
     """
 
     def __init__(
@@ -94,12 +98,14 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         model_payload: bool = True,
         sensor: Callable[[SafetyState], SafetyState] | None = None,
         obstacles="auto",
+        period_model: str = "anchored",
     ):
         # fmt: off
         gym.utils.RecordConstructorArgs.__init__(
             self, constraints=constraints, limits=limits, solver=solver, dynamics=dynamics, v_max=v_max,
             a_max=a_max, j_max=j_max, position_margin=position_margin, velocity_margin=velocity_margin,
-            on_invalid=on_invalid, model_payload=model_payload, sensor=sensor, obstacles=obstacles)
+            on_invalid=on_invalid, model_payload=model_payload, sensor=sensor, obstacles=obstacles,
+            period_model=period_model)
         # fmt: on
         gym.ActionWrapper.__init__(self, env)
         if not isinstance(env.action_space, gym.spaces.Box):
@@ -107,6 +113,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self._box: gym.spaces.Box = env.action_space
         if on_invalid not in ("raise", "brake"):
             raise ValueError(f"on_invalid must be 'raise' or 'brake', got {on_invalid!r}")
+        if period_model not in ("anchored", "frozen"):
+            raise ValueError(f"period_model must be 'anchored' or 'frozen', got {period_model!r}")
         if dynamics not in ("auto", "pinocchio", "mujoco"):
             raise ValueError(f"dynamics must be 'auto', 'pinocchio' or 'mujoco', got {dynamics!r}")
         base: Any = env.unwrapped  # a MuJoCo env: model, data, dt, frame_skip
@@ -140,6 +148,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             tau_box=(np.minimum(t1, t2), np.maximum(t1, t2)),
             robot=None if spec.robot is None else spec.robot.fork(),
         )
+        self.core.anchor = self.core.anchor and period_model == "anchored"
         self.last_report: FilterReport | None = None
         self._prepared: tuple | None = None  # (simulator stamp, Prepared): see `constraint_rows`
 

@@ -176,15 +176,16 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         info = dict(info)
-        terms = self.cost_terms(info)
-        info["cost_terms"] = terms
-        info["cost"] = cost = float(sum(terms.values()))
-        self._record(info, terms, cost)
+        info["cost_terms"], info["cost"] = self.record(info)
         if terminated or truncated:
             info["episode_safety"] = self.last_summary = self.summary(info)
         return obs, reward, terminated, truncated, info
 
-    def _record(self, info: dict, terms: dict, cost: float) -> None:
+    def record(self, info: dict) -> tuple[dict, float]:
+        """Account one step's info in the episode's metrics, as `step` does (also for infos
+        logged elsewhere and replayed); returns its (cost terms, cost)."""
+        terms = self.cost_terms(info)
+        cost = float(sum(terms.values()))
         self._n += 1
         self._cost += cost
         for name, val in terms.items():
@@ -207,6 +208,7 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self._intervened += int(bool(safety["intervened"]))
             self._relaxed += int(safety["status"] == "relaxed")
             self._fallback += int(safety["status"] == "fallback")
+        return terms, cost
 
     def summary(self, info: dict | None = None) -> dict:
         """The episode so far, as the dict put in ``info["episode_safety"]``."""
