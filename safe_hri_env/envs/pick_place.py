@@ -28,6 +28,9 @@ from safe_hri_env.envs.task import PickPlaceTask, TaskConfig
 from safe_hri_env.interface import TaskPhase, TaskReference
 
 START_NOISE = 1e-3  # half-width [rad] of the uniform noise on the start posture
+#: the suction tip grasps from this far above the box's top [m] (the waypoints' 5 mm): pressed
+#: onto the free box instead, the cup's contact friction spins the light wrist roll joint
+SUCTION_GAP = 0.005
 
 
 class PickPlaceEnv(CellEnv, EzPickle):
@@ -113,23 +116,27 @@ class PickPlaceEnv(CellEnv, EzPickle):
     # -- gym API ---------------------------------------------------------------------
     def step(self, action):
         a = self._advance(action)
-        landed = self.grasped and self.measurements.contacts().by_kind.get("station", 0.0) > 0.0
-        event = self.task.update(self.ee_pos, self.dt, landed)
+        held = self.grasped
+        landed = held and self.measurements.contacts().by_kind.get("station", 0.0) > 0.0
+        event = self.task.update(self.ee_pos, self.dt, landed, holding=held)
+        placed = event == "release" and held
         if event == "release":
             self.set_grasp(False)
         elif event == "grasp" and self.scene.can_grasp():
             self.set_grasp(True)
+        if self.task.dwell_left > 0.0:  # pick the box up where it lies
+            self.task.set_pick_target(self.scene.object_pos() + (0.0, 0.0, PAYLOAD_SIDE / 2 + SUCTION_GAP))
         info = self.measurements.measure(a)
         w = self.reward_weights
         terms = {
             "reward_track": -w["track"] * float(np.linalg.norm(self.ee_pos - self.task.reference()[0])),
-            "reward_success": w["success"] if event == "release" else 0.0,
+            "reward_success": w["success"] if placed else 0.0,
             "reward_effort": -w["effort"] * float(a @ a),
             "reward_contact": -w["contact"] * info["contact_force_human"],
         }
         info.update(terms)
         info.update(
-            is_success=event == "release",
+            is_success=placed,
             placements=self.task.placements,
             segment=self.task.segment,
             grasped=self.grasped,

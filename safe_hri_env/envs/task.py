@@ -5,6 +5,12 @@ station ③ → place ④, releases it, dwells, grasps it again and carries it b
 ④ → ③ → ② → ①. A segment starts only when the end effector has reached the end of the
 current one (within `reach_tolerance`), as in the thesis; until then the reference holds
 the segment end with zero velocity.
+
+The box is picked up where it lies: during the dwell the reference moves (minimum jerk) from
+where the release left the end effector to the top of the box as it rests (`set_pick_target`),
+and the next carry starts there. With fixed waypoints instead, every release leaves the box
+a little off the end effector's next pick point, the offsets add up cycle after cycle, and
+after some ten cycles the cup misses the box.
 """
 
 from __future__ import annotations
@@ -73,6 +79,7 @@ class PickPlaceTask:
         self.segment = 0  # 0, 1, 2 within the current direction
         self.t_segment = 0.0
         self.dwell_left = 0.0
+        self.dwell_from: np.ndarray | None = None
         self.placements = 0
         self._reference: tuple | None = None
         self._set_segment()
@@ -104,7 +111,11 @@ class PickPlaceTask:
         computed once per `update`: the env, its observation and the filter share them)."""
         if self._reference is None:
             if self.dwell_left > 0.0:
-                ref = (self.start.copy(), np.zeros(3), np.zeros(3))
+                if self.dwell_from is None:
+                    ref = (self.start.copy(), np.zeros(3), np.zeros(3))
+                else:
+                    dwell = self.config.dwell
+                    ref = min_jerk(self.dwell_from, self.start, dwell, dwell - self.dwell_left)
             else:
                 ref = min_jerk(self.start, self.end, self.duration, self.t_segment)
             for arr in ref:
@@ -112,13 +123,23 @@ class PickPlaceTask:
             self._reference = ref
         return self._reference
 
-    def update(self, ee_pos: np.ndarray, dt: float, landed: bool = False) -> str | None:
+    def set_pick_target(self, point) -> None:
+        """During the dwell: where the next carry picks the object up [m] (the top of the
+        box as it lies); the reference moves there by the dwell's end."""
+        if self.dwell_left > 0.0:
+            self.start = np.array(point, dtype=np.float64)
+            dist = float(np.linalg.norm(self.end - self.start))
+            self.duration = max(self.config.min_duration, 1.875 * dist / self.config.peak_speed)
+            self._reference = None
+
+    def update(self, ee_pos: np.ndarray, dt: float, landed: bool = False, holding: bool = True) -> str | None:
         """Advance by dt [s] given the measured end-effector position.
 
         `landed`: the held object rests on a station. The last segment (the descent onto the
         place station) also ends there once its time is up, as a real placement releases on
-        contact: a box held a little lower than nominal (the grasp is a compliant weld) lands
-        before the end effector reaches the nominal end, which then is never reached.
+        contact (a box grasped a little off its nominal pose lands before the end effector
+        reaches the nominal end, which then would never be reached). `holding`: the object
+        is held; a release counts as a placement only then.
         Returns "release" when the object must be released at the goal, "grasp" when it
         must be grasped for the next carry, else None.
         """
@@ -138,10 +159,11 @@ class PickPlaceTask:
                 self._set_segment()
                 return None
             # placed: release, dwell, turn around
-            self.placements += 1
+            self.placements += int(holding)
             self.forward = not self.forward
             self.segment = 0
             self._set_segment()
             self.dwell_left = self.config.dwell
+            self.dwell_from = np.array(ee_pos, dtype=np.float64)
             return "release"
         return None
