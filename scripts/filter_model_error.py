@@ -7,6 +7,9 @@
 2. Control period: LimitSeeker at the default frame_skip (10 substeps, 10 ms) on the
    model-exact setup (no payload, no contact): the frozen period model against the one
    anchored on a rollout, with and without margins.
+3. Prediction: the filter's joint accelerations for the action against the simulator's, at
+   1 kHz, the thesis controller placing and picking up the box (steps touching anything left
+   out: contact forces are not in the model), with the box held and released.
 All figures are measured in the simulator.
 """
 
@@ -71,6 +74,22 @@ def run_period(anchor, margin, v_margin, steps):
     return wq, wv, env.counts
 
 
+def run_prediction(seconds):
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, max_episode_steps=10**7))
+    policy = CartesianTracking(env)
+    obs, _ = env.reset(seed=0)
+    base = env.unwrapped
+    errors: dict[bool, list] = {True: [], False: []}
+    for _ in range(int(seconds / base.dt)):
+        rows = env.constraint_rows()
+        v0, held, touching = base.v, base.grasped, base.contacts().robot_in_contact
+        obs, *_, info = env.step(policy.predict(obs)[0])
+        a_pred = rows.Minv @ (info["safety"]["action"] + rows.bias_offset - rows.b)
+        if not (touching or base.contacts().robot_in_contact):
+            errors[held].append(float(np.max(np.abs(a_pred - (base.v - v0) / base.dt))))
+    return {k: np.array(v) for k, v in errors.items()}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=12.0)
@@ -93,6 +112,10 @@ def main():
         wq, wv, c = run_period(anchor, margin, v_margin, args.steps)
         label = "anchored" if anchor else "frozen"
         print(f"   {label:<14}{f'{margin:g}, {v_margin:g}':<22}{wq:>15.2e}{wv:>18.2e}{c['relaxed']:>9d}")
+    print("3. predicted - simulated joint acceleration [rad/s^2], 1 kHz, out of contact")
+    print(f"   {'box':<10}{'steps':>8}{'max':>12}{'p99':>12}")
+    for held, e in run_prediction(args.seconds).items():
+        print(f"   {'held' if held else 'released':<10}{len(e):>8d}{e.max():>12.2e}{np.percentile(e, 99):>12.2e}")
 
 
 if __name__ == "__main__":
