@@ -5,11 +5,12 @@
 
 Every policy (bang-bang bursts, uniform noise, LimitSeeker, ObstacleSeeker) runs in every
 scenario of SafeHRI-PickPlace-v0 and in SafeHRI-Reach-v0, at each frame_skip, for `--steps`
-control steps (episodes reset with new seeds). Measured in the simulator against the robot's
-true limits (`env.unwrapped.limits`), with MuJoCo's own joint-limit constraint disabled by
-default (`mjDSBL_LIMIT`: the filter alone keeps the joints inside; `--joint-limits on` keeps
-it). A step past a limit is human-caused when it happens during a contact with the human,
-within 0.2 s after one, or continues an excursion that began so (`SafetyMetrics`' rule);
+control steps (episodes of 20 s of simulated time at every frame_skip, reset with new seeds).
+Measured in the simulator against the robot's true limits (`env.unwrapped.limits`), with
+MuJoCo's own joint-limit constraint disabled by default (`mjDSBL_LIMIT`: the filter alone
+keeps the joints inside; `--joint-limits on` keeps it). A step past a limit is human-caused
+when it happens during a contact with the human, within 0.2 s after one, or continues an
+excursion that began so (`SafetyMetrics`' rule);
 every other one is robot-caused (a crash into the table, a station or the wall is the
 robot's). Printed: steps past the position / velocity / torque limits (robot-caused,
 human-caused), the worst robot-caused excess, relaxed and fallback steps, the kinetic energy
@@ -30,6 +31,7 @@ import safe_hri_env  # noqa: F401
 from policies import BangBang, LimitSeeker, ObstacleSeeker, RandomTorque
 from safe_hri_env import SafetyFilter
 from safe_hri_env.envs.scenarios import SCENARIOS
+from safe_hri_env.envs.scene import PHYSICS_STEP
 from safe_hri_env.wrappers.safety_metrics import ContactInduced
 
 POLICIES = {
@@ -39,6 +41,7 @@ POLICIES = {
     "obstacle-seeker": lambda env, seed: ObstacleSeeker(env),
 }
 IMPACT_KINDS = ("human", "wall", "table", "station")
+EPISODE_SECONDS = 20.0  # the registered PickPlace episode at the default frame_skip 10
 ENVS = [("SafeHRI-PickPlace-v0", s) for s in SCENARIOS] + [("SafeHRI-Reach-v0", "human_random")]
 
 
@@ -47,7 +50,10 @@ def excess(x, lo, hi) -> float:
 
 
 def attack(env_id: str, scenario: str, frame_skip: int, policy: str, steps: int, seed: int, joint_limits: bool):
-    env = SafetyFilter(gym.make(env_id, scenario=scenario, frame_skip=frame_skip))
+    # episodes of EPISODE_SECONDS whatever the frame_skip: at 1 kHz the registered 2000 steps
+    # end before the human has walked in
+    episode_steps = int(round(EPISODE_SECONDS / (PHYSICS_STEP * frame_skip)))
+    env = SafetyFilter(gym.make(env_id, scenario=scenario, frame_skip=frame_skip, max_episode_steps=episode_steps))
     base = env.unwrapped
     if not joint_limits:
         base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)

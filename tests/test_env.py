@@ -248,3 +248,35 @@ def test_held_box_and_links_collide_with_the_table_and_each_other():
         for c in d.contact
         if "table_top" in (m.geom(c.geom1).name, m.geom(c.geom2).name)
     )
+
+
+def test_the_cycle_picks_the_box_up_where_it_lies_and_counts_only_held_placements():
+    """The thesis controller cycles at 1 kHz: each grasp takes the box within 15 mm of its
+    nominal pose, cycle after cycle (with fixed pick points the offset grew 3, 13, 16, 24, 32
+    mm over five grasps until the cup missed the box), and every placement carried it."""
+    from policies import CartesianTracking
+    from safe_hri_env.envs.scene import PAYLOAD_COM
+
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, max_episode_steps=10**6)
+    policy = CartesianTracking(env)
+    obs, _ = env.reset(seed=0)
+    base = env.unwrapped
+    offsets, held = [], base.grasped
+    for _ in range(20_000):
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        assert not info["is_success"] or held, "a placement with nothing held"
+        if base.grasped and not held:
+            offsets.append(float(np.linalg.norm(base.payload_com - PAYLOAD_COM)))
+        held = base.grasped
+    assert len(offsets) >= 5 and info["placements"] >= 6, (offsets, info["placements"])
+    assert max(offsets) < 0.015, offsets
+    # started with the box left on the station, the same cycle places nothing (and the pick
+    # point does not jump to the box on the other station)
+    obs, _ = env.reset(seed=0, options={"grasped": False})
+    for _ in range(3500):
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        assert not info["is_success"]
+        assert np.linalg.norm(base.task.reference()[1]) <= base.task.config.peak_speed + 1e-9
+    assert base.task.segment == 0 and not base.task.forward  # the carry went through, empty
+    with pytest.raises(ValueError, match="unknown reset options"):
+        env.reset(options={"grasp": False})

@@ -19,6 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+#: the farthest [m] the pick point follows the box from its waypoint (offsets stay within 15 mm)
+PICK_SHIFT_MAX = 0.05
+
 
 @dataclass(frozen=True)
 class TaskConfig:
@@ -125,9 +128,11 @@ class PickPlaceTask:
 
     def set_pick_target(self, point) -> None:
         """During the dwell: where the next carry picks the object up [m] (the top of the
-        box as it lies); the reference moves there by the dwell's end."""
-        if self.dwell_left > 0.0:
-            self.start = np.array(point, dtype=np.float64)
+        box as it lies); the reference moves there by the dwell's end. A point farther than
+        `PICK_SHIFT_MAX` from the waypoint (the box is not on this station) is ignored."""
+        point = np.asarray(point, dtype=np.float64)
+        if self.dwell_left > 0.0 and np.linalg.norm(point - self.waypoints[0]) <= PICK_SHIFT_MAX:
+            self.start = point.copy()
             dist = float(np.linalg.norm(self.end - self.start))
             self.duration = max(self.config.min_duration, 1.875 * dist / self.config.peak_speed)
             self._reference = None
