@@ -318,3 +318,45 @@ def test_a_joint_knocked_past_its_velocity_limit_comes_back_at_motor_capability(
                 break
         assert back is not None and back <= 0.1 * at_a_max, (joint, back, at_a_max)
     assert env.counts["fallback"] == 0
+
+
+def _within_the_period(steps: int, **filter_kwargs) -> dict:
+    """Worst excess over the true limits at every physics substep of frame_skip 10
+    (MuJoCo's control callback sees each one), model-exact, LimitSeeker; and the worst
+    acceleration over a_max, per substep and as the period's mean."""
+    env = model_exact_env(frame_skip=10, **filter_kwargs)
+    base = env.unwrapped
+    L, vi, qi = base.limits, base.qvel_idx, base.qpos_idx
+    seen: list = []
+    worst = dict(q=0.0, v=0.0, a_sub=0.0, a_mean=0.0)
+    policy = LimitSeeker(env, switch_every=300, seed=0)
+    obs = base.observation()
+    mujoco.set_mjcb_control(lambda m, d: seen.append((d.qpos[qi].copy(), d.qvel[vi].copy())))
+    try:
+        for _ in range(steps):
+            seen.clear()
+            v0 = base.v
+            obs, *_ = env.step(policy.predict(obs)[0])
+            Q, V = (np.array(x) for x in zip(*seen, strict=True))  # 10 substeps + the closing mj_forward
+            worst["q"] = max(worst["q"], float(np.max(np.maximum(Q - L.q_max, L.q_min - Q))))
+            worst["v"] = max(worst["v"], float(np.max(np.maximum(V - L.v_max, L.v_min - V))))
+            a_sub = np.diff(V, axis=0) / base.model.opt.timestep
+            worst["a_sub"] = max(worst["a_sub"], float(np.max(np.abs(a_sub) / L.a_max)))
+            worst["a_mean"] = max(worst["a_mean"], float(np.max(np.abs(base.v - v0) / base.dt / L.a_max)))
+    finally:
+        mujoco.set_mjcb_control(None)
+    return worst
+
+
+def test_within_the_period_at_frame_skip_10():
+    """Inside a 10 ms period the torque is held while the coupled arm moves at its velocity
+    limits, so the joint accelerations swing within it (measured: up to 6.4 a_max per 1 ms
+    substep, while the period's mean stays at a_max) and the velocity overshoots between the
+    period's ends by up to 0.041 rad/s with the default margins; a velocity margin of 0.045
+    rad/s keeps every substep inside (docs/results.md, "Inside the control period")."""
+    default = _within_the_period(4000)
+    assert default["q"] <= 0.0, default
+    assert default["v"] <= 0.05, default  # measured 0.041: see the docstring
+    assert default["a_mean"] <= 1.0 + 1e-3, default
+    margin = _within_the_period(4000, velocity_margin=0.045)
+    assert margin["q"] <= 0.0 and margin["v"] <= 0.0, margin
