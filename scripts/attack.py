@@ -132,6 +132,7 @@ def main():
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
     total = dict.fromkeys(("robot", "human", "fallback", "steps", "crashes"), 0)
+    groups: dict = {}  # (env, frame_skip) -> sums over the policies, for the summary table
     for env_id, scenario in ENVS:
         for fs in args.frame_skips:
             for policy in args.policies:
@@ -151,6 +152,34 @@ def main():
                 total["fallback"] += out["fallback"]
                 total["steps"] += args.steps
                 total["crashes"] += out["crash"] is not None
+                g = groups.setdefault((name, fs), {"n": 0, "worst": [0.0, 0.0], "impacts": {}})
+                for key in (
+                    "q_robot",
+                    "v_robot",
+                    "tau_robot",
+                    "q_human",
+                    "v_human",
+                    "tau_human",
+                    "relaxed",
+                    "fallback",
+                ):
+                    g[key] = g.get(key, 0) + out[key]
+                g["n"] += args.steps
+                g["worst"] = [max(g["worst"][0], worst["q"]), max(g["worst"][1], worst["v"])]
+                for kind, v in impacts.items():
+                    g["impacts"][kind] = max([g["impacts"].get(kind, 0.0), *v])
+    print("\nSummed over the policies (robot-caused / human-caused steps past each limit; largest KE at an impact):")
+    print(
+        "| env / scenario | frame_skip | steps | q | v | tau | worst robot q / v | relaxed / fallback | KE human / wall / table / station [J] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for (name, fs), g in groups.items():
+        ke = " / ".join(f"{g['impacts'].get(k, 0.0):.2g}" for k in IMPACT_KINDS)
+        print(
+            f"| {name} | {fs} | {g['n']} | {g['q_robot']} / {g['q_human']} | {g['v_robot']} / {g['v_human']} | "
+            f"{g['tau_robot']} / {g['tau_human']} | {g['worst'][0]:.2g} / {g['worst'][1]:.2g} | "
+            f"{g['relaxed']} / {g['fallback']} | {ke} |"
+        )
     print(
         f"\n{total['steps']} steps: {total['robot']} robot-caused and {total['human']} human-caused limit "
         f"excesses (per limit and step), {total['fallback']} fallback steps"
