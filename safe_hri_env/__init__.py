@@ -26,7 +26,15 @@ from safe_hri_env.filter import FilterCore, FilterReport
 from safe_hri_env.interface import Hazard, Payload, SafetyInterface, SafetySpec, SafetyState, TaskPhase, TaskReference
 from safe_hri_env.robot import LWR4_LIMITS, JointLimits, RobotModel
 from safe_hri_env.robot.momentum_observer import MomentumObserver
-from safe_hri_env.wrappers import DistanceNoise, MujocoAdapter, NormalizedTorque, SafetyFilter, SafetyMetrics
+from safe_hri_env.wrappers import (
+    DistanceNoise,
+    FromSafetyGymnasium,
+    MujocoAdapter,
+    NormalizedTorque,
+    SafetyFilter,
+    SafetyMetrics,
+    ToSafetyGymnasium,
+)
 
 __all__ = [
     "LWR4_LIMITS",
@@ -37,6 +45,7 @@ __all__ = [
     "EnergyProfileLimit",
     "FilterCore",
     "FilterReport",
+    "FromSafetyGymnasium",
     "Hazard",
     "InteractionPhases",
     "InvalidActionError",
@@ -61,6 +70,7 @@ __all__ = [
     "StepContext",
     "TaskPhase",
     "TaskReference",
+    "ToSafetyGymnasium",
     "naive_acceleration_bounds",
     "record_energy_profile",
     "rollout",

@@ -1,10 +1,20 @@
 """Gymnasium glue: the SafetyFilter, SafetyMetrics and NormalizedTorque wrappers, the adapter
-for other MuJoCo envs, sensor models."""
+for other MuJoCo envs, sensor models, the safety-gymnasium step convention."""
 
 from safe_hri_env.wrappers.adapter import MujocoAdapter
 from safe_hri_env.wrappers.normalized_torque import NormalizedTorque
 from safe_hri_env.wrappers.safety_filter import SafetyFilter, find_safety_filter
+from safe_hri_env.wrappers.safety_gymnasium import FromSafetyGymnasium, ToSafetyGymnasium
 from safe_hri_env.wrappers.safety_metrics import SafetyMetrics
 from safe_hri_env.wrappers.sensors import DistanceNoise
 
-__all__ = ["DistanceNoise", "MujocoAdapter", "NormalizedTorque", "SafetyFilter", "SafetyMetrics", "find_safety_filter"]
+__all__ = [
+    "DistanceNoise",
+    "FromSafetyGymnasium",
+    "MujocoAdapter",
+    "NormalizedTorque",
+    "SafetyFilter",
+    "SafetyMetrics",
+    "ToSafetyGymnasium",
+    "find_safety_filter",
+]

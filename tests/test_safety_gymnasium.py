@@ -1,0 +1,73 @@
+"""The safety-gymnasium step convention (six values, the cost third), checked against its
+documented API: safety-gymnasium 1.0 pins an older Gymnasium than ours, so it is not installed."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import safe_hri_env  # noqa: F401
+from safe_hri_env import FromSafetyGymnasium, SafetyFilter, SafetyMetrics, ToSafetyGymnasium
+
+
+def test_six_value_step_carries_the_safety_metrics_cost():
+    env = ToSafetyGymnasium(SafetyFilter(gym.make("SafeHRI-Reach-v0")))
+    obs, info = env.reset(seed=0)  # reset as in safety-gymnasium: (obs, info)
+    assert obs.shape == env.observation_space.shape and isinstance(info, dict)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        out = env.step(rng.uniform(env.action_space.low, env.action_space.high))
+        assert len(out) == 6
+        obs, _reward, cost, terminated, truncated, info = out
+        assert isinstance(cost, float) and cost == info["cost"] == sum(info["cost_terms"].values())
+        assert isinstance(terminated, bool) and isinstance(truncated, bool)
+        if terminated or truncated:
+            break
+    assert sum(isinstance(w, SafetyMetrics) for w in _chain(env)) == 1  # added, once
+
+
+def test_unfiltered_costs_are_counted_and_metrics_are_not_doubled():
+    inner = SafetyMetrics(gym.make("SafeHRI-Reach-v0"))
+    env = ToSafetyGymnasium(inner)
+    assert env.env is inner
+    env.reset(seed=0)
+    total = 0.0
+    for _ in range(100):
+        _obs, _reward, cost, terminated, truncated, _info = env.step(env.action_space.high)  # full torque
+        total += cost
+        if terminated or truncated:
+            break
+    assert total > 0.0, "full torque without the filter breaks a limit: the cost must show it"
+
+
+def test_from_six_values_and_back_is_the_identity():
+    six = ToSafetyGymnasium(gym.make("SafeHRI-Reach-v0"))
+    round_trip = ToSafetyGymnasium(FromSafetyGymnasium(ToSafetyGymnasium(gym.make("SafeHRI-Reach-v0"))))
+    for e in (six, round_trip):
+        e.reset(seed=3)
+    a = np.full(7, 20.0)
+    for _ in range(20):
+        o1, r1, c1, t1, u1, _ = six.step(a)
+        o2, r2, c2, t2, u2, _ = round_trip.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        assert (r1, c1, t1, u1) == (r2, c2, t2, u2)
+    five = FromSafetyGymnasium(ToSafetyGymnasium(gym.make("SafeHRI-Reach-v0")))
+    five.reset(seed=0)
+    out = five.step(a)
+    assert len(out) == 5 and "cost" in out[-1]
+
+
+def test_bad_input_is_named():
+    with pytest.raises(KeyError, match="cost"):
+        env = ToSafetyGymnasium(gym.make("Pendulum-v1"))
+        env.reset(seed=0)
+        env.step(env.action_space.sample())
+    with pytest.raises(ValueError, match="six-value"):
+        env = FromSafetyGymnasium(gym.make("Pendulum-v1"))
+        env.reset(seed=0)
+        env.step(env.action_space.sample())
+
+
+def _chain(env):
+    while isinstance(env, gym.Wrapper):
+        yield env
+        env = env.env
