@@ -1,5 +1,6 @@
 """The safety-gymnasium step convention (six values, the cost third), checked against its
-documented API: safety-gymnasium 1.0 pins an older Gymnasium than ours, so it is not installed."""
+documented API: safety-gymnasium 1.0.0 pins gymnasium 0.28.1, mujoco 2.3.3 and pygame 2.1.0 (which
+does not build on Python 3.11), so it cannot be installed beside this project."""
 
 import gymnasium as gym
 import numpy as np
