@@ -54,6 +54,8 @@ logger = logging.getLogger(__name__)
 RELAXED_TRACKING_WEIGHT = 1e-6  # relaxed QP: weight of the raw torque against the viability slacks (1)
 SOFT_SLACK_CURVATURE = 1.0  # quadratic term on the soft-row slacks (strict convexity)
 SLACK_TOL = 1e-9  # a solution using more slack than this counts as relaxed
+#: long periods: the fading memory of the velocity's excursions inside a period, per step
+EXCURSION_MEMORY = 0.98
 #: long periods: a command this close to a viability bound [rad/s^2] gets its own drift (`_reanchored`)
 DRIFT_BAND = 0.5
 DRIFT_BAND_SHARE = 0.1  # ... or this share of its acceleration limit, if larger
@@ -126,6 +128,7 @@ class FilterCore:
         self.last_qp: QP | None = None  # the last QP solved, for inspection and benchmarks
         self._recovering = np.zeros(limits.n, bool)  # knocked joints, braking at motor capability
         self._yielding = np.zeros(limits.n, bool)  # joints pushed out in a contact: not fought
+        self._excursion_memory: tuple[np.ndarray, np.ndarray] | None = None  # `_inside_the_period`
         n = limits.n
         self._no_rows: tuple = (np.zeros((0, n)), np.zeros(0), np.zeros(0, bool), [], np.zeros(0))
 
@@ -135,6 +138,7 @@ class FilterCore:
         self.tau_prev = None
         self._recovering = np.zeros(self.limits.n, bool)
         self._yielding = np.zeros(self.limits.n, bool)
+        self._excursion_memory = None
         for con in self.constraints:
             con.reset()
         self.counts = dict.fromkeys(self.counts, 0)
@@ -149,7 +153,13 @@ class FilterCore:
         t1 = time.perf_counter()
         drift = getattr(self.dynamics, "drift", None) if anchor else None
         ctx = StepContext(state, self.dt, self.c, self._a_prev_for(), self.tau_prev, M, b, self.robot, drift)
-        lo, hi = self._recovery_bounds(ctx) if self._recovery_joints(state).any() else self.viability.bounds(ctx)
+        if self._recovery_joints(state).any():
+            lo, hi = self._recovery_bounds(ctx)
+        else:
+            lo, hi = self.viability.bounds(ctx)
+            excursion = getattr(self.dynamics, "excursion", None) if anchor else None
+            if excursion is not None:
+                lo, hi = self._inside_the_period(ctx, lo, hi, excursion)
         t2 = time.perf_counter()
         G, h, soft, names, weights = self._rows(ctx)
         box_lo, box_hi = self.tau_box
@@ -160,6 +170,25 @@ class FilterCore:
         self.timing["dynamics"] += t1 - t0
         self.timing["bounds"] += t2 - t1
         return Prepared(ctx, lo, hi, tau_lo, tau_hi, G, h, soft, names, weights)
+
+    def _inside_the_period(self, ctx: StepContext, lo, hi, excursion):
+        """Long periods: keep the period's end velocity as far inside its limits as the held
+        torque's velocity strays between the period's ends (`dynamics.excursion`, from the
+        anchored rollout), so that every substep stays inside; never past the viability
+        bounds' own range (lo <= hi is kept)."""
+        below, above = excursion
+        if self._excursion_memory is not None:
+            # a period starts where the last one's bound left it: hold back by the largest
+            # excursion of the last steps, fading (EXCURSION_MEMORY per step), not this one's only
+            below = np.minimum(below, EXCURSION_MEMORY * self._excursion_memory[0])
+            above = np.maximum(above, EXCURSION_MEMORY * self._excursion_memory[1])
+        self._excursion_memory = (below, above)
+        L, v, T = self.limits, ctx.state.v, ctx.dt
+        cap = (L.v_max - above - v) / T
+        floor = (L.v_min - below - v) / T
+        hi2 = np.maximum(np.minimum(hi, cap), lo)
+        lo2 = np.minimum(np.maximum(lo, floor), hi2)
+        return lo2, hi2
 
     # -- recovery of a knocked joint ---------------------------------------------------------
     def _a_prev_for(self) -> np.ndarray:
@@ -324,6 +353,9 @@ class FilterCore:
             return out
         self.counts["reanchored"] += 1
         lo, hi = viable_bounds_unchecked(ctx.state.q + drift, ctx.state.v, ctx.a_prev, self.limits, ctx.dt, ctx.c)
+        excursion = getattr(self.dynamics, "excursion", None)  # of the rollout with `out`'s torque
+        if excursion is not None:
+            lo, hi = self._inside_the_period(ctx, lo, hi, excursion)
         if b is not None:
             step = dataclasses.replace(step, ctx=dataclasses.replace(ctx, b=b, drift=drift), lo=lo, hi=hi)
             a = step.Minv @ (out.tau - step.b)

@@ -269,6 +269,9 @@ class PinocchioDynamics:
         else:
             self._damping = np.array(self.model.damping)[self.idx_v]
         self._n = int(substeps)
+        #: (below, above) [rad/s] how far the last rollout's velocity strayed from the line
+        #: between the period's ends, per joint (None when the period is not anchored)
+        self.excursion: tuple[np.ndarray, np.ndarray] | None = None
         self._h = mj_model.opt.timestep if mj_model is not None else 0.0
         self._implicit = implicit_damping(mj_model) if mj_model is not None else False
         self.gravity_compensation = bool(gravity_compensation)
@@ -315,7 +318,7 @@ class PinocchioDynamics:
         if not self._identity:
             M, b = M[np.ix_(self.idx_v, self.idx_v)], b[self.idx_v]
         M_eff, b_eff = period_model(M, b, self._damping, v, self._h, self._n, self._implicit)
-        self.drift = None
+        self.drift = self.excursion = None
         if tau_nom is None or self._n == 1 or not self._identity:
             return M_eff, b_eff
         q, v = np.asarray(q, float), np.asarray(v, float)
@@ -361,6 +364,8 @@ class PinocchioDynamics:
         Sq, Sv = np.zeros((k, k)), np.zeros((k, k))
         eye = np.eye(k)
         lower = self._lower
+        path = np.empty((self._n + 1, k))  # the velocities at the substeps' ends
+        path[0] = v
         for i in range(self._n):
             tau = tau_nom if g0 is None else tau_nom + pin.computeGeneralizedGravity(arm, arm_data, qi) - g0
             if self._implicit or not jacobian:
@@ -380,5 +385,10 @@ class PinocchioDynamics:
                 Sq += h * Sv
                 vi = vi + h * ai
             qi = qi + h * vi
+            path[i + 1] = vi
+        # how far the velocity strays between the period's ends from the straight line joining
+        # them (the held torque meets coupling terms that change within the period)
+        dev = path - (v + np.linspace(0.0, 1.0, self._n + 1)[:, None] * (vi - v))
+        self.excursion = (np.minimum(dev.min(axis=0), 0.0), np.maximum(dev.max(axis=0), 0.0))
         T = self._n * h
         return (vi - v) / T, (None if self._implicit or not jacobian else Sv / T), qi
