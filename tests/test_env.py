@@ -194,21 +194,24 @@ def test_release_hands_the_box_its_velocity_and_a_grasp_takes_it_where_it_is():
     d.qvel[env.qvel_idx] = np.array([0.4, -0.3, 0.2, 0.5, -0.2, 0.6, 0.8])
     mujoco.mj_forward(m, d)
     moving = np.zeros(6)
-    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, sc.payload_body, moving, 0)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, sc.payload_body, moving, 0)
     pos, quat = d.xpos[sc.payload_body].copy(), d.xquat[sc.payload_body].copy()
     env.set_grasp(False)
     assert not env.grasped and m.body_mass[sc.payload_body] == 0.0
     after = np.zeros(6)
-    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, sc.object_body, after, 0)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, sc.object_body, after, 0)
     np.testing.assert_allclose(after, moving, atol=1e-12)
     np.testing.assert_allclose(d.xpos[sc.object_body], pos, atol=1e-12)
     np.testing.assert_allclose(np.abs(d.xquat[sc.object_body] @ quat), 1.0, atol=1e-12)
     # a grasp takes the free box where it is (the arm has moved on): same pose, the arm's velocity
     d.qpos[env.qpos_idx] += 0.01
     mujoco.mj_forward(m, d)
-    pos = d.xpos[sc.object_body].copy()
+    d.qpos[sc.object_qpos + 3 : sc.object_qpos + 7] = (np.cos(0.2), 0.0, np.sin(0.2), 0.0)  # tilted
+    mujoco.mj_forward(m, d)
+    pos, quat = d.xpos[sc.object_body].copy(), d.xquat[sc.object_body].copy()
     env.set_grasp(True)
     np.testing.assert_allclose(sc.object_pos(), pos, atol=1e-12)
+    np.testing.assert_allclose(np.abs(d.xquat[sc.payload_body] @ quat), 1.0, atol=1e-12)
     assert m.body_mass[sc.payload_body] == env.payload
     # the parked object is out of the world while the box is held
     assert m.geom_contype[sc.object_geom] == m.geom_conaffinity[sc.object_geom] == 0

@@ -337,7 +337,8 @@ def _within_the_period(steps: int, **filter_kwargs) -> dict:
             seen.clear()
             v0 = base.v
             obs, *_ = env.step(policy.predict(obs)[0])
-            Q, V = (np.array(x) for x in zip(*seen, strict=True))  # 10 substeps + the closing mj_forward
+            assert len(seen) == 11  # the env's 10 substeps + its closing mj_forward, nothing else
+            Q, V = (np.array(x) for x in zip(*seen, strict=True))
             worst["q"] = max(worst["q"], float(np.max(np.maximum(Q - L.q_max, L.q_min - Q))))
             worst["v"] = max(worst["v"], float(np.max(np.maximum(V - L.v_max, L.v_min - V))))
             a_sub = np.diff(V, axis=0) / base.model.opt.timestep

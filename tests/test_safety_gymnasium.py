@@ -40,21 +40,35 @@ def test_unfiltered_costs_are_counted_and_metrics_are_not_doubled():
     assert total > 0.0, "full torque without the filter breaks a limit: the cost must show it"
 
 
+class _SixValues(gym.Env):
+    """A safety-gymnasium-style env: six-value step, the cost not in its info, cost != reward."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (2,))
+    action_space = gym.spaces.Box(-1.0, 1.0, (2,))
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.k = 0
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action):
+        self.k += 1
+        return np.full(2, self.k / 10, np.float32), float(self.k), 0.5 * self.k + 1.25, False, self.k >= 5, {"k": self.k}
+
+
 def test_from_six_values_and_back_is_the_identity():
-    six = ToSafetyGymnasium(gym.make("SafeHRI-Reach-v0"))
-    round_trip = ToSafetyGymnasium(FromSafetyGymnasium(ToSafetyGymnasium(gym.make("SafeHRI-Reach-v0"))))
-    for e in (six, round_trip):
+    six, round_trip = _SixValues(), ToSafetyGymnasium(FromSafetyGymnasium(_SixValues()))
+    five = FromSafetyGymnasium(_SixValues())
+    for e in (six, round_trip, five):
         e.reset(seed=3)
-    a = np.full(7, 20.0)
-    for _ in range(20):
-        o1, r1, c1, t1, u1, _ = six.step(a)
-        o2, r2, c2, t2, u2, _ = round_trip.step(a)
+    a = np.zeros(2)
+    for _ in range(5):
+        o1, r1, c1, t1, u1, i1 = six.step(a)
+        o2, r2, c2, t2, u2, i2 = round_trip.step(a)
         np.testing.assert_array_equal(o1, o2)
-        assert (r1, c1, t1, u1) == (r2, c2, t2, u2)
-    five = FromSafetyGymnasium(ToSafetyGymnasium(gym.make("SafeHRI-Reach-v0")))
-    five.reset(seed=0)
-    out = five.step(a)
-    assert len(out) == 5 and "cost" in out[-1]
+        assert (r1, c1, t1, u1, i1["k"]) == (r2, c2, t2, u2, i2["k"])
+        out = five.step(a)
+        assert len(out) == 5 and out[-1]["cost"] == c1 and out[1] == r1 != c1
 
 
 def test_bad_input_is_named():

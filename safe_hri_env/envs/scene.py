@@ -57,7 +57,7 @@ def load_model(path: str) -> mujoco.MjModel:
 
 
 #: model constants MuJoCo derives from the masses (`mj_setConst`); swapped at a grasp
-_MASS_CONSTANTS = ("body_subtreemass", "body_invweight0", "dof_invweight0", "actuator_acc0")
+_MASS_CONSTANTS = ("body_subtreemass", "body_invweight0", "dof_invweight0", "dof_M0", "actuator_acc0")
 
 
 class Scene:
@@ -189,8 +189,8 @@ class Scene:
         elif self._held:
             # the free object takes over the payload's pose and velocity
             b = self.payload_body
-            vel = np.zeros(6)  # [angular, linear] at the body's origin, world axes
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, b, vel, 0)
+            vel = np.zeros(6)  # [angular, linear] at the body frame's origin, world axes
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, b, vel, 0)
             R = d.xmat[b].reshape(3, 3)
             d.qpos[self.object_qpos : self.object_qpos + 3] = d.xpos[b]
             d.qpos[self.object_qpos + 3 : self.object_qpos + 7] = d.xquat[b]

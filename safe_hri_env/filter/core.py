@@ -128,7 +128,8 @@ class FilterCore:
         self.last_qp: QP | None = None  # the last QP solved, for inspection and benchmarks
         self._recovering = np.zeros(limits.n, bool)  # knocked joints, braking at motor capability
         self._yielding = np.zeros(limits.n, bool)  # joints pushed out in a contact: not fought
-        self._excursion_memory: tuple[np.ndarray, np.ndarray] | None = None  # `_inside_the_period`
+        self._excursion_memory: tuple[np.ndarray, np.ndarray] | None = None  # `_remember`
+        self._memory_before: tuple[np.ndarray, np.ndarray] | None = None
         n = limits.n
         self._no_rows: tuple = (np.zeros((0, n)), np.zeros(0), np.zeros(0, bool), [], np.zeros(0))
 
@@ -138,7 +139,7 @@ class FilterCore:
         self.tau_prev = None
         self._recovering = np.zeros(self.limits.n, bool)
         self._yielding = np.zeros(self.limits.n, bool)
-        self._excursion_memory = None
+        self._excursion_memory = self._memory_before = None
         for con in self.constraints:
             con.reset()
         self.counts = dict.fromkeys(self.counts, 0)
@@ -153,12 +154,16 @@ class FilterCore:
         t1 = time.perf_counter()
         drift = getattr(self.dynamics, "drift", None) if anchor else None
         ctx = StepContext(state, self.dt, self.c, self._a_prev_for(), self.tau_prev, M, b, self.robot, drift)
+        self._memory_before = self._excursion_memory
+        excursion = None
         if self._recovery_joints(state).any():
             lo, hi = self._recovery_bounds(ctx)
+            self._excursion_memory = None  # a recovery brakes at motor capability: start afresh
         else:
             lo, hi = self.viability.bounds(ctx)
-            excursion = getattr(self.dynamics, "excursion", None) if anchor else None
-            if excursion is not None:
+            seen = getattr(self.dynamics, "excursion", None) if anchor else None
+            if seen is not None:
+                excursion = self._remember(seen)
                 lo, hi = self._inside_the_period(ctx, lo, hi, excursion)
         t2 = time.perf_counter()
         G, h, soft, names, weights = self._rows(ctx)
@@ -169,26 +174,32 @@ class FilterCore:
         tau_lo, tau_hi = np.maximum(L.tau_min, box_lo), np.minimum(L.tau_max, box_hi)
         self.timing["dynamics"] += t1 - t0
         self.timing["bounds"] += t2 - t1
-        return Prepared(ctx, lo, hi, tau_lo, tau_hi, G, h, soft, names, weights)
+        return Prepared(ctx, lo, hi, tau_lo, tau_hi, G, h, soft, names, weights, excursion)
+
+    def _remember(self, seen):
+        """The excursion (below, above) [rad/s] this step holds back by: the rollout's `seen`,
+        or the largest of the last steps', fading by EXCURSION_MEMORY per step (a period starts
+        where the last one's bound left it). Built on the memory from before this step, so a
+        second rollout in the same step (at the solution's torque) replaces the first."""
+        below, above = seen
+        if self._memory_before is not None:
+            below = np.minimum(below, EXCURSION_MEMORY * self._memory_before[0])
+            above = np.maximum(above, EXCURSION_MEMORY * self._memory_before[1])
+        self._excursion_memory = (below, above)
+        return below, above
 
     def _inside_the_period(self, ctx: StepContext, lo, hi, excursion):
         """Long periods: keep the period's end velocity as far inside its limits as the held
-        torque's velocity strays between the period's ends (`dynamics.excursion`, from the
-        anchored rollout), so that every substep stays inside; never past the viability
-        bounds' own range (lo <= hi is kept)."""
+        torque's velocity strays between the period's ends (`excursion`: below <= 0 <= above),
+        so that every substep stays inside. Within the viability bounds' own range only: where
+        lo <= hi the cap never empties it, and crossed bounds (a state out of the kernel) are
+        left crossed for the relaxation to see."""
         below, above = excursion
-        if self._excursion_memory is not None:
-            # a period starts where the last one's bound left it: hold back by the largest
-            # excursion of the last steps, fading (EXCURSION_MEMORY per step), not this one's only
-            below = np.minimum(below, EXCURSION_MEMORY * self._excursion_memory[0])
-            above = np.maximum(above, EXCURSION_MEMORY * self._excursion_memory[1])
-        self._excursion_memory = (below, above)
         L, v, T = self.limits, ctx.state.v, ctx.dt
-        cap = (L.v_max - above - v) / T
-        floor = (L.v_min - below - v) / T
-        hi2 = np.maximum(np.minimum(hi, cap), lo)
-        lo2 = np.minimum(np.maximum(lo, floor), hi2)
-        return lo2, hi2
+        hi2 = np.maximum(np.minimum(hi, (L.v_max - above - v) / T), lo)
+        lo2 = np.minimum(np.maximum(lo, (L.v_min - below - v) / T), hi2)
+        inside = lo <= hi
+        return np.where(inside, lo2, lo), np.where(inside, hi2, hi)
 
     # -- recovery of a knocked joint ---------------------------------------------------------
     def _a_prev_for(self) -> np.ndarray:
@@ -324,6 +335,8 @@ class FilterCore:
         """An energy row needed slack: drop the jerk limit for this step, as the thesis does,
         and keep that solution only if it satisfies the energy rows better."""
         lo, hi = self.viability.jerk_free_bounds(step.ctx)
+        if step.excursion is not None:
+            lo, hi = self._inside_the_period(step.ctx, lo, hi, step.excursion)
         qp = self._qp(step, raw, step.blocks(lo, hi))
         try:
             z = self._solve(qp)
@@ -353,9 +366,9 @@ class FilterCore:
             return out
         self.counts["reanchored"] += 1
         lo, hi = viable_bounds_unchecked(ctx.state.q + drift, ctx.state.v, ctx.a_prev, self.limits, ctx.dt, ctx.c)
-        excursion = getattr(self.dynamics, "excursion", None)  # of the rollout with `out`'s torque
-        if excursion is not None:
-            lo, hi = self._inside_the_period(ctx, lo, hi, excursion)
+        seen = getattr(self.dynamics, "excursion", None)  # of the rollout with `out`'s torque
+        if seen is not None and step.excursion is not None:
+            lo, hi = self._inside_the_period(ctx, lo, hi, self._remember(seen))
         if b is not None:
             step = dataclasses.replace(step, ctx=dataclasses.replace(ctx, b=b, drift=drift), lo=lo, hi=hi)
             a = step.Minv @ (out.tau - step.b)

@@ -63,6 +63,9 @@ class Prepared:
     soft: np.ndarray
     names: list
     weights: np.ndarray
+    #: long periods: (below, above) [rad/s] the velocity's excursion inside the period the
+    #: bounds hold back by (`FilterCore._inside_the_period`), or None
+    excursion: tuple | None = None
 
     @property
     def M(self) -> np.ndarray:
