@@ -53,7 +53,14 @@ class _SixValues(gym.Env):
 
     def step(self, action):
         self.k += 1
-        return np.full(2, self.k / 10, np.float32), float(self.k), 0.5 * self.k + 1.25, False, self.k >= 5, {"k": self.k}
+        return (
+            np.full(2, self.k / 10, np.float32),
+            float(self.k),
+            0.5 * self.k + 1.25,
+            False,
+            self.k >= 5,
+            {"k": self.k},
+        )
 
 
 def test_from_six_values_and_back_is_the_identity():
