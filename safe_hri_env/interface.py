@@ -35,7 +35,7 @@ class Payload:
     """A solid cube the arm may hold on its last link.
 
     mass [kg]; side: cube edge [m]; com: nominal centre in the last joint's frame [m]
-    (the state record says where a grasp actually welded it).
+    (the state record says where a grasp actually holds it).
     """
 
     mass: float
