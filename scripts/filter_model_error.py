@@ -25,6 +25,7 @@ import safe_hri_env  # noqa: F401
 from policies import CartesianTracking, LimitSeeker
 from safe_hri_env import SafetyFilter
 from safe_hri_env.envs import split_obs
+from safe_hri_env.evaluation import prediction_errors
 
 
 def excess(base):
@@ -76,18 +77,7 @@ def run_period(anchor, margin, v_margin, steps):
 
 def run_prediction(seconds):
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, max_episode_steps=10**7))
-    policy = CartesianTracking(env)
-    obs, _ = env.reset(seed=0)
-    base = env.unwrapped
-    errors: dict[bool, list] = {True: [], False: []}
-    for _ in range(int(seconds / base.dt)):
-        rows = env.constraint_rows()
-        v0, held, touching = base.v, base.grasped, base.contacts().robot_in_contact
-        obs, *_, info = env.step(policy.predict(obs)[0])
-        a_pred = rows.Minv @ (info["safety"]["action"] + rows.bias_offset - rows.b)
-        if not (touching or base.contacts().robot_in_contact):
-            errors[held].append(float(np.max(np.abs(a_pred - (base.v - v0) / base.dt))))
-    return {k: np.array(v) for k, v in errors.items()}
+    return prediction_errors(env, CartesianTracking(env), int(seconds / env.unwrapped.dt))
 
 
 def main():

@@ -151,24 +151,6 @@ def test_env_pickles_for_subprocess_vector_envs():
     assert clone.reset(seed=1)[0].tolist() == env.reset(seed=1)[0].tolist()
 
 
-def _acceleration_errors(env, steps, policy):
-    """Per step, |the filter's predicted joint acceleration - the simulator's| [rad/s^2] at
-    1 kHz, split by whether the box was held; steps touching anything (before or after) are
-    left out: contact forces are not in the filter's model."""
-    obs, _ = env.reset(seed=0)
-    base = env.unwrapped
-    errors: dict[bool, list] = {True: [], False: []}
-    for _ in range(steps):
-        rows = env.constraint_rows()
-        v0, held, touching = base.v, base.grasped, base.contacts().robot_in_contact
-        obs, *_, info = env.step(policy.predict(obs)[0])
-        tau = info["safety"]["action"] + rows.bias_offset
-        a_pred = rows.Minv @ (tau - rows.b)
-        if not (touching or base.contacts().robot_in_contact):
-            errors[held].append(float(np.max(np.abs(a_pred - (base.v - v0) / base.dt))))
-    return {k: np.array(v) for k, v in errors.items()}
-
-
 def test_held_box_is_the_rigid_payload_the_filter_models():
     """The thesis controller carries the 5 kg box through the filter, placing it and picking
     it up again: while it is held, the filter's prediction of the joint accelerations is as
@@ -176,9 +158,10 @@ def test_held_box_is_the_rigid_payload_the_filter_models():
     21.6 rad/s^2, 0.1 at the 99th percentile)."""
     from policies import CartesianTracking
     from safe_hri_env import SafetyFilter
+    from safe_hri_env.evaluation import prediction_errors
 
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1, max_episode_steps=10**6))
-    errors = _acceleration_errors(env, 7000, CartesianTracking(env))
+    errors = prediction_errors(env, CartesianTracking(env), 7000)
     assert env.unwrapped.task.placements >= 2, "the box was never placed: the test would prove nothing"
     assert len(errors[True]) > 3000 and len(errors[False]) > 300
     assert errors[True].max() < 1e-9, errors[True].max()

@@ -100,3 +100,23 @@ def random_reach_limits(env_id: str, steps: int = 1500, seed: int = 0):
             v_prev = None
     env.close()
     return 0.5 * v_peak, 0.5 * a_peak, 2.5 * a_peak / dt
+
+
+def prediction_errors(env, policy, steps: int, seed: int = 0) -> dict[bool, np.ndarray]:
+    """Per step of `policy` through the SafetyFilter `env`, |the filter's predicted joint
+    acceleration for the action - the simulator's| [rad/s^2] (the largest over the joints),
+    split by whether the env's box was held (`grasped`). Steps touching anything before or
+    after are left out: contact forces are not in the filter's model. Meaningful at 1 kHz,
+    where the period is one physics step."""
+    obs, _ = env.reset(seed=seed)
+    base: Any = env.unwrapped
+    errors: dict[bool, list] = {True: [], False: []}
+    for _ in range(steps):
+        rows = env.constraint_rows()
+        v0, held, touching = base.v, base.grasped, base.contacts().robot_in_contact
+        obs, *_, info = env.step(policy.predict(obs)[0])
+        offset = 0.0 if rows.bias_offset is None else rows.bias_offset
+        a_pred = rows.Minv @ (info["safety"]["action"] + offset - rows.b)
+        if not (touching or base.contacts().robot_in_contact):
+            errors[held].append(float(np.max(np.abs(a_pred - (base.v - v0) / base.dt))))
+    return {k: np.array(v) for k, v in errors.items()}

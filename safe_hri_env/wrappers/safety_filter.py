@@ -450,13 +450,18 @@ def _check_constraints(constraints: list, spec: SafetySpec) -> None:
             )
 
 
-def find_safety_filter(env):
-    """The SafetyFilter in `env`'s wrapper chain (env itself included), or None."""
+def find_wrapper(env, cls):
+    """The first `cls` in `env`'s wrapper chain (env itself included), or None."""
     while env is not None:
-        if isinstance(env, SafetyFilter):
+        if isinstance(env, cls):
             return env
         env = getattr(env, "env", None)
     return None
+
+
+def find_safety_filter(env):
+    """The SafetyFilter in `env`'s wrapper chain (env itself included), or None."""
+    return find_wrapper(env, SafetyFilter)
 
 
 def _rebuild(env, kwargs):

@@ -22,15 +22,8 @@ from typing import Any
 
 import gymnasium as gym
 
+from safe_hri_env.wrappers.safety_filter import find_wrapper
 from safe_hri_env.wrappers.safety_metrics import SafetyMetrics
-
-
-def _has_metrics(env: gym.Env) -> bool:
-    while isinstance(env, gym.Wrapper):
-        if isinstance(env, SafetyMetrics):
-            return True
-        env = env.env
-    return False
 
 
 class ToSafetyGymnasium(gym.Wrapper):
@@ -39,7 +32,11 @@ class ToSafetyGymnasium(gym.Wrapper):
     env (a `SafetyMetrics` is added outside it if its chain has none)."""
 
     def __init__(self, env: gym.Env):
-        if not _has_metrics(env) and hasattr(env.unwrapped, "safety_spec") and hasattr(env.unwrapped, "limits"):
+        if (
+            find_wrapper(env, SafetyMetrics) is None
+            and hasattr(env.unwrapped, "safety_spec")
+            and hasattr(env.unwrapped, "limits")
+        ):
             env = SafetyMetrics(env)
         super().__init__(env)
 
