@@ -272,6 +272,7 @@ class PinocchioDynamics:
         #: (below, above) [rad/s] how far the last rollout's velocity strayed from the line
         #: between the period's ends, per joint (None when the period is not anchored)
         self.excursion: tuple[np.ndarray, np.ndarray] | None = None
+        self._along = np.linspace(0.0, 1.0, self._n + 1)[:, None]  # substep ends, share of the period
         self._h = mj_model.opt.timestep if mj_model is not None else 0.0
         self._implicit = implicit_damping(mj_model) if mj_model is not None else False
         self.gravity_compensation = bool(gravity_compensation)
@@ -388,7 +389,7 @@ class PinocchioDynamics:
             path[i + 1] = vi
         # how far the velocity strays between the period's ends from the straight line joining
         # them (the held torque meets coupling terms that change within the period)
-        dev = path - (v + np.linspace(0.0, 1.0, self._n + 1)[:, None] * (vi - v))
+        dev = path - (v + self._along * (vi - v))
         self.excursion = (np.minimum(dev.min(axis=0), 0.0), np.maximum(dev.max(axis=0), 0.0))
         T = self._n * h
         return (vi - v) / T, (None if self._implicit or not jacobian else Sv / T), qi
