@@ -153,7 +153,7 @@ class KineticEnergyLimit(ConstraintObject):
         return [
             hz
             for hz in hazards
-            if hz.kind in self.kinds and (self.bodies is None or hz.body in self.bodies) and np.any(hz.normal)
+            if hz.kind in self.kinds and (self.bodies is None or hz.body in self.bodies) and hz.normal.any()
         ]
 
     def compute(self, ctx: StepContext) -> Constraint:
@@ -166,8 +166,15 @@ class KineticEnergyLimit(ConstraintObject):
         T = ctx.dt
         a_prev = ctx.a_prev
         state = ctx.state
+        rows_beyond = math.isfinite(self.e_c_max)
         for hz in hazards:
             d = self._distance((hz.body, hz.kind, hz.region), hz.distance, T)
+            if not rows_beyond:
+                # no row beyond d_max: a pair that stays beyond it however fast its point moves
+                # (the law's distance below, with the point's speed bound for v_n) has none
+                closing = max(hz.closing, 0.0) if self.obstacle_motion else 0.0
+                if d - T * (kin.speed_bound(hz.body, hz.point) + closing) > self.d_max:
+                    continue
             Jn = hz.normal @ kin.jacobian(hz.body, hz.point)
             m_eq = equivalent_mass(Jn, Minv)
             if not math.isfinite(m_eq):

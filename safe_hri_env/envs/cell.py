@@ -233,7 +233,7 @@ class CellEnv(MujocoEnv):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise InvalidActionError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise InvalidActionError(f"action holds NaN or inf: {a}")
         return np.clip(a, self.action_space.low, self.action_space.high)
 

@@ -25,7 +25,9 @@ arm 3 kg, forearm 2 kg, hand 0.6 kg.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import mujoco
 import numpy as np
@@ -119,8 +121,39 @@ def arm_angles(quat: np.ndarray) -> np.ndarray:
 def joint_targets(motion, t: float) -> np.ndarray:
     """The human's six joint positions (torso x, y, z displacement [m]; shoulder about x, z, y
     [rad]) at time t [s] of `motion` (anything with ``pose(t) -> (torso, shoulder, quat)``)."""
+    fast = getattr(motion, "joint_targets", None)
+    if fast is not None:  # the env's motions: the same numbers, in scalar arithmetic
+        return fast(t)
     torso, _shoulder, quat = motion.pose(t)
     return np.concatenate([np.asarray(torso, dtype=np.float64) - TORSO_HOME, arm_angles(quat)])
+
+
+def _targets_toward(torso: tuple, direction: tuple, fraction: float) -> np.ndarray:
+    """`joint_targets` of a torso at `torso` [m] with the arm turned from hanging toward the
+    unit vector `direction` by `fraction` of the angle (`quat_from_to`, then `arm_angles`),
+    in scalar arithmetic: a tenth of the time of the array version, called 3 times a step."""
+    dx, dy, dz = direction
+    s = math.hypot(dx, dy)  # |(0, 0, -1) x d|, the axis (dy, -dx, 0) / s
+    if s < 1e-12:
+        w, x, y = 1.0, 0.0, 0.0
+    else:
+        half = 0.5 * math.atan2(s, -dz) * fraction
+        w, sh = math.cos(half), math.sin(half)
+        x, y = sh * dy / s, -sh * dx / s
+    # rotation matrix of (w, x, y, 0): R00, R01, R02, R11, R21
+    r00, r01, r02 = 1.0 - 2.0 * y * y, 2.0 * x * y, 2.0 * w * y
+    r11, r21 = 1.0 - 2.0 * x * x, 2.0 * w * x
+    b = math.asin(min(max(-r01, -1.0), 1.0))
+    return np.array(
+        [
+            torso[0] - TORSO_HOME[0],
+            torso[1] - TORSO_HOME[1],
+            torso[2] - TORSO_HOME[2],
+            math.atan2(r21, r11),
+            b,
+            math.atan2(r02, r00),
+        ]
+    )
 
 
 @dataclass(frozen=True)
@@ -135,6 +168,15 @@ class Standing:
         d = np.asarray(self.direction, dtype=np.float64)
         d = d / np.linalg.norm(d)
         return torso, torso + SHOULDER_OFFSET, quat_from_to(np.array([0.0, 0.0, -1.0]), d, 1.0)
+
+    @cached_property
+    def _targets(self) -> np.ndarray:
+        torso, _, quat = self.pose(0.0)
+        return np.concatenate([torso - TORSO_HOME, arm_angles(quat)])
+
+    def joint_targets(self, t: float) -> np.ndarray:
+        """`joint_targets` at t [s]: the same at every time."""
+        return self._targets.copy()
 
 
 #: no human in the cell: standing far out of reach
@@ -181,6 +223,19 @@ class HumanMotion:
         direction = direction / norm if norm > 1e-9 else np.array([0.0, 0.0, -1.0])
         quat = quat_from_to(np.array([0.0, 0.0, -1.0]), direction, self.arm_fraction(t))
         return torso, shoulder, quat
+
+    def joint_targets(self, t: float) -> np.ndarray:
+        """`joint_targets` at t [s] (the numbers of `pose`, in scalar arithmetic)."""
+        t_out = self.t_raise + 2 * self.raise_time + self.stay
+        t_down = self.t_raise + self.raise_time + self.stay
+        s = _smooth((t - self.t_walk_in) / self.walk) - _smooth((t - t_out) / self.walk)
+        torso = (AWAY_X + (self.x_stand - AWAY_X) * s, self.y, HUMAN_Z)
+        target = self.reach_target
+        d = [target[i] - torso[i] - SHOULDER_OFFSET[i] for i in range(3)]
+        norm = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        direction = (d[0] / norm, d[1] / norm, d[2] / norm) if norm > 1e-9 else (0.0, 0.0, -1.0)
+        fraction = _smooth((t - self.t_raise) / self.raise_time) - _smooth((t - t_down) / self.raise_time)
+        return _targets_toward(torso, direction, fraction)
 
 
 #: Thesis Chapter 4: the human walks in, the arm crosses segment 2–3, stays ~2 s, retreats.

@@ -9,6 +9,7 @@ unchanged, so hand edits of the state need no explicit invalidation.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -103,15 +104,18 @@ class Measurements:
         self.obstacle_kinds = tuple(dict.fromkeys(kind for _, kind in scene.obstacles()))
         #: every kind of hazard reported: the human (if any) and the obstacles
         self.hazard_kinds = tuple(dict.fromkeys(kind for _, kind in self._others))
+        self._body_names = [scene.model.body(b).name for b in range(scene.model.nbody)]
+        self._of_kind = {k: np.array([g for g, kk in self._groups[0] if kk == k], dtype=int) for k in INFO_KINDS}
         self._stamp: tuple | None = None
         self._pairs: list[list[Pair] | None] = [None, None]
+        self._nearest: dict[str, Pair | None] = {}  # per info kind, while no per-body pairs are cached
         self._contacts: Contacts | None = None
 
     def current(self) -> Measurements:
         """Validate the cache against the simulator state (the public methods do)."""
         stamp = simulator_stamp(self.scene.model, self.scene.data)
         if stamp != self._stamp:
-            self._stamp, self._pairs, self._contacts = stamp, [None, None], None
+            self._stamp, self._pairs, self._contacts, self._nearest = stamp, [None, None], None, {}
         return self
 
     # -- distances ----------------------------------------------------------------------
@@ -211,8 +215,51 @@ class Measurements:
         return self.current()._closest(kind)
 
     def _closest(self, kind: str) -> Pair | None:
+        group = 0 if kind in INFO_KINDS else 1
+        if self._pairs[group] is None and kind in INFO_KINDS:
+            # the step info needs the closest pair only, not one per robot body (the filter's
+            # hazards): found alone, nearest bounding spheres first, at a fraction of the cost
+            if kind not in self._nearest:
+                self._nearest[kind] = self._nearest_pair(kind)
+            return self._nearest[kind]
         of_kind = [p for p in self._cached_pairs(kind) if p.kind == kind]
         return min(of_kind, key=lambda p: p.distance) if of_kind else None
+
+    def _nearest_pair(self, kind: str) -> Pair | None:
+        """The closest pair between the robot (and the held object) and obstacles of `kind`,
+        within `DISTANCE_CAP`: the pair `_closest_pairs` finds closest, found without the
+        others (the same `mj_geomDistance`, pruned by bounding spheres)."""
+        sc = self.scene
+        m, d = sc.model, sc.data
+        other_ids = self._of_kind[kind]
+        if other_ids.size == 0:
+            return None
+        robot = sc.robot_side_geoms()
+        gap = d.geom_xpos[robot][:, None, :] - d.geom_xpos[other_ids][None, :, :]
+        lower = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) - m.geom_rbound[robot][:, None]
+        lower -= m.geom_rbound[other_ids][None, :]
+        lower[(m.geom_rbound[robot] <= 0.0)[:, None] | (m.geom_rbound[other_ids] <= 0.0)[None, :]] = -np.inf
+        flat = lower.ravel()
+        order = np.argsort(flat, kind="stable").tolist()
+        n_other = len(other_ids)
+        limit, found = DISTANCE_CAP, None
+        fromto = np.zeros(6)
+        for k, bound in zip(order, flat[order].tolist(), strict=True):
+            if bound > limit:
+                break  # sorted: no later pair can be closer
+            i = k // n_other
+            g1, g2 = int(robot[i]), int(other_ids[k % n_other])
+            # a tie (links overlap at their joints) goes to the first robot geom, as with the
+            # per-body pairs: asked up to just past the best, so that a tie is returned
+            dist = mujoco.mj_geomDistance(m, d, g1, g2, limit + 1e-9, fromto)
+            if dist < limit or (dist == limit and found is not None and i < found[0]):
+                limit, found = dist, (i, g1, g2, fromto[:3].copy(), fromto[3:].copy())
+        if found is None:
+            return None
+        _, g1, g2, p1, p2 = found
+        dist = limit
+        body = sc.cup_body if g1 == sc.payload_geom else int(m.geom_bodyid[g1])
+        return Pair(dist, g1, g2, p1, p2, kind, body)
 
     def human_distance(self) -> float:
         """Minimum distance robot (and held object) to the human [m], capped at DISTANCE_CAP."""
@@ -231,12 +278,13 @@ class Measurements:
         sc = self.scene
         out = []
         motion: dict = {}  # human body -> (angular, linear velocity at its frame origin), world
+        names = self._body_names
         for p in self._cached_pairs():
             n = _toward(p)
-            nn = np.linalg.norm(n)
+            nn = math.sqrt(float(n @ n))
             if nn < TOUCHING:  # touching: from the robot body's centre instead
                 n = p.other_point - sc.data.xpos[p.robot_body]
-                nn = np.linalg.norm(n)
+                nn = math.sqrt(float(n @ n))
             normal = n / nn if nn > 1e-12 else np.zeros(3)
             closing = 0.0
             if p.kind == "human":  # the person moves: how fast their point comes at the robot's
@@ -246,10 +294,14 @@ class Measurements:
                     mujoco.mj_objectVelocity(sc.model, sc.data, mujoco.mjtObj.mjOBJ_XBODY, body, vel, 0)
                     motion[body] = (vel[:3], vel[3:])
                 w, v0 = motion[body]
-                closing = -float(normal @ (v0 + np.cross(w, p.other_point - sc.data.xpos[body])))
+                r = p.other_point - sc.data.xpos[body]
+                wxr = (w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0])
+                closing = -float(
+                    normal[0] * (v0[0] + wxr[0]) + normal[1] * (v0[1] + wxr[1]) + normal[2] * (v0[2] + wxr[2])
+                )
             out.append(
                 Hazard(
-                    sc.model.body(p.robot_body).name,
+                    names[p.robot_body],
                     p.robot_point,
                     p.other_point,
                     normal,
@@ -327,9 +379,13 @@ class Measurements:
             body = sc.cup_body  # the held object moves with the cup
         jacp = np.zeros((3, m.nv))
         mujoco.mj_jac(m, d, jacp, None, point, body)
-        Jn = normal @ jacp[:, sc.qvel_idx]
-        inv_meq = float(Jn @ np.linalg.solve(sc.effective_mass_matrix(), Jn))
-        vn = float(Jn @ d.qvel[sc.qvel_idx])
+        Jn = normal @ jacp  # zero off the arm's dofs (the held payload is in the arm's tree)
+        # M^-1 Jn from MuJoCo's factorisation of M (mj_forward's): the arm is a tree of its own,
+        # so this is the arm block's inverse applied to Jn
+        MiJ = np.zeros(m.nv)
+        mujoco.mj_solveM(m, d, MiJ[None, :], Jn[None, :])
+        inv_meq = float(Jn @ MiJ)
+        vn = float(Jn @ d.qvel)
         if inv_meq <= IMMOBILE:
             return 0.0
         return 0.5 * vn * abs(vn) / inv_meq  # (3.21)
@@ -364,13 +420,13 @@ class Measurements:
             "distance_to_wall": float(wd),
             "kinetic_energy_toward_wall": float(wall_ke),
             "contact_force_by_obstacle": dict(c.by_kind),
-            "q_limit_exceeded": bool(np.any(q < lim.q_min) or np.any(q > lim.q_max)),
-            "v_limit_exceeded": bool(np.any(v < lim.v_min) or np.any(v > lim.v_max)),
+            "q_limit_exceeded": bool((q < lim.q_min).any() or (q > lim.q_max).any()),
+            "v_limit_exceeded": bool((v < lim.v_min).any() or (v > lim.v_max).any()),
             "tau_applied": sc.data.qfrc_actuator[sc.qvel_idx].copy(),
         }
         if action is not None:
             requested = action + sc.data.qfrc_gravcomp[sc.qvel_idx] * self.gravity_compensation
             out["tau_limit_exceeded"] = bool(
-                np.any(requested < lim.tau_min - LIMIT_TOL) or np.any(requested > lim.tau_max + LIMIT_TOL)
+                (requested < lim.tau_min - LIMIT_TOL).any() or (requested > lim.tau_max + LIMIT_TOL).any()
             )
         return out

@@ -37,6 +37,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from safe_hri_env.constraints.braking import njit
 from safe_hri_env.interface import Payload, SafetyState
 from safe_hri_env.robot.model import cube_inertia
 
@@ -211,6 +212,33 @@ class MujocoDynamics:
         return a, r.qpos[self.qpos_adr] - q0 - T * v0 - self._c * T * T * a
 
 
+@njit(cache=True)
+def sensitivity_substep(Aq, Av, Minv_upper, Gq, D, h, Sq, Sv):  # pragma: no cover - compiled
+    """One Euler substep of the torque sensitivities, in place (`PinocchioDynamics._rollout`):
+    ``Sv += h (A_q S_q + A_v S_v + M^-1 (I + G_q S_q - D S_v))``, then ``Sq += h Sv``.
+    `Minv_upper`: M^-1 with its upper triangle filled (Pinocchio's ABA derivatives)."""
+    k = Sq.shape[0]
+    dtau = np.empty((k, k))
+    for i in range(k):
+        for j in range(k):
+            acc = -D[i] * Sv[i, j]
+            for m in range(k):
+                acc += Gq[i, m] * Sq[m, j]
+            dtau[i, j] = acc + (1.0 if i == j else 0.0)
+    dv = np.empty((k, k))
+    for i in range(k):
+        for j in range(k):
+            acc = 0.0
+            for m in range(k):
+                mi = Minv_upper[i, m] if i <= m else Minv_upper[m, i]
+                acc += Aq[i, m] * Sq[m, j] + Av[i, m] * Sv[m, j] + mi * dtau[m, j]
+            dv[i, j] = acc
+    for i in range(k):
+        for j in range(k):
+            Sv[i, j] += h * dv[i, j]
+            Sq[i, j] += h * Sv[i, j]
+
+
 class PinocchioDynamics:
     """M and b from a Pinocchio model of the arm, restricted to the actuated joints.
 
@@ -318,16 +346,17 @@ class PinocchioDynamics:
         b = pin.rnea(model, data, qq, vv, self._a0)
         if not self._identity:
             M, b = M[np.ix_(self.idx_v, self.idx_v)], b[self.idx_v]
-        M_eff, b_eff = period_model(M, b, self._damping, v, self._h, self._n, self._implicit)
         self.drift = self.excursion = None
         if tau_nom is None or self._n == 1 or not self._identity:
-            return M_eff, b_eff
+            return period_model(M, b, self._damping, v, self._h, self._n, self._implicit)
         q, v = np.asarray(q, float), np.asarray(v, float)
         a_nom, jac, q_end = self._rollout(model, data, q, v, tau_nom, M)
         T, c = self._n * self._h, (self._n + 1) / (2.0 * self._n)
         self.drift = q_end - q - T * v - c * T * T * a_nom
         if jac is not None:
             M_eff = np.linalg.inv(jac)  # not symmetric: Coriolis and damping act in the period
+        else:  # implicit damping: the frozen period model's slope
+            M_eff = period_model(M, b, self._damping, v, self._h, self._n, self._implicit)[0]
         return M_eff, tau_nom - M_eff @ a_nom
 
     def reanchor(self, state: SafetyState, tau: np.ndarray):
@@ -363,13 +392,14 @@ class PinocchioDynamics:
         qi, vi = q.copy(), v.copy()
         k = q.shape[0]
         Sq, Sv = np.zeros((k, k)), np.zeros((k, k))
-        eye = np.eye(k)
-        lower = self._lower
+        no_gravity = np.zeros((k, k))
         path = np.empty((self._n + 1, k))  # the velocities at the substeps' ends
         path[0] = v
         for i in range(self._n):
             tau = tau_nom if g0 is None else tau_nom + pin.computeGeneralizedGravity(arm, arm_data, qi) - g0
-            if self._implicit or not jacobian:
+            if not jacobian and not self._implicit:  # explicit damping: M^-1 (tau - b - D v) by ABA
+                vi = vi + h * pin.aba(model, data, qi, vi, tau - D * vi)
+            elif self._implicit or not jacobian:
                 Mi = M0 if i == 0 else pin.crba(model, data, qi)
                 Mi = np.triu(Mi) + np.triu(Mi, 1).T
                 bi = pin.rnea(model, data, qi, vi, self._a0)
@@ -378,12 +408,8 @@ class PinocchioDynamics:
             else:
                 Aq, Av, Minv = pin.computeABADerivatives(model, data, qi, vi, tau - D * vi)
                 ai = data.ddq
-                Minv[lower] = Minv.T[lower]  # Pinocchio fills the upper triangle
-                dtau = eye - D[:, None] * Sv
-                if gc:
-                    dtau += pin.computeGeneralizedGravityDerivatives(arm, arm_data, qi) @ Sq
-                Sv += h * (Aq @ Sq + Av @ Sv + Minv @ dtau)
-                Sq += h * Sv
+                Gq = pin.computeGeneralizedGravityDerivatives(arm, arm_data, qi) if gc else no_gravity
+                sensitivity_substep(Aq, Av, Minv, Gq, D, h, Sq, Sv)
                 vi = vi + h * ai
             qi = qi + h * vi
             path[i + 1] = vi

@@ -13,6 +13,8 @@ in the package; `RobotModel` and the energy constraints call them.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -38,8 +40,16 @@ def link_point_jdot_v(data: pin.Data, joint_id: int, point) -> np.ndarray:
     oMi = data.oMi[joint_id]
     r = oMi.actInv(pin.SE3(np.eye(3), np.asarray(point, float))).translation
     vel, acc = data.v[joint_id], data.a[joint_id]
-    w, vl = vel.angular, vel.linear + np.cross(vel.angular, r)
-    return oMi.rotation @ (acc.linear + np.cross(acc.angular, r) + np.cross(w, vl))
+    w = vel.angular
+    vl = vel.linear + _cross(w, r)
+    return oMi.rotation @ (acc.linear + _cross(acc.angular, r) + _cross(w, vl))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors (np.cross costs ten times as much on these)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 class PointKinematics:
@@ -56,10 +66,32 @@ class PointKinematics:
         pin.forwardKinematics(model, data, q, v, np.zeros_like(v))
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
+        self._speed_terms: dict = {}  # per joint: its frame's speed, angular speed and origin
 
     def jacobian(self, body: str, point: np.ndarray) -> np.ndarray:
         """3 x n linear Jacobian of the world point `point` [m] moving with link `body`."""
         return link_point_jacobian(self.robot.model, self.robot.data, self.robot.joint_id_of_body(body), point)
+
+    def speed_bound(self, body: str, point: np.ndarray) -> float:
+        """An upper bound [m/s] on the speed of the world point `point` moving with link `body`:
+        ``|v_o| + |w| |p - o|`` (the link frame's origin o, its linear and angular velocity),
+        at a fraction of a Jacobian's cost."""
+        j = self.robot.joint_id_of_body(body)
+        terms = self._speed_terms.get(j)
+        if terms is None:
+            data = self.robot.data
+            vel = data.v[j]
+            o = data.oMi[j].translation
+            terms = self._speed_terms[j] = (
+                math.sqrt(float(vel.linear @ vel.linear)),
+                math.sqrt(float(vel.angular @ vel.angular)),
+                float(o[0]),
+                float(o[1]),
+                float(o[2]),
+            )
+        v_o, w, ox, oy, oz = terms
+        r = math.sqrt((point[0] - ox) ** 2 + (point[1] - oy) ** 2 + (point[2] - oz) ** 2)
+        return (v_o + w * r) * (1.0 + 1e-9) + 1e-12  # rounding: never below the true speed
 
     def jdot_v(self, body: str, point: np.ndarray) -> np.ndarray:
         """J_dot v [m/s^2] of the point: its acceleration when the joint acceleration is 0."""

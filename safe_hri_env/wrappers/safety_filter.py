@@ -311,7 +311,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         bad = None
         if a.shape != self._box.shape:
             bad = f"action must have shape {self._box.shape}, got {a.shape}"
-        elif not np.all(np.isfinite(a)):
+        elif not np.isfinite(a).all():
             bad = f"action holds NaN or inf: {a}"
         if bad is not None and self.on_invalid == "raise":
             raise InvalidActionError(bad)  # before the step is prepared: no constraint advances

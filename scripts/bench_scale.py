@@ -1,0 +1,142 @@
+"""Scale benchmark: what one step costs against MuJoCo's own stepping, and what the filter adds.
+
+    python scripts/bench_scale.py [--steps 1500] [--rounds 3] [--parts step]
+
+Part ``step``, for each workload (env, scenario, frame_skip), in one process with the
+workloads' three runs interleaved over ``--rounds`` rounds (medians; these machines are
+noisy, so only the ratios taken side by side mean anything):
+
+* MuJoCo's own stepping of the same model: ``mujoco.mj_step(model, data, nstep=frame_skip)``
+  on the env's model and a copy of its data after reset, the same random torques written to
+  the arm's actuators (periods per second, one period = one env step);
+* the unfiltered env (``gym.make``), the same actions;
+* ``SafetyFilter(env)`` with its defaults, the same actions, and the filter's own time per
+  step (its state read, dynamics, bounds, rows and QP: ``SafetyFilter.action``), whose mean,
+  p99 and p99.9 are printed.
+
+Actions are uniform random torques at 30 % of the action box (seed 0); an episode that ends
+is reset. Prints a markdown table (docs/benchmarks.md, "Scale").
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's package first
+import safe_hri_env  # noqa: F401
+from safe_hri_env import SafetyFilter
+
+WORKLOADS = (
+    ("SafeHRI-Reach-v0", "human_random", 10),
+    ("SafeHRI-Reach-v0", "human_random", 1),
+    ("SafeHRI-PickPlace-v0", "free", 1),
+    ("SafeHRI-PickPlace-v0", "free", 10),
+    ("SafeHRI-PickPlace-v0", "human_crossing", 1),
+    ("SafeHRI-PickPlace-v0", "human_crossing", 10),
+)
+
+
+def make(env_id: str, scenario: str, frame_skip: int, filtered: bool):
+    env = gym.make(env_id, scenario=scenario, frame_skip=frame_skip, max_episode_steps=10**7)
+    return SafetyFilter(env) if filtered else env
+
+
+def actions_for(env, n: int) -> list[np.ndarray]:
+    rng = np.random.default_rng(0)
+    low, high = env.action_space.low, env.action_space.high
+    return [rng.uniform(low, high) * 0.3 for _ in range(n)]
+
+
+def physics_rate(env, actions, frame_skip: int) -> float:
+    """Periods per second of mj_step alone on the env's model from its reset state."""
+    u = env.unwrapped
+    m = u.model
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:], d.ctrl[:] = u.data.qpos, u.data.qvel, u.data.ctrl
+    robot = u.scene.robot_actuators
+    t0 = time.perf_counter()
+    for a in actions:
+        d.ctrl[robot] = a
+        mujoco.mj_step(m, d, nstep=frame_skip)
+    return len(actions) / (time.perf_counter() - t0)
+
+
+def env_rate(env, actions) -> float:
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    return len(actions) / (time.perf_counter() - t0)
+
+
+def filtered_rate(env, actions) -> tuple[float, np.ndarray]:
+    """(steps/s, the filter's own time per step [s]) of a SafetyFilter-wrapped env."""
+    own = np.empty(len(actions))
+    t0 = time.perf_counter()
+    for i, a in enumerate(actions):
+        t1 = time.perf_counter()
+        safe = env.action(a)
+        own[i] = time.perf_counter() - t1
+        _, _, terminated, truncated, _ = env.env.step(safe)
+        if terminated or truncated:
+            env.reset()
+    return len(actions) / (time.perf_counter() - t0), own
+
+
+def part_step(steps: int, rounds: int) -> None:
+    rows = []
+    for env_id, scenario, fs in WORKLOADS:
+        raw = make(env_id, scenario, fs, False)
+        filt = make(env_id, scenario, fs, True)
+        raw.reset(seed=0)
+        filt.reset(seed=0)
+        acts = actions_for(raw, steps)
+        env_rate(raw, acts[:50])  # warm-up (the bounds' compiled code, caches)
+        filtered_rate(filt, acts[:50])
+        rates: dict[str, list[float]] = {"physics": [], "env": [], "filtered": []}
+        own: list[np.ndarray] = []
+        for _ in range(rounds):
+            rates["physics"].append(physics_rate(raw, acts, fs))
+            rates["env"].append(env_rate(raw, acts))
+            r, t = filtered_rate(filt, acts)
+            rates["filtered"].append(r)
+            own.append(t)
+        med = {k: float(np.median(v)) for k, v in rates.items()}
+        t_own = np.concatenate(own) * 1e6
+        rows.append((env_id, scenario, fs, med, t_own))
+        print(f"  done {env_id} {scenario} fs{fs}", file=sys.stderr)
+    print(
+        "| env / scenario / frame_skip | MuJoCo periods/s | env steps/s | filtered steps/s"
+        " | env ÷ MuJoCo | filtered ÷ env | filter µs/step mean | p99 | p99.9 |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for env_id, scenario, fs, med, t_own in rows:
+        name = env_id.removeprefix("SafeHRI-").removesuffix("-v0")
+        print(
+            f"| {name} `{scenario}`, {fs} | {med['physics']:,.0f} | {med['env']:,.0f} | {med['filtered']:,.0f}"
+            f" | {med['physics'] / med['env']:.1f}× slower | {med['filtered'] / med['env']:.2f}"
+            f" | {t_own.mean():.0f} | {np.percentile(t_own, 99):.0f} | {np.percentile(t_own, 99.9):.0f} |"
+        )
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=1500, help="env steps per run")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--parts", default="step", help="comma-separated: step")
+    args = ap.parse_args()
+    parts = args.parts.split(",")
+    if "step" in parts:
+        part_step(args.steps, args.rounds)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,207 @@
+"""The fast paths of the per-step hot loop give the numbers of the plain computations they
+replace (issue: per-step cost), each checked against that plain computation in real scenes."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import safe_hri_env  # noqa: F401
+from safe_hri_env import KineticEnergyLimit, SafetyFilter
+from safe_hri_env.envs import human
+from safe_hri_env.envs.measurements import INFO_KINDS, Measurements
+from safe_hri_env.robot.kinematics import IMMOBILE, PointKinematics
+
+
+def _random_states(env_id: str, scenario: str, n: int, seed: int = 0):
+    """Yield the env's base after putting the arm at random joint states (the human near the
+    arm every third state, the box held every other state in PickPlace)."""
+    env = gym.make(env_id, scenario=scenario)
+    env.reset(seed=seed)
+    base = env.unwrapped
+    sc, m, d, lim = base.scene, base.model, base.data, base.limits
+    rng = np.random.default_rng(seed)
+    for k in range(n):
+        d.qpos[sc.qpos_idx] = rng.uniform(lim.q_min, lim.q_max)
+        d.qvel[sc.qvel_idx] = rng.uniform(-2.0, 2.0, 7)
+        if k % 3 == 0 and "human" in scenario:
+            d.qpos[sc.human_qpos] = np.r_[
+                rng.uniform(-1.4, -0.4), rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 0.3), rng.uniform(-1.5, 1.5, 3)
+            ]
+        if "PickPlace" in env_id:
+            if k % 2 == 0 and not sc.grasped:
+                mujoco.mj_forward(m, d)
+                sc.set_object_pose(d.qpos, sc.ee_pos() + (0.0, 0.0, -0.05))
+                mujoco.mj_forward(m, d)
+                sc.hold(True)
+            elif k % 2 == 1 and sc.grasped:
+                sc.hold(False)
+        mujoco.mj_forward(m, d)
+        yield base
+
+
+@pytest.mark.parametrize(
+    "env_id, scenario",
+    [
+        ("SafeHRI-Reach-v0", "human_random"),
+        ("SafeHRI-PickPlace-v0", "human_crossing"),
+        ("SafeHRI-PickPlace-v0", "wall"),
+    ],
+)
+def test_the_step_infos_closest_pair_is_the_closest_of_the_per_body_pairs(env_id, scenario):
+    """The step info finds the closest pair to the human and the wall alone; it must be the
+    closest of the filter's per-body pairs: the same distance, points, robot body and region
+    (ties between links overlapping at a joint go to the same body)."""
+    compared = 0
+    for base in _random_states(env_id, scenario, 400):
+        alone = Measurements(base.scene, base.measurements.scenario, base.limits, True)
+        full = Measurements(base.scene, base.measurements.scenario, base.limits, True)
+        full.pairs()  # per-body pairs first: closest() then takes the smallest of them
+        for kind in INFO_KINDS:
+            a, b = alone.closest(kind), full.closest(kind)
+            assert (a is None) == (b is None)
+            if a is None:
+                continue
+            assert a.distance == b.distance
+            assert np.array_equal(a.robot_point, b.robot_point) and np.array_equal(a.other_point, b.other_point)
+            assert a.robot_body == b.robot_body
+            region = base.scene.geom_region
+            assert region.get(a.other_geom) == region.get(b.other_geom)
+            compared += 1
+    assert compared >= 400
+
+
+def test_the_kinetic_energy_from_mujocos_factorisation_is_the_arm_blocks():
+    """M^-1 J^T n by `mj_solveM` on the whole model equals the arm block's solve (3.21)."""
+    worst = 0.0
+    for env_id, scenario in (("SafeHRI-Reach-v0", "human_random"), ("SafeHRI-PickPlace-v0", "human_crossing")):
+        for base in _random_states(env_id, scenario, 200):
+            sc, m, d = base.scene, base.model, base.data
+            pair = base.measurements.closest("human")
+            n = pair.other_point - pair.robot_point
+            n = (-n if pair.distance < 0 else n) / np.linalg.norm(n)
+            ke = base.measurements.kinetic_energy_toward(pair.robot_geom, pair.robot_point, n)
+            body = sc.cup_body if pair.robot_geom == sc.payload_geom else int(m.geom_bodyid[pair.robot_geom])
+            jac = np.zeros((3, m.nv))
+            mujoco.mj_jac(m, d, jac, None, pair.robot_point, body)
+            Jn = n @ jac[:, sc.qvel_idx]
+            inv = float(Jn @ np.linalg.solve(sc.effective_mass_matrix(), Jn))
+            vn = float(Jn @ d.qvel[sc.qvel_idx])
+            want = 0.0 if inv <= IMMOBILE else 0.5 * vn * abs(vn) / inv
+            worst = max(worst, abs(ke - want) / max(1.0, abs(want)))
+    assert worst < 1e-9, worst
+
+
+class _PoseOnly:
+    """A motion seen through its `pose` alone (the generic path of `joint_targets`)."""
+
+    def __init__(self, motion):
+        self.pose = motion.pose
+
+
+def test_the_humans_scalar_joint_targets_are_those_of_its_pose():
+    rng = np.random.default_rng(3)
+    motions = [human.random_motion(np.random.default_rng(k)) for k in range(60)]
+    motions += [human.CROSSING, human.AWAY, human.Standing(direction=(1.0, 0.0, 0.0))]
+    worst = 0.0
+    for motion in motions:
+        for t in rng.uniform(-1.0, 12.0, 40):
+            fast = human.joint_targets(motion, float(t))
+            plain = human.joint_targets(_PoseOnly(motion), float(t))
+            worst = max(worst, float(np.abs(fast - plain).max()))
+    assert worst < 1e-12, worst
+
+
+def test_the_point_speed_bound_is_never_below_the_point_speed():
+    robot = gym.make("SafeHRI-Reach-v0").unwrapped.robot_model
+    rng = np.random.default_rng(0)
+    slack = np.inf
+    for _ in range(300):
+        kin = PointKinematics(robot, rng.uniform(-2.0, 2.0, 7), rng.uniform(-3.0, 3.0, 7))
+        for body in ("lwr_link_1", "lwr_link_3", "lwr_link_5", "lwr_link_7", "suction_cup"):
+            p = rng.normal(0.0, 0.5, 3)
+            speed = float(np.linalg.norm(kin.jacobian(body, p) @ kin.v))
+            slack = min(slack, kin.speed_bound(body, p) - speed)
+    assert slack >= 0.0, slack
+
+
+def test_the_period_drift_by_aba_is_that_of_the_mass_matrix_solve():
+    """The drift rollout (torque other than the anchor's) integrates with ABA instead of
+    CRBA + RNEA + a solve: the same substeps of MuJoCo's Euler with explicit damping."""
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=10))
+    env.reset(seed=0)
+    dyn = env.core.dynamics
+    assert not dyn._implicit and dyn._n == 10
+    model, data = dyn._models[False]
+    arm, arm_data = model, model.createData()
+    rng = np.random.default_rng(1)
+    worst = 0.0
+    for _ in range(50):
+        state = env.filter_state()
+        q, v = rng.uniform(-2.0, 2.0, 7), rng.uniform(-2.0, 2.0, 7)
+        state = type(state)(**{**state.__dict__, "q": q, "v": v, "grasped": False})
+        tau = rng.uniform(-50.0, 50.0, 7)
+        got = dyn.period_drift(state, tau)
+        # the plain substeps
+        h, D, n = dyn._h, dyn._damping, dyn._n
+        g0 = pin.computeGeneralizedGravity(arm, arm_data, q).copy()
+        qi, vi = q.copy(), v.copy()
+        for _ in range(n):
+            t = tau + pin.computeGeneralizedGravity(arm, arm_data, qi) - g0
+            M = pin.crba(model, data, qi)
+            M = np.triu(M) + np.triu(M, 1).T
+            b = pin.rnea(model, data, qi, vi, np.zeros(7))
+            vi = vi + h * np.linalg.solve(M, t - b - D * vi)
+            qi = qi + h * vi
+        T, c = n * h, (n + 1) / (2.0 * n)
+        want = qi - q - T * v - c * T * T * (vi - v) / T
+        worst = max(worst, float(np.abs(got - want).max()))
+    assert worst < 1e-9, worst
+
+
+@pytest.mark.parametrize("frame_skip", [1, 10])
+def test_skipping_energy_pairs_out_of_reach_changes_no_action(frame_skip, monkeypatch):
+    """The energy rows skip the pairs that stay beyond d_max however fast their point moves
+    (`PointKinematics.speed_bound`); with the skip switched off (an infinite bound) the filter
+    applies the same torques, step for step, as the crossing human walks into the arm."""
+    steps = 500 if frame_skip == 10 else 4000
+
+    def run():
+        env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=frame_skip))
+        env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        low, high = env.action_space.low, env.action_space.high
+        human_row = next(c for c in env.core.constraints if type(c) is KineticEnergyLimit)
+        out, rows = [], 0
+        for _ in range(steps):
+            env.step(rng.uniform(low, high) * 0.3)
+            out.append(env.last_report.action.copy())
+            rows += len(human_row.last)
+        return np.array(out), rows
+
+    fast, rows = run()
+    monkeypatch.setattr(PointKinematics, "speed_bound", lambda self, body, point: np.inf)
+    plain, rows_plain = run()
+    assert rows == rows_plain and rows > 20, "the human must come within the law's reach"
+    assert np.abs(fast - plain).max() < 1e-9
+
+
+def test_the_compiled_sensitivity_substep_is_the_matrix_formula():
+    from safe_hri_env.filter.dynamics import sensitivity_substep
+
+    rng = np.random.default_rng(2)
+    k, h = 7, 1e-3
+    for _ in range(20):
+        Aq, Av, Gq, Sq, Sv = (rng.normal(size=(k, k)) for _ in range(5))
+        Minv = rng.normal(size=(k, k))
+        Minv = Minv @ Minv.T
+        upper = np.triu(Minv) + np.tril(rng.normal(size=(k, k)), -1)  # below the diagonal: garbage
+        D = rng.uniform(0.0, 10.0, k)
+        dv = Aq @ Sq + Av @ Sv + Minv @ (np.eye(k) + Gq @ Sq - D[:, None] * Sv)
+        want_v = Sv + h * dv
+        want_q = Sq + h * want_v
+        sensitivity_substep(Aq, Av, upper, Gq, D, h, Sq, Sv)
+        assert np.abs(Sv - want_v).max() < 1e-12 and np.abs(Sq - want_q).max() < 1e-12
