@@ -26,6 +26,7 @@ from safe_hri_env.filter import FilterCore, FilterReport
 from safe_hri_env.interface import Hazard, Payload, SafetyInterface, SafetySpec, SafetyState, TaskPhase, TaskReference
 from safe_hri_env.robot import LWR4_LIMITS, JointLimits, RobotModel
 from safe_hri_env.robot.momentum_observer import MomentumObserver
+from safe_hri_env.vector import SafeHRIVectorEnv
 from safe_hri_env.wrappers import (
     DistanceNoise,
     FromSafetyGymnasium,
@@ -62,6 +63,7 @@ __all__ = [
     "PotentialEnergyLimit",
     "RobotModel",
     "SafeHRIError",
+    "SafeHRIVectorEnv",
     "SafetyFilter",
     "SafetyInterface",
     "SafetyMetrics",
@@ -81,11 +83,13 @@ __version__ = "0.2.0"
 register(
     id="SafeHRI-PickPlace-v0",
     entry_point="safe_hri_env.envs.pick_place:PickPlaceEnv",
+    vector_entry_point="safe_hri_env.vector:pick_place_vector_env",
     max_episode_steps=2000,  # 20 s at the default frame_skip of 10
 )
 
 register(
     id="SafeHRI-Reach-v0",
     entry_point="safe_hri_env.envs.reach:ReachEnv",
+    vector_entry_point="safe_hri_env.vector:reach_vector_env",
     max_episode_steps=200,  # 2 s at the default frame_skip of 10
 )

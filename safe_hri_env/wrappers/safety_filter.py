@@ -332,11 +332,16 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(self.action(action))
+        return obs, reward, terminated, truncated, self.report_info(info)
+
+    def report_info(self, info: dict) -> dict:
+        """`info` with the last filtered step's ``info["safety"]`` added (what `step` returns;
+        for callers that certify with `action` and step the inner env themselves)."""
         info = dict(info)
         info["safety"] = cast(FilterReport, self.last_report).as_dict()
         for con in self.core.constraints:
             info["safety"].update(con.report())
-        return obs, reward, terminated, truncated, info
+        return info
 
     def reset(self, *, seed=None, options=None):
         self.core.reset()
