@@ -15,7 +15,13 @@ noisy, so only the ratios taken side by side mean anything):
   p99 and p99.9 are printed.
 
 Actions are uniform random torques at 30 % of the action box (seed 0); an episode that ends
-is reset. Prints a markdown table (docs/benchmarks.md, "Scale").
+is reset.
+
+Part ``vector``: the native vector env (``gym.make_vec(..., vectorization_mode=
+"vector_entry_point", safety_filter=True)``) against Gymnasium's sync vector env of
+`SafetyFilter`-wrapped envs, N = 1, 4, 16, 64, Reach at frame_skip 10, filtered.
+
+Prints markdown tables (docs/benchmarks.md, "Scale").
 """
 
 from __future__ import annotations
@@ -127,15 +133,57 @@ def part_step(steps: int, rounds: int) -> None:
         )
 
 
+def vector_rate(env_id: str, n: int, mode: str, steps: int, frame_skip: int) -> float:
+    """Env steps/s (all N envs counted) of a filtered vector env: ours, or Gymnasium's sync one
+    of SafetyFilter-wrapped envs."""
+    if mode == "native":
+        venv = gym.make_vec(
+            env_id, num_envs=n, vectorization_mode="vector_entry_point", safety_filter=True, frame_skip=frame_skip
+        )
+    else:
+        venv = gym.make_vec(
+            env_id, num_envs=n, vectorization_mode="sync", wrappers=[SafetyFilter], frame_skip=frame_skip
+        )
+    venv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    low, high = venv.action_space.low, venv.action_space.high
+    acts = [rng.uniform(low, high) * 0.3 for _ in range(steps)]
+    venv.step(acts[0])
+    t0 = time.perf_counter()
+    for a in acts:
+        venv.step(a)
+    rate = n * steps / (time.perf_counter() - t0)
+    venv.close()
+    return rate
+
+
+def part_vector(rounds: int, frame_skip: int = 10) -> None:
+    """The native vector env against Gymnasium's sync vector env of SafetyFilter envs, N = 1..64,
+    Reach (human_random, the default scenario), about 2000 env steps per run."""
+    print(f"\nvector env, SafeHRI-Reach-v0, frame_skip {frame_skip}, filtered, env steps/s (all envs):")
+    print("| N | native | sync + SafetyFilter | native ÷ sync |")
+    print("|---|---|---|---|")
+    for n in (1, 4, 16, 64):
+        steps = max(30, 2000 // n)
+        native, sync = [], []
+        for _ in range(rounds):
+            native.append(vector_rate("SafeHRI-Reach-v0", n, "native", steps, frame_skip))
+            sync.append(vector_rate("SafeHRI-Reach-v0", n, "sync", steps, frame_skip))
+        a, b = float(np.median(native)), float(np.median(sync))
+        print(f"| {n} | {a:,.0f} | {b:,.0f} | {a / b:.2f} |")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=1500, help="env steps per run")
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--parts", default="step", help="comma-separated: step")
+    ap.add_argument("--parts", default="step,vector", help="comma-separated: step, vector, rllib")
     args = ap.parse_args()
     parts = args.parts.split(",")
     if "step" in parts:
         part_step(args.steps, args.rounds)
+    if "vector" in parts:
+        part_vector(args.rounds)
 
 
 if __name__ == "__main__":

@@ -205,3 +205,21 @@ def test_the_compiled_sensitivity_substep_is_the_matrix_formula():
         want_q = Sq + h * want_v
         sensitivity_substep(Aq, Av, upper, Gq, D, h, Sq, Sv)
         assert np.abs(Sv - want_v).max() < 1e-12 and np.abs(Sq - want_q).max() < 1e-12
+
+
+def test_the_batched_point_kinematics_are_those_of_each_point():
+    """`PointKinematics.points` (every energy pair's Jacobian and J_dot v in one compiled call)
+    against `jacobian` and `jdot_v` point by point, on every link."""
+    robot = gym.make("SafeHRI-Reach-v0").unwrapped.robot_model
+    rng = np.random.default_rng(4)
+    bodies = [f"lwr_link_{i}" for i in range(1, 8)] + ["suction_cup"]
+    worst = 0.0
+    for _ in range(100):
+        kin = PointKinematics(robot, rng.uniform(-2.0, 2.0, 7), rng.uniform(-3.0, 3.0, 7))
+        picked = list(rng.choice(bodies, 6))
+        P = rng.normal(0.0, 0.5, (6, 3))
+        J, jdv = kin.points(picked, P)
+        for i, body in enumerate(picked):
+            worst = max(worst, float(np.abs(J[i] - kin.jacobian(body, P[i])).max()))
+            worst = max(worst, float(np.abs(jdv[i] - kin.jdot_v(body, P[i])).max()))
+    assert worst < 1e-12, worst

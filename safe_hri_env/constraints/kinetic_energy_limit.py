@@ -167,6 +167,7 @@ class KineticEnergyLimit(ConstraintObject):
         a_prev = ctx.a_prev
         state = ctx.state
         rows_beyond = math.isfinite(self.e_c_max)
+        near, dists = [], []
         for hz in hazards:
             d = self._distance((hz.body, hz.kind, hz.region), hz.distance, T)
             if not rows_beyond:
@@ -175,11 +176,23 @@ class KineticEnergyLimit(ConstraintObject):
                 closing = max(hz.closing, 0.0) if self.obstacle_motion else 0.0
                 if d - T * (kin.speed_bound(hz.body, hz.point) + closing) > self.d_max:
                     continue
-            Jn = hz.normal @ kin.jacobian(hz.body, hz.point)
-            m_eq = equivalent_mass(Jn, Minv)
-            if not math.isfinite(m_eq):
-                continue
-            vn = float(Jn @ state.v)
+            near.append(hz)
+            dists.append(d)
+        if not near:
+            return Constraint.empty(n)
+        # every pair's Jacobian along its normal, m_eq (3.21), v_n and n.J_dot v at once
+        J, jdv = kin.points([hz.body for hz in near], np.array([hz.point for hz in near]))
+        normals = np.array([hz.normal for hz in near])
+        Jns = np.einsum("mi,min->mn", normals, J)
+        inv = np.einsum("mn,nk,mk->m", Jns, Minv, Jns)
+        vns = Jns @ state.v
+        jdvns = np.einsum("mi,mi->m", normals, jdv)
+        Ja_prev = Jns @ a_prev
+        for i, hz in enumerate(near):
+            if not inv[i] > IMMOBILE:
+                continue  # the point cannot move along the normal
+            m_eq = 1.0 / float(inv[i])
+            Jn, vn, d = Jns[i], float(vns[i]), dists[i]
             # the law must hold where the period ends: the robot closes T v_n of the gap in it
             # (evaluated at the period's start, it was overrun by ~K T v_n: 4 mJ at 1 kHz,
             # 30 mJ at 100 Hz in human_crossing)
@@ -200,12 +213,12 @@ class KineticEnergyLimit(ConstraintObject):
                 rhs.append(u - vn)
             else:
                 # (3.45)-(3.46): E_c,k + m_eq (Jn a + n.Jdv) Dx_n <= E_lim, Dx_n from (3.39)
-                jdv = float(hz.normal @ kin.jdot_v(hz.body, hz.point))
-                dx = vn * T + 0.5 * (float(Jn @ a_prev) + jdv) * T * T
+                jdvn = float(jdvns[i])
+                dx = vn * T + 0.5 * (float(Ja_prev[i]) + jdvn) * T * T
                 if abs(dx) < 1e-12:
                     continue
                 rows.append(m_eq * dx * Jn)
-                rhs.append(e_lim - e_now - m_eq * dx * jdv)
+                rhs.append(e_lim - e_now - m_eq * dx * jdvn)
             self.last.append(
                 {
                     "body": hz.body,

@@ -18,6 +18,8 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from safe_hri_env.constraints.braking import njit
+
 #: below this, 1 / m_eq [1/kg] counts as zero: the point cannot move along the direction
 IMMOBILE = 1e-12
 
@@ -45,6 +47,34 @@ def link_point_jdot_v(data: pin.Data, joint_id: int, point) -> np.ndarray:
     return oMi.rotation @ (acc.linear + _cross(acc.angular, r) + _cross(w, vl))
 
 
+@njit(cache=True)
+def _points_kernel(J, R, o, va, P, Jp, jdv):  # pragma: no cover - compiled
+    """`PointKinematics.points` for m points: ``J_P = J_o - [p]x J_w`` and
+    ``J_dot_P v = R (a + aw x r + w x (v + w x r))``, r = R^T (p - o) (module docstring)."""
+    m, n = P.shape[0], J.shape[2]
+    for k in range(m):
+        px, py, pz = P[k, 0], P[k, 1], P[k, 2]
+        for c in range(n):
+            wx, wy, wz = J[k, 3, c], J[k, 4, c], J[k, 5, c]
+            Jp[k, 0, c] = J[k, 0, c] - (py * wz - pz * wy)
+            Jp[k, 1, c] = J[k, 1, c] - (pz * wx - px * wz)
+            Jp[k, 2, c] = J[k, 2, c] - (px * wy - py * wx)
+        dx, dy, dz = px - o[k, 0], py - o[k, 1], pz - o[k, 2]
+        r0 = R[k, 0, 0] * dx + R[k, 1, 0] * dy + R[k, 2, 0] * dz
+        r1 = R[k, 0, 1] * dx + R[k, 1, 1] * dy + R[k, 2, 1] * dz
+        r2 = R[k, 0, 2] * dx + R[k, 1, 2] * dy + R[k, 2, 2] * dz
+        vl0, vl1, vl2, w0, w1, w2 = va[k, 0], va[k, 1], va[k, 2], va[k, 3], va[k, 4], va[k, 5]
+        al0, al1, al2, aw0, aw1, aw2 = va[k, 6], va[k, 7], va[k, 8], va[k, 9], va[k, 10], va[k, 11]
+        vp0 = vl0 + (w1 * r2 - w2 * r1)
+        vp1 = vl1 + (w2 * r0 - w0 * r2)
+        vp2 = vl2 + (w0 * r1 - w1 * r0)
+        l0 = al0 + (aw1 * r2 - aw2 * r1) + (w1 * vp2 - w2 * vp1)
+        l1 = al1 + (aw2 * r0 - aw0 * r2) + (w2 * vp0 - w0 * vp2)
+        l2 = al2 + (aw0 * r1 - aw1 * r0) + (w0 * vp1 - w1 * vp0)
+        for i in range(3):
+            jdv[k, i] = R[k, i, 0] * l0 + R[k, i, 1] * l1 + R[k, i, 2] * l2
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b of two 3-vectors (np.cross costs ten times as much on these)."""
     a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
@@ -67,6 +97,7 @@ class PointKinematics:
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         self._speed_terms: dict = {}  # per joint: its frame's speed, angular speed and origin
+        self._terms: dict = {}  # per joint: `_joint_terms`
 
     def jacobian(self, body: str, point: np.ndarray) -> np.ndarray:
         """3 x n linear Jacobian of the world point `point` [m] moving with link `body`."""
@@ -92,6 +123,35 @@ class PointKinematics:
         v_o, w, ox, oy, oz = terms
         r = math.sqrt((point[0] - ox) ** 2 + (point[1] - oy) ** 2 + (point[2] - oz) ** 2)
         return (v_o + w * r) * (1.0 + 1e-9) + 1e-12  # rounding: never below the true speed
+
+    def _joint_terms(self, j: int):
+        """Joint j's world Jacobian (6 x n), rotation, origin, and its frame's velocity and
+        acceleration (local: linear, angular), cached for this state."""
+        terms = self._terms.get(j)
+        if terms is None:
+            data = self.robot.data
+            vel, acc, oMi = data.v[j], data.a[j], data.oMi[j]
+            terms = self._terms[j] = (
+                pin.getJointJacobian(self.robot.model, data, j, pin.WORLD),
+                oMi.rotation.copy(),
+                oMi.translation.copy(),
+                np.concatenate([vel.linear, vel.angular, acc.linear, acc.angular]),
+            )
+        return terms
+
+    def points(self, bodies, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(linear Jacobians (m, 3, n), J_dot v (m, 3)) of m world points, each moving with its
+        link in `bodies`: `jacobian` and `jdot_v` of every point at once."""
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        terms = [self._joint_terms(self.robot.joint_id_of_body(b)) for b in bodies]
+        J = np.array([t[0] for t in terms])  # (m, 6, n)
+        R = np.array([t[1] for t in terms])  # (m, 3, 3)
+        o = np.array([t[2] for t in terms])
+        va = np.array([t[3] for t in terms])  # (m, 12)
+        Jp = np.empty((len(points), 3, J.shape[2]))
+        jdv = np.empty((len(points), 3))
+        _points_kernel(J, R, o, va, points, Jp, jdv)
+        return Jp, jdv
 
     def jdot_v(self, body: str, point: np.ndarray) -> np.ndarray:
         """J_dot v [m/s^2] of the point: its acceleration when the joint acceleration is 0."""
