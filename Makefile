@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q --upgrade pip
 	# CPU build of torch from the local wheel, before stable-baselines3 pulls a CUDA one
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e ".[rl,dev]"
+	$(PY) -m pip install -q -e ".[rl,rllib,dev]"
 	touch $(STAMP)
 
 demo: $(STAMP)

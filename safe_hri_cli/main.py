@@ -64,6 +64,14 @@ def _train(args) -> int:
         "checkpoint_every": args.checkpoint_every,
         "max_minutes": args.max_minutes,
     }
+    if args.workers is not None:
+        overrides["n_envs"] = args.workers
+    if args.engine is not None:
+        overrides["engine"] = args.engine
+        if args.engine == "rllib":
+            overrides["normalize"] = False  # RLlib runs train on the raw observations
+    if args.address is not None:
+        overrides["ray_address"] = args.address
     if args.filter is not None:
         overrides["filter"] = args.filter == "on"
     if args.energy:
@@ -81,8 +89,11 @@ def _train(args) -> int:
         f"training {config.algo} on {config.env_id}, filter {'on' if config.filter else 'off'}, "
         f"{config.timesteps} steps, {config.n_envs} envs -> {config.out}"
     )
-    train(config, progress_bar=not args.no_progress)
-    print(f"model saved to {config.out}/model.zip; TensorBoard: tensorboard --logdir {config.out}/tb")
+    result = train(config, progress_bar=not args.no_progress)
+    if config.engine == "rllib":
+        print(f"checkpoint saved to {result}; per-iteration metrics in {config.out}/progress.csv")
+    else:
+        print(f"model saved to {config.out}/model.zip; TensorBoard: tensorboard --logdir {config.out}/tb")
     return 0
 
 
@@ -116,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument(
         "--policy",
         default="scripted",
-        help="scripted | random | aggressive | PATH.zip (a model saved by `safe-hri train`)",
+        help="scripted | random | aggressive | PATH.zip (a model saved by `safe-hri train`) | rllib:CHECKPOINT",
     )
     ev.add_argument(
         "--env", default=None, help="pickplace | reach | an env id (default: pickplace, or the model's training env)"
@@ -139,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--out", default="out/evaluate", help="folder for CSV, JSON, plots, videos")
     ev.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    tr = sub.add_parser("train", help="train an SB3 agent (PPO or SAC), with or without the filter")
+    tr = sub.add_parser("train", help="train an agent (SB3 PPO or SAC, or RLlib PPO), with or without the filter")
     tr.add_argument("--config", default=None, help="a config.json (e.g. from an earlier run) to start from")
     tr.add_argument("--algo", choices=("ppo", "sac"), default=None)
     tr.add_argument("--env", default=None, help="reach | pickplace | an env id (default reach)")
@@ -149,6 +160,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     tr.add_argument("--timesteps", type=int, default=None)
     tr.add_argument("--n-envs", type=int, default=None, help="subprocess workers (default 2)")
+    tr.add_argument("--workers", type=int, default=None, help="the same as --n-envs (RLlib: env runners)")
+    tr.add_argument(
+        "--engine", choices=("sb3", "rllib"), default=None, help="stable-baselines3 (default) or Ray RLlib (ppo)"
+    )
+    tr.add_argument("--address", default=None, help="rllib: a Ray cluster's address (default RAY_ADDRESS, else local)")
     tr.add_argument("--seed", type=int, default=None)
     tr.add_argument(
         "--action-scale",

@@ -1,4 +1,5 @@
-"""Policies by name, for `safe-hri evaluate` and `train` (scripted, random, aggressive, PATH.zip)."""
+"""Policies by name, for `safe-hri evaluate` and `train` (scripted, random, aggressive, PATH.zip,
+rllib:CHECKPOINT)."""
 
 from __future__ import annotations
 
@@ -21,4 +22,8 @@ def policy_factory(spec: str):
         from policies.sb3 import SB3Policy
 
         return lambda env, seed: SB3Policy(env, spec)
-    raise ValueError(f"unknown policy {spec!r}; valid: {', '.join(POLICIES)} or PATH.zip")
+    if spec.startswith("rllib:"):
+        from policies.rllib import RLlibPolicy
+
+        return lambda env, seed: RLlibPolicy(env, spec.removeprefix("rllib:"))
+    raise ValueError(f"unknown policy {spec!r}; valid: {', '.join(POLICIES)}, PATH.zip or rllib:CHECKPOINT")

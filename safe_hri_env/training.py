@@ -33,6 +33,7 @@ from safe_hri_env.wrappers.safety_metrics import COST_TERMS, HARD_TERMS, SafetyM
 __all__ = [
     "ALGOS",
     "DEFAULT_HYPERPARAMS",
+    "ENGINES",
     "NormalizedTorque",
     "TrainConfig",
     "make_env",
@@ -46,6 +47,9 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 ALGOS = ("ppo", "sac")
+#: where a run trains: stable-baselines3 in this process and its subprocesses, or Ray RLlib
+#: (a local Ray instance or a cluster: `safe_hri_env.training_rllib`)
+ENGINES = ("sb3", "rllib")
 #: defaults measured to learn SafeHRI-Reach-v0 on 2 cores (docs/results.md, "Training")
 DEFAULT_HYPERPARAMS = {
     # gSDE (state-dependent exploration, resampled every 8 steps): white action noise at
@@ -93,6 +97,9 @@ class TrainConfig:
     fraction of the torque box, or "inertia" (the default: the same joint acceleration on
     every joint); the torques are saved in config.json under "derived". normalize: running observation normalisation (`VecNormalize`,
     saved as vecnormalize.pkl; rewards too for PPO). hyperparams: overrides of DEFAULT_HYPERPARAMS[algo]. out: run folder.
+    engine: "sb3" or "rllib" (PPO on Ray RLlib, n_envs env runners, `training_rllib`; its
+    hyperparams are RLlib's names, `training_rllib.DEFAULT_RLLIB_HYPERPARAMS`; normalize must be
+    False). ray_address: the Ray cluster of an rllib run (default: RAY_ADDRESS, else a local one).
     """
 
     algo: str = "ppo"
@@ -110,10 +117,24 @@ class TrainConfig:
     normalize: bool = True
     hyperparams: dict = dataclasses.field(default_factory=dict)
     out: str = "runs/reach"
+    engine: str = "sb3"
+    ray_address: str | None = None
 
     def __post_init__(self):
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algo {self.algo!r}; valid: {', '.join(ALGOS)}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"unknown engine {self.engine!r}; valid: {', '.join(ENGINES)}")
+        if self.engine == "rllib":
+            if self.algo != "ppo":
+                raise ValueError(f"the rllib engine trains ppo, not {self.algo!r}")
+            if self.normalize:
+                raise ValueError(
+                    "normalize=True is the sb3 engine's VecNormalize; the rllib engine trains on the raw "
+                    "observations (set normalize=False, --engine rllib does)"
+                )
+        elif self.ray_address is not None:
+            raise ValueError("ray_address is for the rllib engine (engine='rllib')")
         if self.vec_env not in ("subproc", "dummy"):
             raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {self.vec_env!r}")
         _check_action_scale(self.action_scale)
@@ -278,7 +299,13 @@ def _versions() -> dict:
 
 
 def train(config: TrainConfig, progress_bar: bool = True):
-    """Run one training; returns the trained SB3 model. Writes the run folder (module doc)."""
+    """Run one training; returns the trained SB3 model (engine "sb3") or the path of the
+    final RLlib checkpoint (engine "rllib", `training_rllib.train_rllib`). Writes the run
+    folder (module doc)."""
+    if config.engine == "rllib":
+        from safe_hri_env.training_rllib import train_rllib
+
+        return train_rllib(config)
     import torch
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
