@@ -44,6 +44,8 @@ class SB3Policy(Policy):
         algos: dict[str, Any] = {"ppo": PPO, "sac": SAC}
         config = load_run_config(path)
         algo = algo or config.get("algo")
+        if algo == "ppo-lag":  # PPO with a Lagrangian: a PPO model
+            algo = "ppo"
         low, high = self.action_space.low, self.action_space.high
         self._mid = (low + high) / 2.0
         if action_half_range is None:

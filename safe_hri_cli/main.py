@@ -152,7 +152,9 @@ def main(argv: list[str] | None = None) -> int:
 
     tr = sub.add_parser("train", help="train an agent (SB3 PPO or SAC, or RLlib PPO), with or without the filter")
     tr.add_argument("--config", default=None, help="a config.json (e.g. from an earlier run) to start from")
-    tr.add_argument("--algo", choices=("ppo", "sac"), default=None)
+    tr.add_argument(
+        "--algo", choices=("ppo", "sac", "ppo-lag"), default=None, help="ppo-lag: PPO with a Lagrangian on the cost"
+    )
     tr.add_argument("--env", default=None, help="reach | pickplace | an env id (default reach)")
     tr.add_argument("--filter", choices=("on", "off"), default=None, help="default on")
     tr.add_argument(

@@ -26,6 +26,7 @@ from typing import Any, cast
 import gymnasium as gym
 import numpy as np
 
+from safe_hri_env.lagrangian import LAGRANGIAN_KEYS
 from safe_hri_env.wrappers.normalized_torque import NormalizedTorque, to_torque
 from safe_hri_env.wrappers.safety_filter import SafetyFilter
 from safe_hri_env.wrappers.safety_metrics import COST_TERMS, HARD_TERMS, SafetyMetrics, flatten_summary
@@ -46,7 +47,7 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac", "ppo-lag")
 #: where a run trains: stable-baselines3 in this process and its subprocesses, or Ray RLlib
 #: (a local Ray instance or a cluster: `safe_hri_env.training_rllib`)
 ENGINES = ("sb3", "rllib")
@@ -68,6 +69,25 @@ DEFAULT_HYPERPARAMS = {
         sde_sample_freq=8,
         policy_kwargs=dict(net_arch=[256, 256], log_std_init=-2.0),
     ),
+    # PPO with a Lagrangian on the episode cost (`safe_hri_env.lagrangian`): PPO's settings, and
+    # the multiplier's: at most 1 cost unit per episode (a step past a hard limit, or over the
+    # energy law or a force limit, costs 1 per term), dual ascent at 0.01 per unit over the limit
+    "ppo-lag": dict(
+        n_steps=1024,
+        batch_size=256,
+        n_epochs=10,
+        learning_rate=3e-4,
+        gamma=0.98,
+        gae_lambda=0.95,
+        clip_range=0.2,
+        ent_coef=0.0,
+        use_sde=True,
+        sde_sample_freq=8,
+        policy_kwargs=dict(net_arch=[256, 256], log_std_init=-2.0),
+        cost_limit=1.0,
+        lagrangian_lr=0.01,
+        lagrangian_init=0.0,
+    ),
     "sac": dict(
         learning_rate=3e-4,
         buffer_size=300_000,
@@ -86,7 +106,9 @@ DEFAULT_HYPERPARAMS = {
 class TrainConfig:
     """What a training run does; saved as the run folder's config.json.
 
-    algo: "ppo" or "sac". env_id, env_kwargs: the env (`gym.make`). filter: wrap it in the
+    algo: "ppo", "sac" or "ppo-lag" (PPO with a Lagrangian on the episode cost,
+    `safe_hri_env.lagrangian`; its hyperparams add cost_limit, lagrangian_lr, lagrangian_init;
+    the multiplier per rollout is saved as lagrangian.csv). env_id, env_kwargs: the env (`gym.make`). filter: wrap it in the
     SafetyFilter (whose default rows bound the human with the ISO kinetic-energy limit,
     `KineticEnergyLimit(e_safe="iso")`). energy: no effect since 0.3, when that limit became
     the filter's default for the human (kept so that older config.json files load; warns).
@@ -156,8 +178,17 @@ class TrainConfig:
         return cls(**data)
 
     def algo_kwargs(self) -> dict:
+        """The SB3 algorithm's keyword arguments (the multiplier's settings left out)."""
         out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in DEFAULT_HYPERPARAMS[self.algo].items()}
         out.update(self.hyperparams)
+        return {k: v for k, v in out.items() if k not in LAGRANGIAN_KEYS}
+
+    def lagrangian_kwargs(self) -> dict:
+        """ppo-lag: cost_limit, lagrangian_lr, lagrangian_init (`safe_hri_env.lagrangian`); {} otherwise."""
+        if self.algo != "ppo-lag":
+            return {}
+        out = {k: DEFAULT_HYPERPARAMS["ppo-lag"][k] for k in LAGRANGIAN_KEYS}
+        out.update({k: v for k, v in self.hyperparams.items() if k in LAGRANGIAN_KEYS})
         return out
 
 
@@ -319,6 +350,8 @@ def train(config: TrainConfig, progress_bar: bool = True):
     half_range = torque_half_range(probe, config.action_scale)
     probe.close()
     derived = {"action_half_range": half_range.tolist(), "algo_kwargs": config.algo_kwargs()}
+    if config.algo == "ppo-lag":
+        derived["lagrangian"] = config.lagrangian_kwargs()
     (out / "config.json").write_text(
         json.dumps(dict(dataclasses.asdict(config), derived=derived, versions=_versions()), indent=2)
     )
@@ -339,9 +372,17 @@ def train(config: TrainConfig, progress_bar: bool = True):
             action_half_range=half_range,
         ),
     )
+    extra_callbacks = []
+    if config.algo == "ppo-lag":  # the penalised reward, before any reward normalisation
+        from safe_hri_env.lagrangian import dual_callback, lagrangian_penalty
+
+        lag = config.lagrangian_kwargs()
+        venv = penalty = lagrangian_penalty(venv, lag["lagrangian_init"])
+        dual = dual_callback(penalty, lag["cost_limit"], lag["lagrangian_lr"])
+        extra_callbacks.append(dual)
     if config.normalize:
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=config.algo == "ppo", gamma=config.algo_kwargs()["gamma"])
-    algo = {"ppo": PPO, "sac": SAC}[config.algo]
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=config.algo != "sac", gamma=config.algo_kwargs()["gamma"])
+    algo = {"ppo": PPO, "sac": SAC, "ppo-lag": PPO}[config.algo]
     model = algo("MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0, **config.algo_kwargs())
     model.set_logger(configure(str(out / "tb"), ["csv", "tensorboard"]))
     checkpoints = CheckpointCallback(
@@ -354,11 +395,14 @@ def train(config: TrainConfig, progress_bar: bool = True):
     try:
         model.learn(
             total_timesteps=int(config.timesteps),
-            callback=CallbackList([checkpoints, safety]),
+            callback=CallbackList([checkpoints, safety, *extra_callbacks]),
             progress_bar=progress_bar,
         )
     finally:
         venv.close()
+    if extra_callbacks:  # ppo-lag: the multiplier after every rollout
+        rows = [{"timesteps": t, "episode_cost": c, "multiplier": m} for t, c, m in extra_callbacks[0].history]
+        write_csv(out / "lagrangian.csv", rows)
     model.save(out / "model.zip")
     if isinstance(venv, VecNormalize):
         venv.save(str(out / "vecnormalize.pkl"))

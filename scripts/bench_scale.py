@@ -21,6 +21,9 @@ Part ``vector``: the native vector env (``gym.make_vec(..., vectorization_mode=
 "vector_entry_point", safety_filter=True)``) against Gymnasium's sync vector env of
 `SafetyFilter`-wrapped envs, N = 1, 4, 16, 64, Reach at frame_skip 10, filtered.
 
+Part ``rllib``: PPO on Reach under the filter for 8192 env steps, SB3 against RLlib at 1 and 2
+workers with the same PPO settings, env steps/s with learning included.
+
 Prints markdown tables (docs/benchmarks.md, "Scale").
 """
 
@@ -173,17 +176,73 @@ def part_vector(rounds: int, frame_skip: int = 10) -> None:
         print(f"| {n} | {a:,.0f} | {b:,.0f} | {a / b:.2f} |")
 
 
+def part_rllib(workers_list=(1, 2), timesteps: int = 8192) -> None:
+    """PPO on Reach under the filter, SB3 (subprocess workers) against RLlib (env runners), at
+    equal workers and equal PPO settings (2048-step batches, 256 minibatches, 10 epochs, a
+    256 x 256 network): env steps per second of the whole run, learning included, and of the
+    second half alone (after start-up: Ray's, the workers', the first batch)."""
+    import tempfile
+
+    import ray
+
+    from safe_hri_env.training import TrainConfig, train
+
+    print(f"\nPPO on SafeHRI-Reach-v0, filter on, {timesteps} env steps, learning included:")
+    print("| workers | SB3 steps/s | RLlib steps/s | RLlib ÷ SB3 | SB3 second half | RLlib second half |")
+    print("|---|---|---|---|---|---|")
+    for w in workers_list:
+        rates = {}
+        for engine in ("sb3", "rllib"):
+            with tempfile.TemporaryDirectory() as out:
+                if engine == "sb3":
+                    hp = {"n_steps": 2048 // w, "batch_size": 256, "n_epochs": 10}
+                    cfg = TrainConfig(engine="sb3", n_envs=w, timesteps=timesteps, out=out, hyperparams=hp)
+                else:
+                    cfg = TrainConfig(engine="rllib", normalize=False, n_envs=w, timesteps=timesteps, out=out)
+                cfg.checkpoint_every = 10**9
+                t0 = time.perf_counter()
+                train(cfg, progress_bar=False)
+                total = timesteps / (time.perf_counter() - t0)
+                half = _second_half_rate(Path(out), engine)
+                if engine == "rllib":
+                    ray.shutdown()
+            rates[engine] = (total, half)
+        (a, ah), (b, bh) = rates["sb3"], rates["rllib"]
+        print(f"| {w} | {a:,.0f} | {b:,.0f} | {b / a:.2f} | {ah:,.0f} | {bh:,.0f} |")
+
+
+def _second_half_rate(out: Path, engine: str) -> float:
+    """Env steps/s over the second half of a run, from its progress.csv."""
+    import csv
+
+    with open(out / "progress.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    if engine == "sb3":
+        steps = [float(r["time/total_timesteps"]) for r in rows]
+        times = [float(r["time/time_elapsed"]) for r in rows]
+    else:
+        steps = [float(r["timesteps"]) for r in rows]
+        times = [float(r["time"]) for r in rows]
+    k = len(rows) // 2
+    if len(rows) < 2 or times[-1] <= times[k - 1 if k else 0]:
+        return float("nan")
+    j = max(k - 1, 0)
+    return (steps[-1] - steps[j]) / (times[-1] - times[j])
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=1500, help="env steps per run")
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--parts", default="step,vector", help="comma-separated: step, vector, rllib")
+    ap.add_argument("--parts", default="step,vector,rllib", help="comma-separated: step, vector, rllib")
     args = ap.parse_args()
     parts = args.parts.split(",")
     if "step" in parts:
         part_step(args.steps, args.rounds)
     if "vector" in parts:
         part_vector(args.rounds)
+    if "rllib" in parts:
+        part_rllib()
 
 
 if __name__ == "__main__":
