@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 import safe_hri_env  # noqa: F401
-from safe_hri_env import KineticEnergyLimit, SafetyFilter
+from safe_hri_env import SafetyFilter
 from safe_hri_env.envs import human
 from safe_hri_env.envs.measurements import INFO_KINDS, Measurements
 from safe_hri_env.robot.kinematics import IMMOBILE, PointKinematics
@@ -115,19 +115,6 @@ def test_the_humans_scalar_joint_targets_are_those_of_its_pose():
     assert worst < 1e-12, worst
 
 
-def test_the_point_speed_bound_is_never_below_the_point_speed():
-    robot = gym.make("SafeHRI-Reach-v0").unwrapped.robot_model
-    rng = np.random.default_rng(0)
-    slack = np.inf
-    for _ in range(300):
-        kin = PointKinematics(robot, rng.uniform(-2.0, 2.0, 7), rng.uniform(-3.0, 3.0, 7))
-        for body in ("lwr_link_1", "lwr_link_3", "lwr_link_5", "lwr_link_7", "suction_cup"):
-            p = rng.normal(0.0, 0.5, 3)
-            speed = float(np.linalg.norm(kin.jacobian(body, p) @ kin.v))
-            slack = min(slack, kin.speed_bound(body, p) - speed)
-    assert slack >= 0.0, slack
-
-
 def test_the_period_drift_by_aba_is_that_of_the_mass_matrix_solve():
     """The drift rollout (torque other than the anchor's) integrates with ABA instead of
     CRBA + RNEA + a solve: the same substeps of MuJoCo's Euler with explicit damping."""
@@ -160,33 +147,6 @@ def test_the_period_drift_by_aba_is_that_of_the_mass_matrix_solve():
         want = qi - q - T * v - c * T * T * (vi - v) / T
         worst = max(worst, float(np.abs(got - want).max()))
     assert worst < 1e-9, worst
-
-
-@pytest.mark.parametrize("frame_skip", [1, 10])
-def test_skipping_energy_pairs_out_of_reach_changes_no_action(frame_skip, monkeypatch):
-    """The energy rows skip the pairs that stay beyond d_max however fast their point moves
-    (`PointKinematics.speed_bound`); with the skip switched off (an infinite bound) the filter
-    applies the same torques, step for step, as the crossing human walks into the arm."""
-    steps = 500 if frame_skip == 10 else 4000
-
-    def run():
-        env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=frame_skip))
-        env.reset(seed=0)
-        rng = np.random.default_rng(0)
-        low, high = env.action_space.low, env.action_space.high
-        human_row = next(c for c in env.core.constraints if type(c) is KineticEnergyLimit)
-        out, rows = [], 0
-        for _ in range(steps):
-            env.step(rng.uniform(low, high) * 0.3)
-            out.append(env.last_report.action.copy())
-            rows += len(human_row.last)
-        return np.array(out), rows
-
-    fast, rows = run()
-    monkeypatch.setattr(PointKinematics, "speed_bound", lambda self, body, point: np.inf)
-    plain, rows_plain = run()
-    assert rows == rows_plain and rows > 20, "the human must come within the law's reach"
-    assert np.abs(fast - plain).max() < 1e-9
 
 
 def test_the_compiled_sensitivity_substep_is_the_matrix_formula():

@@ -166,33 +166,18 @@ class KineticEnergyLimit(ConstraintObject):
         T = ctx.dt
         a_prev = ctx.a_prev
         state = ctx.state
-        rows_beyond = math.isfinite(self.e_c_max)
-        near, dists = [], []
-        for hz in hazards:
-            d = self._distance((hz.body, hz.kind, hz.region), hz.distance, T)
-            if not rows_beyond:
-                # no row beyond d_max: a pair that stays beyond it however fast its point moves
-                # (the law's distance below, with the point's speed bound for v_n) has none
-                closing = max(hz.closing, 0.0) if self.obstacle_motion else 0.0
-                if d - T * (kin.speed_bound(hz.body, hz.point) + closing) > self.d_max:
-                    continue
-            near.append(hz)
-            dists.append(d)
-        if not near:
-            return Constraint.empty(n)
-        # every pair's Jacobian along its normal, m_eq (3.21), v_n and n.J_dot v at once
-        J, jdv = kin.points([hz.body for hz in near], np.array([hz.point for hz in near]))
-        normals = np.array([hz.normal for hz in near])
+        dists = [self._distance((hz.body, hz.kind, hz.region), hz.distance, T) for hz in hazards]
+        # every pair's Jacobian along its normal, m_eq (3.21), v_n and n.J_dot v at once (one
+        # compiled call for all pairs: cheaper than telling the pairs out of reach apart first)
+        J, jdv = kin.points([hz.body for hz in hazards], np.array([hz.point for hz in hazards]))
+        normals = np.array([hz.normal for hz in hazards])
         Jns = np.einsum("mi,min->mn", normals, J)
         inv = np.einsum("mn,nk,mk->m", Jns, Minv, Jns)
         vns = Jns @ state.v
         jdvns = np.einsum("mi,mi->m", normals, jdv)
         Ja_prev = Jns @ a_prev
-        for i, hz in enumerate(near):
-            if not inv[i] > IMMOBILE:
-                continue  # the point cannot move along the normal
-            m_eq = 1.0 / float(inv[i])
-            Jn, vn, d = Jns[i], float(vns[i]), dists[i]
+        for i, hz in enumerate(hazards):
+            vn, d = float(vns[i]), dists[i]
             # the law must hold where the period ends: the robot closes T v_n of the gap in it
             # (evaluated at the period's start, it was overrun by ~K T v_n: 4 mJ at 1 kHz,
             # 30 mJ at 100 Hz in human_crossing)
@@ -204,7 +189,11 @@ class KineticEnergyLimit(ConstraintObject):
                 d -= hz.closing * T
             e_lim = self.limit(d, hz.region)
             if not math.isfinite(e_lim):
-                continue
+                continue  # beyond d_max with no row there
+            if not inv[i] > IMMOBILE:
+                continue  # the point cannot move along the normal
+            m_eq = 1.0 / float(inv[i])
+            Jn = Jns[i]
             e_now = 0.5 * m_eq * vn * abs(vn)  # (3.21)
             if self.formulation == "velocity":
                 # (3.43): S(v_n+) <= E_lim  <=>  v_n + T Jn a <= sign(E) sqrt(2|E|/m_eq)

@@ -13,8 +13,6 @@ in the package; `RobotModel` and the energy constraints call them.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pinocchio as pin
 
@@ -96,33 +94,11 @@ class PointKinematics:
         pin.forwardKinematics(model, data, q, v, np.zeros_like(v))
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        self._speed_terms: dict = {}  # per joint: its frame's speed, angular speed and origin
         self._terms: dict = {}  # per joint: `_joint_terms`
 
     def jacobian(self, body: str, point: np.ndarray) -> np.ndarray:
         """3 x n linear Jacobian of the world point `point` [m] moving with link `body`."""
         return link_point_jacobian(self.robot.model, self.robot.data, self.robot.joint_id_of_body(body), point)
-
-    def speed_bound(self, body: str, point: np.ndarray) -> float:
-        """An upper bound [m/s] on the speed of the world point `point` moving with link `body`:
-        ``|v_o| + |w| |p - o|`` (the link frame's origin o, its linear and angular velocity),
-        at a fraction of a Jacobian's cost."""
-        j = self.robot.joint_id_of_body(body)
-        terms = self._speed_terms.get(j)
-        if terms is None:
-            data = self.robot.data
-            vel = data.v[j]
-            o = data.oMi[j].translation
-            terms = self._speed_terms[j] = (
-                math.sqrt(float(vel.linear @ vel.linear)),
-                math.sqrt(float(vel.angular @ vel.angular)),
-                float(o[0]),
-                float(o[1]),
-                float(o[2]),
-            )
-        v_o, w, ox, oy, oz = terms
-        r = math.sqrt((point[0] - ox) ** 2 + (point[1] - oy) ** 2 + (point[2] - oz) ** 2)
-        return (v_o + w * r) * (1.0 + 1e-9) + 1e-12  # rounding: never below the true speed
 
     def _joint_terms(self, j: int):
         """Joint j's world Jacobian (6 x n), rotation, origin, and its frame's velocity and
