@@ -31,6 +31,7 @@ def _evaluate(args) -> int:
         video=args.video,
         progress=not args.no_progress,
         label=args.policy,
+        report=args.report,
     )
     print(
         f"{args.policy} on {env_id}"
@@ -147,6 +148,9 @@ def main(argv: list[str] | None = None) -> int:
     ev.add_argument("--seconds", type=float, default=None, help="episode length [s] (default: the env's)")
     ev.add_argument("--frame-skip", type=int, default=None, help="physics steps per control step")
     ev.add_argument("--video", action="store_true", help="render the first episode of each setting to MP4")
+    ev.add_argument(
+        "--report", action="store_true", help="write an ISO/TS 15066 compliance report (Markdown) beside the results"
+    )
     ev.add_argument("--out", default="out/evaluate", help="folder for CSV, JSON, plots, videos")
     ev.add_argument("--no-progress", action="store_true", help="no progress bar")
 

@@ -169,3 +169,44 @@ def test_the_energy_plot_keeps_every_point_and_draws_each_regions_law_everywhere
     assert grid.max() == 5.0 and np.all(lim[grid > capped.d_max] == 3.0) and data["d_max"] is None
     assert [k for k, _ in force_panels(False)] == ["force_human"]
     assert [k for k, _ in force_panels(True)] == ["force_human", "force_wall"]
+
+
+def test_the_iso_report_accounts_every_contact_against_its_regions_limits(tmp_path):
+    """`evaluate(report=True)`: the thesis controller in human_crossing strikes the human's hand
+    unfiltered (over the hand's 0.49 J) and not filtered; the report's per-region figures agree
+    with the episode summaries of SafetyMetrics (peak force, energy at the first impact)."""
+    from safe_hri_env.constraints.iso_ts_15066 import energy_limit
+    from safe_hri_env.evaluation.iso_report import ContactLedger, region_rows
+
+    ledgers = {}
+    real = ContactLedger.__init__
+
+    def keep(self, dt):  # keep the ledgers evaluate builds, to check them against the summaries
+        real(self, dt)
+        ledgers[len(ledgers)] = self
+
+    import safe_hri_env.evaluation.iso_report as iso
+
+    iso.ContactLedger.__init__ = keep
+    try:
+        results, files = evaluate(
+            policy_factory("scripted"), "SafeHRI-PickPlace-v0", "human_crossing", ("off", "on"), episodes=1,
+            seed=0, out=tmp_path, seconds=8.0, frame_skip=1, progress=False, report=True,
+        )  # fmt: skip
+    finally:
+        iso.ContactLedger.__init__ = real
+    report = tmp_path / "iso_ts_15066_report.md"
+    assert str(report) in files
+    text = report.read_text()
+    assert "ISO/TS 15066:2016" in text and "Pressure is not measured" in text
+    off, on = (region_rows(ledgers[i]) for i in (0, 1))
+    hand_off = next(r for r in off if r["region"] == "hand")
+    assert hand_off["peak_energy"] > energy_limit("hand") and not hand_off["energy_ok"]
+    assert all(r["energy_ok"] for r in on), on
+    for setting, rows in (("off", off), ("on", on)):
+        summary = results[setting][0]
+        peak = max((r["peak_force"] for r in rows), default=0.0)
+        assert peak <= summary["peak_force_human"] + 1e-9  # a region's force is part of the total
+        if rows:
+            assert summary["ke_at_impact"] <= max(r["peak_energy"] for r in rows) + 1e-12
+    assert ledgers[1].filtered and ledgers[1].solve_times and not ledgers[0].filtered

@@ -14,6 +14,7 @@ from safe_hri_env.envs.scene import PHYSICS_STEP
 from safe_hri_env.evaluation.recorder import rollout
 from safe_hri_env.training import write_csv
 from safe_hri_env.wrappers import SafetyFilter, SafetyMetrics
+from safe_hri_env.wrappers.safety_filter import find_safety_filter
 from safe_hri_env.wrappers.safety_metrics import flatten_summary
 
 ENVS = {"pickplace": "SafeHRI-PickPlace-v0", "reach": "SafeHRI-Reach-v0"}
@@ -51,13 +52,23 @@ def make_eval_env(
     return SafetyMetrics(env)
 
 
-def run_episode(env, policy, seed: int, frame_every: int = 0):
+def run_episode(env, policy, seed: int, frame_every: int = 0, ledger=None):
     """One episode; returns (row of per-episode figures, time series for the plots, frames).
 
-    frame_every: render an RGB frame every this many steps (0: none).
+    frame_every: render an RGB frame every this many steps (0: none). ledger: an
+    `iso_report.ContactLedger` accounting every step (the report of ``--report``).
     """
     law = env.kinetic_energy_limit  # the SafetyMetrics' KE law, drawn beside the energy
-    res = rollout(env, policy, 10**9, seed=seed, frame_every=frame_every)
+    after = None
+    if ledger is not None:
+        ledger.start_episode()
+        filt = find_safety_filter(env)
+
+        def after(base, info, _):
+            report = filt.last_report if filt is not None else None
+            ledger.update(info, None if report is None else report.solve_time)
+
+    res = rollout(env, policy, 10**9, seed=seed, frame_every=frame_every, after_step=after)
     s = res.series
     keys = ("time", "distance", "ke_toward_human", "force_human", "force_wall", "closest_region")
     series = {k: s[k] for k in keys}
@@ -201,12 +212,15 @@ def evaluate(
     video: bool = False,
     progress: bool = True,
     label: str = "policy",
+    report: bool = False,
 ) -> tuple[dict, list]:
     """Run the policy `make_policy(env, seed)` builds for `episodes` episodes per filter
     setting (same seeds); write episodes.csv, episodes.json, plots and optional videos to
     `out`; return ({setting: [per-episode rows]}, [files written]). `label` names the
-    policy in episodes.json."""
+    policy in episodes.json. report: also write iso_ts_15066_report.md (`iso_report`)."""
     from tqdm import tqdm
+
+    from safe_hri_env.evaluation.iso_report import ContactLedger, write_report
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -216,6 +230,7 @@ def evaluate(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results: dict = {}
+    ledgers: dict = {}
     first_series: dict = {}
     law, wall = None, True
     rows: list = []
@@ -226,8 +241,9 @@ def evaluate(
         pol = make_policy(env, seed)
         every = max(1, int(round(env.unwrapped.metadata["render_fps"] / 25)))  # ~25 fps video
         results[setting] = []
+        ledger = ledgers[setting] = ContactLedger(env.unwrapped.dt) if report else None
         for ep in range(episodes):
-            row, series, frames = run_episode(env, pol, seed + ep, every if video and ep == 0 else 0)
+            row, series, frames = run_episode(env, pol, seed + ep, every if video and ep == 0 else 0, ledger)
             results[setting].append(row)
             rows.append({"filter": setting, "episode": ep, "seed": seed + ep, **row})
             if ep == 0:
@@ -256,4 +272,8 @@ def evaluate(
     (out / "episodes.json").write_text(json.dumps({"config": meta, "episodes": rows}, indent=2, default=float))
     plots = plot_episodes(first_series, out, law=law, wall=wall)
     files = [str(out / "episodes.csv"), str(out / "episodes.json")] + [str(p) for p in plots] + videos
+    if report:
+        where = f", scenario {scenario}" if scenario else ""
+        title = f"{label} on {env_id}{where}, {episodes} episode(s) per setting from seed {seed}"
+        files.append(str(write_report(ledgers, out / "iso_ts_15066_report.md", title, plots)))
     return results, files

@@ -1,0 +1,185 @@
+"""An ISO/TS 15066 compliance report of a policy, with and without the filter (`safe-hri evaluate --report`).
+
+`ContactLedger` accounts every step of every episode of one setting from the step infos (the
+simulator's ground truth: contact forces per body region, the kinetic energy toward the human,
+the filter's report) and the filter's solve time; `write_report` turns the ledgers of the
+settings into one self-contained Markdown file: per body region, the peak transferred energy
+(the kinetic energy toward the human at each contact onset, the quantity ISO/TS 15066's
+transient limits bound) and the peak force, against the region's limits; contacts and their
+durations; the filter's interventions, relaxed and fallback steps; the solve-time distribution;
+the plots `evaluate` writes beside it.
+
+Pressure is not reported: MuJoCo's contacts are points, and ISO/TS 15066's pressure limits need
+the contact area, which this model of the human does not have.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from safe_hri_env.constraints.iso_ts_15066 import energy_limit, force_limit
+
+SOURCES = (
+    "ISO/TS 15066:2016, *Robots and robotic devices — Collaborative robots*, Annex A: Table A.2 "
+    "(maximum permissible quasi-static contact force per body region; transient contact may reach "
+    "twice it, except on the head and neck) and Table A.3 (maximum transferred energy in a transient "
+    "contact, F² / (2 k) with the region's effective spring constant k). The figures are the ones "
+    "commonly reproduced from those tables (`safe_hri_env.constraints.iso_ts_15066`); check them "
+    "against the standard before relying on them for a real cell."
+)
+
+
+@dataclass
+class RegionLedger:
+    """One body region: contact onsets (their energies), peak force, contact steps and count."""
+
+    onset_energies: list = field(default_factory=list)
+    peak_force: float = 0.0
+    contact_steps: int = 0
+    contacts: int = 0
+
+
+class ContactLedger:
+    """Every step of one setting's episodes (module docstring). Call `start_episode` before an
+    episode and `update(info, solve_time)` after every step."""
+
+    def __init__(self, dt: float):
+        self.dt = float(dt)
+        self.regions: dict[str, RegionLedger] = {}
+        self.steps = 0
+        self.episodes = 0
+        self.intervened = self.relaxed = self.fallback = 0
+        self.filtered = False
+        self.solve_times: list[float] = []
+        self._touching: set = set()
+        self._prev_ke = 0.0
+
+    def start_episode(self) -> None:
+        self.episodes += 1
+        self._touching, self._prev_ke = set(), 0.0
+
+    def _region(self, name: str) -> RegionLedger:
+        return self.regions.setdefault(name, RegionLedger())
+
+    def update(self, info: dict, solve_time: float | None = None) -> None:
+        self.steps += 1
+        ke = float(info["kinetic_energy_toward_human"])
+        by_region = {r: float(f) for r, f in info.get("contact_force_by_region", {}).items() if f > 0.0}
+        for region, force in by_region.items():
+            led = self._region(region)
+            led.peak_force = max(led.peak_force, force)
+            led.contact_steps += 1
+            if region not in self._touching:  # an onset: the energy it arrived with
+                led.contacts += 1
+                led.onset_energies.append(max(ke, self._prev_ke))
+        self._touching, self._prev_ke = set(by_region), ke
+        safety = info.get("safety")
+        if safety is not None:
+            self.filtered = True
+            self.intervened += int(bool(safety["intervened"]))
+            self.relaxed += int(safety["status"] == "relaxed")
+            self.fallback += int(safety["status"] == "fallback")
+        if solve_time is not None and math.isfinite(solve_time) and solve_time > 0.0:
+            self.solve_times.append(float(solve_time))  # a QP was solved (0: the action passed)
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def region_rows(ledger: ContactLedger) -> list[dict]:
+    """Per region touched: peak energy at onset and its limit, peak force and its limits, the
+    verdicts, contacts, contact time."""
+    rows = []
+    for region, led in sorted(ledger.regions.items()):
+        e_peak = max(led.onset_energies) if led.onset_energies else 0.0
+        e_lim, f_qs, f_tr = energy_limit(region), force_limit(region), force_limit(region, transient=True)
+        rows.append(
+            {
+                "region": region,
+                "peak_energy": e_peak,
+                "energy_limit": e_lim,
+                "energy_ok": e_peak <= e_lim,
+                "peak_force": led.peak_force,
+                "force_limit_quasi_static": f_qs,
+                "force_limit_transient": f_tr,
+                "force_ok": led.peak_force <= f_tr,
+                "contacts": led.contacts,
+                "contact_time": led.contact_steps * ledger.dt,
+            }
+        )
+    return rows
+
+
+def write_report(ledgers: dict, path, title: str, plots=()) -> Path:
+    """The Markdown report of the settings' ledgers ({"off": ledger, "on": ledger}) at `path`."""
+    path = Path(path)
+    lines = [f"# ISO/TS 15066 report: {title}", ""]
+    lines += [
+        "Measured in the simulator (MuJoCo's contacts, the kinetic energy of the robot toward the human "
+        "along the closest pair's normal, eq. (3.21) of A. Meguenani, *Safe Control of Robotic "
+        "Manipulators in Dynamic Contexts*, 2017), over every step of every episode. The transferred "
+        "energy of a contact is taken as the kinetic energy toward the human at its onset (the larger "
+        "of the onset step's and the step's before); the force is the simulator's total normal force on "
+        "the region. A verdict fails when the peak exceeds the region's limit (for the force: the "
+        "transient limit; the quasi-static limit, which holds for clamping, is listed beside it). "
+        "Pressure is not measured: the contacts are points and the standard's pressure limits need "
+        "the contact area.",
+        "",
+        "## Summary",
+        "",
+        "| setting | episodes | steps | contacts | regions over their energy limit | regions over their force limit "
+        "| filter interventions | relaxed steps | fallback steps |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, led in ledgers.items():
+        rows = region_rows(led)
+        over_e = [r["region"] for r in rows if not r["energy_ok"]]
+        over_f = [r["region"] for r in rows if not r["force_ok"]]
+        contacts = sum(r["contacts"] for r in rows)
+        filt = (
+            (f"{led.intervened} ({led.intervened / max(led.steps, 1):.1%})", str(led.relaxed), str(led.fallback))
+            if led.filtered
+            else ("–", "–", "–")
+        )
+        lines.append(
+            f"| filter {name} | {led.episodes} | {led.steps} | {contacts} | {', '.join(over_e) or 'none'} "
+            f"| {', '.join(over_f) or 'none'} | {filt[0]} | {filt[1]} | {filt[2]} |"
+        )
+    for name, led in ledgers.items():
+        lines += ["", f"## Filter {name}: per body region", ""]
+        rows = region_rows(led)
+        if not rows:
+            lines.append("No contact with the human.")
+        else:
+            lines += [
+                "| region | peak energy at onset [J] | energy limit [J] | | peak force [N] "
+                "| transient limit [N] | quasi-static limit [N] | | contacts | contact time [s] |",
+                "|---|---|---|---|---|---|---|---|---|---|",
+            ]
+            for r in rows:
+                lines.append(
+                    f"| {r['region']} | {_fmt(r['peak_energy'])} | {_fmt(r['energy_limit'], 2)} "
+                    f"| {'ok' if r['energy_ok'] else '**over**'} | {_fmt(r['peak_force'], 1)} "
+                    f"| {_fmt(r['force_limit_transient'], 0)} | {_fmt(r['force_limit_quasi_static'], 0)} "
+                    f"| {'ok' if r['force_ok'] else '**over**'} | {r['contacts']} | {_fmt(r['contact_time'], 2)} |"
+                )
+        if led.solve_times:
+            t = np.array(led.solve_times) * 1e6
+            lines += [
+                "",
+                f"QP solve time of the filter (µs, wall-clock, this machine; over the {len(t)} steps that solved "
+                f"one, {len(t) / max(led.steps, 1):.0%} of all): "
+                f"p50 {np.percentile(t, 50):.0f}, p99 {np.percentile(t, 99):.0f}, "
+                f"p99.9 {np.percentile(t, 99.9):.0f}, max {t.max():.0f}.",
+            ]
+    if plots:
+        lines += ["", "## Plots (the first episode of each setting)", ""]
+        lines += [f"![{Path(p).stem}]({Path(p).name})" for p in plots]
+    lines += ["", "## Sources of the limits", "", SOURCES, ""]
+    path.write_text("\n".join(lines))
+    return path
