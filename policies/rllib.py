@@ -44,8 +44,14 @@ class RLlibPolicy(Policy):
                 break
         low, high = self.action_space.low, self.action_space.high
         self._mid = (low + high) / 2.0
-        half = config.get("derived", {}).get("action_half_range", (high - low) / 2.0)
+        half = config.get("derived", {}).get("action_half_range")
+        if half is None:  # the torques the policy's +-1 meant in training: without them its actions mean nothing
+            raise FileNotFoundError(
+                f"no config.json with derived.action_half_range beside {path} (the run folder's, "
+                "written by `safe-hri train --engine rllib`)"
+            )
         self.action_half_range = np.broadcast_to(np.asarray(half, dtype=np.float64), low.shape)
+        self.env_id = config.get("env_id")
         self._dist = self.module.get_inference_action_dist_cls()
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):

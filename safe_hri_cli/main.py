@@ -15,6 +15,15 @@ def _evaluate(args) -> int:
         from policies.sb3 import load_run_config
 
         env_id = load_run_config(args.policy).get("env_id", ENVS["reach"])
+    elif args.policy.startswith("rllib:") and args.env is None:
+        import json
+        from pathlib import Path
+
+        run = Path(args.policy.removeprefix("rllib:"))
+        for folder in (run, run.parent, run.parent.parent):  # the run folder, or a checkpoint in it
+            if (folder / "config.json").exists():
+                env_id = json.loads((folder / "config.json").read_text()).get("env_id", ENVS["reach"])
+                break
     env_id = env_id or ENVS["pickplace"]
     filters = ("off", "on") if args.filter == "both" else (args.filter,)
     results, files = evaluate(

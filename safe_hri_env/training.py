@@ -314,19 +314,20 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def _versions() -> dict:
+    """The versions of what a run used (a package that is not installed is left out)."""
+    import importlib
+
     import mujoco
-    import stable_baselines3
-    import torch
 
     import safe_hri_env
 
-    return {
-        "safe_hri_env": safe_hri_env.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "torch": torch.__version__,
-        "gymnasium": gym.__version__,
-        "mujoco": mujoco.__version__,
-    }
+    out = {"safe_hri_env": safe_hri_env.__version__, "gymnasium": gym.__version__, "mujoco": mujoco.__version__}
+    for name in ("stable_baselines3", "torch"):
+        try:
+            out[name] = importlib.import_module(name).__version__
+        except ImportError:
+            pass
+    return out
 
 
 def train(config: TrainConfig, progress_bar: bool = True):

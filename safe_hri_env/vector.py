@@ -30,6 +30,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
+from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.wrappers.safety_filter import SafetyFilter, find_safety_filter
 
 #: the ids with a vector entry point (registered in `safe_hri_env/__init__.py`)
@@ -100,6 +101,15 @@ class SafeHRIVectorEnv(SyncVectorEnv):
         actions = np.asarray(actions, dtype=np.float64)
         if actions.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {actions.shape}")
+        bad = np.flatnonzero(~np.isfinite(actions).all(axis=1))
+        if bad.size and (self.filters is None or self.filters[0].on_invalid == "raise"):
+            # before any filter advances (its filtered distances, last torque): no env half-stepped
+            raise InvalidActionError(f"actions of envs {bad.tolist()} hold NaN or inf")
+        if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset_envs.any():
+            raise ValueError(
+                f"envs {np.flatnonzero(self._autoreset_envs).tolist()} have ended: with autoreset_mode=DISABLED, "
+                "reset them (reset(options={'reset_mask': ...})) before stepping"
+            )
         stepping = (
             ~self._autoreset_envs if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.ones(self.num_envs, bool)
         )

@@ -13,26 +13,26 @@ from safe_hri_env.vector import SafeHRIVectorEnv
 class SB3VecEnv(VecEnv):
     """SB3's conventions on a `SafeHRIVectorEnv`: autoreset in the same step, the episode's last
     observation in ``info["terminal_observation"]``, ``TimeLimit.truncated``, a list of per-env
-    info dicts (``info["safety"]`` among them when filtered). A vector env that resets on the
-    next step is rebuilt with the same arguments to reset in the same step."""
+    info dicts (``info["safety"]`` among them when filtered). The vector env is switched to
+    same-step autoreset (SB3's convention) and is reset by SB3 before its first step."""
 
     def __init__(self, venv: SafeHRIVectorEnv):
-        if venv.autoreset_mode != AutoresetMode.SAME_STEP:
-            venv = SafeHRIVectorEnv(
-                venv.env_id,
-                venv.num_envs,
-                safety_filter=False if venv.filter_kwargs is None else venv.filter_kwargs,
-                autoreset_mode=AutoresetMode.SAME_STEP,
-                **venv.env_kwargs,
-            )
+        venv.autoreset_mode = AutoresetMode.SAME_STEP
+        venv.metadata["autoreset_mode"] = AutoresetMode.SAME_STEP
+        venv._autoreset_envs[:] = False
         self.venv = venv
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
         self._seed: int | None = None
 
     def reset(self):
-        obs, _ = self.venv.reset(seed=self._seed)
+        options = [o or {} for o in self._options]
+        if any(o != options[0] for o in options):
+            raise ValueError("SB3VecEnv passes one reset option dict to every env; got different ones")
+        obs, infos = self.venv.reset(seed=self._seed, options=options[0] or None)
         self._seed = None
+        self._reset_options()
+        self.reset_infos = [_unbatch(infos, i) for i in range(self.num_envs)]
         return obs
 
     def step_async(self, actions) -> None:
@@ -57,7 +57,7 @@ class SB3VecEnv(VecEnv):
         return [None if seed is None else seed + i for i in range(self.num_envs)]
 
     def get_attr(self, attr_name, indices=None):
-        return [getattr(self.venv.envs[i], attr_name) for i in self._get_indices(indices)]
+        return [self.venv.envs[i].get_wrapper_attr(attr_name) for i in self._get_indices(indices)]
 
     def set_attr(self, attr_name, value, indices=None) -> None:
         for i in self._get_indices(indices):
@@ -65,7 +65,8 @@ class SB3VecEnv(VecEnv):
 
     def env_method(self, method_name, *method_args, indices=None, **method_kwargs):
         return [
-            getattr(self.venv.envs[i], method_name)(*method_args, **method_kwargs) for i in self._get_indices(indices)
+            self.venv.envs[i].get_wrapper_attr(method_name)(*method_args, **method_kwargs)
+            for i in self._get_indices(indices)
         ]
 
     def env_is_wrapped(self, wrapper_class, indices=None):
@@ -73,3 +74,14 @@ class SB3VecEnv(VecEnv):
 
     def get_images(self):
         return [env.render() for env in self.venv.envs]
+
+
+def _unbatch(infos: dict, i: int) -> dict:
+    """Env i's entries of a batched Gymnasium info dict (by its ``_key`` masks)."""
+    out = {}
+    for key, value in infos.items():
+        mask = infos.get(f"_{key}")
+        if key.startswith("_") or mask is None or not mask[i]:
+            continue
+        out[key] = _unbatch(value, i) if isinstance(value, dict) else value[i]
+    return out

@@ -202,11 +202,13 @@ def test_the_iso_report_accounts_every_contact_against_its_regions_limits(tmp_pa
     off, on = (region_rows(ledgers[i]) for i in (0, 1))
     hand_off = next(r for r in off if r["region"] == "hand")
     assert hand_off["peak_energy"] > energy_limit("hand") and not hand_off["energy_ok"]
+    assert on, "the filtered arm never touched the human: the filtered verdicts would be vacuous"
     assert all(r["energy_ok"] for r in on), on
     for setting, rows in (("off", off), ("on", on)):
         summary = results[setting][0]
-        peak = max((r["peak_force"] for r in rows), default=0.0)
+        peak = max(r["peak_force"] for r in rows)
         assert peak <= summary["peak_force_human"] + 1e-9  # a region's force is part of the total
-        if rows:
-            assert summary["ke_at_impact"] <= max(r["peak_energy"] for r in rows) + 1e-12
+        # the steps in contact with some region: at least those of the longest, at most all of them
+        times = [r["contact_time"] for r in rows]
+        assert max(times) - 1e-9 <= summary["contact_time"] <= sum(times) + 1e-9
     assert ledgers[1].filtered and ledgers[1].solve_times and not ledgers[0].filtered

@@ -54,7 +54,7 @@ def _random_states(env_id: str, scenario: str, n: int, seed: int = 0):
 def test_the_step_infos_closest_pair_is_the_closest_of_the_per_body_pairs(env_id, scenario):
     """The step info finds the closest pair to the human and the wall alone; it must be the
     closest of the filter's per-body pairs: the same distance, points, robot body and region
-    (ties between links overlapping at a joint go to the same body)."""
+    (random arm states, the human moved next to the arm, the box held and not)."""
     compared = 0
     for base in _random_states(env_id, scenario, 400):
         alone = Measurements(base.scene, base.measurements.scenario, base.limits, True)

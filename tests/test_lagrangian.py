@@ -91,6 +91,16 @@ def test_ppo_lag_trains_and_its_multiplier_follows_the_cost(tmp_path):
         lam = max(0.0, lam + 0.5 * (float(row["episode_cost"]) + 1.0))
         assert float(row["multiplier"]) == pytest.approx(lam)
     assert float(rows[-1]["multiplier"]) > float(rows[0]["multiplier"]) > 0.0
+    # each rollout's episode cost is the mean of the SafetyMetrics costs of the episodes that
+    # ended in it (episodes.csv, one row per episode with the step count at its end)
+    with open(tmp_path / "episodes.csv") as fh:
+        episodes = list(csv.DictReader(fh))
+    start = 0
+    for row in rows:
+        end = int(row["timesteps"])
+        ended = [float(e["cost"]) for e in episodes if start < int(e["timesteps"]) <= end]
+        assert ended and float(row["episode_cost"]) == pytest.approx(np.mean(ended))
+        start = end
 
     import gymnasium as gym
 

@@ -71,13 +71,30 @@ def test_the_rllib_checkpoint_restores_and_evaluates_under_the_filter(rllib_run,
     assert np.all(a >= env.action_space.low - 1e-9) and np.all(a <= env.action_space.high + 1e-9)
     assert np.allclose(policy.act(obs), a), "the deterministic action changed"
     code = cli.main(
-        ["evaluate", "--policy", f"rllib:{out / 'checkpoint'}", "--env", "reach", "--episodes", "1",
+        ["evaluate", "--policy", f"rllib:{out / 'checkpoint'}", "--episodes", "1",
          "--filter", "on", "--no-progress", "--out", str(tmp_path)]
     )  # fmt: skip
     assert code == 0
+    meta = json.loads((tmp_path / "episodes.json").read_text())["config"]
+    assert meta["env_id"] == "SafeHRI-Reach-v0"  # the run's env, read from its config.json
     episodes = json.loads((tmp_path / "episodes.json").read_text())["episodes"]
     filtered = [e for e in episodes if e["filter"] == "on"]
     assert filtered and all(e["hard_violations"] == e["hard_violations_in_contact"] for e in filtered)
+
+
+def test_a_checkpoint_without_its_run_config_is_refused(rllib_run, tmp_path):
+    """Without config.json the policy's torques are unknown (training mapped its +-1 through
+    `torque_half_range`): refused, not guessed."""
+    import shutil
+
+    import gymnasium as gym
+
+    from policies.rllib import RLlibPolicy
+
+    out, _ = rllib_run
+    shutil.copytree(out / "checkpoint", tmp_path / "alone" / "checkpoint")
+    with pytest.raises(FileNotFoundError, match="action_half_range"):
+        RLlibPolicy(gym.make("SafeHRI-Reach-v0"), tmp_path / "alone")
 
 
 @pytest.mark.parametrize(

@@ -111,6 +111,21 @@ def test_bad_vector_arguments_fail_at_construction_naming_the_problem(kwargs, er
         gym.make_vec("SafeHRI-Reach-v0", vectorization_mode="vector_entry_point", **kwargs)
 
 
+def test_a_nan_action_fails_before_any_filter_or_env_moves():
+    from safe_hri_env import InvalidActionError
+
+    venv = gym.make_vec("SafeHRI-Reach-v0", num_envs=3, vectorization_mode="vector_entry_point", safety_filter=True)
+    venv.reset(seed=0)
+    act = np.zeros((3, 7))
+    act[2, 4] = np.nan
+    before = [f.core.counts["steps"] for f in venv.filters]
+    times = [e.unwrapped.data.time for e in venv.envs]
+    with pytest.raises(InvalidActionError, match=r"envs \[2\]"):
+        venv.step(act)
+    assert [f.core.counts["steps"] for f in venv.filters] == before
+    assert [e.unwrapped.data.time for e in venv.envs] == times
+
+
 def test_sb3_steps_and_trains_on_the_vector_env_as_on_its_own_dummy_vec_env():
     """The SB3 adapter gives what SB3's DummyVecEnv of the same filtered envs gives
     (observations, rewards, dones, terminal observations, the safety info), and PPO learns on it."""
@@ -119,7 +134,9 @@ def test_sb3_steps_and_trains_on_the_vector_env_as_on_its_own_dummy_vec_env():
 
     n = 2
     venv = gym.make_vec("SafeHRI-Reach-v0", num_envs=n, vectorization_mode="vector_entry_point", safety_filter=True)
-    ours = venv.to_sb3()
+    ours = venv.to_sb3()  # the same vector env, switched to SB3's same-step autoreset
+    assert ours.venv is venv
+    assert ours.get_attr("frame_skip") == [10, 10]  # through the wrappers, as DummyVecEnv does
     theirs = DummyVecEnv([lambda: SafetyFilter(gym.make("SafeHRI-Reach-v0")) for _ in range(n)])
     ours.seed(5), theirs.seed(5)
     assert np.array_equal(ours.reset(), theirs.reset())

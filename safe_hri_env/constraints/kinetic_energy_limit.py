@@ -153,7 +153,7 @@ class KineticEnergyLimit(ConstraintObject):
         return [
             hz
             for hz in hazards
-            if hz.kind in self.kinds and (self.bodies is None or hz.body in self.bodies) and hz.normal.any()
+            if hz.kind in self.kinds and (self.bodies is None or hz.body in self.bodies) and np.any(hz.normal)
         ]
 
     def compute(self, ctx: StepContext) -> Constraint:

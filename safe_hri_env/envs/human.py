@@ -121,11 +121,22 @@ def arm_angles(quat: np.ndarray) -> np.ndarray:
 def joint_targets(motion, t: float) -> np.ndarray:
     """The human's six joint positions (torso x, y, z displacement [m]; shoulder about x, z, y
     [rad]) at time t [s] of `motion` (anything with ``pose(t) -> (torso, shoulder, quat)``)."""
-    fast = getattr(motion, "joint_targets", None)
-    if fast is not None:  # the env's motions: the same numbers, in scalar arithmetic
-        return fast(t)
+    if _has_exact_fast_path(motion):  # the env's motions: the same numbers, in scalar arithmetic
+        return motion.joint_targets(t)
     torso, _shoulder, quat = motion.pose(t)
     return np.concatenate([np.asarray(torso, dtype=np.float64) - TORSO_HOME, arm_angles(quat)])
+
+
+def _has_exact_fast_path(motion) -> bool:
+    """The motion is a `HumanMotion` or `Standing` whose pose maths no subclass changed (their
+    `joint_targets` repeat that maths in scalar form)."""
+    cls = type(motion)
+    if issubclass(cls, HumanMotion):
+        keys = ("pose", "torso_pos", "arm_fraction", "joint_targets")
+        return all(getattr(cls, k) is getattr(HumanMotion, k) for k in keys)
+    if issubclass(cls, Standing):
+        return cls.pose is Standing.pose and cls.joint_targets is Standing.joint_targets
+    return False
 
 
 def _targets_toward(torso: tuple, direction: tuple, fraction: float) -> np.ndarray:

@@ -4,8 +4,8 @@
 simulator's ground truth: contact forces per body region, the kinetic energy toward the human,
 the filter's report) and the filter's solve time; `write_report` turns the ledgers of the
 settings into one self-contained Markdown file: per body region, the peak transferred energy
-(the kinetic energy toward the human at each contact onset, the quantity ISO/TS 15066's
-transient limits bound) and the peak force, against the region's limits; contacts and their
+(the kinetic energy toward that region at each of its contact onsets, the quantity ISO/TS
+15066's transient limits bound) and the peak force, against the region's limits; contacts and their
 durations; the filter's interventions, relaxed and fallback steps; the solve-time distribution;
 the plots `evaluate` writes beside it.
 
@@ -56,27 +56,34 @@ class ContactLedger:
         self.filtered = False
         self.solve_times: list[float] = []
         self._touching: set = set()
-        self._prev_ke = 0.0
+        self._prev_ke: dict = {}
 
     def start_episode(self) -> None:
         self.episodes += 1
-        self._touching, self._prev_ke = set(), 0.0
+        self._touching, self._prev_ke = set(), {}
 
     def _region(self, name: str) -> RegionLedger:
         return self.regions.setdefault(name, RegionLedger())
 
-    def update(self, info: dict, solve_time: float | None = None) -> None:
+    def update(self, info: dict, solve_time: float | None = None, region_energy: dict | None = None) -> None:
+        """One step: its info, the filter's QP solve time [s] (0 or None: no QP), and the
+        kinetic energy toward each body region near the robot [J] (`region_energies`; without
+        it, the info's energy toward the closest region stands for every region)."""
         self.steps += 1
-        ke = float(info["kinetic_energy_toward_human"])
+        if region_energy is None:
+            region_energy = dict.fromkeys(self.regions, float(info["kinetic_energy_toward_human"]))
+            region_energy["*"] = float(info["kinetic_energy_toward_human"])
         by_region = {r: float(f) for r, f in info.get("contact_force_by_region", {}).items() if f > 0.0}
         for region, force in by_region.items():
             led = self._region(region)
             led.peak_force = max(led.peak_force, force)
             led.contact_steps += 1
-            if region not in self._touching:  # an onset: the energy it arrived with
+            if region not in self._touching:  # an onset: the energy it arrived with (this step or the one before)
                 led.contacts += 1
-                led.onset_energies.append(max(ke, self._prev_ke))
-        self._touching, self._prev_ke = set(by_region), ke
+                now = region_energy.get(region, region_energy.get("*", 0.0))
+                before = self._prev_ke.get(region, self._prev_ke.get("*", 0.0))
+                led.onset_energies.append(max(now, before))
+        self._touching, self._prev_ke = set(by_region), dict(region_energy)
         safety = info.get("safety")
         if safety is not None:
             self.filtered = True
@@ -85,6 +92,19 @@ class ContactLedger:
             self.fallback += int(safety["status"] == "fallback")
         if solve_time is not None and math.isfinite(solve_time) and solve_time > 0.0:
             self.solve_times.append(float(solve_time))  # a QP was solved (0: the action passed)
+
+
+def region_energies(base) -> dict:
+    """The kinetic energy toward each body region [J] of a SafeHRI env's current state: the
+    largest over the robot's pairs with that region (each along its own normal, (3.21))."""
+    meas, regions = base.measurements, base.scene.geom_region
+    out: dict = {}
+    for pair in meas.pairs():
+        if pair.kind != "human":
+            continue
+        region = regions[pair.other_geom]
+        out[region] = max(out.get(region, -float("inf")), meas.energy_toward(pair)[1])
+    return out
 
 
 def _fmt(x: float, digits: int = 3) -> str:
@@ -108,6 +128,7 @@ def region_rows(ledger: ContactLedger) -> list[dict]:
                 "force_limit_quasi_static": f_qs,
                 "force_limit_transient": f_tr,
                 "force_ok": led.peak_force <= f_tr,
+                "force_quasi_static_ok": led.peak_force <= f_qs,
                 "contacts": led.contacts,
                 "contact_time": led.contact_steps * ledger.dt,
             }
@@ -120,26 +141,29 @@ def write_report(ledgers: dict, path, title: str, plots=()) -> Path:
     path = Path(path)
     lines = [f"# ISO/TS 15066 report: {title}", ""]
     lines += [
-        "Measured in the simulator (MuJoCo's contacts, the kinetic energy of the robot toward the human "
-        "along the closest pair's normal, eq. (3.21) of A. Meguenani, *Safe Control of Robotic "
-        "Manipulators in Dynamic Contexts*, 2017), over every step of every episode. The transferred "
-        "energy of a contact is taken as the kinetic energy toward the human at its onset (the larger "
-        "of the onset step's and the step's before); the force is the simulator's total normal force on "
-        "the region. A verdict fails when the peak exceeds the region's limit (for the force: the "
-        "transient limit; the quasi-static limit, which holds for clamping, is listed beside it). "
+        "Measured in the simulator (MuJoCo's contacts; the kinetic energy of the robot toward each body "
+        "region along the normal of each robot–region pair, eq. (3.21) of A. Meguenani, *Safe Control of "
+        "Robotic Manipulators in Dynamic Contexts*, 2017), over every step of every episode. The "
+        "transferred energy of a contact is taken as the kinetic energy toward the region touched at its "
+        "onset (the larger of the onset step's and the step's before); a contact touching two regions "
+        "counts once for each. The force is the simulator's total normal force on "
+        "the region. A verdict fails when the peak exceeds the region's limit; the force has two: the "
+        "transient limit (a contact the body can recoil from) and the quasi-static one (clamping, and "
+        "what `SafetyMetrics` counts as a force cost by default). "
         "Pressure is not measured: the contacts are points and the standard's pressure limits need "
         "the contact area.",
         "",
         "## Summary",
         "",
-        "| setting | episodes | steps | contacts | regions over their energy limit | regions over their force limit "
-        "| filter interventions | relaxed steps | fallback steps |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| setting | episodes | steps | region contacts | over the energy limit | over the transient force limit "
+        "| over the quasi-static force limit | filter interventions | relaxed steps | fallback steps |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, led in ledgers.items():
         rows = region_rows(led)
         over_e = [r["region"] for r in rows if not r["energy_ok"]]
         over_f = [r["region"] for r in rows if not r["force_ok"]]
+        over_q = [r["region"] for r in rows if not r["force_quasi_static_ok"]]
         contacts = sum(r["contacts"] for r in rows)
         filt = (
             (f"{led.intervened} ({led.intervened / max(led.steps, 1):.1%})", str(led.relaxed), str(led.fallback))
@@ -148,7 +172,7 @@ def write_report(ledgers: dict, path, title: str, plots=()) -> Path:
         )
         lines.append(
             f"| filter {name} | {led.episodes} | {led.steps} | {contacts} | {', '.join(over_e) or 'none'} "
-            f"| {', '.join(over_f) or 'none'} | {filt[0]} | {filt[1]} | {filt[2]} |"
+            f"| {', '.join(over_f) or 'none'} | {', '.join(over_q) or 'none'} | {filt[0]} | {filt[1]} | {filt[2]} |"
         )
     for name, led in ledgers.items():
         lines += ["", f"## Filter {name}: per body region", ""]
@@ -158,15 +182,16 @@ def write_report(ledgers: dict, path, title: str, plots=()) -> Path:
         else:
             lines += [
                 "| region | peak energy at onset [J] | energy limit [J] | | peak force [N] "
-                "| transient limit [N] | quasi-static limit [N] | | contacts | contact time [s] |",
-                "|---|---|---|---|---|---|---|---|---|---|",
+                "| transient limit [N] | | quasi-static limit [N] | | contacts | contact time [s] |",
+                "|---|---|---|---|---|---|---|---|---|---|---|",
             ]
             for r in rows:
                 lines.append(
                     f"| {r['region']} | {_fmt(r['peak_energy'])} | {_fmt(r['energy_limit'], 2)} "
                     f"| {'ok' if r['energy_ok'] else '**over**'} | {_fmt(r['peak_force'], 1)} "
-                    f"| {_fmt(r['force_limit_transient'], 0)} | {_fmt(r['force_limit_quasi_static'], 0)} "
-                    f"| {'ok' if r['force_ok'] else '**over**'} | {r['contacts']} | {_fmt(r['contact_time'], 2)} |"
+                    f"| {_fmt(r['force_limit_transient'], 0)} | {'ok' if r['force_ok'] else '**over**'} "
+                    f"| {_fmt(r['force_limit_quasi_static'], 0)} | {'ok' if r['force_quasi_static_ok'] else '**over**'} "
+                    f"| {r['contacts']} | {_fmt(r['contact_time'], 2)} |"
                 )
         if led.solve_times:
             t = np.array(led.solve_times) * 1e6
