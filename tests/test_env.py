@@ -382,3 +382,39 @@ def test_near_the_human_every_body_region_gets_its_own_pair():
             mujoco.mj_jac(m, d, jac, None, pair.other_point, int(m.geom_bodyid[pair.other_geom]))
             assert abs(hz.closing + float(hz.normal @ (jac @ d.qvel))) < 1e-9
     assert checked > 100, "the human never came within reach: the test would prove nothing"
+
+
+def test_a_touch_inside_a_control_period_is_seen(monkeypatch):
+    """At frame_skip 10 a contact with the person can begin and end inside the period, and the
+    period's end shows none: near the person the env steps physics one step at a time and
+    reports ``contact_human_in_period`` (the same physics: the trajectory is that of mj_step's
+    nstep), and SafetyMetrics counts a violation then as contact-caused. An adversary pushes
+    the cup into the crossing person."""
+    from policies import ObstacleSeeker
+    from safe_hri_env.envs import measurements
+
+    def run(range_m):
+        monkeypatch.setattr(measurements, "IN_PERIOD_RANGE", range_m)
+        import safe_hri_env.envs.cell as cell
+
+        monkeypatch.setattr(cell, "IN_PERIOD_RANGE", range_m)
+        env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=10, max_episode_steps=700)
+        policy = ObstacleSeeker(env, kinds=("human",))
+        obs, _ = env.reset(seed=0)
+        qs, flags, ends = [], [], []
+        for _ in range(600):
+            obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
+            qs.append(env.unwrapped.data.qpos.copy())
+            flags.append(info["contact_human_in_period"])
+            ends.append(info["contact_force_human"] > 0.0)
+            if term or trunc:
+                break
+        return np.array(qs), np.array(flags), np.array(ends)
+
+    q_sub, flags, ends = run(measurements.IN_PERIOD_RANGE)
+    q_n, flags_n, _ = run(-1.0)  # never step by step: mj_step(nstep=10) throughout
+    assert np.array_equal(q_sub, q_n), "stepping one physics step at a time changed the physics"
+    assert np.all(flags[ends]), "a contact at the period's end must count as a touch in it"
+    # the adversary touches the person; some touches are inside periods whose end shows none
+    assert ends.sum() > 0 and np.sum(flags & ~ends) > 0, (ends.sum(), np.sum(flags & ~ends))
+    assert np.array_equal(flags_n, ends), "without the substeps only the periods' ends are seen"

@@ -21,7 +21,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from safe_hri_env.assets import asset_path
 from safe_hri_env.envs import human as human_mod
-from safe_hri_env.envs.measurements import OBSTACLE_RANGE, Contacts, Measurements, Pair
+from safe_hri_env.envs.measurements import IN_PERIOD_RANGE, OBSTACLE_RANGE, Contacts, Measurements, Pair
 from safe_hri_env.envs.observation import OBS_SIZE, build_obs
 from safe_hri_env.envs.scenarios import Scenario
 from safe_hri_env.envs.scene import ARM_JOINTS, PAYLOAD_COM, PAYLOAD_SIDE, PHYSICS_STEP, ROBOT_BODIES, Scene, load_model
@@ -242,7 +242,18 @@ class CellEnv(MujocoEnv):
         (clipped) action applied."""
         a = self._validate_action(action)
         self.scene.drive_human(self.human_motion, self.data.time, self.dt)
-        self.do_simulation(self.scene.robot_ctrl(a), self.frame_skip)
+        meas = self.measurements
+        meas.touched_in_period = False
+        if self.frame_skip > 1 and meas.scenario.has_human and meas.human_distance() < IN_PERIOD_RANGE:
+            # near the human: one physics step at a time (the same steps as mj_step's nstep), and
+            # every step's contacts looked at: a touch inside the period must not go unseen
+            self.data.ctrl[:] = self.scene.robot_ctrl(a)
+            for _ in range(self.frame_skip):
+                mujoco.mj_step(self.model, self.data)
+                meas.touched_in_period = meas.touched_in_period or meas.touches_human()
+            mujoco.mj_rnePostConstraint(self.model, self.data)
+        else:
+            self.do_simulation(self.scene.robot_ctrl(a), self.frame_skip)
         # bring kinematics, gravity compensation and contacts to the new state (mj_step
         # leaves them at the state before integration)
         mujoco.mj_forward(self.model, self.data)

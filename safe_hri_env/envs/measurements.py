@@ -29,6 +29,10 @@ OBSTACLE_RANGE = 0.5  # the other obstacles (table, stations) are reported withi
 #: its own ISO/TS 15066 limit: with the closest region only, the law jumped from the forearm's
 #: 1.3 J to the hand's 0.49 J when the hand became the closer, too late to brake for)
 REGION_RANGE = 0.5
+#: within this distance of the human [m] at a period's start, a control period of several physics
+#: steps is stepped one physics step at a time and every step's contacts are looked at (a contact
+#: can begin and end inside a 10 ms period, and the period's end then shows none)
+IN_PERIOD_RANGE = 0.3
 TOUCHING = 1e-9  # closest points closer than this [m]: the pair touches or penetrates
 LIMIT_TOL = 1e-9  # torque asked beyond its limit by more than this [N m] counts as excess
 
@@ -110,6 +114,9 @@ class Measurements:
         self._pairs: list[list[Pair] | None] = [None, None]
         self._nearest: dict[str, Pair | None] = {}  # per info kind, while no per-body pairs are cached
         self._contacts: Contacts | None = None
+        #: the robot touched the human at a physics step inside the last control period (set by
+        #: the env's step; the period's end state's own contacts are in `contacts`)
+        self.touched_in_period = False
 
     def current(self) -> Measurements:
         """Validate the cache against the simulator state (the public methods do)."""
@@ -323,6 +330,17 @@ class Measurements:
             self._contacts = self._contact_forces()
         return self._contacts
 
+    def touches_human(self) -> bool:
+        """Some contact of `data` (as the last mj_step or mj_forward left them) is between the
+        robot (or its held object) and the human."""
+        sc, d = self.scene, self.scene.data
+        if d.ncon == 0 or not self.scenario.has_human:
+            return False
+        pairs = d.contact.geom[: d.ncon]
+        robot = np.isin(pairs, sc.robot_side_geoms())
+        human = np.isin(pairs, sc.human_geoms)
+        return bool(np.any((robot[:, 0] & human[:, 1]) | (robot[:, 1] & human[:, 0])))
+
     def _contact_forces(self) -> Contacts:
         sc = self.scene
         m, d = sc.model, sc.data
@@ -420,6 +438,7 @@ class Measurements:
             "distance_to_wall": float(wd),
             "kinetic_energy_toward_wall": float(wall_ke),
             "contact_force_by_obstacle": dict(c.by_kind),
+            "contact_human_in_period": bool(self.touched_in_period or c.f_human > 0.0),
             "q_limit_exceeded": bool((q < lim.q_min).any() or (q > lim.q_max).any()),
             "v_limit_exceeded": bool((v < lim.v_min).any() or (v > lim.v_max).any()),
             "tau_applied": sc.data.qfrc_actuator[sc.qvel_idx].copy(),

@@ -193,7 +193,9 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
         ke, force = info["kinetic_energy_toward_human"], info["contact_force_human"]
         hard = any(terms[t] > 0 for t in HARD_TERMS)
         self._hard_steps += int(hard)
-        self._hard_in_contact += int(self.contact_rule.update(hard, force > 0.0, self.dt))
+        # a touch inside the period counts as contact (at 100 Hz the period's end may show none)
+        touching = force > 0.0 or bool(info.get("contact_human_in_period", False))
+        self._hard_in_contact += int(self.contact_rule.update(hard, touching, self.dt))
         self._max_ke = max(self._max_ke, ke)
         if force > 0.0:
             self._contact_steps += 1
