@@ -69,25 +69,6 @@ DEFAULT_HYPERPARAMS = {
         sde_sample_freq=8,
         policy_kwargs=dict(net_arch=[256, 256], log_std_init=-2.0),
     ),
-    # PPO with a Lagrangian on the episode cost (`safe_hri_env.lagrangian`): PPO's settings, and
-    # the multiplier's: at most 1 cost unit per episode (a step past a hard limit, or over the
-    # energy law or a force limit, costs 1 per term), dual ascent at 0.01 per unit over the limit
-    "ppo-lag": dict(
-        n_steps=1024,
-        batch_size=256,
-        n_epochs=10,
-        learning_rate=3e-4,
-        gamma=0.98,
-        gae_lambda=0.95,
-        clip_range=0.2,
-        ent_coef=0.0,
-        use_sde=True,
-        sde_sample_freq=8,
-        policy_kwargs=dict(net_arch=[256, 256], log_std_init=-2.0),
-        cost_limit=1.0,
-        lagrangian_lr=0.01,
-        lagrangian_init=0.0,
-    ),
     "sac": dict(
         learning_rate=3e-4,
         buffer_size=300_000,
@@ -100,6 +81,12 @@ DEFAULT_HYPERPARAMS = {
         policy_kwargs=dict(net_arch=[256, 256]),
     ),
 }
+# PPO with a Lagrangian on the episode cost (`safe_hri_env.lagrangian`): PPO's settings, and the
+# multiplier's: at most 1 cost unit per episode (a step past a hard limit, or over the energy law
+# or a force limit, costs 1 per term), dual ascent at 0.01 per unit over the limit
+DEFAULT_HYPERPARAMS["ppo-lag"] = dict(
+    DEFAULT_HYPERPARAMS["ppo"], cost_limit=1.0, lagrangian_lr=0.01, lagrangian_init=0.0
+)
 
 
 @dataclasses.dataclass

@@ -211,4 +211,5 @@ def test_the_iso_report_accounts_every_contact_against_its_regions_limits(tmp_pa
         # the steps in contact with some region: at least those of the longest, at most all of them
         times = [r["contact_time"] for r in rows]
         assert max(times) - 1e-9 <= summary["contact_time"] <= sum(times) + 1e-9
-    assert ledgers[1].filtered and ledgers[1].solve_times and not ledgers[0].filtered
+    assert ledgers[1].solve_times and not ledgers[0].solve_times  # the filter's QPs, timed
+    assert "| filter on | 1 | 8000 |" in text and "| – | – | – |" in text  # filter counts only when on

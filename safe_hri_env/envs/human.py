@@ -129,10 +129,10 @@ def joint_targets(motion, t: float) -> np.ndarray:
 
 def _has_exact_fast_path(motion) -> bool:
     """The motion is a `HumanMotion` or `Standing` whose pose maths no subclass changed (their
-    `joint_targets` repeat that maths in scalar form)."""
+    `joint_targets` repeat `pose`'s vector maths in scalar form)."""
     cls = type(motion)
     if issubclass(cls, HumanMotion):
-        keys = ("pose", "torso_pos", "arm_fraction", "joint_targets")
+        keys = ("pose", "torso_pos", "joint_targets")
         return all(getattr(cls, k) is getattr(HumanMotion, k) for k in keys)
     if issubclass(cls, Standing):
         return cls.pose is Standing.pose and cls.joint_targets is Standing.joint_targets
@@ -214,11 +214,13 @@ class HumanMotion:
     raise_time: float = 0.5
     stay: float = 2.0
 
-    def torso_pos(self, t: float) -> np.ndarray:
+    def _torso_x(self, t: float) -> float:
         t_out = self.t_raise + 2 * self.raise_time + self.stay
         s = _smooth((t - self.t_walk_in) / self.walk) - _smooth((t - t_out) / self.walk)
-        x = AWAY_X + (self.x_stand - AWAY_X) * s
-        return np.array([x, self.y, HUMAN_Z])
+        return AWAY_X + (self.x_stand - AWAY_X) * s
+
+    def torso_pos(self, t: float) -> np.ndarray:
+        return np.array([self._torso_x(t), self.y, HUMAN_Z])
 
     def arm_fraction(self, t: float) -> float:
         t_down = self.t_raise + self.raise_time + self.stay
@@ -237,16 +239,12 @@ class HumanMotion:
 
     def joint_targets(self, t: float) -> np.ndarray:
         """`joint_targets` at t [s] (the numbers of `pose`, in scalar arithmetic)."""
-        t_out = self.t_raise + 2 * self.raise_time + self.stay
-        t_down = self.t_raise + self.raise_time + self.stay
-        s = _smooth((t - self.t_walk_in) / self.walk) - _smooth((t - t_out) / self.walk)
-        torso = (AWAY_X + (self.x_stand - AWAY_X) * s, self.y, HUMAN_Z)
+        torso = (self._torso_x(t), self.y, HUMAN_Z)
         target = self.reach_target
         d = [target[i] - torso[i] - SHOULDER_OFFSET[i] for i in range(3)]
         norm = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
         direction = (d[0] / norm, d[1] / norm, d[2] / norm) if norm > 1e-9 else (0.0, 0.0, -1.0)
-        fraction = _smooth((t - self.t_raise) / self.raise_time) - _smooth((t - t_down) / self.raise_time)
-        return _targets_toward(torso, direction, fraction)
+        return _targets_toward(torso, direction, self.arm_fraction(t))
 
 
 #: Thesis Chapter 4: the human walks in, the arm crosses segment 2–3, stays ~2 s, retreats.

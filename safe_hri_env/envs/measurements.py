@@ -109,6 +109,12 @@ class Measurements:
         #: every kind of hazard reported: the human (if any) and the obstacles
         self.hazard_kinds = tuple(dict.fromkeys(kind for _, kind in self._others))
         self._body_names = [scene.model.body(b).name for b in range(scene.model.nbody)]
+        # per geom: the human's, the robot's (and the held box's: by grasp state)
+        self._human_mask = np.zeros(scene.model.ngeom, bool)
+        self._human_mask[scene.human_geoms] = True
+        self._robot_mask = {held: np.zeros(scene.model.ngeom, bool) for held in (False, True)}
+        self._robot_mask[False][scene.robot_geoms] = True
+        self._robot_mask[True][np.append(scene.robot_geoms, scene.payload_geom)] = True
         self._of_kind = {k: np.array([g for g, kk in self._groups[0] if kk == k], dtype=int) for k in INFO_KINDS}
         self._stamp: tuple | None = None
         self._pairs: list[list[Pair] | None] = [None, None]
@@ -337,8 +343,7 @@ class Measurements:
         if d.ncon == 0 or not self.scenario.has_human:
             return False
         pairs = d.contact.geom[: d.ncon]
-        robot = np.isin(pairs, sc.robot_side_geoms())
-        human = np.isin(pairs, sc.human_geoms)
+        robot, human = self._robot_mask[sc.grasped][pairs], self._human_mask[pairs]
         return bool(np.any((robot[:, 0] & human[:, 1]) | (robot[:, 1] & human[:, 0])))
 
     def _contact_forces(self) -> Contacts:

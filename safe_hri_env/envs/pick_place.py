@@ -156,7 +156,6 @@ class PickPlaceEnv(CellEnv, EzPickle):
         return super().reset(seed=seed)
 
     def reset_model(self):
-        self.measurements.touched_in_period = False
         self.set_grasp(False)  # the free object is put back on the pick station below
         self.task.reset()
         if self.scenario_record.human == "random":

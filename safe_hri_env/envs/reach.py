@@ -172,7 +172,6 @@ class ReachEnv(CellEnv, EzPickle):
 
     # -- gym API ---------------------------------------------------------------------------
     def reset_model(self):
-        self.measurements.touched_in_period = False
         rng = self.np_random
         self.target = rng.uniform(TARGET_LOW, TARGET_HIGH)
         if self.scenario_record.human == "random":

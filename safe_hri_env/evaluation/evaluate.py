@@ -277,5 +277,5 @@ def evaluate(
     if report:
         where = f", scenario {scenario}" if scenario else ""
         title = f"{label} on {env_id}{where}, {episodes} episode(s) per setting from seed {seed}"
-        files.append(str(write_report(ledgers, out / "iso_ts_15066_report.md", title, plots)))
+        files.append(str(write_report(ledgers, results, out / "iso_ts_15066_report.md", title, plots)))
     return results, files

@@ -52,8 +52,6 @@ class ContactLedger:
         self.regions: dict[str, RegionLedger] = {}
         self.steps = 0
         self.episodes = 0
-        self.intervened = self.relaxed = self.fallback = 0
-        self.filtered = False
         self.solve_times: list[float] = []
         self._touching: set = set()
         self._prev_ke: dict = {}
@@ -84,12 +82,6 @@ class ContactLedger:
                 before = self._prev_ke.get(region, self._prev_ke.get("*", 0.0))
                 led.onset_energies.append(max(now, before))
         self._touching, self._prev_ke = set(by_region), dict(region_energy)
-        safety = info.get("safety")
-        if safety is not None:
-            self.filtered = True
-            self.intervened += int(bool(safety["intervened"]))
-            self.relaxed += int(safety["status"] == "relaxed")
-            self.fallback += int(safety["status"] == "fallback")
         if solve_time is not None and math.isfinite(solve_time) and solve_time > 0.0:
             self.solve_times.append(float(solve_time))  # a QP was solved (0: the action passed)
 
@@ -136,8 +128,9 @@ def region_rows(ledger: ContactLedger) -> list[dict]:
     return rows
 
 
-def write_report(ledgers: dict, path, title: str, plots=()) -> Path:
-    """The Markdown report of the settings' ledgers ({"off": ledger, "on": ledger}) at `path`."""
+def write_report(ledgers: dict, summaries: dict, path, title: str, plots=()) -> Path:
+    """The Markdown report of the settings' ledgers ({"off": ledger, "on": ledger}) at `path`;
+    `summaries`: each setting's per-episode `SafetyMetrics` summaries (the filter's counts)."""
     path = Path(path)
     lines = [f"# ISO/TS 15066 report: {title}", ""]
     lines += [
@@ -165,11 +158,16 @@ def write_report(ledgers: dict, path, title: str, plots=()) -> Path:
         over_f = [r["region"] for r in rows if not r["force_ok"]]
         over_q = [r["region"] for r in rows if not r["force_quasi_static_ok"]]
         contacts = sum(r["contacts"] for r in rows)
-        filt = (
-            (f"{led.intervened} ({led.intervened / max(led.steps, 1):.1%})", str(led.relaxed), str(led.fallback))
-            if led.filtered
-            else ("–", "–", "–")
-        )
+        episodes = summaries.get(name, [])
+        if episodes and all("intervention_rate" in e for e in episodes):
+            intervened = round(sum(e["intervention_rate"] * e["steps"] for e in episodes))
+            filt = (
+                f"{intervened} ({intervened / max(led.steps, 1):.1%})",
+                str(sum(int(e["relaxed"]) for e in episodes)),
+                str(sum(int(e["fallback"]) for e in episodes)),
+            )
+        else:
+            filt = ("–", "–", "–")
         lines.append(
             f"| filter {name} | {led.episodes} | {led.steps} | {contacts} | {', '.join(over_e) or 'none'} "
             f"| {', '.join(over_f) or 'none'} | {', '.join(over_q) or 'none'} | {filt[0]} | {filt[1]} | {filt[2]} |"
