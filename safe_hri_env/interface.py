@@ -143,7 +143,9 @@ class SafetySpec:
     every kind of hazard the env reports in its present configuration (the human if there is
     one, and the obstacle kinds); tool_bodies: the robot bodies that touch the task's
     stations by design (the tool, with the box it holds); obstacle_range: the distance [m]
-    within which the obstacles other than the human and the wall are reported.
+    within which the obstacles other than the human and the wall are reported; actuators:
+    the indices into MuJoCo's ``data.ctrl`` the action drives, in action order (None: the
+    action is the whole control vector, as in Gymnasium's `MujocoEnv`).
     """
 
     joint_names: tuple[str, ...]
@@ -157,6 +159,7 @@ class SafetySpec:
     hazard_kinds: tuple[str, ...] = ()
     tool_bodies: tuple[str, ...] = ()
     obstacle_range: float = float("inf")
+    actuators: tuple[int, ...] | None = None
 
 
 def simulator_stamp(model, data) -> tuple:

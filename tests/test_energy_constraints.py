@@ -116,16 +116,20 @@ def test_potential_energy_rows_hold():
     # would hide whether these rows ever needed it
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", frame_skip=1), constraints=[pe], obstacles=False)
     env.reset(seed=0)
-    checked = shaped = 0
+    checked = shaped = in_contact = 0
     for step, info in steps_with_model(env, RandomTorque(env, seed=4), 200):
-        if info["safety"]["slack"] > 1e-9:
+        if info["safety"]["contact_modelled"]:
+            # the box pressed on the station: the free model's bounds are soft rows there and
+            # may carry slack (filter.contact), so the slack says nothing about these rows
+            in_contact += 1
             continue
+        assert info["safety"]["slack"] <= 1e-9
         a = np.linalg.solve(step.M, info["safety"]["action"] + step.bias_offset - step.b)
         s = pe.energy(step.ctx, a)
         assert np.all(np.abs(s) <= pe.e_safe + 1e-7), s
         checked += 1
         shaped += "potential_energy" in info["safety"]["active"]
-    assert checked == 200 and shaped > 0, (checked, shaped)
+    assert checked + in_contact == 200 and checked > 150 and shaped > 0, (checked, in_contact, shaped)
 
 
 def test_interaction_phases_switch_rows_with_contact():
@@ -341,12 +345,14 @@ def test_potential_energy_limit_lets_the_human_push_the_arm_away():
 def test_profile_limit_keeps_free_tracking_and_stops_pushing_into_the_wall():
     """(3.52) as a low-level compliance layer: recorded in free motion (under the same
     filter), it leaves free tracking unchanged to 1 mm; when the wall blocks the path the
-    arm stops pushing after the impact (no contact detection involved)."""
+    arm stops pushing after the impact (no contact detection involved). The thesis' filter: no
+    default obstacle rows, the period model without the contact (the filter's defaults let go
+    of the wall by themselves, 4-6 N against 40 N)."""
     from safe_hri_env import EnergyProfileLimit, record_energy_profile
 
     def make(scenario, constraints):
         env = gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=1, max_episode_steps=10**7)
-        return SafetyFilter(env, constraints=constraints)
+        return SafetyFilter(env, constraints=constraints, obstacles=False, contact_model=False)
 
     free = make("free", [])
     profile = record_energy_profile(free, CartesianTracking(free), cycles=2, seed=0)

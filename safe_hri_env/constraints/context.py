@@ -15,6 +15,7 @@ import numpy as np
 
 from safe_hri_env.interface import SafetyState
 from safe_hri_env.robot.kinematics import PointKinematics
+from safe_hri_env.robot.limits import JointLimits
 from safe_hri_env.robot.model import RobotModel
 
 
@@ -34,7 +35,9 @@ class StepContext:
     the period model ``tau = M a + b`` of this step; robot: the arm's model for kinematics
     (None for envs without one: constraints that need kinematics are then inactive);
     drift: the period's position drift [rad], what the held torque moves the joints beyond
-    ``dt v + c dt^2 a`` (the acceleration varies inside a long period), or None (zero).
+    ``dt v + c dt^2 a`` (the acceleration varies inside a long period), or None (zero);
+    limits: the joint limits in force (acceleration, jerk and torque limits say what the arm
+    can brake with), or None.
     """
 
     state: SafetyState
@@ -46,6 +49,7 @@ class StepContext:
     b: np.ndarray
     robot: RobotModel | None = None
     drift: np.ndarray | None = None
+    limits: JointLimits | None = None
 
     @property
     def q_model(self) -> np.ndarray:

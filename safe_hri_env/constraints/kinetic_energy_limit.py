@@ -43,9 +43,11 @@ import numpy as np
 from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, Constraint, ConstraintObject
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit
+from safe_hri_env.constraints.viability import viable_bounds_unchecked
 from safe_hri_env.exceptions import InvalidConstraintError
 from safe_hri_env.interface import Hazard
 from safe_hri_env.robot.kinematics import IMMOBILE, PointKinematics
+from safe_hri_env.robot.limits import A_CAP, J_CAP, JointLimits
 
 
 def equivalent_mass(Ju: np.ndarray, Minv: np.ndarray) -> float:
@@ -81,6 +83,14 @@ class KineticEnergyLimit(ConstraintObject):
         obstacle_motion: take the law at the distance left once the obstacle (the walking
             person: `Hazard.closing` = w) has closed in for a period too, ``d - T v_n - w T``;
             False: the obstacle standing still (the robot's own travel is always counted).
+        viability_aware: `k` is an upper bound: each pair's law uses the braking force the arm
+            can deliver along its normal in this state within its acceleration, jerk and
+            torque limits, where that is less, and holds beyond d_max too where the arm must
+            start braking earlier (module doc, "Viability-aware"). False: the fixed-K law of
+            the thesis, which the arm may be unable to follow.
+        braking_rows: with `viability_aware`, also bound each pair's approach by the braking
+            kernel of Chapter 2 along its normal (module doc, "Viability-aware"), so that the
+            jerk-limited ramp into braking starts in time.
     """
 
     name = "kinetic_energy"
@@ -100,6 +110,8 @@ class KineticEnergyLimit(ConstraintObject):
         distance_filter: float = 0.0,
         slack_weight: float = DEFAULT_SLACK_WEIGHT,
         obstacle_motion: bool = True,
+        viability_aware: bool = True,
+        braking_rows: bool = True,
     ):
         if isinstance(e_safe, str):
             if e_safe != "iso":
@@ -125,6 +137,8 @@ class KineticEnergyLimit(ConstraintObject):
         self.kinds, self.bodies = tuple(kinds), None if bodies is None else tuple(bodies)
         self.distance_filter, self.slack_weight = float(distance_filter), float(slack_weight)
         self.obstacle_motion = bool(obstacle_motion)
+        self.viability_aware = bool(viability_aware)
+        self.braking_rows = bool(braking_rows)
         self._filtered: dict = {}
         self.last: list = []  # per row: body, region, distance, E_lim, energy now [J]
 
@@ -133,11 +147,18 @@ class KineticEnergyLimit(ConstraintObject):
         self.last = []
 
     def limit(self, d: float, region: str = "hand") -> float:
-        """E_lim(d) [J], (3.17)/(3.22); `region` matters only with e_safe="iso"."""
+        """E_lim(d) [J], (3.17)/(3.22), the requested law; `region` matters only with e_safe="iso"."""
         e_safe = energy_limit(region) if self.e_safe == "iso" else self.e_safe
         if d > self.d_max:
             return self.e_c_max
         return e_safe + self.k * max(d - self.d_safe, 0.0)
+
+    def effective_limit(self, d: float, region: str, k_eff: float) -> float:
+        """The law the energy rows enforce [J] at distance d [m] for a pair whose arm brakes
+        with ``k_eff`` [N]: ``E_safe + k_eff (d - d_safe)``, at most E_c,max, and not only up to
+        d_max (module doc, "Viability-aware")."""
+        e_safe = energy_limit(region) if self.e_safe == "iso" else self.e_safe
+        return min(self.e_c_max, e_safe + k_eff * max(d - self.d_safe, 0.0))
 
     def _distance(self, key, d: float, dt: float) -> float:
         if self.distance_filter <= 0.0:
@@ -176,6 +197,11 @@ class KineticEnergyLimit(ConstraintObject):
         vns = Jns @ state.v
         jdvns = np.einsum("mi,mi->m", normals, jdv)
         Ja_prev = Jns @ a_prev
+        aware = self.viability_aware and ctx.limits is not None
+        L = ctx.limits
+        if aware:
+            force, point_jerk, reach = braking_capability(ctx, Jns, jdvns, inv)
+            brakes: list = []  # (pair, room [m], v_n, acceleration along n, deceleration, jerk)
         for i, hz in enumerate(hazards):
             vn, d = float(vns[i]), dists[i]
             # the law must hold where the period ends: the robot closes T v_n of the gap in it
@@ -187,7 +213,21 @@ class KineticEnergyLimit(ConstraintObject):
                 # K as well, m_eq v_n / K, the law jumped by up to 26 cm as the person walked in,
                 # faster than the arm can brake for: hostile contacts at 100 Hz rose to 3.2 J)
                 d -= hz.closing * T
-            e_lim = self.limit(d, hz.region)
+            k_eff = self.k
+            if aware:
+                k_eff = min(self.k, float(force[i]))
+                x0dd = float(Ja_prev[i] + jdvns[i])  # the point's acceleration along n now
+                e_lim = self.effective_limit(d, hz.region, k_eff)
+                if self.braking_rows and k_eff > 0.0 and inv[i] > IMMOBILE and math.isfinite(e_lim):
+                    e_safe = energy_limit(hz.region) if self.e_safe == "iso" else float(self.e_safe)
+                    gap = dists[i] - (hz.closing * T if self.obstacle_motion and hz.closing > 0.0 else 0.0)
+                    room = gap - self.d_safe + e_safe / k_eff
+                    room -= min(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * max(room, 0.0))
+                    brakes.append((i, room, vn, x0dd, k_eff * float(inv[i]), float(point_jerk[i])))
+                if d > self.d_max and not 0.5 * float(reach[i]) ** 2 > e_lim * float(inv[i]):
+                    continue  # beyond d_max the energy row cannot bind this step: left out
+            else:
+                e_lim = self.limit(d, hz.region)
             if not math.isfinite(e_lim):
                 continue  # beyond d_max with no row there
             if not inv[i] > IMMOBILE:
@@ -219,9 +259,90 @@ class KineticEnergyLimit(ConstraintObject):
                     "m_eq": m_eq,
                     "point": hz.point,
                     "normal": hz.normal,
+                    "k_eff": k_eff,
                 }
             )
+        if aware and brakes and L is not None and self.braking_rows:
+            top = np.abs(Jns) @ np.maximum(L.a_max, -L.a_min) + np.abs(jdvns)
+            rows, rhs = self._braking_rows(ctx, brakes, Jns, jdvns, top, rows, rhs)
         return Constraint.on_acceleration(rows, rhs, n)
+
+    @staticmethod
+    def _braking_rows(ctx: StepContext, brakes: list, Jns, jdvns, top, rows: list, rhs: list):
+        """The braking kernel of Chapter 2 along each pair's normal (module doc, "Viability-
+        aware"): the point's travel toward the obstacle as a one-dimensional joint whose position
+        limit is the room left before the law's contact energy is used up, braked at the law's
+        deceleration k_eff / m_eq under the jerk the joints give it. Its upper bound on the
+        point's acceleration ``J_n a + n^T J_dot v`` is one more row per pair, where it can bind
+        (below `top`, the largest acceleration the joints' box gives the point)."""
+        idx = np.array([b[0] for b in brakes])
+        room, v, acc, decel, jerk = (np.array([b[k] for b in brakes], dtype=np.float64) for k in range(1, 6))
+        m = idx.shape[0]
+        inf = np.full(m, np.inf)
+        limits = JointLimits(
+            np.minimum(room, 0.0) - 1e3, room, -inf, inf, -decel, np.full(m, A_CAP), -jerk, jerk, -inf, inf
+        )
+        lo, hi = viable_bounds_unchecked(np.zeros(m), v, acc, limits, ctx.dt, ctx.c)
+        for k in np.flatnonzero((lo <= hi) & (room > 0.0)):
+            i = int(idx[k])
+            if hi[k] >= top[i]:
+                continue
+            rows.append(Jns[i])
+            rhs.append(float(hi[k] - jdvns[i]))
+        return rows, rhs
+
+    def report(self) -> dict:
+        """``info["safety"]["<name>_k_eff"]``: the slope [N] each row enforced this step, per
+        "body/kind/region" (the requested K, or less where the arm cannot brake that hard)."""
+        return {f"{self.name}_k_eff": {f"{r['body']}/{r['kind']}/{r['region']}": r["k_eff"] for r in self.last}}
+
+
+#: [m] the braking kernel along a pair's normal keeps this much more room than the energy row's
+#: law (at most `BRAKING_MARGIN_SHARE` of the room), so that it binds first and starts the
+#: jerk-limited ramp into braking in time: with 0, 5 and 20 mm the thesis controller's table
+#: rows needed slack on 194, 52 and 3 steps of 8 s in `free` at 1 kHz (the energy row, a
+#: one-step velocity bound, cannot see the ramp coming); the share keeps the kernel from
+#: binding hard right by the obstacle (with the whole 20 mm there, ObstacleSeeker met the wall
+#: with 60 mJ instead of 14)
+BRAKING_MARGIN = 0.02
+BRAKING_MARGIN_SHARE = 0.25
+
+#: share of the braking force the arm can deliver that the viability-aware law counts on (the
+#: capability changes along the manoeuvre: the configuration moves, other rows and joint
+#: bounds share the same joints)
+BRAKING_SHARE = 0.8
+
+
+def braking_capability(ctx: StepContext, Jns: np.ndarray, jdvns: np.ndarray, inv: np.ndarray):
+    r"""Per pair: (braking force [N], jerk along the normal [m/s^3], fastest approach next step [m/s]).
+
+    The point's acceleration along its normal is ``J_n a + n^T J_dot v``. The hardest braking
+    within the acceleration box puts each joint at the limit opposite to its share of the
+    approach, ``a_j = -sign(J_nj) a_max_j`` (a_min for the other sign), scaled down where the
+    torque that takes, ``M a + b``, would leave the torque limits: deceleration
+    ``D = -(J_n a_brake + n^T J_dot v)``, braking force ``F = m_eq D`` (m_eq = 1 / inv), of
+    which `BRAKING_SHARE` is counted. The joints' jerk limits move the point's acceleration
+    by at most ``sum_j |J_nj| j_max_j`` per second, of which the same share is counted. The
+    fastest approach next step, ``v_n + T (sum_j |J_nj| a_max_j + |n^T J_dot v|)``, tells the
+    energy rows beyond d_max that cannot bind.
+    """
+    L = ctx.limits
+    assert L is not None
+    a_lo, a_hi = np.maximum(L.a_min, -A_CAP), np.minimum(L.a_max, A_CAP)
+    brake = np.where(Jns > 0.0, a_lo, a_hi)  # (m, n): the acceleration that brakes each pair
+    tau = brake @ ctx.M.T  # M a per pair
+    b = ctx.b
+    room_hi, room_lo = L.tau_max - b, b - L.tau_min
+    with np.errstate(divide="ignore", invalid="ignore"):
+        over = np.where(tau > 0.0, tau / room_hi, np.where(tau < 0.0, -tau / room_lo, 0.0))
+    scale = 1.0 / np.maximum(1.0, np.max(np.where(np.isfinite(over), over, np.inf), axis=1))
+    decel = -(scale * np.einsum("mn,mn->m", Jns, brake) + jdvns)
+    movable = inv > IMMOBILE
+    force = np.full(inv.shape, np.inf)  # a point that cannot move along its normal needs no braking
+    force[movable] = BRAKING_SHARE * np.maximum(decel[movable], 0.0) / inv[movable]
+    jerk = BRAKING_SHARE * (np.abs(Jns) @ np.minimum(np.minimum(-L.j_min, L.j_max), J_CAP))
+    reach = ctx.state.v @ Jns.T + ctx.dt * (np.abs(Jns) @ np.maximum(a_hi, -a_lo) + np.abs(jdvns))
+    return force, jerk, np.maximum(reach, 0.0)
 
 
 def braking_force_slope(

@@ -46,6 +46,11 @@ class ObstacleLimit(KineticEnergyLimit):
             (inf, the default: no pressing rows).
         except_bodies: robot bodies left out (the filter's default station rows leave out the
             tool, which carries the box onto its stations).
+        viability_aware: K as an upper bound, as in `KineticEnergyLimit`.
+        braking_rows: the braking kernel along each pair's normal, as in `KineticEnergyLimit`;
+            off by default for objects: it removes nearly every step the thesis controller's
+            table rows needed slack on, and it let `ObstacleSeeker` meet the wall with 14 to
+            60 mJ instead of the law's 10 (docs/results.md).
     """
 
     name = "obstacles"
@@ -61,6 +66,8 @@ class ObstacleLimit(KineticEnergyLimit):
         f_max: float = OBSTACLE_F_MAX,
         d_contact: float = OBSTACLE_D_CONTACT,
         except_bodies=(),
+        viability_aware: bool = True,
+        braking_rows: bool = False,
     ):
         kinds = tuple(kinds)
         if not kinds or not all(isinstance(k_, str) for k_ in kinds):
@@ -71,7 +78,15 @@ class ObstacleLimit(KineticEnergyLimit):
             raise InvalidConstraintError(f"f_max must be > 0 [N], got {f_max!r}")
         if not (0.0 <= d_contact <= d_max):
             raise InvalidConstraintError(f"need 0 <= d_contact <= d_max [m], got {d_contact!r}")
-        super().__init__(e_safe=e_safe, k=k, d_safe=d_safe, d_max=d_max, kinds=kinds)
+        super().__init__(
+            e_safe=e_safe,
+            k=k,
+            d_safe=d_safe,
+            d_max=d_max,
+            kinds=kinds,
+            viability_aware=viability_aware,
+            braking_rows=braking_rows,
+        )
         self.f_max, self.d_contact = float(f_max), float(d_contact)
         self.except_bodies = tuple(except_bodies)
 

@@ -202,6 +202,7 @@ class CellEnv(MujocoEnv):
             hazard_kinds=self.measurements.hazard_kinds,
             tool_bodies=("suction_cup",),
             obstacle_range=OBSTACLE_RANGE,
+            actuators=tuple(int(i) for i in self.scene.robot_actuators),
         )
 
     def safety_state(self) -> SafetyState:

@@ -39,7 +39,7 @@ import time
 import numpy as np
 import qpsolvers
 
-from safe_hri_env.constraints.base import ConstraintObject
+from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, ConstraintObject
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.joint_viability import JointViability
 from safe_hri_env.constraints.viability import viable_bounds_unchecked
@@ -86,6 +86,9 @@ class FilterCore:
         robot: the arm's model, for constraints that need link kinematics.
         eps: regularisation added to the QP Hessian.
         tol: feasibility tolerance of the pass-through checks.
+        contact: a `filter.contact.ContactModel`: on steps that start in contact, the
+            viability bounds hold on the simulator's model of the period with the contact,
+            the free model's as soft rows (`_in_contact`); None: the free model always.
     """
 
     def __init__(
@@ -101,6 +104,7 @@ class FilterCore:
         robot: RobotModel | None = None,
         eps: float = 1e-9,
         tol: float = 1e-9,
+        contact=None,
     ):
         if solver not in qpsolvers.available_solvers:
             raise ValueError(f"solver {solver!r} is not installed; available: {qpsolvers.available_solvers}")
@@ -118,6 +122,7 @@ class FilterCore:
         self.solvers = [solver] + [s for s in BACKUP_SOLVERS if s in qpsolvers.available_solvers and s != solver]
         self.direct = solver == "daqp"  # the common QP through DAQP's own interface
         self.anchor = getattr(dynamics, "supports_anchor", False)
+        self.contact = contact
         self.counts = {
             "steps": 0,
             "intervened": 0,
@@ -126,6 +131,8 @@ class FilterCore:
             "retries": 0,
             "jerk_dropped": 0,
             "reanchored": 0,
+            "contact_modelled": 0,
+            "contact_rejected": 0,
         }
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
         self.a_prev = np.zeros(limits.n)
@@ -134,6 +141,7 @@ class FilterCore:
         self._recovering = np.zeros(limits.n, bool)  # knocked joints, braking at motor capability
         self._yielding = np.zeros(limits.n, bool)  # joints pushed out in a contact: not fought
         self._free_since: float | None = None  # time the robot last stopped touching anything
+        self._contact_last = False  # the last step was certified on the contact model
         self._excursion_memory: tuple[np.ndarray, np.ndarray] | None = None  # `_remember`
         self._memory_before: tuple[np.ndarray, np.ndarray] | None = None
         n = limits.n
@@ -146,6 +154,7 @@ class FilterCore:
         self._recovering = np.zeros(self.limits.n, bool)
         self._yielding = np.zeros(self.limits.n, bool)
         self._free_since = None
+        self._contact_last = False
         self._excursion_memory = self._memory_before = None
         for con in self.constraints:
             con.reset()
@@ -160,7 +169,9 @@ class FilterCore:
         M, b = self.dynamics(state, **anchor)
         t1 = time.perf_counter()
         drift = getattr(self.dynamics, "drift", None) if anchor else None
-        ctx = StepContext(state, self.dt, self.c, self._a_prev_for(), self.tau_prev, M, b, self.robot, drift)
+        ctx = StepContext(
+            state, self.dt, self.c, self._a_prev_for(), self.tau_prev, M, b, self.robot, drift, self.limits
+        )
         self._memory_before = self._excursion_memory
         excursion = None
         if self._recovery_joints(state).any():
@@ -172,10 +183,10 @@ class FilterCore:
             if seen is not None:
                 excursion = self._remember(seen)
                 lo, hi = self._inside_the_period(ctx, lo, hi, excursion)
-        if self._yielding.any():
-            lo, hi = self._yield_bounds(ctx, lo, hi)
+        raw = self._raw_rows(ctx)
+        G, h, soft, names, weights = self._rows(raw, ctx.Minv, -(ctx.Minv @ ctx.b))
+        free_lo, free_hi = self._yield_bounds(ctx, lo, hi) if self._yielding.any() else (lo, hi)
         t2 = time.perf_counter()
-        G, h, soft, names, weights = self._rows(ctx)
         box_lo, box_hi = self.tau_box
         if state.bias_offset is not None:
             box_lo, box_hi = box_lo + state.bias_offset, box_hi + state.bias_offset
@@ -183,7 +194,56 @@ class FilterCore:
         tau_lo, tau_hi = np.maximum(L.tau_min, box_lo), np.minimum(L.tau_max, box_hi)
         self.timing["dynamics"] += t1 - t0
         self.timing["bounds"] += t2 - t1
-        return Prepared(ctx, lo, hi, tau_lo, tau_hi, G, h, soft, names, weights, excursion)
+        step = Prepared(ctx, free_lo, free_hi, tau_lo, tau_hi, G, h, soft, names, weights, excursion)
+        if self.contact is None or not self.contact.applies(state):
+            return step
+        contact = self._in_contact(ctx, lo, hi)
+        if contact is None:
+            return step
+        lo_c, hi_c, accel_map, free_rows = contact
+        if self._yielding.any():
+            lo_c, hi_c = self._yield_bounds(ctx, lo_c, hi_c)
+        # the constraint rows on the contact model's acceleration too: what a row bounds (the
+        # energy toward an obstacle) moves as the simulator says, the contact included
+        G, h, soft, names, weights = self._rows(raw, *accel_map)
+        if free_rows is not None:
+            G, h, soft, names, weights = _append_rows((G, h, soft, names, weights), free_rows)
+        return Prepared(ctx, lo_c, hi_c, tau_lo, tau_hi, G, h, soft, names, weights, None, accel_map, free=step)
+
+    def _in_contact(self, ctx: StepContext, lo, hi):
+        """A step that starts in contact (`filter.contact`): the viability bounds, without the
+        jerk limit, on the simulator's model of the period with the contact, ``a = A tau + off``
+        linearised at the last torque; the free model's bounds (lo, hi) as soft rows where they
+        can hold. Returns (lo, hi, (A, off), free rows or None), or None where the contact
+        changes nothing the free model misses."""
+        assert self.contact is not None
+        state = ctx.state
+        tau_0 = self.tau_prev if self.tau_prev is not None else ctx.b
+        model = self.contact(state, tau_0, self.dt, self.c, a_free=ctx.Minv @ (tau_0 - ctx.b))
+        if model is None:  # the free model is right for this period
+            return None
+        a0, S, drift = model
+        self.counts["contact_modelled"] += 1
+        # the acceleration box widened to what the contact itself does at the anchor: the
+        # command may not add to it, but is not made to fight it (with the box as it is, letting
+        # go of a wall the arm pressed on sprang back faster than a_max, so the rows kept the arm
+        # pressing: 12 N instead of 0 under the thesis' energy profile limit, 3.52)
+        L = self.viability.jerk_free_limits
+        L = L.replace(a_min=np.minimum(L.a_min, a0), a_max=np.maximum(L.a_max, a0))
+        lo_c, hi_c = viable_bounds_unchecked(state.q + drift, state.v, ctx.a_prev, L, ctx.dt, ctx.c)
+        ok = lo <= hi
+        free = None
+        if ok.any():
+            Minv, Mb = ctx.Minv[ok], ctx.Minv[ok] @ ctx.b
+            m = 2 * int(ok.sum())
+            free = (
+                np.vstack([Minv, -Minv]),
+                np.concatenate([hi[ok] + Mb, -lo[ok] - Mb]),
+                np.ones(m, bool),
+                ["free_model"] * m,
+                np.full(m, DEFAULT_SLACK_WEIGHT),
+            )
+        return lo_c, hi_c, (S, a0 - S @ tau_0), free
 
     def _remember(self, seen):
         """The excursion (below, above) [rad/s] this step holds back by: the rollout's `seen`,
@@ -214,10 +274,13 @@ class FilterCore:
     def _a_prev_for(self) -> np.ndarray:
         """The previous command as the kernel's jerk box reads it: a joint that was recovering
         last step had its acceleration far outside the normal box, which says nothing about
-        the jerk to come, so it is clipped back into the box."""
+        the jerk to come, so it is clipped back into the box; so is every joint's after a
+        step on the contact model (the contact set that acceleration, not the command)."""
+        L = self.limits
+        if self._contact_last:
+            return np.clip(self.a_prev, L.a_min, L.a_max)
         if not self._recovering.any():
             return self.a_prev
-        L = self.limits
         return np.where(self._recovering, np.clip(self.a_prev, L.a_min, L.a_max), self.a_prev)
 
     def _recovery_joints(self, state: SafetyState) -> np.ndarray:
@@ -286,33 +349,70 @@ class FilterCore:
         return self.certify_prepared(self.prepare(state), raw_torque)
 
     def certify_prepared(self, step: Prepared, raw_torque: np.ndarray):
-        """`certify` on a step already prepared (e.g. handed to a controller first)."""
+        """`certify` on a step already prepared (e.g. handed to a controller first).
+
+        In contact (`Prepared.free` set) the step is certified twice, on the contact model and
+        on the free model alone, and the simulator decides: the torque whose simulated period
+        ends further inside the bounds is applied, unless it leaves the constraint rows further
+        (the contact model is linearised at the last torque, and across a touch that begins
+        inside a long period it can be far off)."""
         self.counts["steps"] += 1
-        a_raw = step.Minv @ (raw_torque - step.b)
         t0 = time.perf_counter()
-        if self._admissible(step, raw_torque, a_raw):
+        step, out, passed = self._decide(step, raw_torque)
+        if step.free is not None:
+            alt = self._decide(step.free, raw_torque)
+            better = self._simulated_excess(step, alt[1].tau) < self._simulated_excess(step, out.tau) - self.tol
+            if better and self._row_excess(step, alt[1].tau) <= self._row_excess(step, out.tau) + self.tol:
+                step, out, passed = alt
+                self.counts["contact_rejected"] += 1
+        if not passed:
+            return self._finish(step, raw_torque, out, t0)
+        a_raw = step.accel(raw_torque)
+        self.a_prev, self.tau_prev = a_raw, raw_torque
+        self._contact_last = step.accel_map is not None
+        return raw_torque, FilterReport(
+            raw_torque,
+            raw_torque,
+            False,
+            "optimal",
+            [],
+            0.0,
+            0.0,
+            (step.lo, step.hi),
+            accel=a_raw,
+            recovering=self._recovering.copy(),
+            yielding=self._yielding.copy(),
+            contact_modelled=step.accel_map is not None,
+        )
+
+    def _decide(self, step: Prepared, raw_torque: np.ndarray) -> tuple[Prepared, Outcome, bool]:
+        """(step, outcome, passed through unchanged) of the strategies on one prepared step."""
+        if self._admissible(step, raw_torque, step.accel(raw_torque)):
             passed = Outcome(raw_torque, step.lo, step.hi)
             out = self._reanchored(step, raw_torque, passed)
-            if out is passed:
-                self.a_prev, self.tau_prev = a_raw, raw_torque
-                return raw_torque, FilterReport(
-                    raw_torque,
-                    raw_torque,
-                    False,
-                    "optimal",
-                    [],
-                    0.0,
-                    0.0,
-                    (step.lo, step.hi),
-                    accel=a_raw,
-                    recovering=self._recovering.copy(),
-                    yielding=self._yielding.copy(),
-                )
-            return self._finish(step, raw_torque, out, t0)
+            return step, out, out is passed
         out = self._strict(step, raw_torque) or self._relaxed(step, raw_torque) or self._brake(step)
         if out.status == "optimal" and not out.jerk_dropped:
             out = self._reanchored(step, raw_torque, out)
-        return self._finish(step, raw_torque, out, t0)
+        return step, out, False
+
+    @staticmethod
+    def _row_excess(step: Prepared, tau: np.ndarray) -> float:
+        """How far `tau` leaves the constraint rows (energy, obstacles; not the free model's
+        hedge rows of a contact step), summed [row units]."""
+        if not step.G.shape[0]:
+            return 0.0
+        over = np.maximum(step.G @ tau - step.h, 0.0)
+        keep = np.array([name != "free_model" for name in step.names])
+        return float(np.sum(over[keep]))
+
+    def _simulated_excess(self, step: Prepared, tau: np.ndarray) -> float:
+        """How far [rad/s^2] the period the simulator steps with `tau` held ends outside the
+        contact step's viability bounds (joints whose bounds can hold)."""
+        assert self.contact is not None
+        a = self.contact.simulate(step.ctx.state, tau, self.dt)
+        ok = step.lo <= step.hi
+        return float(np.sum(np.maximum(a - step.hi, 0.0)[ok] + np.maximum(step.lo - a, 0.0)[ok]))
 
     def certify_invalid(self, step: Prepared):
         """The braking command for a step whose action was invalid (NaN, wrong shape)."""
@@ -381,7 +481,10 @@ class FilterCore:
 
     def _jerk_free(self, step: Prepared, raw, out: Outcome) -> Outcome:
         """An energy row needed slack: drop the jerk limit for this step, as the thesis does,
-        and keep that solution only if it satisfies the energy rows better."""
+        and keep that solution only if it satisfies the energy rows better (in contact the
+        bounds have no jerk limit already)."""
+        if step.accel_map is not None:
+            return out
         lo, hi = self.viability.jerk_free_bounds(step.ctx)
         if step.excursion is not None:
             lo, hi = self._inside_the_period(step.ctx, lo, hi, step.excursion)
@@ -403,7 +506,7 @@ class FilterCore:
         correction suffices (docs/design.md)."""
         reanchor = getattr(self.dynamics, "reanchor", None)
         ctx = step.ctx
-        if reanchor is None or ctx.drift is None or self._recovering.any():
+        if reanchor is None or ctx.drift is None or self._recovering.any() or step.accel_map is not None:
             return out
         a = step.Minv @ (out.tau - step.b)
         band = self._drift_band
@@ -442,7 +545,7 @@ class FilterCore:
         except NoSolutionFound:
             return None
         tau = np.clip(z[: qp.n], step.tau_lo, step.tau_hi)
-        a1 = step.Minv @ (tau - step.b)
+        a1 = step.accel(tau)
         lo, hi = np.minimum(step.lo, a1), np.maximum(step.hi, a1)
         out = Outcome(tau, lo, hi, status="relaxed", slack=qp.slack(z))
         if step.G.shape[0]:
@@ -467,25 +570,30 @@ class FilterCore:
         return np.clip(-ctx.state.v / ctx.dt, lo, np.maximum(lo, hi))
 
     # -- bookkeeping -------------------------------------------------------------------------
-    def _rows(self, ctx: StepContext):
-        """Stacked rows of the constraint objects in tau-space: (G_tau, h, soft mask, names, weights)."""
+    def _raw_rows(self, ctx: StepContext) -> list:
+        """Each active constraint object's rows of this step: (G_tau, G_a, h, constraint)."""
         n = self.limits.n
-        Gs, hs, soft, names, weights = [], [], [], [], []
-        Minv, b = ctx.Minv, ctx.b
+        out = []
         for con in self.constraints:
             row = con.compute(ctx)
-            if row.inactive:
-                continue
-            G_tau, G_a = row.G[:, :n], row.G[:, n:]
-            # a = M^-1 (tau - b): G_tau tau + G_a M^-1 tau <= h + G_a M^-1 b
-            Gs.append(G_tau + G_a @ Minv)
-            hs.append(row.h + G_a @ (Minv @ b))
-            m = row.h.shape[0]
+            if not row.inactive:
+                out.append((row.G[:, :n], row.G[:, n:], row.h, con))
+        return out
+
+    def _rows(self, raw: list, A: np.ndarray, off: np.ndarray):
+        """The rows in tau-space for the period model ``a = A tau + off`` (free: A = M^-1,
+        off = -M^-1 b): ``(G_tau + G_a A) tau <= h - G_a off``, stacked as (G_tau, h, soft
+        mask, names, weights)."""
+        if not raw:
+            return self._no_rows
+        Gs, hs, soft, names, weights = [], [], [], [], []
+        for G_tau, G_a, h, con in raw:
+            Gs.append(G_tau + G_a @ A)
+            hs.append(h - G_a @ off)
+            m = h.shape[0]
             soft += [con.soft] * m
             names += [con.name] * m
             weights += [con.slack_weight] * m
-        if not Gs:
-            return self._no_rows
         return np.vstack(Gs), np.concatenate(hs), np.array(soft), names, np.array(weights)
 
     def _finish(self, step: Prepared, raw, out: Outcome, t0: float):
@@ -494,8 +602,9 @@ class FilterCore:
             self.counts[status] += 1
         self.counts["intervened"] += 1
         tau = out.tau
-        a_cmd = step.Minv @ (tau - step.b)
+        a_cmd = step.accel(tau)
         self.a_prev, self.tau_prev = a_cmd, tau
+        self._contact_last = step.accel_map is not None
         active = self._active(step, a_cmd, tau, out.lo, out.hi)
         report = FilterReport(
             raw,
@@ -511,6 +620,7 @@ class FilterCore:
             a_cmd,
             self._recovering.copy(),
             self._yielding.copy(),
+            step.accel_map is not None,
         )
         return tau, report
 
@@ -528,3 +638,18 @@ class FilterCore:
         if G.shape[0]:
             act += [step.names[r] for r in np.flatnonzero(G @ tau >= h - rtol * (1 + np.abs(h)))]
         return act
+
+
+def _append_rows(rows: tuple, more: tuple) -> tuple:
+    """(G, h, soft, names, weights) with the rows of `more` appended."""
+    G, h, soft, names, weights = rows
+    if not G.shape[0]:
+        return more
+    G2, h2, soft2, names2, weights2 = more
+    return (
+        np.vstack([G, G2]),
+        np.concatenate([h, h2]),
+        np.concatenate([soft, soft2]),
+        names + names2,
+        np.concatenate([weights, weights2]),
+    )

@@ -74,7 +74,16 @@ def period_model(M, b0, D, v, h: float, n: int, implicit: bool):
 FD_STEP = 1e-4  # relative torque step of MujocoDynamics' finite-difference slope
 
 
-def _can_touch(m: mujoco.MjModel, moved: np.ndarray) -> bool:
+def moved_bodies(m: mujoco.MjModel, dofs) -> np.ndarray:
+    """Mask of the bodies the given dofs move: their own bodies and those bodies' subtrees."""
+    moved = np.zeros(m.nbody, bool)
+    moved[m.dof_bodyid[np.asarray(dofs, dtype=int)]] = True
+    for b in range(1, m.nbody):  # parents come before children
+        moved[b] |= moved[m.body_parentid[b]]
+    return moved
+
+
+def can_touch(m: mujoco.MjModel, moved: np.ndarray) -> bool:
     """Some geom of the bodies in `moved` can collide with a geom of another body."""
     ct, ca, body = m.geom_contype, m.geom_conaffinity, m.geom_bodyid
     mine = np.flatnonzero(moved[body])
@@ -116,15 +125,10 @@ class MujocoDynamics:
         lo = np.where(model.actuator_ctrllimited, model.actuator_ctrlrange[:, 0], -np.inf) * self._gear
         self._tau_hi = np.maximum(hi, lo)
         rk4 = int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4)
-        # bodies the actuated joints move: themselves and their subtrees
-        moved = np.zeros(model.nbody, bool)
-        actuated = set(np.asarray(dofs).tolist())
-        moved[model.jnt_bodyid[[j for j in range(model.njnt) if model.jnt_dofadr[j] in actuated]]] = True
-        for b in range(1, model.nbody):  # parents come before children
-            moved[b] |= moved[model.body_parentid[b]]
+        moved = moved_bodies(model, dofs)
         # anchoring only where the arm can never touch anything: through contacts it was
         # measured worse than the frozen model (Pusher-v5: 0.019 rad past the range against 0)
-        self._anchor = (int(substeps) > 1 or rk4) and not _can_touch(model, moved)
+        self._anchor = (int(substeps) > 1 or rk4) and not can_touch(model, moved)
         self.dofs, self.qpos_adr = np.asarray(dofs), np.asarray(qpos_adr)
         self._full = np.zeros((model.nv, model.nv))
         self._damping = model.dof_damping[self.dofs].copy()

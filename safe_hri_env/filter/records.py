@@ -33,6 +33,9 @@ class FilterReport:
     recovering: np.ndarray | None = None
     #: per joint: pushed out in a contact and braked without fighting the push (docs/design.md)
     yielding: np.ndarray | None = None
+    #: the step started in contact and its viability bounds held on the simulator's
+    #: contact model of the period (`filter.contact`)
+    contact_modelled: bool = False
 
     def as_dict(self) -> dict:
         return {
@@ -49,6 +52,7 @@ class FilterReport:
             "accel": self.accel,
             "recovering": self.recovering,
             "yielding": self.yielding,
+            "contact_modelled": self.contact_modelled,
         }
 
 
@@ -72,6 +76,20 @@ class Prepared:
     #: long periods: (below, above) [rad/s] the velocity's excursion inside the period the
     #: bounds hold back by (`FilterCore._inside_the_period`), or None
     excursion: tuple | None = None
+    #: in contact: (A, off), the period's acceleration ``a = A tau + off`` as the simulator's
+    #: contact model gives it (`filter.contact`), which the viability bounds then hold on;
+    #: None: the free model's ``a = M^-1 (tau - b)``
+    accel_map: tuple | None = None
+    #: in contact: the same step on the free model alone (the filter certifies both and keeps
+    #: the torque the simulator says ends further inside the bounds)
+    free: Prepared | None = None
+
+    def accel(self, tau: np.ndarray) -> np.ndarray:
+        """The period's acceleration [rad/s^2] the viability bounds hold on, for the total torque `tau`."""
+        if self.accel_map is None:
+            return self.Minv @ (tau - self.b)
+        A, off = self.accel_map
+        return A @ tau + off
 
     @property
     def M(self) -> np.ndarray:
@@ -100,13 +118,17 @@ class Prepared:
         return not bool((self.lo <= self.hi).all())
 
     def viability_block(self, lo=None, hi=None, margin: float = 0.0) -> RowBlock:
-        """``lo <= M^-1 (tau - b) <= hi`` as torque rows, tightened by `margin` (relative)."""
+        """``lo <= M^-1 (tau - b) <= hi`` (in contact: ``lo <= A tau + off <= hi``) as torque
+        rows, tightened by `margin` (relative)."""
         lo = self.lo if lo is None else lo
         hi = self.hi if hi is None else hi
         if margin:
             lo_m, hi_m = lo + margin * (1 + np.abs(lo)), hi - margin * (1 + np.abs(hi))
             mid = 0.5 * (lo + hi)  # a bound pinned to one value stays pinned
             lo, hi = np.where(lo_m > hi_m, mid, lo_m), np.where(lo_m > hi_m, mid, hi_m)
+        if self.accel_map is not None:
+            A, off = self.accel_map
+            return RowBlock(A, hi - off, lo - off)
         Mb = self.Minv @ self.b
         return RowBlock(self.Minv, hi + Mb, lo + Mb)
 

@@ -3,7 +3,8 @@
 For envs that do not implement the protocol themselves (Gymnasium's MuJoCo envs, ...): the
 actuated joints and their gears come from the model's actuators, the state from the data.
 There is no robot model (the filter then uses MuJoCo's own dynamics), no hazards and no
-task, so only the joint limits can be filtered.
+task, so only the joint limits can be filtered. `SafetyState.touching` says whether a body the
+actuated joints move is in contact (the filter then models the period with the contact).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from safe_hri_env.filter.dynamics import moved_bodies
 from safe_hri_env.interface import SafetySpec, SafetyState
 
 
@@ -52,6 +54,7 @@ class MujocoAdapter:
         jids = [m.joint(j).id for j in self.joint_names]
         self.qpos_adr = np.array([m.jnt_qposadr[j] for j in jids])
         self.dof_adr = np.array([m.jnt_dofadr[j] for j in jids])
+        self._moved_geom = moved_bodies(m, self.dof_adr)[m.geom_bodyid]  # geoms the actuated joints move
 
     def safety_spec(self) -> SafetySpec:
         m = self.env.model
@@ -67,4 +70,13 @@ class MujocoAdapter:
             time=float(d.time),
             qpos=d.qpos.copy(),
             qvel=d.qvel.copy(),
+            touching=self.touching(),
         )
+
+    def touching(self) -> bool:
+        """A body the actuated joints move is in contact with something."""
+        d = self.env.data
+        if not d.ncon:
+            return False
+        geoms = d.contact.geom[: d.ncon]
+        return bool(self._moved_geom[geoms].any())

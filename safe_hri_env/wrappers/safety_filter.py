@@ -23,6 +23,8 @@ from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit
 from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
 from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.filter import FilterCore, FilterReport, MujocoDynamics, PinocchioDynamics, Prepared
+from safe_hri_env.filter.contact import ContactModel
+from safe_hri_env.filter.dynamics import can_touch, moved_bodies
 from safe_hri_env.interface import SafetyInterface, SafetySpec, SafetyState, simulator_stamp
 from safe_hri_env.robot.limits import JointLimits
 from safe_hri_env.wrappers.adapter import MujocoAdapter
@@ -89,6 +91,11 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             anchored on a simulator rollout of the last torque, with the position drift the
             held torque adds) or "frozen" (M, b of the period's start held over it: the
             comparison in docs/results.md). The same at 1 kHz.
+        contact_model: while the arm touches something, hold the viability bounds on the
+            period as MuJoCo simulates it with the contact (`filter.contact`: a batched rollout
+            of the scene and its slope in the torque). "auto": on the envs that hand the filter
+            their world (SafeHRI), where it was measured to help, off on other MuJoCo envs
+            (Pusher-v5's 50 ms period: 7 mrad past a range it otherwise keeps); True or False.
     """
 
     def __init__(
@@ -108,13 +115,14 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         sensor: Callable[[SafetyState], SafetyState] | None = None,
         obstacles="auto",
         period_model: str = "anchored",
+        contact_model="auto",
     ):
         # fmt: off
         gym.utils.RecordConstructorArgs.__init__(
             self, constraints=constraints, limits=limits, solver=solver, dynamics=dynamics, v_max=v_max,
             a_max=a_max, j_max=j_max, position_margin=position_margin, velocity_margin=velocity_margin,
             on_invalid=on_invalid, model_payload=model_payload, sensor=sensor, obstacles=obstacles,
-            period_model=period_model)
+            period_model=period_model, contact_model=contact_model)
         # fmt: on
         gym.ActionWrapper.__init__(self, env)
         if not isinstance(env.action_space, gym.spaces.Box):
@@ -145,6 +153,16 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         constraints = list(constraints)
         _check_constraints(constraints, spec)
         constraints += self._obstacle_rows(spec, obstacles, constraints)
+        if not (isinstance(contact_model, bool) or contact_model == "auto"):
+            raise ValueError(f"contact_model must be 'auto', True or False, got {contact_model!r}")
+        if contact_model == "auto":
+            contact_model = self.interface is base  # the env implements the interface itself
+        contact = None
+        if contact_model and can_touch(base.model, moved_bodies(base.model, self.dof_adr)):
+            actuators = spec.actuators if spec.actuators is not None else range(base.model.nu)
+            contact = ContactModel(
+                base.model, base.data, actuators, self.gear, self.dof_adr, self.qpos_adr, base.frame_skip
+            )
         # constant per env: the action box as torques (the motors also saturate the total torque)
         t1, t2 = self._box.low * self.gear, self._box.high * self.gear
         self.core = FilterCore(
@@ -156,6 +174,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             c=discrete_c(base.model, base.frame_skip),
             tau_box=(np.minimum(t1, t2), np.maximum(t1, t2)),
             robot=None if spec.robot is None else spec.robot.fork(),
+            contact=contact,
         )
         self.core.anchor = self.core.anchor and period_model == "anchored"
         self.last_report: FilterReport | None = None

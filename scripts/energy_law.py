@@ -1,0 +1,92 @@
+"""Does the arm keep the kinetic-energy law it is asked for? Fixed K against the viability-aware law.
+
+    python scripts/energy_law.py [--seconds 10] [--ks 50 10] [--frame-skips 1 10] \
+        [--scenarios human_crossing:11 human_random:0 human_random:1 human_random:2]
+
+The thesis controller (`CartesianTracking`) in SafeHRI-PickPlace-v0 through
+`SafetyFilter(env, constraints=[KineticEnergyLimit(e_safe=0.05, k=K, d_safe=0.1, d_max=0.3)])`,
+once with the thesis' fixed-K law (`viability_aware=False`) and once with the law that takes K
+as an upper bound (the default). Measured in the simulator at every step: the kinetic energy of
+the arm toward the human against the *requested* law E_safe + K (d - d_safe) at the measured
+distance (within d_max): steps over it (by more than 1 uJ) and the largest excess; the filter's
+relaxed steps; placements per minute; and the smallest effective K the rows used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import safe_hri_env  # noqa: F401
+from policies import CartesianTracking
+from safe_hri_env import KineticEnergyLimit, SafetyFilter
+from safe_hri_env.evaluation import run
+
+OVER = 1e-6  # [J] a step is over the law by more than this
+
+
+def measure(scenario: str, seed: int, k: float, frame_skip: int, aware: bool, seconds: float) -> dict:
+    ke = KineticEnergyLimit(e_safe=0.05, k=k, d_safe=0.10, d_max=0.30, viability_aware=aware)
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=frame_skip, max_episode_steps=10**7),
+        constraints=[ke],
+    )
+    k_min = [np.inf]
+    original = ke.compute
+
+    def compute(ctx):  # record the smallest effective slope the rows used
+        rows = original(ctx)
+        for r in ke.last:
+            k_min[0] = min(k_min[0], r["k_eff"])
+        return rows
+
+    ke.compute = compute  # type: ignore[method-assign]
+    t0 = time.perf_counter()
+    series, summary = run(env, CartesianTracking(env), seconds, seed=seed, limit=ke.limit)
+    wall = time.perf_counter() - t0
+    zone = series["distance"] <= ke.d_max
+    excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
+    return {
+        "over": int(np.sum(excess > OVER)),
+        "worst": float(max(excess.max(initial=0.0), 0.0)),
+        "relaxed": summary["filter_relaxed"],
+        "fallback": summary["filter_fallback"],
+        "per_min": summary["placements"] * 60.0 / seconds,
+        "k_min": k_min[0],
+        "wall": wall,
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--ks", type=float, nargs="+", default=[50.0, 10.0])
+    ap.add_argument("--frame-skips", type=int, nargs="+", default=[1, 10])
+    ap.add_argument(
+        "--scenarios", nargs="+", default=["human_crossing:11", "human_random:0", "human_random:1", "human_random:2"]
+    )
+    args = ap.parse_args()
+    print(
+        "| scenario:seed | K [N] | frame_skip | law | steps over the requested law | worst excess [J] "
+        "| relaxed / fallback | placements/min | smallest K used [N] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for item in args.scenarios:
+        scenario, seed = item.split(":")
+        for k in args.ks:
+            for fs in args.frame_skips:
+                for aware in (False, True):
+                    r = measure(scenario, int(seed), k, fs, aware, args.seconds)
+                    print(
+                        f"| {item} | {k:g} | {fs} | {'viability-aware' if aware else 'fixed K'} | {r['over']} "
+                        f"| {r['worst']:.3g} | {r['relaxed']} / {r['fallback']} | {r['per_min']:.1f} "
+                        f"| {r['k_min']:.3g} |",
+                        flush=True,
+                    )
+
+
+if __name__ == "__main__":
+    main()

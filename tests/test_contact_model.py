@@ -1,0 +1,91 @@
+"""The filter's contact model (`safe_hri_env.filter.contact`): exact for the period it
+linearises at, and what it buys against torques that press the held box into the world."""
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import safe_hri_env  # noqa: F401
+from policies import ObstacleSeeker, RandomTorque
+from safe_hri_env import SafetyFilter
+from safe_hri_env.filter.contact import ContactModel
+
+
+def _touching_env(frame_skip: int):
+    """PickPlace `free` driven by the unfiltered ObstacleSeeker until the arm touches something."""
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip)
+    base = env.unwrapped
+    obs, _ = env.reset(seed=0)
+    policy = ObstacleSeeker(env)
+    for _ in range(3000 // frame_skip):
+        obs, *_ = env.step(policy.predict(obs)[0])
+        if base.safety_state().touching:
+            return env, base
+    pytest.fail("the ObstacleSeeker never touched anything")
+
+
+@pytest.mark.parametrize("frame_skip", [1, 10])
+def test_the_contact_model_is_the_simulator_at_its_anchor_and_linear_near_it(frame_skip):
+    env, base = _touching_env(frame_skip)
+    spec = base.safety_spec()
+    dofs = np.array([base.model.joint(j).dofadr[0] for j in spec.joint_names])
+    qadr = np.array([base.model.joint(j).qposadr[0] for j in spec.joint_names])
+    model = ContactModel(base.model, base.data, spec.actuators, spec.gear, dofs, qadr, frame_skip)
+    state = base.safety_state()
+    rng = np.random.default_rng(1)
+    tau_0 = state.bias_offset + rng.uniform(-0.2, 0.2, 7) * base.limits.tau_max
+    a0, S, drift = model(state, tau_0, base.dt, 0.5)
+    # the free model would be far off here: the contact is why the model exists
+    assert base.safety_state().touching
+    # the period the env then simulates with tau_0 held is the model's, exactly
+    v0, q0 = state.v.copy(), state.q.copy()
+    env.step(tau_0 - state.bias_offset)
+    a_true = (base.v - v0) / base.dt
+    assert np.max(np.abs(a_true - a0)) < 1e-9 * (1 + np.max(np.abs(a0)))
+    q_true = q0 + base.dt * v0 + 0.5 * base.dt**2 * a0 + drift
+    assert np.max(np.abs(base.q - q_true)) < 1e-12
+    # torque changes: the slope predicts them to second order (`simulate` rolls out from the
+    # state of the last call, the one before the step)
+    for scale in (1e-3, 1e-2):
+        d = rng.uniform(-1, 1, 7) * scale * base.limits.tau_max
+        change = S @ d
+        err = np.max(np.abs(model.simulate(state, tau_0 + d, base.dt) - (a0 + change)))
+        # measured: 5e-9 and 1e-7 of 0.7 and 47 rad/s^2 at 1 kHz, 1e-5 and 1e-3 of 1 and 15 at 100 Hz
+        assert err < 1e-3 * np.max(np.abs(change)), (scale, err)
+
+
+def _robot_limit_steps(contact_model: bool, steps: int, policy_cls, frame_skip: int = 1):
+    """Steps past a position or velocity limit (the robot's true limits, MuJoCo's own joint
+    limits off) in PickPlace `free` under `policy_cls`, and the worst velocity excess."""
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip), contact_model=contact_model
+    )
+    base = env.unwrapped
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    L = base.limits
+    obs, _ = env.reset(seed=0)
+    policy = policy_cls(env, seed=0)
+    bad, worst_v, modelled = 0, 0.0, 0
+    for _ in range(steps):
+        obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        q_out = max(np.max(base.q - L.q_max), np.max(L.q_min - base.q))
+        v_out = max(np.max(base.v - L.v_max), np.max(L.v_min - base.v))
+        bad += q_out > 0 or v_out > 0
+        worst_v = max(worst_v, v_out)
+        modelled += info["safety"]["contact_modelled"]
+        if terminated or truncated:
+            obs, _ = env.reset()
+    return bad, worst_v, modelled
+
+
+def test_uniform_torques_pressing_the_held_box_on_the_stations_stay_inside_with_the_contact_model():
+    """Uniform random torques at 1 kHz press the held box on the pick station: without the
+    contact model the reaction whips the wrist past its velocity limit (hundreds of steps,
+    rad/s); with it, a few steps at most and within 0.05 rad/s."""
+    off, worst_off, _ = _robot_limit_steps(False, 3000, RandomTorque)
+    on, worst_on, modelled = _robot_limit_steps(True, 3000, RandomTorque)
+    assert modelled > 20  # steps where the contact changed the period beyond CONTACT_TOL
+    assert off > 100 and worst_off > 1.0, (off, worst_off)  # the test is hostile enough to fail
+    assert on <= max(3, off // 20), (on, off)
+    assert worst_on < 0.05, worst_on
