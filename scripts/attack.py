@@ -2,6 +2,7 @@
 
     python scripts/attack.py [--steps 2000] [--frame-skips 1 10] [--joint-limits off]
     python scripts/attack.py --steps 21000            # >= 10^6 steps in all (48 runs)
+    python scripts/attack.py --contact-model off      # the filter's period model without contacts
 
 Every policy (bang-bang bursts, uniform noise, LimitSeeker, ObstacleSeeker) runs in every
 scenario of SafeHRI-PickPlace-v0 and in SafeHRI-Reach-v0, at each frame_skip, for `--steps`
@@ -49,11 +50,23 @@ def excess(x, lo, hi) -> float:
     return float(max(0.0, np.max(x - hi), np.max(lo - x)))
 
 
-def attack(env_id: str, scenario: str, frame_skip: int, policy: str, steps: int, seed: int, joint_limits: bool):
+def attack(
+    env_id: str,
+    scenario: str,
+    frame_skip: int,
+    policy: str,
+    steps: int,
+    seed: int,
+    joint_limits: bool,
+    contact_model: bool = True,
+):
     # episodes of EPISODE_SECONDS whatever the frame_skip: at 1 kHz the registered 2000 steps
     # end before the human has walked in
     episode_steps = int(round(EPISODE_SECONDS / (PHYSICS_STEP * frame_skip)))
-    env = SafetyFilter(gym.make(env_id, scenario=scenario, frame_skip=frame_skip, max_episode_steps=episode_steps))
+    env = SafetyFilter(
+        gym.make(env_id, scenario=scenario, frame_skip=frame_skip, max_episode_steps=episode_steps),
+        contact_model=contact_model,
+    )
     base = env.unwrapped
     if not joint_limits:
         base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
@@ -124,6 +137,12 @@ def main():
         help="MuJoCo's own joint-limit constraint (off: measure the filter alone)",
     )
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--contact-model",
+        choices=("on", "off"),
+        default="on",
+        help="SafetyFilter(contact_model=...): on is the default",
+    )
     args = ap.parse_args()
     print(
         "| env / scenario | frame_skip | policy | q robot / human | v robot / human | tau robot / human "
@@ -137,7 +156,14 @@ def main():
         for fs in args.frame_skips:
             for policy in args.policies:
                 out, worst, impacts, rate = attack(
-                    env_id, scenario, fs, policy, args.steps, args.seed, args.joint_limits == "on"
+                    env_id,
+                    scenario,
+                    fs,
+                    policy,
+                    args.steps,
+                    args.seed,
+                    args.joint_limits == "on",
+                    args.contact_model == "on",
                 )
                 name = ("Reach " if "Reach" in env_id else "") + scenario
                 hits = " / ".join(f"{len(v)}, {max(v):.3f}" if v else "0" for v in impacts.values())

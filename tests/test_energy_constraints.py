@@ -86,7 +86,8 @@ def test_kinetic_energy_rows_hold_for_every_filtered_action(formulation):
         raw = b + M @ rng.uniform(-5, 5, 7)
         tau, report = env.core.certify_prepared(step, raw)
         shaped += "kinetic_energy" in report.active
-        a = np.linalg.solve(M, tau - b)
+        # the rows hold on the model the step was certified on: in contact, the simulator's
+        a = step.accel(tau) if report.contact_modelled else np.linalg.solve(M, tau - b)
         kin = PointKinematics(env.unwrapped.robot_model, state.q, state.v)
         Minv = symmetric_inverse(M)
         for hz in list(ke.last):

@@ -83,7 +83,10 @@ class ContactModel:
         self._qpos0, self._qvel0 = 1, 1 + model.nq  # where qpos and qvel sit in a physics state
 
     def applies(self, state: SafetyState) -> bool:
-        """The period starts in contact: the robot (or what it holds) touches something."""
+        """The period starts in contact: the robot (or what it holds) touches something (and
+        the simulator has contacts on)."""
+        if int(self.model.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_CONTACT):
+            return False
         return bool(state.touching)
 
     def __call__(self, state: SafetyState, tau_0: np.ndarray, dt: float, c: float, a_free=None):
@@ -93,6 +96,10 @@ class ContactModel:
         `CONTACT_TOL` of the simulator's: the contact changes nothing the free model misses."""
         m, d = self.model, self.data
         mujoco.mj_getState(m, d, self._state, self._spec)
+        # the actuated joints where the filter sees them (the same as the simulator's, unless a
+        # caller hands the filter a state of its own)
+        self._state[self._qpos0 + self.qpos_adr] = state.q
+        self._state[self._qvel0 + self.dofs] = state.v
         offset = 0.0 if state.bias_offset is None else state.bias_offset
         u0 = (np.asarray(tau_0, float) - offset) / self.gear
         C = self._ctrl
