@@ -57,12 +57,15 @@ PROFILE_EPS = (0.05, 0.05, 0.05)
 
 def make(scenario, constraints=None):
     env = gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=1, max_episode_steps=10**7)
-    return env if constraints is None else SafetyFilter(env, constraints=constraints, obstacles=False)
+    # the thesis' configuration: no default rows, the period model without contacts
+    return (
+        env if constraints is None else SafetyFilter(env, constraints=constraints, obstacles=False, contact_model=False)
+    )
 
 
 def cases(in_qp: bool):
     """(case, scenario, constraints) of cases 2-5 for one architecture."""
-    wall = dict(kinds=("wall",))
+    wall = dict(kinds=("wall",), viability_aware=False)  # the thesis' fixed-K law
     # the profile is recorded through the same filter (viability bounds) and architecture
     # it will run in: the bounds alone make the thesis controller lag by up to 11 mm, so a
     # profile recorded without them is far too tight (docs/results.md)

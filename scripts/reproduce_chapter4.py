@@ -46,7 +46,7 @@ PE_CONTACT = (0.0, 0.001, 0.0)
 
 def cases():
     def ke(form):
-        return KineticEnergyLimit(formulation=form, **KE_PARAMETERS)
+        return KineticEnergyLimit(formulation=form, viability_aware=False, **KE_PARAMETERS)  # the thesis' law
 
     yield "2 KE (3.43)", [ke("velocity")]
     yield "3 KE (3.45)", [ke("injected")]
@@ -67,7 +67,7 @@ def main():
     for name, constraints, in_qp in runs_to_do:
         env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7)
         if constraints is not None:
-            env = SafetyFilter(env, constraints=constraints, obstacles=False)
+            env = SafetyFilter(env, constraints=constraints, obstacles=False, contact_model=False)
         series, summary = run(env, CartesianTracking(env, filter_rows=in_qp), args.seconds)
         rows.append((name, summary, THESIS[name.split(",")[0]]))
         runs.append((name, series))

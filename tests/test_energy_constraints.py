@@ -433,3 +433,69 @@ def test_the_law_holds_where_the_period_ends_and_counts_the_persons_approach():
                 assert row["limit"] == pytest.approx(law.limit(want, hz.region))
                 checked += 1
     assert checked >= 10
+
+
+def test_viability_aware_law_is_never_overrun_where_the_fixed_k_law_is():
+    """The thesis' K = 50 N in `human_crossing` at 1 kHz (scripts/energy_law.py): the fixed law
+    asks for more braking than the arm delivers within its bounds and is overrun (measured
+    72 steps, up to 0.33 J over 8 s); taken as an upper bound it is never overrun."""
+    seconds = 6.0
+    over = {}
+    for aware in (False, True):
+        ke = KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30, viability_aware=aware)
+        env = SafetyFilter(
+            gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7),
+            constraints=[ke],
+        )
+        series, summary = run(env, CartesianTracking(env), seconds, seed=11, limit=ke.limit)
+        zone = series["distance"] <= ke.d_max
+        excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
+        over[aware] = (int(np.sum(excess > 1e-6)), float(excess.max(initial=0.0)))
+        assert summary["filter_fallback"] == 0
+    assert over[False][0] > 10 and over[False][1] > 0.1, over  # hostile enough to fail
+    assert over[True][0] == 0, over
+
+
+def test_braking_capability_is_what_the_joints_can_deliver_and_is_reported():
+    """The braking force each pair's law counts on is at most what an LP over the joint
+    accelerations (box and torque limits) says the arm can decelerate the point with, times
+    the share; the rows report the slope they used, never above the requested K."""
+    from safe_hri_env.constraints.kinetic_energy_limit import BRAKING_SHARE, braking_capability
+
+    ke = KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30)
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1), constraints=[ke])
+    env.reset(seed=0)
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _trial in range(10):
+        _human_near_arm(env, gap=rng.uniform(0.05, 0.28))
+        step = env.core.prepare(env.filter_state().replace(v=rng.uniform(-0.5, 0.5, 7)))
+        ctx, L = step.ctx, step.ctx.limits
+        pairs = ke.pairs(ctx.state.hazards)
+        J, jdv = ctx.kinematics.points([hz.body for hz in pairs], np.array([hz.point for hz in pairs]))
+        Jns = np.einsum("mi,min->mn", np.array([hz.normal for hz in pairs]), J)
+        jdvns = np.einsum("mi,mi->m", np.array([hz.normal for hz in pairs]), jdv)
+        inv = np.einsum("mn,nk,mk->m", Jns, ctx.Minv_sym, Jns)
+        force, jerk, _ = braking_capability(ctx, Jns, jdvns, inv)
+        for i in range(len(pairs)):
+            if not inv[i] > 1e-12:
+                assert force[i] == np.inf  # the point cannot move along its normal: nothing to brake
+                continue
+            # LP: max -(Jn a + jdv) over a in [a_min, a_max], M a + b in [tau_min, tau_max]
+            res = linprog(
+                Jns[i],
+                A_ub=np.vstack([ctx.M, -ctx.M]),
+                b_ub=np.concatenate([L.tau_max - ctx.b, ctx.b - L.tau_min]),
+                bounds=list(zip(L.a_min, L.a_max)),
+                method="highs",
+            )
+            assert res.status == 0
+            best = max(-(res.fun + jdvns[i]), 0.0) / inv[i]
+            assert force[i] <= BRAKING_SHARE * best + 1e-9 * (1 + best), (force[i], best)
+            assert jerk[i] >= 0.0
+            checked += 1
+        env.core.certify_prepared(step, step.b)
+        for r in ke.last:
+            assert 0.0 <= r["k_eff"] <= ke.k
+        env.core.reset()
+    assert checked > 10
