@@ -20,6 +20,7 @@ filter core keeps its own per-step values (previous command, model, kinematics) 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
@@ -145,7 +146,10 @@ class SafetySpec:
     stations by design (the tool, with the box it holds); obstacle_range: the distance [m]
     within which the obstacles other than the human and the wall are reported; actuators:
     the indices into MuJoCo's ``data.ctrl`` the action drives, in action order (None: the
-    action is the whole control vector, as in Gymnasium's `MujocoEnv`).
+    action is the whole control vector, as in Gymnasium's `MujocoEnv`); period_controls: a
+    callable returning MuJoCo's whole control vector as the coming period will hold it apart
+    from the action's entries (an env that sets other actuators' controls when it steps, e.g.
+    the human's servo targets), or None (``data.ctrl`` as it is).
     """
 
     joint_names: tuple[str, ...]
@@ -160,6 +164,7 @@ class SafetySpec:
     tool_bodies: tuple[str, ...] = ()
     obstacle_range: float = float("inf")
     actuators: tuple[int, ...] | None = None
+    period_controls: Callable[[], np.ndarray] | None = None
 
 
 def simulator_stamp(model, data) -> tuple:

@@ -10,6 +10,7 @@ import safe_hri_env  # noqa: F401
 from policies import ObstacleSeeker, RandomTorque
 from safe_hri_env import SafetyFilter
 from safe_hri_env.filter.contact import ContactModel
+from safe_hri_env.wrappers.safety_filter import discrete_c
 
 
 def _touching_env(frame_skip: int):
@@ -35,15 +36,15 @@ def test_the_contact_model_is_the_simulator_at_its_anchor_and_linear_near_it(fra
     state = base.safety_state()
     rng = np.random.default_rng(1)
     tau_0 = state.bias_offset + rng.uniform(-0.2, 0.2, 7) * base.limits.tau_max
-    a0, S, drift = model(state, tau_0, base.dt, 0.5)
-    # the free model would be far off here: the contact is why the model exists
-    assert base.safety_state().touching
-    # the period the env then simulates with tau_0 held is the model's, exactly
+    c = discrete_c(base.model, frame_skip)
+    a0, S, drift, tau_0 = model(state, tau_0, base.dt, c)
+    # the period the env then simulates with tau_0 held is the model's, exactly: velocity and
+    # position (q + T v + c T^2 a + drift, the filter's position model)
     v0, q0 = state.v.copy(), state.q.copy()
     env.step(tau_0 - state.bias_offset)
     a_true = (base.v - v0) / base.dt
     assert np.max(np.abs(a_true - a0)) < 1e-9 * (1 + np.max(np.abs(a0)))
-    q_true = q0 + base.dt * v0 + 0.5 * base.dt**2 * a0 + drift
+    q_true = q0 + base.dt * v0 + c * base.dt**2 * a0 + drift
     assert np.max(np.abs(base.q - q_true)) < 1e-12
     # torque changes: the slope predicts them to second order (`simulate` rolls out from the
     # state of the last call, the one before the step)
@@ -90,3 +91,19 @@ def test_uniform_torques_pressing_the_held_box_on_the_stations_stay_inside_with_
     assert modelled > 20  # steps where the contact changed the period beyond CONTACT_TOL
     assert off > 100 and worst_off > 1.0, (off, worst_off)  # the test is hostile enough to fail
     assert 20 * on <= off and 5 * worst_on <= worst_off, (on, off, worst_on, worst_off)
+
+
+def test_a_saturated_anchor_still_has_a_slope():
+    """The last torque at its limit (a full-torque policy): MuJoCo clamps the joint's actuator
+    force (gravity compensation included), so an anchor there, or a step beyond it, would give
+    that joint no slope. The model brings the anchor inside and steps toward the inside."""
+    _, base = _touching_env(1)
+    spec = base.safety_spec()
+    dofs = np.array([base.model.joint(j).dofadr[0] for j in spec.joint_names])
+    qadr = np.array([base.model.joint(j).qposadr[0] for j in spec.joint_names])
+    model = ContactModel(base.model, base.data, spec.actuators, spec.gear, dofs, qadr, 1)
+    state = base.safety_state()
+    for tau_0 in (base.limits.tau_max.copy(), base.limits.tau_min.copy()):
+        _, S, _, used = model(state, tau_0, base.dt, 1.0)
+        assert np.all(np.abs(np.diag(S)) > 1e-3), np.diag(S)  # every joint's torque moves it
+        assert np.all(used <= base.limits.tau_max + 1e-9) and np.all(used >= base.limits.tau_min - 1e-9)

@@ -496,6 +496,6 @@ def test_braking_capability_is_what_the_joints_can_deliver_and_is_reported():
             checked += 1
         env.core.certify_prepared(step, step.b)
         for r in ke.last:
-            assert 0.0 <= r["k_eff"] <= ke.k
+            assert math.isfinite(r["k_eff"]) and 0.0 <= r["k_eff"] <= ke.k
         env.core.reset()
     assert checked > 10

@@ -68,7 +68,7 @@ def _seek_obstacles(filtered: bool, frame_skip: int, steps: int, kinds=("table",
     return wq, wv, max(onsets, default=0.0), len(onsets)
 
 
-def test_default_obstacle_rows_make_the_obstacle_seeker_touch_the_wall_gently_at_1khz():
+def test_default_obstacle_rows_bound_the_obstacle_seekers_energy_at_the_wall_at_1khz():
     """`SafetyFilter(env)` alone, the env as shipped (5 kg box held, contacts on): the hostile
     policy that drives the cup and the box into the wall at full torque reaches it, over four
     seeds, with a few tens of mJ at most; unfiltered it strikes it with > 1 J. The law's own

@@ -329,7 +329,8 @@ def braking_capability(ctx: StepContext, Jns: np.ndarray, jdvns: np.ndarray, inv
     L = ctx.limits
     assert L is not None
     a_lo, a_hi = np.maximum(L.a_min, -A_CAP), np.minimum(L.a_max, A_CAP)
-    brake = np.where(Jns > 0.0, a_lo, a_hi)  # (m, n): the acceleration that brakes each pair
+    # (m, n): the acceleration that brakes each pair; joints that do not move the point rest
+    brake = np.where(Jns > 0.0, a_lo, np.where(Jns < 0.0, a_hi, 0.0))
     tau = brake @ ctx.M.T  # M a per pair
     b = ctx.b
     room_hi, room_lo = L.tau_max - b, b - L.tau_min

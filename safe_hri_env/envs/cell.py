@@ -203,6 +203,7 @@ class CellEnv(MujocoEnv):
             tool_bodies=("suction_cup",),
             obstacle_range=OBSTACLE_RANGE,
             actuators=tuple(int(i) for i in self.scene.robot_actuators),
+            period_controls=self.period_controls,
         )
 
     def safety_state(self) -> SafetyState:
@@ -259,6 +260,16 @@ class CellEnv(MujocoEnv):
         # leaves them at the state before integration)
         mujoco.mj_forward(self.model, self.data)
         return a
+
+    def period_controls(self) -> np.ndarray:
+        """The control vector the coming period will hold, but for the arm's entries: the
+        human's servo targets for that period (`_advance` sets them before stepping). For the
+        filter's rollouts of the period (`SafetySpec.period_controls`); the data is unchanged."""
+        saved = self.data.ctrl.copy()
+        self.scene.drive_human(self.human_motion, self.data.time, self.dt)
+        out = self.data.ctrl.copy()
+        self.data.ctrl[:] = saved
+        return out
 
     def observation(self) -> np.ndarray:
         """The observation of the current simulator state (for instance after editing

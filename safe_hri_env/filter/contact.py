@@ -60,9 +60,11 @@ class ContactModel:
         gear: torque per unit of control, per actuated joint.
         dofs, qpos_adr: the actuated joints' dof and qpos addresses.
         nstep: physics steps per control period.
+        period_controls: callable giving the whole control vector the coming period holds
+            apart from the action (`SafetySpec.period_controls`), or None (``data.ctrl``).
     """
 
-    def __init__(self, model, data, actuators, gear, dofs, qpos_adr, nstep: int):
+    def __init__(self, model, data, actuators, gear, dofs, qpos_adr, nstep: int, period_controls=None):
         self.model, self.data = model, data
         self.actuators = np.asarray(actuators, dtype=int)
         self.gear = np.asarray(gear, dtype=np.float64)
@@ -78,8 +80,17 @@ class ContactModel:
         self._states = np.empty((n + 1, self._state.shape[0]))
         self._warm = np.empty((n + 1, model.nv))
         self._out = np.empty((n + 1, self.nstep, self._state.shape[0]))
-        hi = np.where(model.actuator_ctrllimited, model.actuator_ctrlrange[:, 1], np.inf)[self.actuators]
-        self._ctrl_hi = hi
+        self.period_controls = period_controls
+        act = self.actuators
+        self._ctrl_lo = np.where(model.actuator_ctrllimited, model.actuator_ctrlrange[:, 0], -np.inf)[act]
+        self._ctrl_hi = np.where(model.actuator_ctrllimited, model.actuator_ctrlrange[:, 1], np.inf)[act]
+        # joints whose actuator force (gravity compensation included, `actuatorgravcomp`) MuJoCo
+        # clamps to their actuatorfrcrange: the total torque saturates there, not the control
+        jnt = model.dof_jntid[self.dofs]
+        limited = model.jnt_actfrclimited[jnt].astype(bool)
+        self._frc_lo = np.where(limited, model.jnt_actfrcrange[jnt, 0], -np.inf)
+        self._frc_hi = np.where(limited, model.jnt_actfrcrange[jnt, 1], np.inf)
+        self._gravcomp = model.jnt_actgravcomp[jnt].astype(bool)
         self._qpos0, self._qvel0 = 1, 1 + model.nq  # where qpos and qvel sit in a physics state
 
     def applies(self, state: SafetyState) -> bool:
@@ -89,11 +100,25 @@ class ContactModel:
             return False
         return bool(state.touching)
 
+    def control_range(self, state: SafetyState) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) of the action's controls within which MuJoCo applies them unclamped: the
+        ctrlrange, and where the joint's actuator force (gravity compensation included) is
+        clamped, the controls that keep it inside (gear > 0 assumed there)."""
+        lo, hi = self._ctrl_lo, self._ctrl_hi
+        g = 0.0 if state.bias_offset is None else state.bias_offset
+        extra = np.where(self._gravcomp, g, 0.0)
+        with np.errstate(invalid="ignore"):
+            lo = np.maximum(lo, (self._frc_lo - extra) / self.gear)
+            hi = np.minimum(hi, (self._frc_hi - extra) / self.gear)
+        return lo, np.maximum(hi, lo)
+
     def __call__(self, state: SafetyState, tau_0: np.ndarray, dt: float, c: float, a_free=None):
-        """(a_c(tau_0) [rad/s^2], S [rad/s^2 per N m], position drift [rad]) of the period
-        from the simulator's present state (`state`: the same state as the filter reads it),
-        or None when `a_free`, the free model's acceleration for tau_0, is within
-        `CONTACT_TOL` of the simulator's: the contact changes nothing the free model misses."""
+        """(a_c(tau_0') [rad/s^2], S [rad/s^2 per N m], position drift [rad], tau_0' [N m]) of
+        the period from the simulator's present state (`state`: the same state as the filter
+        reads it), tau_0' being tau_0 brought into the range MuJoCo applies unclamped
+        (`control_range`: a clamped anchor has no slope); or None when `a_free`, the free
+        model's acceleration for tau_0, is within `CONTACT_TOL` of the simulator's: the
+        contact changes nothing the free model misses."""
         m, d = self.model, self.data
         mujoco.mj_getState(m, d, self._state, self._spec)
         # the actuated joints where the filter sees them (the same as the simulator's, unless a
@@ -101,9 +126,11 @@ class ContactModel:
         self._state[self._qpos0 + self.qpos_adr] = state.q
         self._state[self._qvel0 + self.dofs] = state.v
         offset = 0.0 if state.bias_offset is None else state.bias_offset
-        u0 = (np.asarray(tau_0, float) - offset) / self.gear
+        lo, hi = self.control_range(state)
+        u0 = np.clip((np.asarray(tau_0, float) - offset) / self.gear, lo, hi)
+        tau_0 = u0 * self.gear + offset
         C = self._ctrl
-        C[:] = d.ctrl
+        C[:] = d.ctrl if self.period_controls is None else self.period_controls()
         C[:, :, self.actuators] = u0
         self._states[:] = self._state
         self._warm[:] = d.qacc_warmstart
@@ -112,14 +139,14 @@ class ContactModel:
         if a_free is not None and np.max(np.abs(a0 - a_free)) <= CONTACT_TOL:
             return None
         eps = FD_STEP * np.maximum(1.0, np.abs(u0))
-        eps = np.where(u0 + eps > self._ctrl_hi, -eps, eps)  # stay inside ctrlrange (MuJoCo clamps)
+        eps = np.where(u0 + eps > hi, -eps, eps)  # toward the inside of the unclamped range
         k = np.arange(n)
         C[k + 1, :, self.actuators[k]] += eps[:, None]
         q_end = self._out[0, -1, self._qpos0 + self.qpos_adr].copy()
         a = self._accelerations(n + 1, state.v, dt, first=1)
         S = (a - a0).T / (eps * self.gear)  # per unit of torque
         drift = q_end - state.q - dt * state.v - c * dt * dt * a0
-        return a0, S, drift
+        return a0, S, drift, tau_0
 
     def simulate(self, state: SafetyState, tau: np.ndarray, dt: float) -> np.ndarray:
         """The period's mean acceleration [rad/s^2] the simulator gives for the total torque

@@ -222,8 +222,7 @@ class FilterCore:
         model = self.contact(state, tau_0, self.dt, self.c, a_free=ctx.Minv @ (tau_0 - ctx.b))
         if model is None:  # the free model is right for this period
             return None
-        a0, S, drift = model
-        self.counts["contact_modelled"] += 1
+        a0, S, drift, tau_0 = model
         # the acceleration box widened to what the contact itself does at the anchor: the
         # command may not add to it, but is not made to fight it (with the box as it is, letting
         # go of a wall the arm pressed on sprang back faster than a_max, so the rows kept the arm
@@ -360,11 +359,20 @@ class FilterCore:
         t0 = time.perf_counter()
         step, out, passed = self._decide(step, raw_torque)
         if step.free is not None:
+            # the free branch's side effects (counts, the excursion memory, the dynamics'
+            # last rollout, the last QP) are kept only if it is the one applied
+            kept = (dict(self.counts), self._excursion_memory, getattr(self.dynamics, "excursion", None), self.last_qp)
             alt = self._decide(step.free, raw_torque)
             better = self._simulated_excess(step, alt[1].tau) < self._simulated_excess(step, out.tau) - self.tol
             if better and self._row_excess(step, alt[1].tau) <= self._row_excess(step, out.tau) + self.tol:
                 step, out, passed = alt
                 self.counts["contact_rejected"] += 1
+            else:
+                self.counts, self._excursion_memory, self.last_qp = kept[0], kept[1], kept[3]
+                if hasattr(self.dynamics, "excursion"):
+                    self.dynamics.excursion = kept[2]
+        if step.accel_map is not None:
+            self.counts["contact_modelled"] += 1
         if not passed:
             return self._finish(step, raw_torque, out, t0)
         a_raw = step.accel(raw_torque)
@@ -596,7 +604,18 @@ class FilterCore:
             weights += [con.slack_weight] * m
         return np.vstack(Gs), np.concatenate(hs), np.array(soft), names, np.array(weights)
 
+    @staticmethod
+    def _hedge_slack(step: Prepared, tau: np.ndarray) -> float:
+        """The slack the free model's soft rows of a contact step carry at `tau` (a hedge for a
+        contact that ends within the period, not a constraint given up)."""
+        if step.accel_map is None or "free_model" not in step.names:
+            return 0.0
+        over = np.maximum(step.G @ tau - step.h, 0.0)
+        hedge = np.array([name == "free_model" for name in step.names])
+        return float(np.sum(over[hedge]))
+
     def _finish(self, step: Prepared, raw, out: Outcome, t0: float):
+        out.slack = max(out.slack - self._hedge_slack(step, out.tau), 0.0)
         status = "relaxed" if out.status == "optimal" and out.slack > SLACK_TOL else out.status
         if status in ("relaxed", "fallback"):
             self.counts[status] += 1

@@ -156,12 +156,25 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if not (isinstance(contact_model, bool) or contact_model == "auto"):
             raise ValueError(f"contact_model must be 'auto', True or False, got {contact_model!r}")
         if contact_model == "auto":
-            contact_model = self.interface is base  # the env implements the interface itself
+            # the env implements the interface itself and says which actuators the action drives
+            contact_model = self.interface is base and spec.actuators is not None
         contact = None
         if contact_model and can_touch(base.model, moved_bodies(base.model, self.dof_adr)):
-            actuators = spec.actuators if spec.actuators is not None else range(base.model.nu)
+            actuators = list(spec.actuators if spec.actuators is not None else range(base.model.nu))
+            if len(actuators) != len(self.dof_adr):
+                raise ValueError(
+                    f"contact_model=True needs the env's actuators the action drives: {len(actuators)} "
+                    f"controls for {len(self.dof_adr)} actuated joints (give SafetySpec.actuators)"
+                )
             contact = ContactModel(
-                base.model, base.data, actuators, self.gear, self.dof_adr, self.qpos_adr, base.frame_skip
+                base.model,
+                base.data,
+                actuators,
+                self.gear,
+                self.dof_adr,
+                self.qpos_adr,
+                base.frame_skip,
+                period_controls=spec.period_controls,
             )
         # constant per env: the action box as torques (the motors also saturate the total torque)
         t1, t2 = self._box.low * self.gear, self._box.high * self.gear
@@ -359,7 +372,10 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         info = dict(info)
         info["safety"] = cast(FilterReport, self.last_report).as_dict()
         for con in self.core.constraints:
-            info["safety"].update(con.report())
+            for key, value in con.report().items():
+                old = info["safety"].get(key)
+                # two constraints of one name (the default table and station rows) merge their dicts
+                info["safety"][key] = {**old, **value} if isinstance(old, dict) and isinstance(value, dict) else value
         return info
 
     def reset(self, *, seed=None, options=None):
