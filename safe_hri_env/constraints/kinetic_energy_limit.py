@@ -302,8 +302,8 @@ class KineticEnergyLimit(ConstraintObject):
 #: jerk-limited ramp into braking in time: with 0, 5 and 20 mm the thesis controller's table
 #: rows needed slack on 194, 52 and 3 steps of 8 s in `free` at 1 kHz (the energy row, a
 #: one-step velocity bound, cannot see the ramp coming); the share keeps the kernel from
-#: binding hard right by the obstacle (with the whole 20 mm there, ObstacleSeeker met the wall
-#: with 60 mJ instead of 14)
+#: binding hard right by the obstacle (with braking rows on the wall, contact model off, seed 0,
+#: ObstacleSeeker met the wall with 60 mJ with the whole 20 mm, 14 mJ with a quarter)
 BRAKING_MARGIN = 0.02
 BRAKING_MARGIN_SHARE = 0.25
 

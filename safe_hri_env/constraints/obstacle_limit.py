@@ -49,8 +49,8 @@ class ObstacleLimit(KineticEnergyLimit):
         viability_aware: K as an upper bound, as in `KineticEnergyLimit`.
         braking_rows: the braking kernel along each pair's normal, as in `KineticEnergyLimit`;
             off by default for objects: it removes nearly every step the thesis controller's
-            table rows needed slack on, and it let `ObstacleSeeker` meet the wall with 14 to
-            60 mJ instead of the law's 10 (docs/results.md).
+            table rows needed slack on (194 to 3 in 8 s), and it let `ObstacleSeeker` meet the
+            wall with 0.10 J (seed 0; up to 0.05 J without it over four seeds; the law: 10 mJ).
     """
 
     name = "obstacles"

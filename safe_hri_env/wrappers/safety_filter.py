@@ -310,7 +310,9 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
     def constraint_rows(self) -> Prepared:
         """What the next action will be certified against (a `filter.core.Prepared`): the
-        filter's model of the total torque (M, b, M^-1), the viability bounds lo <= a <= hi,
+        filter's model of the total torque (M, b, M^-1), the viability bounds lo <= a <= hi on
+        the period's acceleration ``a = Prepared.accel(tau)`` (the free model's M^-1 (tau - b),
+        or in contact the simulator's linearised model, `Prepared.accel_map`),
         the torque bounds and the constraint rows ``G tau <= h`` in total-torque space;
         `Prepared.blocks()` gives them as QP row blocks (`safe_hri_env.filter.qp.assemble`).
 
