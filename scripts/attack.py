@@ -3,6 +3,7 @@
     python scripts/attack.py [--steps 2000] [--frame-skips 1 10] [--joint-limits off]
     python scripts/attack.py --steps 21000            # >= 10^6 steps in all (48 runs)
     python scripts/attack.py --contact-model off      # the filter's period model without contacts
+    python scripts/attack.py --scenarios human_crossing human_random reach
 
 Every policy (bang-bang bursts, uniform noise, LimitSeeker, ObstacleSeeker) runs in every
 scenario of SafeHRI-PickPlace-v0 and in SafeHRI-Reach-v0, at each frame_skip, for `--steps`
@@ -138,6 +139,9 @@ def main():
     )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
+        "--scenarios", nargs="+", default=None, help="only these (PickPlace scenario names, or 'reach'); default: all"
+    )
+    ap.add_argument(
         "--contact-model",
         choices=("on", "off"),
         default="on",
@@ -153,6 +157,9 @@ def main():
     total = dict.fromkeys(("robot", "human", "fallback", "steps", "crashes"), 0)
     groups: dict = {}  # (env, frame_skip) -> sums over the policies, for the summary table
     for env_id, scenario in ENVS:
+        name = "reach" if env_id == "SafeHRI-Reach-v0" else scenario
+        if args.scenarios is not None and name not in args.scenarios:
+            continue
         for fs in args.frame_skips:
             for policy in args.policies:
                 out, worst, impacts, rate = attack(

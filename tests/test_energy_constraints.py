@@ -499,3 +499,19 @@ def test_braking_capability_is_what_the_joints_can_deliver_and_is_reported():
             assert math.isfinite(r["k_eff"]) and 0.0 <= r["k_eff"] <= ke.k
         env.core.reset()
     assert checked > 10
+
+
+def test_braking_rows_stay_cheap_for_pairs_that_cannot_bind():
+    """A pair braked with almost no deceleration or jerk (a far, heavy or badly placed point)
+    would make the braking kernel walk a manoeuvre of millions of steps: such pairs get no row
+    (their energy row stays). Before, `human_crossing` under bang-bang torques hung here."""
+    ke = KineticEnergyLimit()
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1))
+    env.reset(seed=0)
+    ctx = env.core.prepare(env.filter_state()).ctx
+    Jns, jdvns, top = np.ones((2, 7)) * 0.1, np.zeros(2), np.full(2, 3.0)
+    # (pair, room [m], v_n [m/s], acceleration along n [m/s^2], deceleration, jerk)
+    degenerate = [(0, 5.0, 1.0, 0.0, 1e-9, 1e-3), (1, 5.0, 1.0, 0.0, 1e-3, 1e-3)]
+    assert ke._braking_rows(ctx, degenerate, Jns, jdvns, top, [], []) == ([], [])
+    rows, rhs = ke._braking_rows(ctx, [(0, 0.05, 1.0, 2.0, 1.0, 200.0)], Jns, jdvns, top, [], [])
+    assert len(rows) == 1 and rhs[0] < top[0]  # a real approach: its row binds below the box's reach

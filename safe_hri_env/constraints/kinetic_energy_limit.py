@@ -277,11 +277,21 @@ class KineticEnergyLimit(ConstraintObject):
         (below `top`, the largest acceleration the joints' box gives the point)."""
         idx = np.array([b[0] for b in brakes])
         room, v, acc, decel, jerk = (np.array([b[k] for b in brakes], dtype=np.float64) for k in range(1, 6))
+        # the kernel's work grows with the braking manoeuvre's length in steps: pairs that would
+        # take longer than BRAKING_HORIZON to stop, or to ramp the braking in, get no row (their
+        # energy row stays), and the side moving away is given the joints' own largest point
+        # acceleration, not an unbounded one (a braking of 1e6 m/s^2 ramped in at a finite jerk
+        # took the kernel minutes: a hang in `human_crossing` under hostile torques)
+        away = np.minimum(top[idx], A_CAP)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            span = np.maximum(v, 0.0) / decel + (decel + away + np.abs(acc)) / jerk
+        keep = (decel > 1e-6) & (jerk > 1e-6) & (span < BRAKING_HORIZON)
+        if not keep.any():
+            return rows, rhs
+        idx, room, v, acc, decel, jerk, away = (x[keep] for x in (idx, room, v, acc, decel, jerk, away))
         m = idx.shape[0]
         inf = np.full(m, np.inf)
-        limits = JointLimits(
-            np.minimum(room, 0.0) - 1e3, room, -inf, inf, -decel, np.full(m, A_CAP), -jerk, jerk, -inf, inf
-        )
+        limits = JointLimits(np.minimum(room, 0.0) - 1e3, room, -inf, inf, -decel, away, -jerk, jerk, -inf, inf)
         lo, hi = viable_bounds_unchecked(np.zeros(m), v, acc, limits, ctx.dt, ctx.c)
         for k in np.flatnonzero((lo <= hi) & (room > 0.0)):
             i = int(idx[k])
@@ -306,6 +316,10 @@ class KineticEnergyLimit(ConstraintObject):
 #: ObstacleSeeker met the wall with 60 mJ with the whole 20 mm, 14 mJ with a quarter)
 BRAKING_MARGIN = 0.02
 BRAKING_MARGIN_SHARE = 0.25
+
+#: [s] braking manoeuvres (stop and ramp-in) longer than this get no braking row: the kernel's
+#: cost grows with their length in steps, and such a pair is far from binding
+BRAKING_HORIZON = 5.0
 
 #: share of the braking force the arm can deliver that the viability-aware law counts on (the
 #: capability changes along the manoeuvre: the configuration moves, other rows and joint
