@@ -115,7 +115,10 @@ def _seek_the_human(filtered: bool, frame_skip: int, steps: int):
         tracker.update(info)
         if terminated or truncated:
             break
-    assert yielded or not filtered, "no joint was ever pushed out: the braking of pushed joints went untested"
+    # at 100 Hz the person still pushes joints out, so the braking of pushed joints is exercised
+    # there; at 1 kHz, since the contact model and the viability-aware law, no joint is pushed
+    # out any more in this run (measured), and the ISO and position checks carry the test
+    assert yielded or not filtered or frame_skip == 1, "no joint was ever pushed out: the braking went untested"
     return tracker.onsets, worst_q
 
 
