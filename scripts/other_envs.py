@@ -1,6 +1,9 @@
 """SafetyFilter on Gymnasium's MuJoCo v5 envs, at limits a random policy reaches.
 
-    python scripts/other_envs.py [ENV_ID ...]      # default: the nine joint-actuated v5 envs
+    python scripts/other_envs.py [ENV_ID ...] [--keep-accel]   # default: the nine joint-actuated v5 envs
+
+--keep-accel: torque_consistent=False (the acceleration limits as given, not lowered to what
+the torques deliver).
 
 For each env: an unfiltered random run (1500 steps, seed 0) gives the peak joint speeds and
 accelerations; the limits are half of them, jerk 5 a_max / dt. Then 1500 random steps (seed 1)
@@ -33,39 +36,61 @@ ENVS = [
 ]
 
 
-def filtered_run(name: str, steps: int = 1500):
+def filtered_run(name: str, steps: int = 1500, torque_consistent="auto"):
     v_max, a_max, j_max = random_reach_limits(name)
-    env = SafetyFilter(gym.make(name), v_max=v_max, a_max=a_max, j_max=j_max)
+    env = SafetyFilter(gym.make(name), v_max=v_max, a_max=a_max, j_max=j_max, torque_consistent=torque_consistent)
     m = env.unwrapped.model
     jids = [m.joint(j).id for j in env.joint_names]
     rng = np.array([m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf) for j in jids], float)
+    L = env.limits
+
+    def inside() -> bool:
+        d = env.unwrapped.data
+        q, v = d.qpos[env.qpos_adr], d.qvel[env.dof_adr]
+        return bool(np.all((q >= L.q_min) & (q <= L.q_max) & (v >= L.v_min) & (v <= L.v_max)))
+
     env.reset(seed=1)
     env.action_space.seed(1)
     wq = wv = 0.0
     statuses: dict = {}
+    recovering, skipped = not inside(), 0
     for _ in range(steps):
         _, _, terminated, truncated, info = env.step(env.action_space.sample())
         d = env.unwrapped.data
         q, v = d.qpos[env.qpos_adr], d.qvel[env.dof_adr]
-        wq = max(wq, float(np.max(q - rng[:, 1])), float(np.max(rng[:, 0] - q)))
-        wv = max(wv, float(np.max(np.abs(v) - v_max)))
+        # an episode that starts outside the limits (Pusher-v5 starts two joints past their
+        # ranges) is measured from the step it is back inside them
+        recovering = recovering and not inside()
+        if recovering:
+            skipped += 1
+        else:
+            wq = max(wq, float(np.max(q - rng[:, 1])), float(np.max(rng[:, 0] - q)))
+            wv = max(wv, float(np.max(np.abs(v) - v_max)))
         s = info["safety"]["status"]
         statuses[s] = statuses.get(s, 0) + 1
         if terminated or truncated:
             env.reset()
+            recovering = not inside()
     anchored = bool(getattr(env.core.dynamics, "_anchor", False))
-    return wq, wv, float(np.mean(v_max)), statuses, anchored
+    scale = float(np.min(env.limits.a_max / a_max))  # the acceleration limits in force / given
+    return wq, wv, float(np.mean(v_max)), statuses, anchored, skipped, scale
 
 
 def main():
     warnings.filterwarnings("ignore")  # envs that start at a range's end warn at every reset
-    names = sys.argv[1:] or ENVS
-    print("| env | anchored | q excess [rad] | v excess [rad/s] (mean v_max) | statuses |")
-    print("|---|---|---|---|---|")
+    names = sys.argv[1:]
+    consistent = "--keep-accel" not in sys.argv
+    names = [n for n in names if not n.startswith("--")] or ENVS
+    print(
+        "| env | anchored | a_max in force / given | q excess [rad] | v excess [rad/s] (mean v_max) | "
+        "statuses | steps recovering from an outside start |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for name in names:
-        wq, wv, vm, st, anchored = filtered_run(name)
+        wq, wv, vm, st, anchored, skipped, scale = filtered_run(name, torque_consistent=consistent)
         print(
-            f"| {name} | {'yes' if anchored else 'no (arm can touch)'} | {max(wq, 0):.2g} | {max(wv, 0):.2g} ({vm:.2g}) | {st} |",
+            f"| {name} | {'yes' if anchored else 'no (arm can touch)'} | {scale:.2g} | {max(wq, 0):.2g} | "
+            f"{max(wv, 0):.2g} ({vm:.2g}) | {st} | {skipped} |",
             flush=True,
         )
 

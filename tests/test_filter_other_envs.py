@@ -134,3 +134,82 @@ def test_an_unactuated_pendulum_never_pushes_the_cart_past_its_speed():
             env.reset()
     assert shaped > 100
     assert worst <= 1e-9, worst
+
+
+def reacher_run(steps: int, **kwargs):
+    """Worst position excess [rad] over Reacher-v5's joint-1 range and the relaxed steps of
+    `steps` uniform-random actions at limits a random policy reaches."""
+    from safe_hri_env.evaluation import random_reach_limits
+
+    v_max, a_max, j_max = random_reach_limits("Reacher-v5")
+    env = SafetyFilter(gym.make("Reacher-v5"), v_max=v_max, a_max=a_max, j_max=j_max, **kwargs)
+    m = env.unwrapped.model
+    lo, hi = m.jnt_range[m.joint(env.joint_names[1]).id]
+    env.reset(seed=1)
+    env.action_space.seed(1)
+    worst, relaxed = 0.0, 0
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        q = env.unwrapped.data.qpos[env.qpos_adr[1]]
+        v = env.unwrapped.data.qvel[env.dof_adr]
+        worst = max(worst, q - hi, lo - q, float(np.max(np.abs(v) - v_max)))
+        relaxed += info["safety"]["status"] == "relaxed"
+        if terminated or truncated:
+            env.reset()
+    return worst, relaxed, env
+
+
+def test_acceleration_limits_the_torques_cannot_brake_with_are_lowered():
+    """Reacher-v5 at limits a random policy reaches asks joint 1 for 440 rad/s^2 against
+    200 N m and the Coriolis torque at 15 rad/s: kept as given, the viability bounds demand a
+    braking the motors lack and the joint leaves its range; lowered to what the torques
+    deliver everywhere inside the limits (with a warning), it never does."""
+    with pytest.warns(UserWarning, match="a_max of joints"):
+        worst, relaxed, env = reacher_run(1500)
+    assert worst <= 0.0, worst
+    from safe_hri_env.evaluation import random_reach_limits
+
+    np.testing.assert_allclose(env.limits.a_max, random_reach_limits("Reacher-v5")[1] * env.capability.scale)
+    assert 0.1 < env.capability.scale.min() < 1.0
+    kept_worst, kept_relaxed, kept = reacher_run(1500, torque_consistent=False)
+    assert kept.capability is None
+    assert kept_worst > 0.01, kept_worst  # the same run with the limits as given leaves the range
+    assert relaxed < kept_relaxed
+
+
+def test_the_lowered_acceleration_box_is_torque_feasible_at_fresh_states():
+    """At states the check never sampled (another seed), every corner of the lowered
+    acceleration box is within the torque limits: the cover holds between the samples."""
+    from safe_hri_env.evaluation import random_reach_limits
+    from safe_hri_env.filter.capability import sample_states
+
+    for name in ("Reacher-v5", "Ant-v5"):
+        v_max, a_max, j_max = random_reach_limits(name)
+        with pytest.warns(UserWarning, match="lowered"):
+            env = SafetyFilter(gym.make(name), v_max=v_max, a_max=a_max, j_max=j_max)
+        L = env.limits
+        template = env.interface.safety_state()
+        worst = -np.inf
+        for st in sample_states(L, template, 3000, np.random.default_rng(123)):
+            M, b = env.core.dynamics(st)
+            need = np.abs(M) @ L.a_max
+            worst = max(worst, float(np.max(need - np.minimum(L.tau_max - b, b - L.tau_min))))
+        assert worst <= 0.0, (name, worst)
+
+
+def test_limits_the_torques_cannot_hold_are_said_and_kept():
+    """Swimmer-v5's joints at the speeds a random policy reaches, with its body at rest in
+    its dense fluid, need more than its 150 N m: the check cannot vouch for the limits, says
+    so, and keeps them (lowering a_max to ~0 would freeze the swimmer)."""
+    from safe_hri_env.evaluation import random_reach_limits
+
+    v_max, a_max, j_max = random_reach_limits("Swimmer-v5")
+    with pytest.warns(UserWarning, match="cannot even hold the velocity"):
+        env = SafetyFilter(gym.make("Swimmer-v5"), v_max=v_max, a_max=a_max, j_max=j_max)
+    assert np.array_equal(env.limits.a_max, a_max)
+    assert env.capability.unholdable > 0
+    # a tenth of those speeds the motors hold and brake: the limits are lowered, not kept
+    with pytest.warns(UserWarning, match="a_max of joints"):
+        slow = SafetyFilter(gym.make("Swimmer-v5"), v_max=0.1 * v_max, a_max=a_max, j_max=j_max)
+    assert slow.capability.unholdable == 0
+    assert np.all(slow.limits.a_max < a_max)

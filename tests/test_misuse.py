@@ -30,6 +30,8 @@ PUSHER = dict(v_max=1.0, a_max=10.0, j_max=100.0)
         (dict(position_margin=-1e-3), "position_margin must be 'auto' or a number >= 0"),
         (dict(velocity_margin="big"), "velocity_margin must be 'auto' or a number >= 0"),
         (dict(obstacles="yes"), "obstacles must be 'auto', False or an ObstacleLimit"),
+        (dict(torque_consistent="on"), "torque_consistent must be 'auto', True or False"),
+        (dict(contact_model=1), "contact_model must be 'auto', True or False"),
     ],
 )
 def test_bad_arguments_are_refused_with_their_name(kwargs, match):

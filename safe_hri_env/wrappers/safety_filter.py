@@ -23,6 +23,7 @@ from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit
 from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
 from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.filter import FilterCore, FilterReport, MujocoDynamics, PinocchioDynamics, Prepared
+from safe_hri_env.filter.capability import MIN_SCALE, Capability, torque_consistent_accel
 from safe_hri_env.filter.contact import ContactModel
 from safe_hri_env.filter.dynamics import can_touch, moved_bodies
 from safe_hri_env.interface import SafetyInterface, SafetySpec, SafetyState, simulator_stamp
@@ -96,6 +97,13 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             of the scene and its slope in the torque). "auto": on the envs that hand the filter
             their world (SafeHRI), where it was measured to help, off on other MuJoCo envs
             (Pusher-v5's 50 ms period: 7 mrad past a range it otherwise keeps); True or False.
+        torque_consistent: lower the acceleration limits the viability kernel brakes with to
+            what the torque limits deliver at every state inside the limits
+            (`filter.capability`), with a warning that gives the new figures; a kernel that
+            assumes more braking than the motors have relaxes at its edges and lets joints
+            out. "auto": where the limits are the user's (other MuJoCo envs), not where the
+            env carries its robot's own (the LWR4's are consistent: tests/test_limits.py);
+            True or False.
     """
 
     def __init__(
@@ -116,13 +124,14 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         obstacles="auto",
         period_model: str = "anchored",
         contact_model="auto",
+        torque_consistent="auto",
     ):
         # fmt: off
         gym.utils.RecordConstructorArgs.__init__(
             self, constraints=constraints, limits=limits, solver=solver, dynamics=dynamics, v_max=v_max,
             a_max=a_max, j_max=j_max, position_margin=position_margin, velocity_margin=velocity_margin,
             on_invalid=on_invalid, model_payload=model_payload, sensor=sensor, obstacles=obstacles,
-            period_model=period_model, contact_model=contact_model)
+            period_model=period_model, contact_model=contact_model, torque_consistent=torque_consistent)
         # fmt: on
         gym.ActionWrapper.__init__(self, env)
         if not isinstance(env.action_space, gym.spaces.Box):
@@ -176,10 +185,19 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
                 base.frame_skip,
                 period_controls=spec.period_controls,
             )
+        if not (isinstance(torque_consistent, bool) or torque_consistent == "auto"):
+            raise ValueError(f"torque_consistent must be 'auto', True or False, got {torque_consistent!r}")
+        if torque_consistent == "auto":
+            torque_consistent = spec.limits is None
+        provider = self._make_dynamics(base, spec, dynamics)
+        #: the torque-consistency check of the acceleration limits (`filter.capability`), or None
+        self.capability: Capability | None = None
+        if torque_consistent:
+            self.limits = self._torque_consistent(provider)
         # constant per env: the action box as torques (the motors also saturate the total torque)
         t1, t2 = self._box.low * self.gear, self._box.high * self.gear
         self.core = FilterCore(
-            self._make_dynamics(base, spec, dynamics),
+            provider,
             self.limits,
             constraints,
             solver,
@@ -276,6 +294,37 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if limits.n != n:
             raise ValueError(f"limits have {limits.n} joints, the env actuates {n}")
         return limits.scaled(margin, v_margin) if (margin or v_margin) else limits
+
+    def _torque_consistent(self, provider) -> JointLimits:
+        """The limits with the acceleration box the torques deliver (`filter.capability`)."""
+        L = self.limits
+        cap = torque_consistent_accel(provider, L, self.interface.safety_state(), payload=self.model_payload)
+        self.capability = cap
+        if cap.unholdable or np.min(cap.scale) < MIN_SCALE:
+            short = (
+                f"at {cap.unholdable} of them the torque cannot even hold the velocity (joint {cap.worst_joint} is "
+                f"{cap.worst_excess:.3g} N m short at the worst)"
+                if cap.unholdable
+                else f"braking every joint at once needs all but {np.min(cap.scale):.3g} of a_max"
+            )
+            warnings.warn(
+                f"the torque limits cannot brake the joints within the viability bounds from every state inside the "
+                f"limits: of {cap.samples} sampled states, {short}. The limits are kept; the filter relaxes where the "
+                "motors fall short. Lower v_max (or a_max) for a guarantee",
+                stacklevel=3,
+            )
+            return L
+        if np.all(cap.scale >= 1.0):
+            return L
+        weak = np.flatnonzero(cap.scale < 1.0)
+        warnings.warn(
+            f"a_max of joints {weak.tolist()} lowered to {(L.a_max[weak] * cap.scale[weak]).round(4).tolist()} "
+            f"(from {L.a_max[weak].round(4).tolist()}): the torque limits cannot brake every joint at a_max at "
+            "once from every state inside the limits, which the viability bounds assume "
+            "(torque_consistent=False keeps them)",
+            stacklevel=3,
+        )
+        return L.replace(a_min=L.a_min * cap.scale, a_max=L.a_max * cap.scale)
 
     def _make_dynamics(self, base, spec: SafetySpec, kind: str):
         m = base.model

@@ -1,0 +1,132 @@
+"""Acceleration limits the torque limits can always deliver (`torque_consistent_accel`).
+
+The viability kernel of Chapter 2 assumes that every joint can brake at its acceleration
+limit from any state inside the limits. That is the user's word for the LWR4 (its datasheet
+limits are far inside what its motors deliver), but not for limits picked without a look at
+the torques: on Reacher-v5, limits a random policy reaches ask joint 1 for 440 rad/s^2 while
+200 N m gives it less than that against the Coriolis torque at 15 rad/s, so the kernel
+demands a braking the motors cannot deliver, the QP relaxes and the joint runs 0.085 rad past
+its range (docs/results.md).
+
+The kernel's bounds at its edges can pin every joint to a corner of its acceleration box at
+once, so the box ``[-s a_max, s a_max]`` is consistent with the torques at a state when every
+corner is: with the period model ``tau = M a + b`` (`filter.dynamics`) that is, per joint i,
+``sum_j |M_ij| s_j a_max_j <= min(tau_max_i - b_i, b_i - tau_min_i)``. The scales s come from
+states sampled inside the position range and the velocity box (the velocity box's corners,
+where the Coriolis torques peak, and its interior): the largest common scale first, then each
+joint raised as far as the others allow (a linear programme). What the samples cannot show
+(states between them, the unactuated dofs' own motion, contacts) is covered by `COVER`.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+
+import numpy as np
+import qpsolvers
+
+from safe_hri_env.interface import SafetyState
+from safe_hri_env.robot.limits import JointLimits
+
+logger = logging.getLogger(__name__)
+
+#: share of each sampled state's torque headroom the kernel's braking may use: the rest covers
+#: states between the samples
+COVER = 0.9
+#: below this share of a_max (or with states where the torque cannot hold the velocity at
+#: all) the check does not vouch for the limits: lowering a_max to nearly 0 would freeze the
+#: robot, so the limits stay and the filter warns (Pusher-v5 at limits a random policy reaches)
+MIN_SCALE = 0.1
+#: states sampled inside the limits (a quarter in the velocity box's interior, the rest on its corners)
+SAMPLES = 2000
+
+
+@dataclass(frozen=True)
+class Capability:
+    """The result of `torque_consistent_accel`.
+
+    scale: per joint, the share of a_max the torques deliver at every sampled state (<= 1);
+    unholdable: sampled states where the torque cannot even hold the velocity (the bias alone
+    is beyond a torque limit); worst_joint, worst_excess [N m]: the joint and the torque
+    beyond its limit at the worst of them (-1 and 0 when there is none)."""
+
+    scale: np.ndarray
+    samples: int
+    unholdable: int
+    worst_joint: int
+    worst_excess: float
+
+
+def sample_states(limits: JointLimits, template: SafetyState, n: int, rng) -> list[SafetyState]:
+    """n states inside `limits`: positions uniform in the range (+-pi about the template's
+    where a joint has none), velocities on the box's corners (three in four) or inside it; the
+    rest of the state (unactuated dofs, time) is the template's."""
+    q0 = np.asarray(template.q, float)
+    span = np.where(np.isfinite(limits.q_min) & np.isfinite(limits.q_max), 0.0, np.pi)
+    lo = np.where(np.isfinite(limits.q_min), limits.q_min, q0 - span)
+    hi = np.where(np.isfinite(limits.q_max), limits.q_max, q0 + span)
+    k = q0.shape[0]
+    out = []
+    for i in range(n):
+        q = rng.uniform(lo, hi)
+        if i % 4 == 0:
+            v = rng.uniform(limits.v_min, limits.v_max)
+        else:
+            v = np.where(rng.random(k) < 0.5, limits.v_min, limits.v_max)
+        out.append(SafetyState(q=q, v=v, time=template.time, qpos=template.qpos, qvel=template.qvel))
+    return out
+
+
+def torque_consistent_accel(
+    dynamics, limits: JointLimits, template: SafetyState, samples: int = SAMPLES, seed: int = 0, payload: bool = False
+) -> Capability:
+    """Per-joint scales of the acceleration limits that the torque limits deliver at the
+    sampled states inside `limits` (module doc).
+
+    dynamics: a provider of the filter (`MujocoDynamics`, `PinocchioDynamics`) giving the
+    frozen period model (M, b) of a `SafetyState`; template: a state of the env, for what the
+    samples do not set (the unactuated dofs, time); payload: sample with the held object too."""
+    rng = np.random.default_rng(seed)
+    states = sample_states(limits, template, samples, rng)
+    if payload:
+        states += [grasped_state(s, template) for s in sample_states(limits, template, samples // 2, rng)]
+    a = np.asarray(limits.a_max, float)
+    rows, rhs = [], []
+    unholdable, worst_joint, worst_excess = 0, -1, 0.0
+    for st in states:
+        M, b = dynamics(st)
+        room = np.minimum(limits.tau_max - b, b - limits.tau_min)
+        if np.any(room < 0.0):
+            unholdable += 1
+            j = int(np.argmin(room))
+            if -room[j] > worst_excess:
+                worst_joint, worst_excess = j, float(-room[j])
+            continue
+        rows.append(np.abs(np.asarray(M)) * a[None, :])
+        rhs.append(COVER * room)
+    k = a.shape[0]
+    if not rows:
+        return Capability(np.zeros(k), len(states), unholdable, worst_joint, worst_excess)
+    G, h = np.vstack(rows), np.concatenate(rhs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        common = float(np.min(np.where(G.sum(axis=1) > 0, h / G.sum(axis=1), np.inf)))
+    common = min(1.0, common)
+    scale = np.full(k, common)
+    if common < 1.0:
+        # each joint as far above the common scale as the others allow: max sum(s), s in [common, 1]
+        sol = qpsolvers.solve_qp(
+            1e-9 * np.eye(k), -np.ones(k), G, h, lb=np.full(k, common), ub=np.ones(k), solver="daqp"
+        )
+        if sol is not None:
+            scale = np.clip(np.asarray(sol, float), common, 1.0)
+            # the solver's tolerance: never above what the rows allow
+            over = G @ scale - h
+            if np.any(over > 0.0):
+                scale = np.full(k, common)
+    return Capability(scale, len(states), unholdable, worst_joint, worst_excess)
+
+
+def grasped_state(state: SafetyState, template: SafetyState) -> SafetyState:
+    """`state` with the payload held where the template holds it (nominally if it does not)."""
+    return replace(state, grasped=True, payload_com=template.payload_com)
