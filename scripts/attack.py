@@ -4,6 +4,7 @@
     python scripts/attack.py --steps 21000            # >= 10^6 steps in all (48 runs)
     python scripts/attack.py --contact-model off      # the filter's period model without contacts
     python scripts/attack.py --scenarios human_crossing human_random reach
+    python scripts/attack.py --torque-consistent on   # a_max lowered to what the torques deliver
 
 Every policy (bang-bang bursts, uniform noise, LimitSeeker, ObstacleSeeker) runs in every
 scenario of SafeHRI-PickPlace-v0 and in SafeHRI-Reach-v0, at each frame_skip, for `--steps`
@@ -60,6 +61,7 @@ def attack(
     seed: int,
     joint_limits: bool,
     contact_model: bool = True,
+    torque_consistent="auto",
 ):
     # episodes of EPISODE_SECONDS whatever the frame_skip: at 1 kHz the registered 2000 steps
     # end before the human has walked in
@@ -67,6 +69,7 @@ def attack(
     env = SafetyFilter(
         gym.make(env_id, scenario=scenario, frame_skip=frame_skip, max_episode_steps=episode_steps),
         contact_model=contact_model,
+        torque_consistent=torque_consistent,
     )
     base = env.unwrapped
     if not joint_limits:
@@ -147,7 +150,14 @@ def main():
         default="on",
         help="SafetyFilter(contact_model=...): on is the default",
     )
+    ap.add_argument(
+        "--torque-consistent",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="SafetyFilter(torque_consistent=...): on lowers a_max to what the torques deliver with the box held",
+    )
     args = ap.parse_args()
+    consistent = {"auto": "auto", "on": True, "off": False}[args.torque_consistent]
     print(
         "| env / scenario | frame_skip | policy | q robot / human | v robot / human | tau robot / human "
         "| worst robot q [rad] / v [rad/s] | relaxed / fallback | KE at human / wall / table / station contacts [J] (n, max) "
@@ -171,6 +181,7 @@ def main():
                     args.seed,
                     args.joint_limits == "on",
                     args.contact_model == "on",
+                    consistent,
                 )
                 name = ("Reach " if "Reach" in env_id else "") + scenario
                 hits = " / ".join(f"{len(v)}, {max(v):.3f}" if v else "0" for v in impacts.values())

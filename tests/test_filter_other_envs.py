@@ -178,23 +178,34 @@ def test_acceleration_limits_the_torques_cannot_brake_with_are_lowered():
 
 
 def test_the_lowered_acceleration_box_is_torque_feasible_at_fresh_states():
-    """At states the check never sampled (another seed), every corner of the lowered
-    acceleration box is within the torque limits: the cover holds between the samples."""
+    """At states the check never sampled (another seed: fresh samples and climbs), every corner
+    of the lowered acceleration box is within the torque limits: the cover holds between the
+    samples. Reacher-v5 and Ant-v5 at limits a random policy reaches, and the LWR4 with its 5 kg
+    box (torque_consistent=True)."""
     from safe_hri_env.evaluation import random_reach_limits
-    from safe_hri_env.filter.capability import sample_states
+    from safe_hri_env.filter.capability import COVER, sample_states, torque_consistent_accel
 
+    envs = []
     for name in ("Reacher-v5", "Ant-v5"):
         v_max, a_max, j_max = random_reach_limits(name)
         with pytest.warns(UserWarning, match="lowered"):
-            env = SafetyFilter(gym.make(name), v_max=v_max, a_max=a_max, j_max=j_max)
+            envs.append(SafetyFilter(gym.make(name), v_max=v_max, a_max=a_max, j_max=j_max))
+    lwr4 = gym.make("SafeHRI-PickPlace-v0", scenario="free")
+    lwr4.reset(seed=0)
+    with pytest.warns(UserWarning, match="lowered"):
+        envs.append(SafetyFilter(lwr4, torque_consistent=True))
+    for env in envs:
         L = env.limits
         template = env.interface.safety_state()
+        fresh = torque_consistent_accel(env.core.dynamics, L, template, seed=99, payload=env.model_payload)
+        # the share of headroom braking needs is COVER / scale: at most 1 everywhere it looked
+        assert fresh.unholdable == 0 and fresh.scale.min() >= COVER - 1e-9, (env.spec, fresh)
         worst = -np.inf
-        for st in sample_states(L, template, 3000, np.random.default_rng(123)):
+        for st in sample_states(L, template, 2000, np.random.default_rng(123)):
             M, b = env.core.dynamics(st)
             need = np.abs(M) @ L.a_max
             worst = max(worst, float(np.max(need - np.minimum(L.tau_max - b, b - L.tau_min))))
-        assert worst <= 0.0, (name, worst)
+        assert worst <= 0.0, worst
 
 
 def test_limits_the_torques_cannot_hold_are_said_and_kept():

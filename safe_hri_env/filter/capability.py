@@ -14,7 +14,8 @@ corner is: with the period model ``tau = M a + b`` (`filter.dynamics`) that is, 
 ``sum_j |M_ij| s_j a_max_j <= min(tau_max_i - b_i, b_i - tau_min_i)``. The scales s come from
 states sampled inside the position range and the velocity box (the velocity box's corners,
 where the Coriolis torques peak, and its interior): the largest common scale first, then each
-joint raised as far as the others allow (a linear programme). What the samples cannot show
+joint raised as far as the others allow (a linear programme). From the worst samples a random
+climb looks for worse states near them. What the samples cannot show
 (states between them, the unactuated dofs' own motion, contacts) is covered by `COVER`.
 """
 
@@ -40,6 +41,8 @@ COVER = 0.9
 MIN_SCALE = 0.1
 #: states sampled inside the limits (a quarter in the velocity box's interior, the rest on its corners)
 SAMPLES = 2000
+#: the worst samples climbed from, and the random steps of each climb toward a worse state near it
+REFINE, CLIMB = 8, 40
 
 
 @dataclass(frozen=True)
@@ -58,15 +61,20 @@ class Capability:
     worst_excess: float
 
 
+def _position_box(limits: JointLimits, template: SafetyState) -> tuple[np.ndarray, np.ndarray]:
+    """The position range, +-pi about the template's position where a joint has none."""
+    q0 = np.asarray(template.q, float)
+    lo = np.where(np.isfinite(limits.q_min), limits.q_min, q0 - np.pi)
+    hi = np.where(np.isfinite(limits.q_max), limits.q_max, q0 + np.pi)
+    return lo, hi
+
+
 def sample_states(limits: JointLimits, template: SafetyState, n: int, rng) -> list[SafetyState]:
     """n states inside `limits`: positions uniform in the range (+-pi about the template's
     where a joint has none), velocities on the box's corners (three in four) or inside it; the
     rest of the state (unactuated dofs, time) is the template's."""
-    q0 = np.asarray(template.q, float)
-    span = np.where(np.isfinite(limits.q_min) & np.isfinite(limits.q_max), 0.0, np.pi)
-    lo = np.where(np.isfinite(limits.q_min), limits.q_min, q0 - span)
-    hi = np.where(np.isfinite(limits.q_max), limits.q_max, q0 + span)
-    k = q0.shape[0]
+    lo, hi = _position_box(limits, template)
+    k = lo.shape[0]
     out = []
     for i in range(n):
         q = rng.uniform(lo, hi)
@@ -94,7 +102,11 @@ def torque_consistent_accel(
     a = np.asarray(limits.a_max, float)
     rows, rhs = [], []
     unholdable, worst_joint, worst_excess = 0, -1, 0.0
-    for st in states:
+    scored: list[tuple[float, SafetyState]] = []
+
+    def add(st: SafetyState) -> float:
+        """Record the state's rows; its largest share of a torque headroom braking needs."""
+        nonlocal unholdable, worst_joint, worst_excess
         M, b = dynamics(st)
         room = np.minimum(limits.tau_max - b, b - limits.tau_min)
         if np.any(room < 0.0):
@@ -102,12 +114,34 @@ def torque_consistent_accel(
             j = int(np.argmin(room))
             if -room[j] > worst_excess:
                 worst_joint, worst_excess = j, float(-room[j])
-            continue
-        rows.append(np.abs(np.asarray(M)) * a[None, :])
+            return np.inf
+        need = np.abs(np.asarray(M)) * a[None, :]
+        rows.append(need)
         rhs.append(COVER * room)
+        with np.errstate(divide="ignore"):
+            return float(np.max(need.sum(axis=1) / room))
+
+    for st in states:
+        scored.append((add(st), st))
+    # the worst states are narrow regions of a many-dimensional box (the LWR4 outstretched with
+    # the box held): climb from the worst samples to the worst states near them
+    lo, hi = _position_box(limits, template)
+    evaluated = len(states)
+    finite = sorted((x for x in scored if np.isfinite(x[0])), key=lambda x: -x[0])[:REFINE]
+    for share, st in finite:
+        for i in range(CLIMB):
+            width = 0.1 * (1.0 - i / CLIMB) + 0.01
+            q = np.clip(st.q + rng.normal(0.0, width, st.q.shape) * (hi - lo), lo, hi)
+            flip = rng.random(st.v.shape) < 0.15
+            v = np.where(flip, -st.v, st.v)
+            trial = replace(st, q=q, v=v)
+            got = add(trial)
+            evaluated += 1
+            if np.isfinite(got) and got > share:
+                share, st = got, trial
     k = a.shape[0]
     if not rows:
-        return Capability(np.zeros(k), len(states), unholdable, worst_joint, worst_excess)
+        return Capability(np.zeros(k), evaluated, unholdable, worst_joint, worst_excess)
     G, h = np.vstack(rows), np.concatenate(rhs)
     with np.errstate(divide="ignore", invalid="ignore"):
         common = float(np.min(np.where(G.sum(axis=1) > 0, h / G.sum(axis=1), np.inf)))
@@ -124,7 +158,7 @@ def torque_consistent_accel(
             over = G @ scale - h
             if np.any(over > 0.0):
                 scale = np.full(k, common)
-    return Capability(scale, len(states), unholdable, worst_joint, worst_excess)
+    return Capability(scale, evaluated, unholdable, worst_joint, worst_excess)
 
 
 def grasped_state(state: SafetyState, template: SafetyState) -> SafetyState:
