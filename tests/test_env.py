@@ -418,3 +418,11 @@ def test_a_touch_inside_a_control_period_is_seen(monkeypatch):
     # the adversary touches the person; some touches are inside periods whose end shows none
     assert ends.sum() > 0 and np.sum(flags & ~ends) > 0, (ends.sum(), np.sum(flags & ~ends))
     assert np.array_equal(flags_n, ends), "without the substeps only the periods' ends are seen"
+
+
+def test_the_safety_state_before_the_first_reset_is_the_initial_one():
+    """The filter may read the env when it is built, before any reset: the measurements run
+    on the initial state's frames (they crashed the interpreter on uncomputed ones)."""
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing").unwrapped
+    state = env.safety_state()
+    assert state.hazards and all(np.isfinite(h.distance) and h.distance >= 0.0 for h in state.hazards)

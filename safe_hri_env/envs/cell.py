@@ -119,6 +119,10 @@ class CellEnv(MujocoEnv):
         self.measurements = Measurements(scene, scenario, self.limits, gravity_compensation)
         self.human_motion = human_mod.CROSSING if scenario.human == "crossing" else None
         self.payload_com = PAYLOAD_COM.copy()
+        # positions, frames and contacts of the initial state: the measurements (and so
+        # `safety_state`) read them, also before the first reset (MuJoCo's distance functions
+        # on the uncomputed frames crashed the interpreter)
+        mujoco.mj_forward(self.model, self.data)
 
     def _initialize_simulation(self):
         """MujocoEnv's, with the scene compiled by `scene.load_model` (the payload body)."""

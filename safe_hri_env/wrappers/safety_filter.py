@@ -298,7 +298,15 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     def _torque_consistent(self, provider) -> JointLimits:
         """The limits with the acceleration box the torques deliver (`filter.capability`)."""
         L = self.limits
-        cap = torque_consistent_accel(provider, L, self.interface.safety_state(), payload=self.model_payload)
+        d = self._base.data  # the state the env holds now: for the dofs the samples do not set
+        template = SafetyState(
+            q=d.qpos[self.qpos_adr].copy(),
+            v=d.qvel[self.dof_adr].copy(),
+            time=float(d.time),
+            qpos=d.qpos.copy(),
+            qvel=d.qvel.copy(),
+        )
+        cap = torque_consistent_accel(provider, L, template, payload=self.model_payload)
         self.capability = cap
         if cap.unholdable or np.min(cap.scale) < MIN_SCALE:
             short = (
