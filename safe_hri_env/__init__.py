@@ -93,3 +93,9 @@ register(
     vector_entry_point="safe_hri_env.vector:reach_vector_env",
     max_episode_steps=200,  # 2 s at the default frame_skip of 10
 )
+
+register(
+    id="SafeHRI-IiwaReach-v0",
+    entry_point="safe_hri_env.envs.iiwa:IiwaReachEnv",
+    max_episode_steps=1000,  # 5 s at the default 5 ms period
+)

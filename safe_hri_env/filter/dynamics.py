@@ -43,8 +43,12 @@ from safe_hri_env.robot.model import cube_inertia
 
 
 def implicit_damping(model: mujoco.MjModel) -> bool:
-    """True when MuJoCo integrates joint damping implicitly (Euler with eulerdamp on)."""
-    euler = int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_EULER)
+    """True when MuJoCo integrates joint damping implicitly: Euler with eulerdamp on, and the
+    implicit and implicitfast integrators (which take the damping into M + h D as well)."""
+    kind = int(model.opt.integrator)
+    if kind in (int(mujoco.mjtIntegrator.mjINT_IMPLICIT), int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)):
+        return True
+    euler = kind == int(mujoco.mjtIntegrator.mjINT_EULER)
     return euler and not (int(model.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP))
 
 
@@ -115,20 +119,27 @@ class MujocoDynamics:
         substeps: int = 1,
         gear: np.ndarray | None = None,
         c: float = 0.5,
+        actuators=None,
     ):
         self.model = model
+        #: the actuators the torque drives, in the torque's order (the others' controls are 0
+        #: in the rollouts)
+        self.actuators = np.arange(model.nu) if actuators is None else np.asarray(actuators, dtype=int)
         self.data = mujoco.MjData(model)
         self._roll = mujoco.MjData(model)
         self._gear = np.ones(len(dofs)) if gear is None else np.asarray(gear, float)
         self._c = float(c)
-        hi = np.where(model.actuator_ctrllimited, model.actuator_ctrlrange[:, 1], np.inf) * self._gear
-        lo = np.where(model.actuator_ctrllimited, model.actuator_ctrlrange[:, 0], -np.inf) * self._gear
+        acts = self.actuators
+        hi = np.where(model.actuator_ctrllimited[acts], model.actuator_ctrlrange[acts, 1], np.inf) * self._gear
+        lo = np.where(model.actuator_ctrllimited[acts], model.actuator_ctrlrange[acts, 0], -np.inf) * self._gear
         self._tau_hi = np.maximum(hi, lo)
-        rk4 = int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4)
+        # one semi-implicit Euler step is the frozen model exactly; RK4's stages and the implicit
+        # integrators' velocity derivatives (Coriolis, actuator and passive forces) are not
+        not_euler = int(model.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_EULER)
         moved = moved_bodies(model, dofs)
         # anchoring only where the arm can never touch anything: through contacts it was
         # measured worse than the frozen model (Pusher-v5: 0.019 rad past the range against 0)
-        self._anchor = (int(substeps) > 1 or rk4) and not can_touch(model, moved)
+        self._anchor = (int(substeps) > 1 or not_euler) and not can_touch(model, moved)
         self.dofs, self.qpos_adr = np.asarray(dofs), np.asarray(qpos_adr)
         self._full = np.zeros((model.nv, model.nv))
         self._damping = model.dof_damping[self.dofs].copy()
@@ -202,7 +213,8 @@ class MujocoDynamics:
         r.qpos[:], r.qvel[:], r.time = src.qpos, src.qvel, 0.0
         if m.na:
             r.act[:] = 0.0
-        r.ctrl[:] = np.asarray(tau, float) / self._gear
+        r.ctrl[:] = 0.0
+        r.ctrl[self.actuators] = np.asarray(tau, float) / self._gear
         flags = m.opt.disableflags
         m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         try:

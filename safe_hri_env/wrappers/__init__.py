@@ -1,7 +1,7 @@
 """Gymnasium glue: the SafetyFilter, SafetyMetrics and NormalizedTorque wrappers, the adapter
 for other MuJoCo envs, sensor models, the safety-gymnasium step convention."""
 
-from safe_hri_env.wrappers.adapter import MujocoAdapter
+from safe_hri_env.wrappers.adapter import MujocoAdapter, MujocoSimulation, Simulation
 from safe_hri_env.wrappers.normalized_torque import NormalizedTorque
 from safe_hri_env.wrappers.safety_filter import SafetyFilter, find_safety_filter
 from safe_hri_env.wrappers.safety_gymnasium import FromSafetyGymnasium, ToSafetyGymnasium
@@ -12,9 +12,11 @@ __all__ = [
     "DistanceNoise",
     "FromSafetyGymnasium",
     "MujocoAdapter",
+    "MujocoSimulation",
     "NormalizedTorque",
     "SafetyFilter",
     "SafetyMetrics",
+    "Simulation",
     "ToSafetyGymnasium",
     "find_safety_filter",
 ]

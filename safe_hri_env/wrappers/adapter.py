@@ -5,9 +5,20 @@ actuated joints and their gears come from the model's actuators, the state from 
 There is no robot model (the filter then uses MuJoCo's own dynamics), no hazards and no
 task, so only the joint limits can be filtered. `SafetyState.touching` says whether a body the
 actuated joints move is in contact (the filter then models the period with the contact).
+
+Envs that are not Gymnasium `MujocoEnv`s (dm_control- or robosuite-style: the simulation sits
+in `env.physics` or `env.sim`, the control period is theirs) hand the filter a
+`MujocoSimulation`: the live `model` and `data`, the physics steps per env step
+(`frame_skip`) and, if the action drives only some of the model's actuators, which ones
+(`actuators`, in action order). `Simulation` is a ready record of them; a class with
+properties serves an env that replaces its `MjData` on reset (docs/api.md has a worked example).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import mujoco
 import numpy as np
@@ -29,20 +40,107 @@ def _actuator_kind(m: mujoco.MjModel, i: int) -> str:
     return "position servo" if kp > 0 else "velocity servo" if kv > 0 else "general actuator with an affine bias"
 
 
+@runtime_checkable
+class MujocoSimulation(Protocol):
+    """What the filter reads of an env's MuJoCo simulation (module doc).
+
+    model, data: the live `mujoco.MjModel` / `mujoco.MjData` the env steps; frame_skip: physics
+    steps per env step, the control held over them; actuators: the actuators the action's
+    entries drive, in order (None: all of the model's, in the model's order)."""
+
+    @property
+    def model(self) -> mujoco.MjModel: ...
+
+    @property
+    def data(self) -> mujoco.MjData: ...
+
+    @property
+    def frame_skip(self) -> int: ...
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """A `MujocoSimulation` record: `SafetyFilter(env, simulation=Simulation(model, data, 5))`.
+
+    mjcf: the model's file, for `dynamics="pinocchio"` (optional)."""
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    frame_skip: int = 1
+    actuators: Sequence[int] | None = None
+    mjcf: str | None = None
+
+
+class SimulationView:
+    """The filter's view of a simulation: `model`, `data`, `frame_skip`, `dt` [s] (the control
+    period), `actuators`, `fullpath`, read through from a `MujocoSimulation` or a `MujocoEnv`."""
+
+    def __init__(self, source):
+        missing = [k for k in ("model", "data", "frame_skip") if not hasattr(source, k)]
+        if missing:
+            raise TypeError(
+                f"simulation= must give the live MuJoCo model, data and frame_skip (a MujocoSimulation, e.g. "
+                f"safe_hri_env.wrappers.Simulation); {type(source).__name__} has no {', '.join(missing)}"
+            )
+        if not isinstance(source.model, mujoco.MjModel) or not isinstance(source.data, mujoco.MjData):
+            raise TypeError(
+                f"simulation.model and .data must be mujoco.MjModel and mujoco.MjData, got "
+                f"{type(source.model).__name__} and {type(source.data).__name__} (dm_control: physics.model.ptr, "
+                "physics.data.ptr; robosuite: sim.model._model, sim.data._data)"
+            )
+        fs = source.frame_skip
+        if isinstance(fs, bool) or not isinstance(fs, (int, np.integer)) or fs < 1:
+            raise ValueError(f"simulation.frame_skip must be an integer >= 1, got {fs!r}")
+        self.source = source
+        nu = source.model.nu
+        act = getattr(source, "actuators", None)
+        if act is not None:
+            act = tuple(int(i) for i in act)
+            bad = [i for i in act if not 0 <= i < nu]
+            if bad or len(set(act)) != len(act):
+                raise ValueError(f"simulation.actuators must be distinct indices below {nu}, got {list(act)}")
+        self.actuators = act
+        self.fullpath = getattr(source, "mjcf", None) or getattr(source, "fullpath", None)
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self.source.model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        return self.source.data
+
+    @property
+    def frame_skip(self) -> int:
+        return int(self.source.frame_skip)
+
+    @property
+    def dt(self) -> float:
+        return float(self.source.model.opt.timestep) * self.frame_skip
+
+
 class MujocoAdapter:
     """Implements `safety_spec()` / `safety_state()` from an env's `model` and `data`.
 
     Args:
-        env: the unwrapped env, with MuJoCo `model` and `data` attributes.
+        env: the unwrapped env, with MuJoCo `model` and `data` attributes (a `MujocoEnv` or a
+            `SimulationView`); its `actuators` (if any) are the ones the action drives.
     """
 
     def __init__(self, env):
         if not (hasattr(env, "model") and hasattr(env, "data")):
-            raise TypeError(f"SafetyFilter needs a MuJoCo env (model, data), got {type(env).__name__}")
+            raise TypeError(
+                f"SafetyFilter needs a MuJoCo env (model, data), got {type(env).__name__}: for an env that keeps "
+                "its simulation elsewhere (dm_control, robosuite), pass simulation=Simulation(model, data, "
+                "frame_skip)"
+            )
         m = env.model
-        if np.any(m.actuator_trntype != int(mujoco.mjtTrn.mjTRN_JOINT)):
+        act = getattr(env, "actuators", None)
+        self.actuators = tuple(range(m.nu)) if act is None else tuple(act)
+        idx = np.array(self.actuators, dtype=int)
+        if np.any(m.actuator_trntype[idx] != int(mujoco.mjtTrn.mjTRN_JOINT)):
             raise TypeError("SafetyFilter supports joint actuators only")
-        for i in range(m.nu):
+        for i in self.actuators:
             kind = _actuator_kind(m, i)
             if kind != "motor":
                 raise TypeError(
@@ -50,7 +148,7 @@ class MujocoAdapter:
                     "would be misread as torque limits); SafetyFilter supports force actuators (motors) only"
                 )
         self.env = env
-        self.joint_names = tuple(m.joint(j).name for j in m.actuator_trnid[:, 0])
+        self.joint_names = tuple(m.joint(j).name for j in m.actuator_trnid[idx, 0])
         jids = [m.joint(j).id for j in self.joint_names]
         self.qpos_adr = np.array([m.jnt_qposadr[j] for j in jids])
         self.dof_adr = np.array([m.jnt_dofadr[j] for j in jids])
@@ -59,7 +157,9 @@ class MujocoAdapter:
     def safety_spec(self) -> SafetySpec:
         m = self.env.model
         return SafetySpec(
-            joint_names=self.joint_names, gear=m.actuator_gear[:, 0].copy(), mjcf=getattr(self.env, "fullpath", None)
+            joint_names=self.joint_names,
+            gear=m.actuator_gear[list(self.actuators), 0].copy(),
+            mjcf=getattr(self.env, "fullpath", None),
         )
 
     def safety_state(self) -> SafetyState:

@@ -28,7 +28,7 @@ from safe_hri_env.filter.contact import ContactModel
 from safe_hri_env.filter.dynamics import can_touch, moved_bodies
 from safe_hri_env.interface import SafetyInterface, SafetySpec, SafetyState, simulator_stamp
 from safe_hri_env.robot.limits import JointLimits
-from safe_hri_env.wrappers.adapter import MujocoAdapter
+from safe_hri_env.wrappers.adapter import MujocoAdapter, SimulationView
 
 logger = logging.getLogger(__name__)
 
@@ -97,6 +97,10 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             of the scene and its slope in the torque). "auto": on the envs that hand the filter
             their world (SafeHRI), where it was measured to help, off on other MuJoCo envs
             (Pusher-v5's 50 ms period: 7 mrad past a range it otherwise keeps); True or False.
+        simulation: for an env that is not a Gymnasium `MujocoEnv` (its simulation in
+            `env.physics`, `env.sim`, ...): a `wrappers.MujocoSimulation` giving the live model,
+            data, physics steps per env step and the actuators the action drives
+            (`wrappers.Simulation(model, data, frame_skip, actuators)`); None: `env.unwrapped`.
         torque_consistent: lower the acceleration limits the viability kernel brakes with to
             what the torque limits deliver at every state inside the limits
             (`filter.capability`), with a warning that gives the new figures; a kernel that
@@ -125,13 +129,15 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         period_model: str = "anchored",
         contact_model="auto",
         torque_consistent="auto",
+        simulation=None,
     ):
         # fmt: off
         gym.utils.RecordConstructorArgs.__init__(
             self, constraints=constraints, limits=limits, solver=solver, dynamics=dynamics, v_max=v_max,
             a_max=a_max, j_max=j_max, position_margin=position_margin, velocity_margin=velocity_margin,
             on_invalid=on_invalid, model_payload=model_payload, sensor=sensor, obstacles=obstacles,
-            period_model=period_model, contact_model=contact_model, torque_consistent=torque_consistent)
+            period_model=period_model, contact_model=contact_model, torque_consistent=torque_consistent,
+            simulation=simulation)
         # fmt: on
         gym.ActionWrapper.__init__(self, env)
         if not isinstance(env.action_space, gym.spaces.Box):
@@ -143,9 +149,11 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(f"period_model must be 'anchored' or 'frozen', got {period_model!r}")
         if dynamics not in ("auto", "pinocchio", "mujoco"):
             raise ValueError(f"dynamics must be 'auto', 'pinocchio' or 'mujoco', got {dynamics!r}")
+        _check_action_space(env, env.unwrapped)
         base: Any = env.unwrapped  # a MuJoCo env: model, data, dt, frame_skip
+        if simulation is not None:  # an env that keeps its simulation elsewhere (dm_control, robosuite)
+            base = SimulationView(simulation)
         self._base = base
-        _check_action_space(env, base)
         self.interface = base if isinstance(base, SafetyInterface) else MujocoAdapter(base)
         spec = self.interface.safety_spec()
         self.safety_spec, self.on_invalid, self.sensor = spec, on_invalid, sensor
@@ -169,7 +177,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             contact_model = self.interface is base and spec.actuators is not None
         contact = None
         if contact_model and can_touch(base.model, moved_bodies(base.model, self.dof_adr)):
-            actuators = list(spec.actuators if spec.actuators is not None else range(base.model.nu))
+            actuators = list(spec.actuators if spec.actuators is not None else self._actuators(base.model))
             if len(actuators) != len(self.dof_adr):
                 raise ValueError(
                     f"contact_model=True needs the env's actuators the action drives: {len(actuators)} "
@@ -274,7 +282,10 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             jids = [m.joint(j).id for j in self.joint_names]
             rng = np.array([m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf) for j in jids])
             ctrl = np.array(
-                [m.actuator_ctrlrange[i] if m.actuator_ctrllimited[i] else (-np.inf, np.inf) for i in range(m.nu)]
+                [
+                    m.actuator_ctrlrange[i] if m.actuator_ctrllimited[i] else (-np.inf, np.inf)
+                    for i in self._actuators(m)
+                ]
             )
             t1, t2 = ctrl[:, 0] * self.gear, ctrl[:, 1] * self.gear
 
@@ -294,6 +305,12 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if limits.n != n:
             raise ValueError(f"limits have {limits.n} joints, the env actuates {n}")
         return limits.scaled(margin, v_margin) if (margin or v_margin) else limits
+
+    def _actuators(self, m: mujoco.MjModel) -> list[int]:
+        """The actuators the action's entries drive, in action order."""
+        if self.safety_spec.actuators is not None:
+            return list(self.safety_spec.actuators)
+        return list(getattr(self.interface, "actuators", range(m.nu)))
 
     def _torque_consistent(self, provider) -> JointLimits:
         """The limits with the acceleration box the torques deliver (`filter.capability`)."""
@@ -346,6 +363,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
                 substeps=base.frame_skip,
                 gear=self.gear,
                 c=discrete_c(m, base.frame_skip),
+                actuators=self._actuators(m),
             )
         kwargs = dict(
             mj_model=m,
