@@ -88,6 +88,9 @@ def test_constraints_that_cannot_act_are_refused_or_warned():
 
 
 def test_position_servos_are_not_read_as_torque_motors():
+    """A position servo's ctrlrange is a range of positions: it maps to torque as kp (ctrl - q),
+    so the torque per unit control is kp and its constant torque limits are its force range
+    (none here), not the control range (tests/test_servo_actuators.py proves the map)."""
     xml = """<mujoco><worldbody><body><joint name="j" type="hinge" range="-1 1"/>
     <geom type="capsule" size="0.05 0.2"/></body></worldbody>
     <actuator><position joint="j" kp="50" ctrlrange="-1 1"/></actuator></mujoco>"""
@@ -97,8 +100,11 @@ def test_position_servos_are_not_read_as_torque_motors():
         model = mujoco.MjModel.from_xml_string(xml)
         data = mujoco.MjData(model)
 
-    with pytest.raises(TypeError, match="position servo"):
-        MujocoAdapter(Env())
+    adapter = MujocoAdapter(Env())
+    assert adapter.safety_spec().gear.tolist() == [50.0]
+    lo, hi = adapter.torque_limits()
+    assert lo.tolist() == [-np.inf] and hi.tolist() == [np.inf]
+    np.testing.assert_allclose(adapter.bias_torque(np.array([0.4]), np.array([0.0])), [-20.0])
 
 
 def test_starting_outside_the_limits_is_said():

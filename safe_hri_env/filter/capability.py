@@ -87,14 +87,22 @@ def sample_states(limits: JointLimits, template: SafetyState, n: int, rng) -> li
 
 
 def torque_consistent_accel(
-    dynamics, limits: JointLimits, template: SafetyState, samples: int = SAMPLES, seed: int = 0, payload: bool = False
+    dynamics,
+    limits: JointLimits,
+    template: SafetyState,
+    samples: int = SAMPLES,
+    seed: int = 0,
+    payload: bool = False,
+    box=None,
 ) -> Capability:
     """Per-joint scales of the acceleration limits that the torque limits deliver at the
     sampled states inside `limits` (module doc).
 
     dynamics: a provider of the filter (`MujocoDynamics`, `PinocchioDynamics`) giving the
     frozen period model (M, b) of a `SafetyState`; template: a state of the env, for what the
-    samples do not set (the unactuated dofs, time); payload: sample with the held object too."""
+    samples do not set (the unactuated dofs, time); payload: sample with the held object too;
+    box: the torque box [N m] at a state, (lo, hi) = box(state), where it moves with the state
+    (servos: their bias shifts the control range); default: the limits' torque range."""
     rng = np.random.default_rng(seed)
     states = sample_states(limits, template, samples, rng)
     if payload:
@@ -108,7 +116,8 @@ def torque_consistent_accel(
         """Record the state's rows; its largest share of a torque headroom braking needs."""
         nonlocal unholdable, worst_joint, worst_excess
         M, b = dynamics(st)
-        room = np.minimum(limits.tau_max - b, b - limits.tau_min)
+        lo, hi = (limits.tau_min, limits.tau_max) if box is None else box(st)
+        room = np.minimum(hi - b, b - lo)
         if np.any(room < 0.0):
             unholdable += 1
             j = int(np.argmin(room))
@@ -125,13 +134,13 @@ def torque_consistent_accel(
         scored.append((add(st), st))
     # the worst states are narrow regions of a many-dimensional box (the LWR4 outstretched with
     # the box held): climb from the worst samples to the worst states near them
-    lo, hi = _position_box(limits, template)
+    q_lo, q_hi = _position_box(limits, template)
     evaluated = len(states)
     finite = sorted((x for x in scored if np.isfinite(x[0])), key=lambda x: -x[0])[:REFINE]
     for share, st in finite:
         for i in range(CLIMB):
             width = 0.1 * (1.0 - i / CLIMB) + 0.01
-            q = np.clip(st.q + rng.normal(0.0, width, st.q.shape) * (hi - lo), lo, hi)
+            q = np.clip(st.q + rng.normal(0.0, width, st.q.shape) * (q_hi - q_lo), q_lo, q_hi)
             flip = rng.random(st.v.shape) < 0.15
             v = np.where(flip, -st.v, st.v)
             trial = replace(st, q=q, v=v)

@@ -130,9 +130,16 @@ class MujocoDynamics:
         self._gear = np.ones(len(dofs)) if gear is None else np.asarray(gear, float)
         self._c = float(c)
         acts = self.actuators
+        # the control range as the action's part of the torque (gear x gain: `_gear`)
         hi = np.where(model.actuator_ctrllimited[acts], model.actuator_ctrlrange[acts, 1], np.inf) * self._gear
         lo = np.where(model.actuator_ctrllimited[acts], model.actuator_ctrlrange[acts, 0], -np.inf) * self._gear
-        self._tau_hi = np.maximum(hi, lo)
+        self._tau_hi, self._tau_lo = np.maximum(hi, lo), np.minimum(hi, lo)
+        # where MuJoCo clamps the actuator force: the joint torque range x the transmission gear
+        tg = model.actuator_gear[acts, 0]
+        f = np.where(model.actuator_forcelimited[acts, None], model.actuator_forcerange[acts], [-np.inf, np.inf])
+        with np.errstate(invalid="ignore"):
+            f = np.sort(f * tg[:, None], axis=1)
+        self._force_lo, self._force_hi = f[:, 0], f[:, 1]
         # one semi-implicit Euler step is the frozen model exactly; RK4's stages and the implicit
         # integrators' velocity derivatives (Coriolis, actuator and passive forces) are not
         not_euler = int(model.opt.integrator) != int(mujoco.mjtIntegrator.mjINT_EULER)
@@ -183,11 +190,18 @@ class MujocoDynamics:
         # anchored (arms that cannot touch anything): slope and offset from rollouts of MuJoCo
         # itself (its integrator, substeps, damping, RK4), exact for tau_nom
         tau_nom = np.asarray(tau_nom, float)
-        a_nom, self.drift = self._rollout(state, tau_nom)
         # the slope of the period's mean acceleration in the torque, by forward differences of
-        # the same rollout (the frozen M_eff misses what moves inside the period)
+        # the same rollout (the frozen M_eff misses what moves inside the period), anchored
+        # where MuJoCo applies the torque unclamped (inside the control range, shifted by a
+        # servo's bias, and the force range): a clamped anchor has no slope
         eps = FD_STEP * np.maximum(1.0, np.abs(tau_nom))
-        eps = np.where(tau_nom + eps > self._tau_hi, -eps, eps)  # stay inside ctrlrange (clamped)
+        off = 0.0 if state.bias_offset is None else state.bias_offset
+        lo = np.maximum(self._tau_lo + off, self._force_lo)
+        hi = np.minimum(self._tau_hi + off, self._force_hi)
+        room = hi - lo > 2.0 * eps
+        tau_nom = np.where(room, np.clip(tau_nom, lo + eps, hi - eps), tau_nom)
+        eps = np.where(tau_nom + eps > hi, -eps, eps)
+        a_nom, self.drift = self._rollout(state, tau_nom)
         J = np.empty((len(self.dofs), len(self.dofs)))
         for k in range(len(self.dofs)):
             t = tau_nom.copy()
@@ -214,7 +228,9 @@ class MujocoDynamics:
         if m.na:
             r.act[:] = 0.0
         r.ctrl[:] = 0.0
-        r.ctrl[self.actuators] = np.asarray(tau, float) / self._gear
+        # the action's part of the torque (servos and affine actuators add their bias themselves)
+        own = np.asarray(tau, float) if state.bias_offset is None else np.asarray(tau, float) - state.bias_offset
+        r.ctrl[self.actuators] = own / self._gear
         flags = m.opt.disableflags
         m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         try:

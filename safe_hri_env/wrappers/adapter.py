@@ -2,6 +2,10 @@
 
 For envs that do not implement the protocol themselves (Gymnasium's MuJoCo envs, ...): the
 actuated joints and their gears come from the model's actuators, the state from the data.
+Motors, position and velocity servos and general actuators with a fixed gain and an affine
+bias are mapped from control to joint force: torque = gear (gain ctrl + b0 + b1 gear q +
+b2 gear v), the action's part `gear gain ctrl`, the bias the state's `bias_offset`; others
+(activation dynamics, muscles, state-dependent gains) are refused.
 There is no robot model (the filter then uses MuJoCo's own dynamics), no hazards and no
 task, so only the joint limits can be filtered. `SafetyState.touching` says whether a body the
 actuated joints move is in contact (the filter then models the period with the contact).
@@ -28,12 +32,14 @@ from safe_hri_env.interface import SafetySpec, SafetyState
 
 
 def _actuator_kind(m: mujoco.MjModel, i: int) -> str:
-    """ "motor" (force = gain x control: fixed gain, no bias, no activation dynamics) or what
-    else the actuator is (position/velocity servo, general affine, with dynamics)."""
+    """ "motor" (force = gain x control: fixed gain, no bias, no activation dynamics), the
+    affine kinds (position / velocity servo, general affine bias) or what else it is."""
     if int(m.actuator_dyntype[i]) != int(mujoco.mjtDyn.mjDYN_NONE):
         return "actuator with activation dynamics"
     if int(m.actuator_gaintype[i]) != int(mujoco.mjtGain.mjGAIN_FIXED):
         return "actuator with a state-dependent gain"
+    if int(m.actuator_biastype[i]) not in (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)):
+        return "actuator with a non-affine bias"
     if int(m.actuator_biastype[i]) == int(mujoco.mjtBias.mjBIAS_NONE) or not np.any(m.actuator_biasprm[i, :3]):
         return "motor"
     kp, kv = -m.actuator_biasprm[i, 1], -m.actuator_biasprm[i, 2]
@@ -119,6 +125,10 @@ class SimulationView:
         return float(self.source.model.opt.timestep) * self.frame_skip
 
 
+#: the actuators whose control maps affinely, with a fixed gain, to a joint force
+SUPPORTED = ("motor", "position servo", "velocity servo", "general actuator with an affine bias")
+
+
 class MujocoAdapter:
     """Implements `safety_spec()` / `safety_state()` from an env's `model` and `data`.
 
@@ -142,11 +152,20 @@ class MujocoAdapter:
             raise TypeError("SafetyFilter supports joint actuators only")
         for i in self.actuators:
             kind = _actuator_kind(m, i)
-            if kind != "motor":
+            if kind not in SUPPORTED:
                 raise TypeError(
-                    f"actuator {m.actuator(i).name or i} is a {kind}: its control is not a joint force (ctrlrange "
-                    "would be misread as torque limits); SafetyFilter supports force actuators (motors) only"
+                    f"actuator {m.actuator(i).name or i} is an {kind}: its control is not an affine map to a joint "
+                    f"force; SafetyFilter supports {', '.join(SUPPORTED)}"
                 )
+            if m.actuator_gainprm[i, 0] == 0.0 or m.actuator_gear[i, 0] == 0.0:
+                raise TypeError(f"actuator {m.actuator(i).name or i} has gain or gear 0: its control moves nothing")
+        affine = m.actuator_biastype[idx] == int(mujoco.mjtBias.mjBIAS_AFFINE)
+        #: per actuator: transmission gear, gain (force per unit control), affine bias [b0, b1, b2]
+        #: (force = gain ctrl + b0 + b1 length + b2 velocity; length = gear q for a joint)
+        self.gear = m.actuator_gear[idx, 0].copy()
+        self.gain = m.actuator_gainprm[idx, 0].copy()
+        self.bias = np.where(affine[:, None], m.actuator_biasprm[idx, :3], 0.0)
+        self.biased = bool(np.any(self.bias))
         self.env = env
         self.joint_names = tuple(m.joint(j).name for j in m.actuator_trnid[idx, 0])
         jids = [m.joint(j).id for j in self.joint_names]
@@ -155,22 +174,50 @@ class MujocoAdapter:
         self._moved_geom = moved_bodies(m, self.dof_adr)[m.geom_bodyid]  # geoms the actuated joints move
 
     def safety_spec(self) -> SafetySpec:
-        m = self.env.model
+        """The action's joint torque per unit control is gear x gain (a servo's or general
+        actuator's bias is the state's `bias_offset`)."""
         return SafetySpec(
             joint_names=self.joint_names,
-            gear=m.actuator_gear[list(self.actuators), 0].copy(),
+            gear=self.gear * self.gain,
             mjcf=getattr(self.env, "fullpath", None),
         )
 
+    def bias_torque(self, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
+        """The joint torque [N m] the actuators' affine bias adds at (q, v), whatever the
+        control: gear (b0 + b1 gear q + b2 gear v) (a position servo's -kp q, a velocity
+        servo's -kv v); None for plain force actuators."""
+        if not self.biased:
+            return None
+        b = self.bias
+        return self.gear * (b[:, 0] + b[:, 1] * self.gear * q + b[:, 2] * self.gear * v)
+
+    def torque_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Constant joint-torque limits [N m]: for force actuators the control range x gear x
+        gain, for biased ones none (their control range gives a box that moves with the state:
+        the filter adds `bias_offset` to it every step); both within the force range x gear
+        where MuJoCo clamps the force."""
+        m, idx = self.env.model, list(self.actuators)
+        ctrl = np.where(m.actuator_ctrllimited[idx, None], m.actuator_ctrlrange[idx], [-np.inf, np.inf])
+        k = (self.gear * self.gain)[:, None]
+        with np.errstate(invalid="ignore"):  # inf x gain
+            t = np.sort(ctrl * k, axis=1)
+        biased = np.any(self.bias != 0.0, axis=1)
+        t[biased] = [-np.inf, np.inf]
+        force = np.where(m.actuator_forcelimited[idx, None], m.actuator_forcerange[idx], [-np.inf, np.inf])
+        f = np.sort(force * self.gear[:, None], axis=1)
+        return np.maximum(t[:, 0], f[:, 0]), np.minimum(t[:, 1], f[:, 1])
+
     def safety_state(self) -> SafetyState:
         d = self.env.data
+        q, v = d.qpos[self.qpos_adr].copy(), d.qvel[self.dof_adr].copy()
         return SafetyState(
-            q=d.qpos[self.qpos_adr].copy(),
-            v=d.qvel[self.dof_adr].copy(),
+            q=q,
+            v=v,
             time=float(d.time),
             qpos=d.qpos.copy(),
             qvel=d.qvel.copy(),
             touching=self.touching(),
+            bias_offset=self.bias_torque(q, v),
         )
 
     def touching(self) -> bool:

@@ -281,13 +281,17 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
                 )
             jids = [m.joint(j).id for j in self.joint_names]
             rng = np.array([m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf) for j in jids])
-            ctrl = np.array(
-                [
-                    m.actuator_ctrlrange[i] if m.actuator_ctrllimited[i] else (-np.inf, np.inf)
-                    for i in self._actuators(m)
-                ]
-            )
-            t1, t2 = ctrl[:, 0] * self.gear, ctrl[:, 1] * self.gear
+            if isinstance(self.interface, MujocoAdapter):  # motors, servos, affine actuators
+                t_lo, t_hi = self.interface.torque_limits()
+            else:
+                ctrl = np.array(
+                    [
+                        m.actuator_ctrlrange[i] if m.actuator_ctrllimited[i] else (-np.inf, np.inf)
+                        for i in self._actuators(m)
+                    ]
+                )
+                t1, t2 = ctrl[:, 0] * self.gear, ctrl[:, 1] * self.gear
+                t_lo, t_hi = np.minimum(t1, t2), np.maximum(t1, t2)
 
             vm, am, jm = given["v_max"], given["a_max"], given["j_max"]
             limits = JointLimits(
@@ -299,8 +303,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
                 am,
                 -jm,
                 jm,
-                np.minimum(t1, t2),
-                np.maximum(t1, t2),
+                t_lo,
+                t_hi,
             )
         if limits.n != n:
             raise ValueError(f"limits have {limits.n} joints, the env actuates {n}")
@@ -323,7 +327,18 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             qpos=d.qpos.copy(),
             qvel=d.qvel.copy(),
         )
-        cap = torque_consistent_accel(provider, L, template, payload=self.model_payload)
+        box = None
+        if isinstance(self.interface, MujocoAdapter) and self.interface.biased:
+            # servos: the control range gives a torque box their bias moves with the state
+            adapter = self.interface
+            t1, t2 = self._box.low * self.gear, self._box.high * self.gear
+            c_lo, c_hi = np.minimum(t1, t2), np.maximum(t1, t2)
+
+            def box(st: SafetyState):
+                off = adapter.bias_torque(st.q, st.v)
+                return np.maximum(L.tau_min, c_lo + off), np.minimum(L.tau_max, c_hi + off)
+
+        cap = torque_consistent_accel(provider, L, template, payload=self.model_payload, box=box)
         self.capability = cap
         if cap.unholdable or np.min(cap.scale) < MIN_SCALE:
             short = (
