@@ -70,7 +70,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         position_margin: shrink the position range by this much [rad] at both ends, to
             absorb model error. "auto": `PERIOD_MARGIN` when the env holds the torque over
             several physics steps (frame_skip > 1), where the period model leaves up to
-            0.3 mrad (docs/results.md), or when an env's payload is modelled (placing it
+            0.3 mrad (docs/results.md), when the integrator is not semi-implicit Euler (RK4,
+            implicit: the period is anchored on a linearised rollout), or when an env's payload is modelled (placing it
             presses it on a station: a contact outside the model), else 0.
         velocity_margin: shrink the velocity range by this much [rad/s] at both ends;
             "auto" as for position_margin.
@@ -159,7 +160,9 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.safety_spec, self.on_invalid, self.sensor = spec, on_invalid, sensor
         self.model_payload = model_payload and spec.payload is not None
         self._setup_joints(base.model, spec)
-        auto = PERIOD_MARGIN if int(base.frame_skip) > 1 or self.model_payload else 0.0
+        # the period model is exact for one semi-implicit Euler step of the bare model only
+        euler = int(base.model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_EULER)
+        auto = PERIOD_MARGIN if int(base.frame_skip) > 1 or not euler or self.model_payload else 0.0
         position_margin, velocity_margin = (
             auto if isinstance(m, str) and m == "auto" else _margin(name, m)
             for name, m in (("position_margin", position_margin), ("velocity_margin", velocity_margin))
