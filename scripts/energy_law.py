@@ -1,7 +1,8 @@
 """Does the arm keep the kinetic-energy law it is asked for? Fixed K against the viability-aware law.
 
     python scripts/energy_law.py [--seconds 10] [--ks 50 10] [--frame-skips 1 10] \
-        [--scenarios human_crossing:11 human_random:0 human_random:1 human_random:2]
+        [--scenarios human_crossing:11 human_random:0 human_random:1 human_random:2] \
+        [--laws fixed aware aware-period]
 
 The thesis controller (`CartesianTracking`) in SafeHRI-PickPlace-v0 through
 `SafetyFilter(env, constraints=[KineticEnergyLimit(e_safe=0.05, k=K, d_safe=0.1, d_max=0.3)])`,
@@ -28,8 +29,10 @@ from safe_hri_env.evaluation import run
 OVER = 1e-6  # [J] a step is over the law by more than this
 
 
-def measure(scenario: str, seed: int, k: float, frame_skip: int, aware: bool, seconds: float) -> dict:
-    ke = KineticEnergyLimit(e_safe=0.05, k=k, d_safe=0.10, d_max=0.30, viability_aware=aware)
+def measure(
+    scenario: str, seed: int, k: float, frame_skip: int, aware: bool, seconds: float, motion: str = "braking"
+) -> dict:
+    ke = KineticEnergyLimit(e_safe=0.05, k=k, d_safe=0.10, d_max=0.30, viability_aware=aware, obstacle_motion=motion)
     env = SafetyFilter(
         gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=frame_skip, max_episode_steps=10**7),
         constraints=[ke],
@@ -49,9 +52,18 @@ def measure(scenario: str, seed: int, k: float, frame_skip: int, aware: bool, se
     wall = time.perf_counter() - t0
     zone = series["distance"] <= ke.d_max
     excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
+    # contact onsets: the larger energy of the step before and the step of contact
+    touch = np.asarray(series["force_human"]) > 0.0
+    onset = np.flatnonzero(touch & ~np.concatenate([[False], touch[:-1]]))
+    robot_ke, rel_ke = np.asarray(series["ke_toward_human"]), np.asarray(series["ke_relative_human"])
+    at = [max(robot_ke[i], robot_ke[i - 1] if i else -np.inf) for i in onset]
+    at_rel = [max(rel_ke[i], rel_ke[i - 1] if i else -np.inf) for i in onset]
     return {
         "over": int(np.sum(excess > OVER)),
         "worst": float(max(excess.max(initial=0.0), 0.0)),
+        "contacts": len(onset),
+        "contact_ke": max(at, default=0.0),
+        "contact_rel": max(at_rel, default=0.0),
         "relaxed": summary["filter_relaxed"],
         "fallback": summary["filter_fallback"],
         "per_min": summary["placements"] * 60.0 / seconds,
@@ -68,22 +80,32 @@ def main():
     ap.add_argument(
         "--scenarios", nargs="+", default=["human_crossing:11", "human_random:0", "human_random:1", "human_random:2"]
     )
+    ap.add_argument(
+        "--laws",
+        nargs="+",
+        default=["fixed", "aware"],
+        choices=["fixed", "aware", "aware-period"],
+        help="fixed K; viability-aware (the person's approach over the braking, the default); "
+        "viability-aware with only the period's approach",
+    )
     args = ap.parse_args()
     print(
         "| scenario:seed | K [N] | frame_skip | law | steps over the requested law | worst excess [J] "
-        "| relaxed / fallback | placements/min | smallest K used [N] |"
+        "| contacts: n, max robot KE / relative energy [J] | relaxed / fallback | placements/min | smallest K used [N] |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    names = {"fixed": "fixed K", "aware": "viability-aware", "aware-period": "viability-aware, period only"}
     for item in args.scenarios:
         scenario, seed = item.split(":")
         for k in args.ks:
             for fs in args.frame_skips:
-                for aware in (False, True):
-                    r = measure(scenario, int(seed), k, fs, aware, args.seconds)
+                for law in args.laws:
+                    motion = "period" if law == "aware-period" else "braking"
+                    r = measure(scenario, int(seed), k, fs, law != "fixed", args.seconds, motion)
                     print(
-                        f"| {item} | {k:g} | {fs} | {'viability-aware' if aware else 'fixed K'} | {r['over']} "
-                        f"| {r['worst']:.3g} | {r['relaxed']} / {r['fallback']} | {r['per_min']:.1f} "
-                        f"| {r['k_min']:.3g} |",
+                        f"| {item} | {k:g} | {fs} | {names[law]} | {r['over']} | {r['worst']:.3g} "
+                        f"| {r['contacts']}, {r['contact_ke']:.3g} / {r['contact_rel']:.3g} "
+                        f"| {r['relaxed']} / {r['fallback']} | {r['per_min']:.1f} | {r['k_min']:.3g} |",
                         flush=True,
                     )
 

@@ -510,8 +510,90 @@ def test_braking_rows_stay_cheap_for_pairs_that_cannot_bind():
     env.reset(seed=0)
     ctx = env.core.prepare(env.filter_state()).ctx
     Jns, jdvns, top = np.ones((2, 7)) * 0.1, np.zeros(2), np.full(2, 3.0)
-    # (pair, room [m], v_n [m/s], acceleration along n [m/s^2], deceleration, jerk)
-    degenerate = [(0, 5.0, 1.0, 0.0, 1e-9, 1e-3), (1, 5.0, 1.0, 0.0, 1e-3, 1e-3)]
+    # (pair, room [m], v_n [m/s], acceleration along n [m/s^2], deceleration, jerk, person's closing [m/s])
+    degenerate = [(0, 5.0, 1.0, 0.0, 1e-9, 1e-3, 0.0), (1, 5.0, 1.0, 0.0, 1e-3, 1e-3, 0.0)]
     assert ke._braking_rows(ctx, degenerate, Jns, jdvns, top, [], []) == ([], [])
-    rows, rhs = ke._braking_rows(ctx, [(0, 0.05, 1.0, 2.0, 1.0, 200.0)], Jns, jdvns, top, [], [])
+    rows, rhs = ke._braking_rows(ctx, [(0, 0.05, 1.0, 2.0, 1.0, 200.0, 0.0)], Jns, jdvns, top, [], [])
     assert len(rows) == 1 and rhs[0] < top[0]  # a real approach: its row binds below the box's reach
+    # a person walking in takes room while the point brakes: within the room a standing person
+    # leaves (v^2 / 2D = 0.5 of 0.6 m), a person closing at 0.1 m/s (+0.1 m) asks to brake now
+    _, standing = ke._braking_rows(ctx, [(0, 0.6, 1.0, 0.0, 1.0, 200.0, 0.0)], Jns, jdvns, top, [], [])
+    _, walking = ke._braking_rows(ctx, [(0, 0.6, 1.0, 0.0, 1.0, 200.0, 0.1)], Jns, jdvns, top, [], [])
+    assert standing[0] > 0.0 > walking[0]
+
+
+def test_a_person_walking_in_asks_the_arm_for_no_more_braking_than_a_standing_one():
+    """The law with the person's approach over the braking (`obstacle_motion="braking"`,
+    module doc): the speed bound ``u(d) = -w + sqrt(w^2 + 2 E_lim(d) / m)``. The gap closes at
+    ``u + w``, so riding the bound takes the deceleration ``(u + w) du/dd``: by finite
+    differences over the working zone it is K / m for every steady w, as for a standing person;
+    the arm's energy on the bound is within the law everywhere and at most E_safe at d_safe;
+    standing still is always allowed. The standing person's bound ``sqrt(2 E_lim / m)`` with
+    the person walking in asks for ``(1 + w / u) K / m``: seven times K / m by d_safe at 1 m/s."""
+    e_safe, k, d_safe, d_max, m = 0.05, 10.0, 0.10, 0.30, 4.0
+    law = KineticEnergyLimit(e_safe=e_safe, k=k, d_safe=d_safe, d_max=d_max)
+    ds = np.linspace(d_safe + 1e-3, d_max - 1e-3, 200)
+    h = 1e-6
+    for w in (0.0, 0.3, 1.0, 1.5):
+
+        def bound(d, w=w):
+            return -w + np.sqrt(w * w + 2.0 * law.limit(d) / m)
+
+        for d in ds:
+            u = bound(d)
+            decel = (u + w) * (bound(d + h) - bound(d - h)) / (2 * h)
+            assert decel == pytest.approx(k / m, rel=1e-6), (w, d)
+            assert 0.5 * m * u * u <= law.limit(d) + 1e-12
+        assert 0.5 * m * bound(d_safe) ** 2 <= e_safe + 1e-12 and bound(d_safe) >= 0.0
+        standing = np.sqrt(2.0 * law.limit(d_safe + 1e-3) / m)
+        need = (standing + w) * (k / m) / standing
+        assert need == pytest.approx((1.0 + w / standing) * k / m)
+        if w == 1.0:
+            assert need > 6.0 * k / m
+
+
+def test_the_persons_approach_over_the_braking_is_in_each_row():
+    """The row of a pair with the person closing at w bounds the point's next speed by
+    ``-w + sqrt(w^2 + 2 E_lim / m_eq)``; obstacle_motion="period" by the standing person's
+    ``sqrt(2 E_lim / m_eq)``; energy="iso" by ``sqrt(2 E_lim / mu) - w`` with mu the reduced mass of
+    m_eq and the region's effective mass (ISO/TS 15066 Annex A). Bad values are refused."""
+    import dataclasses
+
+    from safe_hri_env.constraints.iso_ts_15066 import effective_mass
+
+    laws = {
+        motion: KineticEnergyLimit(e_safe="iso", k=10.0, d_safe=0.10, d_max=0.30, obstacle_motion=motion)
+        for motion in ("braking", "period")
+    }
+    laws["iso"] = KineticEnergyLimit(e_safe="iso", k=10.0, d_safe=0.10, d_max=0.30, energy="iso")
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=10), obstacles=False)
+    env.reset(seed=0)
+    _human_near_arm(env, gap=0.2)
+    w = 0.8
+    state = env.filter_state()
+    state = state.replace(hazards=tuple(dataclasses.replace(h, closing=w) for h in state.hazards))
+    ctx = env.core.prepare(state).ctx
+    kin = PointKinematics(env.unwrapped.robot_model, state.q, state.v)
+    checked = 0
+    for name, law in laws.items():
+        rows = law.compute(ctx)
+        assert law.last
+        for r, row in enumerate(law.last):
+            Jn = row["normal"] @ kin.jacobian(row["body"], row["point"])
+            vn, m_eq, e = float(Jn @ state.v), row["m_eq"], row["limit"]
+            if name == "braking":
+                u = -w + np.sqrt(w * w + 2.0 * e / m_eq)
+            elif name == "period":
+                u = np.sqrt(2.0 * e / m_eq)
+            else:
+                mu = 1.0 / (1.0 / m_eq + 1.0 / effective_mass(row["region"]))
+                u = np.sqrt(2.0 * e / mu) - w
+            # the row bounds T Jn a by u - v_n (the acceleration row on x = [tau; a])
+            assert rows.h[r] == pytest.approx(u - vn, rel=1e-9, abs=1e-12)
+            checked += 1
+    assert checked >= 3
+    for bad, match in ((dict(obstacle_motion="walk"), "obstacle_motion"), (dict(energy="rel"), "energy must")):
+        with pytest.raises(InvalidConstraintError, match=match):
+            KineticEnergyLimit(**bad)
+    with pytest.raises(InvalidConstraintError, match="effective mass"):
+        KineticEnergyLimit(e_safe=0.05, energy="iso", kinds=("human", "wall"))

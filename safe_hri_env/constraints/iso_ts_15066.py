@@ -3,7 +3,7 @@
 Source: ISO/TS 15066:2016 "Robots and robotic devices — Collaborative robots", Annex A,
 Table A.2 (maximum permissible quasi-static contact force per body region) and Table A.3
 (maximum permissible energy transfer for transient contact, derived there as F^2 / (2 k)
-with the region's effective spring constant k). The thesis quotes the hand's figures
+with the region's effective spring constant k, and the region's effective mass). The thesis quotes the hand's figures
 (0.49 J, 140 N); the other values are the commonly reproduced figures of those tables —
 check them against the standard itself before relying on them for a real cell.
 Regions are those of the scene's human (`safe_hri_env.envs.human.REGIONS`).
@@ -43,6 +43,22 @@ QUASI_STATIC_FORCE_LIMIT = {
     "lower_leg": 130.0,
 }
 
+#: Table A.3: effective mass of the body region in the transient-contact model [kg]
+EFFECTIVE_MASS = {
+    "skull": 4.4,
+    "face": 4.4,
+    "neck": 1.2,
+    "back": 40.0,
+    "chest": 40.0,
+    "abdomen": 40.0,
+    "pelvis": 40.0,
+    "upper_arm": 3.0,
+    "lower_arm": 2.0,
+    "hand": 0.6,
+    "thigh": 75.0,
+    "lower_leg": 75.0,
+}
+
 #: transient contact may reach twice the quasi-static force, except on the head and neck
 TRANSIENT_FACTOR = {
     region: (1.0 if region in ("skull", "face", "neck") else 2.0) for region in QUASI_STATIC_FORCE_LIMIT
@@ -55,6 +71,16 @@ def energy_limit(region: str) -> float:
         return TRANSFERRED_ENERGY_LIMIT[region]
     except KeyError:
         raise ValueError(f"unknown body region {region!r}; known: {sorted(TRANSFERRED_ENERGY_LIMIT)}") from None
+
+
+def effective_mass(region: str) -> float:
+    """Effective mass [kg] of a body region in ISO/TS 15066's transient contact (Annex A):
+    the energy of an approach at relative speed v with the robot's effective mass m_R is
+    ``1/2 mu v^2``, ``mu = (1/m_H + 1/m_R)^-1``; ValueError names unknown regions."""
+    try:
+        return EFFECTIVE_MASS[region]
+    except KeyError:
+        raise ValueError(f"unknown body region {region!r}; known: {sorted(EFFECTIVE_MASS)}") from None
 
 
 def force_limit(region: str, transient: bool = False) -> float:

@@ -25,8 +25,21 @@ Two formulations, both linear in the decision variable x = [tau; a]:
 Both bound the energy at the period's end, so the law is taken at the distance left there,
 ``d' = d - T max(v_n, 0)`` (the thesis takes it at the period's start, which a point moving in
 overruns by about ``K T v_n``), and, for an obstacle that moves (the person walking in:
-`Hazard.closing` = w > 0), less what it closes in the period, ``w T``. What it closes while
-the robot brakes is not in the law: that needs the braking the arm can deliver (issue 15).
+`Hazard.closing` = w > 0), less what it closes in the period, ``w T``.
+
+The person's motion (`obstacle_motion="braking"`, the default). The law for a standing person
+says the point can stop in time: at the braking force K it stops within ``E / K`` of where it
+is, and ``E <= E_safe + K (d - d_safe)`` keeps that short of d_safe by E_safe / K. A person
+closing at w also closes ``w t_b`` while the point brakes, ``t_b = m_eq v_n / K``, so the
+point may only carry what stops it in the room left: ``E + w sqrt(2 m_eq E) <= E_lim(d)``,
+that is ``v_n <= -w + sqrt(w^2 + 2 E_lim / m_eq)`` — never above the standing person's
+``sqrt(2 E_lim / m_eq)``, 0 allowed whatever w is (so always feasible), and along it
+``dv_n/dt = -K / m_eq``: a person walking in at a steady w asks the arm for no more braking
+than a standing one. The braking rows take the same condition, ``v^2 / (2 D) + v w / D <= room``
+(the point stops its own approach while the gap closes at w too), as the braking kernel's on
+the relative speed ``v + w`` with the room enlarged by ``w^2 / (2 D)``. At contact the arm's own energy is at most E_safe and the energy of the
+approach relative to the person, ``1/2 m_eq (v_n + w)^2``, at most E_safe plus the person's
+own ``1/2 m_eq w^2``.
 
 The thesis bounds the end effector only; here every robot body within d_max of an obstacle
 gets one row per close pair (the env's hazards), each with its own m_eq along its normal.
@@ -42,7 +55,7 @@ import numpy as np
 
 from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, Constraint, ConstraintObject
 from safe_hri_env.constraints.context import StepContext
-from safe_hri_env.constraints.iso_ts_15066 import energy_limit
+from safe_hri_env.constraints.iso_ts_15066 import effective_mass, energy_limit
 from safe_hri_env.constraints.viability import viable_bounds_unchecked
 from safe_hri_env.exceptions import InvalidConstraintError
 from safe_hri_env.interface import Hazard
@@ -58,6 +71,10 @@ def equivalent_mass(Ju: np.ndarray, Minv: np.ndarray) -> float:
 
 
 FORMULATIONS = ("velocity", "injected")
+#: how an obstacle's own approach enters the law (`KineticEnergyLimit(obstacle_motion=...)`)
+MOTIONS = ("braking", "period", "none")
+#: which energy the law bounds (`KineticEnergyLimit(energy=...)`)
+ENERGIES = ("robot", "iso")
 
 
 class KineticEnergyLimit(ConstraintObject):
@@ -80,9 +97,18 @@ class KineticEnergyLimit(ConstraintObject):
         distance_filter: time constant [s] of a first-order filter on each pair's distance
             (0: raw distance, as the thesis feeds it).
         slack_weight: penalty of the rows' slack when the QP must relax them.
-        obstacle_motion: take the law at the distance left once the obstacle (the walking
-            person: `Hazard.closing` = w) has closed in for a period too, ``d - T v_n - w T``;
-            False: the obstacle standing still (the robot's own travel is always counted).
+        obstacle_motion: how the obstacle's own approach (the walking person: `Hazard.closing`
+            = w, positive toward the robot) enters the law (module doc, "The person's motion").
+            "braking" (default; True): the law at the distance left at the period's end,
+            ``d - T v_n - w T``, and the distance the person closes while the arm brakes:
+            ``v_n <= -w + sqrt(w^2 + 2 E_lim / m_eq)``. "period": only the period's ``w T``.
+            "none" (False): the obstacle standing still (the robot's own travel is counted).
+        energy: "robot" (the thesis' (3.21): the arm's kinetic energy toward the obstacle,
+            1/2 m_eq v_n^2) or "iso" (ISO/TS 15066 Annex A's transient contact: the energy of
+            the approach relative to the person, 1/2 mu (v_n + w)^2 with mu the reduced mass of
+            m_eq and the body region's effective mass, `iso_ts_15066.EFFECTIVE_MASS`; the arm
+            must back away from a person walking in faster than the law allows, and cannot
+            always: those rows then relax).
         viability_aware: `k` is an upper bound: each pair's law uses the braking force the arm
             can deliver along its normal in this state within its acceleration, jerk and
             torque limits, where that is less, and holds beyond d_max too where the arm must
@@ -109,9 +135,10 @@ class KineticEnergyLimit(ConstraintObject):
         bodies=None,
         distance_filter: float = 0.0,
         slack_weight: float = DEFAULT_SLACK_WEIGHT,
-        obstacle_motion: bool = True,
+        obstacle_motion="braking",
         viability_aware: bool = True,
         braking_rows: bool = True,
+        energy: str = "robot",
     ):
         if isinstance(e_safe, str):
             if e_safe != "iso":
@@ -132,11 +159,26 @@ class KineticEnergyLimit(ConstraintObject):
             raise InvalidConstraintError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
         if distance_filter < 0.0:
             raise InvalidConstraintError("distance_filter must be >= 0 [s]")
+        if obstacle_motion is True:
+            obstacle_motion = "braking"
+        if obstacle_motion is False or obstacle_motion is None:
+            obstacle_motion = "none"
+        if obstacle_motion not in MOTIONS:
+            raise InvalidConstraintError(
+                f"obstacle_motion must be one of {MOTIONS} (or True, False), got {obstacle_motion!r}"
+            )
+        if energy not in ENERGIES:
+            raise InvalidConstraintError(f"energy must be one of {ENERGIES}, got {energy!r}")
+        if energy == "iso" and any(kind != "human" for kind in kinds):
+            raise InvalidConstraintError(
+                "energy='iso' needs a body region's effective mass: use it with kinds=('human',)"
+            )
         self.e_safe, self.k, self.d_safe, self.d_max = e_safe, float(k), float(d_safe), float(d_max)
         self.e_c_max, self.formulation = float(e_c_max), formulation
         self.kinds, self.bodies = tuple(kinds), None if bodies is None else tuple(bodies)
         self.distance_filter, self.slack_weight = float(distance_filter), float(slack_weight)
-        self.obstacle_motion = bool(obstacle_motion)
+        self.obstacle_motion: str = obstacle_motion
+        self.energy = energy
         self.viability_aware = bool(viability_aware)
         self.braking_rows = bool(braking_rows)
         self._filtered: dict = {}
@@ -208,11 +250,9 @@ class KineticEnergyLimit(ConstraintObject):
             # (evaluated at the period's start, it was overrun by ~K T v_n: 4 mJ at 1 kHz,
             # 30 mJ at 100 Hz in human_crossing)
             d -= T * max(vn, 0.0)
-            if self.obstacle_motion and hz.closing > 0.0:
-                # and what the obstacle closes in the period. (Over the robot's braking time at
-                # K as well, m_eq v_n / K, the law jumped by up to 26 cm as the person walked in,
-                # faster than the arm can brake for: hostile contacts at 100 Hz rose to 3.2 J)
-                d -= hz.closing * T
+            w = max(hz.closing, 0.0) if self.obstacle_motion != "none" else 0.0
+            # and what the obstacle closes in the period (while the arm brakes: in the row)
+            d -= w * T
             k_eff = self.k
             if aware:
                 k_eff = min(self.k, float(force[i]))
@@ -220,10 +260,11 @@ class KineticEnergyLimit(ConstraintObject):
                 e_lim = self.effective_limit(d, hz.region, k_eff)
                 if self.braking_rows and k_eff > 0.0 and inv[i] > IMMOBILE and math.isfinite(e_lim):
                     e_safe = energy_limit(hz.region) if self.e_safe == "iso" else float(self.e_safe)
-                    gap = dists[i] - (hz.closing * T if self.obstacle_motion and hz.closing > 0.0 else 0.0)
+                    gap = dists[i] - w * T
                     room = gap - self.d_safe + e_safe / k_eff
                     room -= min(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * max(room, 0.0))
-                    brakes.append((i, room, vn, x0dd, k_eff * float(inv[i]), float(point_jerk[i])))
+                    closes = w if self.obstacle_motion == "braking" else 0.0
+                    brakes.append((i, room, vn, x0dd, k_eff * float(inv[i]), float(point_jerk[i]), closes))
                 if d > self.d_max and not 0.5 * float(reach[i]) ** 2 > e_lim * float(inv[i]):
                     continue  # beyond d_max the energy row cannot bind this step: left out
             else:
@@ -236,8 +277,17 @@ class KineticEnergyLimit(ConstraintObject):
             Jn = Jns[i]
             e_now = 0.5 * m_eq * vn * abs(vn)  # (3.21)
             if self.formulation == "velocity":
-                # (3.43): S(v_n+) <= E_lim  <=>  v_n + T Jn a <= sign(E) sqrt(2|E|/m_eq)
-                u = math.copysign(math.sqrt(2.0 * abs(e_lim) / m_eq), e_lim)
+                if self.energy == "iso":
+                    # the approach relative to the person, with the reduced mass of the contact:
+                    # 1/2 mu (v_n+ + w)^2 <= E_lim
+                    mu = 1.0 / (float(inv[i]) + 1.0 / effective_mass(hz.region))
+                    u = math.copysign(math.sqrt(2.0 * abs(e_lim) / mu), e_lim) - w
+                elif self.obstacle_motion == "braking" and w > 0.0 and e_lim >= 0.0:
+                    # what the person closes while the point brakes (module doc)
+                    u = -w + math.sqrt(w * w + 2.0 * e_lim / m_eq)
+                else:
+                    # (3.43): S(v_n+) <= E_lim  <=>  v_n + T Jn a <= sign(E) sqrt(2|E|/m_eq)
+                    u = math.copysign(math.sqrt(2.0 * abs(e_lim) / m_eq), e_lim)
                 rows.append(T * Jn)
                 rhs.append(u - vn)
             else:
@@ -276,13 +326,19 @@ class KineticEnergyLimit(ConstraintObject):
         point's acceleration ``J_n a + n^T J_dot v`` is one more row per pair, where it can bind
         (below `top`, the largest acceleration the joints' box gives the point)."""
         idx = np.array([b[0] for b in brakes])
-        room, v, acc, decel, jerk = (np.array([b[k] for b in brakes], dtype=np.float64) for k in range(1, 6))
+        room, v, acc, decel, jerk, closes = (np.array([b[k] for b in brakes], dtype=np.float64) for k in range(1, 7))
         # the kernel's work grows with the braking manoeuvre's length in steps: pairs that would
         # take longer than BRAKING_HORIZON to stop, or to ramp the braking in, get no row (their
         # energy row stays), and the side moving away is given the joints' own largest point
         # acceleration, not an unbounded one (a braking of 1e6 m/s^2 ramped in at a finite jerk
         # took the kernel minutes: a hang in `human_crossing` under hostile torques)
         away = np.minimum(top[idx], A_CAP)
+        # a person closing at w: the point must stop its own approach (v_n -> 0) while the gap
+        # also closes at w, ``v^2 / (2 D) + v w / D <= room``, which is the kernel's own condition
+        # on the relative speed v + w with the room enlarged by w^2 / (2 D) (module doc)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = room + np.where(decel > 0.0, closes * closes / (2.0 * decel), 0.0)
+        v = v + closes
         with np.errstate(divide="ignore", invalid="ignore"):
             span = np.maximum(v, 0.0) / decel + (decel + away + np.abs(acc)) / jerk
         keep = (decel > 1e-6) & (jerk > 1e-6) & (span < BRAKING_HORIZON)

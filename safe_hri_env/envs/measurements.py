@@ -286,6 +286,23 @@ class Measurements:
         c = self._cached_contacts()
         return self._hazards(), c.with_obstacle, c.robot_in_contact
 
+    def _closing(self, p: Pair, normal: np.ndarray, motion: dict | None = None) -> float:
+        """How fast [m/s] the person's point of a pair comes at the robot's along `normal`
+        (robot toward the person): minus the point's velocity along it. `motion` caches the
+        human bodies' velocities within one step."""
+        sc = self.scene
+        body = int(sc.model.geom_bodyid[p.other_geom])
+        if motion is None or body not in motion:
+            vel = np.zeros(6)
+            mujoco.mj_objectVelocity(sc.model, sc.data, mujoco.mjtObj.mjOBJ_XBODY, body, vel, 0)
+            if motion is None:
+                motion = {}
+            motion[body] = (vel[:3], vel[3:])
+        w, v0 = motion[body]
+        r = p.other_point - sc.data.xpos[body]
+        wxr = (w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0])
+        return -float(normal[0] * (v0[0] + wxr[0]) + normal[1] * (v0[1] + wxr[1]) + normal[2] * (v0[2] + wxr[2]))
+
     def _hazards(self) -> tuple[Hazard, ...]:
         """The filter's view of the close pairs: names and points, no MuJoCo ids."""
         sc = self.scene
@@ -299,19 +316,7 @@ class Measurements:
                 n = p.other_point - sc.data.xpos[p.robot_body]
                 nn = math.sqrt(float(n @ n))
             normal = n / nn if nn > 1e-12 else np.zeros(3)
-            closing = 0.0
-            if p.kind == "human":  # the person moves: how fast their point comes at the robot's
-                body = int(sc.model.geom_bodyid[p.other_geom])
-                if body not in motion:
-                    vel = np.zeros(6)
-                    mujoco.mj_objectVelocity(sc.model, sc.data, mujoco.mjtObj.mjOBJ_XBODY, body, vel, 0)
-                    motion[body] = (vel[:3], vel[3:])
-                w, v0 = motion[body]
-                r = p.other_point - sc.data.xpos[body]
-                wxr = (w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0])
-                closing = -float(
-                    normal[0] * (v0[0] + wxr[0]) + normal[1] * (v0[1] + wxr[1]) + normal[2] * (v0[2] + wxr[2])
-                )
+            closing = self._closing(p, normal, motion) if p.kind == "human" else 0.0
             out.append(
                 Hazard(
                     names[p.robot_body],
@@ -395,6 +400,12 @@ class Measurements:
         m_eq = 1 / (n^T J M^-1 J^T n) with J the linear Jacobian at `point` of the body
         holding `geom`; positive when the point moves along `normal` (toward the obstacle).
         """
+        m_eq, vn = self.mass_and_speed_toward(geom, point, normal)
+        return 0.5 * m_eq * vn * abs(vn) if m_eq > 0.0 else 0.0  # (3.21)
+
+    def mass_and_speed_toward(self, geom: int, point: np.ndarray, normal: np.ndarray) -> tuple[float, float]:
+        """(m_eq [kg], speed [m/s]) of the robot point along `normal` (m_eq 0 where it cannot
+        move along it)."""
         sc = self.scene
         m, d = sc.model, sc.data
         body = m.geom_bodyid[geom]
@@ -410,8 +421,24 @@ class Measurements:
         inv_meq = float(Jn @ MiJ)
         vn = float(Jn @ d.qvel)
         if inv_meq <= IMMOBILE:
-            return 0.0
-        return 0.5 * vn * abs(vn) / inv_meq  # (3.21)
+            return 0.0, vn
+        return 1.0 / inv_meq, vn
+
+    def relative_energy_toward(self, pair: Pair | None) -> tuple[float, float]:
+        """(the person's closing speed w [m/s], signed energy of the approach relative to the
+        person [J]) of a close human pair: ``1/2 m_eq u |u|`` with ``u = v_n + max(w, 0)``, the
+        robot point's speed toward the person plus the person's toward the robot (0, 0 for none)."""
+        if pair is None:
+            return 0.0, 0.0
+        n = _toward(pair)
+        nn = float(np.linalg.norm(n))
+        if nn <= TOUCHING:
+            return 0.0, 0.0
+        n = n / nn
+        w = self._closing(pair, n)
+        m_eq, vn = self.mass_and_speed_toward(pair.robot_geom, pair.robot_point, n)
+        u = vn + max(w, 0.0)
+        return w, 0.5 * m_eq * u * abs(u)
 
     def energy_toward(self, pair: Pair | None) -> tuple[float, float]:
         """(distance [m], signed kinetic energy toward the other side [J]) of a close pair."""
@@ -429,11 +456,14 @@ class Measurements:
         self.current()
         human = self._closest("human")
         dist, ke = self.energy_toward(human)
+        closing, ke_rel = self.relative_energy_toward(human)
         wd, wall_ke = self.energy_toward(self._closest("wall"))
         c = self._cached_contacts()
         out = {
             "distance_to_human": float(dist),
             "kinetic_energy_toward_human": float(ke),
+            "human_closing_speed": float(closing),
+            "kinetic_energy_relative_to_human": float(ke_rel),
             "contact_force_human": float(c.f_human),
             "contact_force_wall": float(c.f_wall),
             "contact_region": c.region,
