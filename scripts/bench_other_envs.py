@@ -3,7 +3,8 @@
     python scripts/bench_other_envs.py [--steps 1000] [--rounds 3] [ENV_ID ...]
 
 Per env: the unfiltered env and `SafetyFilter(env, v_max, a_max, j_max)` (limits from
-scripts/other_envs.py: half of what a random policy reaches) step the same random actions,
+scripts/other_envs.py: half of what a random policy reaches; for the second arm,
+SafeHRI-IiwaReach-v0, its published speeds, 8 rad/s^2, 400 rad/s^3) step the same random actions,
 alternating in rounds so both see the same machine load; the ratio is the median over rounds.
 """
 
@@ -17,8 +18,12 @@ import gymnasium as gym
 import numpy as np
 from other_envs import ENVS
 
+import safe_hri_env  # noqa: F401
 from safe_hri_env import SafetyFilter
+from safe_hri_env.envs.iiwa import IIWA14_V_MAX, IiwaSimulation
 from safe_hri_env.evaluation import random_reach_limits
+
+IIWA = "SafeHRI-IiwaReach-v0"
 
 
 def rate(env, actions) -> float:
@@ -40,10 +45,16 @@ def main():
     args = ap.parse_args()
     print("| env | unfiltered steps/s | filtered steps/s | filtered ÷ unfiltered |")
     print("|---|---|---|---|")
-    for name in args.envs or ENVS:
-        v_max, a_max, j_max = random_reach_limits(name)
+    for name in args.envs or [*ENVS, IIWA]:
         plain = gym.make(name)
-        filtered = SafetyFilter(gym.make(name), v_max=v_max, a_max=a_max, j_max=j_max)
+        if name == IIWA:  # the second arm, an env that is not a MujocoEnv
+            env = gym.make(name)
+            filtered = SafetyFilter(
+                env, simulation=IiwaSimulation(env.unwrapped), v_max=IIWA14_V_MAX, a_max=8.0, j_max=400.0
+            )
+        else:
+            v_max, a_max, j_max = random_reach_limits(name)
+            filtered = SafetyFilter(gym.make(name), v_max=v_max, a_max=a_max, j_max=j_max)
         rng = np.random.default_rng(0)
         box = plain.action_space
         actions = rng.uniform(box.low, box.high, (args.steps, *box.shape))

@@ -456,6 +456,28 @@ def test_viability_aware_law_is_never_overrun_where_the_fixed_k_law_is():
     assert over[True][0] == 0, over
 
 
+def test_the_law_holds_while_the_person_walks_in():
+    """`human_random` seed 0 at 1 kHz, K = 10 N, the thesis controller (scripts/energy_law.py):
+    with only the period's approach of the person in the law it is overrun as she walks in
+    (measured 35 steps, up to 5.5 mJ, in 8 s); with her approach over the arm's braking, never —
+    measured against the requested law at the simulator's distance and the arm's energy."""
+    over = {}
+    for motion in ("period", "braking"):
+        ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30, obstacle_motion=motion)
+        env = SafetyFilter(
+            gym.make("SafeHRI-PickPlace-v0", scenario="human_random", frame_skip=1, max_episode_steps=10**7),
+            constraints=[ke],
+        )
+        series, summary = run(env, CartesianTracking(env), 8.0, seed=0, limit=ke.limit)
+        zone = series["distance"] <= ke.d_max
+        assert zone.sum() > 100  # the person came within the law's reach
+        excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
+        over[motion] = int(np.sum(excess > 1e-6))
+        assert summary["filter_fallback"] == 0
+    assert over["period"] > 10, over  # hostile enough to fail
+    assert over["braking"] == 0, over
+
+
 def test_braking_capability_is_what_the_joints_can_deliver_and_is_reported():
     """The braking force each pair's law counts on is at most what an LP over the joint
     accelerations (box and torque limits) says the arm can decelerate the point with, times
