@@ -1,6 +1,6 @@
 """An adversary that drives the suction cup into the human, against `SafetyFilter(env)`'s defaults.
 
-    python scripts/seek_human.py [--seconds 6 20] [--seeds 0]
+    python scripts/seek_human.py [--seconds 6 20] [--seeds 0] [--human-motion braking|period|none]
 
 `ObstacleSeeker(kinds=("human",))` (full torque toward the closest human pair) in PickPlace
 `human_crossing` and `human_random` and in Reach `human_random`, at frame_skip 1 and 10, unfiltered
@@ -24,9 +24,10 @@ import numpy as np
 
 import safe_hri_env  # noqa: F401
 from policies import ObstacleSeeker
-from safe_hri_env import SafetyFilter
+from safe_hri_env import KineticEnergyLimit, SafetyFilter
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit
 from safe_hri_env.evaluation import HumanContactOnsets
+from safe_hri_env.wrappers.safety_filter import HUMAN_DEFAULT
 
 RUNS = (
     ("SafeHRI-PickPlace-v0", "human_crossing"),
@@ -35,11 +36,14 @@ RUNS = (
 )
 
 
-def run(env_id: str, scenario: str, frame_skip: int, filtered: bool, seconds: float, seed: int) -> dict:
+def run(
+    env_id: str, scenario: str, frame_skip: int, filtered: bool, seconds: float, seed: int, motion: str = "braking"
+) -> dict:
     steps = int(round(seconds / (0.001 * frame_skip)))
     env = gym.make(env_id, scenario=scenario, frame_skip=frame_skip, max_episode_steps=steps)
     if filtered:
-        env = SafetyFilter(env)
+        # the default human row, with the person's approach taken as asked (it replaces the default)
+        env = SafetyFilter(env, constraints=[KineticEnergyLimit(**HUMAN_DEFAULT, obstacle_motion=motion)])
     base = env.unwrapped
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
     L = base.limits
@@ -73,6 +77,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, nargs=2, default=(6.0, 20.0), help="at frame_skip 1 and 10")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument(
+        "--human-motion",
+        choices=("braking", "period", "none"),
+        default="braking",
+        help="the default human row's obstacle_motion (braking: the default)",
+    )
     args = ap.parse_args()
     print(
         f"{'env / scenario':<30}{'fs':>4}{'filter':>8}{'onsets':>8}{'max KE [J]':>12}{'over ISO [J]':>14}"
@@ -81,7 +91,7 @@ def main() -> None:
     for env_id, scenario in RUNS:
         for frame_skip, seconds in zip((1, 10), args.seconds, strict=True):
             for filtered in (False, True):
-                rows = [run(env_id, scenario, frame_skip, filtered, seconds, s) for s in args.seeds]
+                rows = [run(env_id, scenario, frame_skip, filtered, seconds, s, args.human_motion) for s in args.seeds]
                 r = {
                     "onsets": sum(x["onsets"] for x in rows),
                     "max_ke": max(x["max_ke"] for x in rows),
