@@ -173,11 +173,12 @@ def test_the_energy_plot_keeps_every_point_and_draws_each_regions_law_everywhere
 
 def test_the_iso_report_accounts_every_contact_against_its_regions_limits(tmp_path):
     """`evaluate(report=True)`: the thesis controller in human_crossing strikes the human's hand
-    unfiltered (over the hand's 0.49 J); filtered it does not touch the person there any more
-    (the law counts the person's approach over the braking), so the filtered verdicts are taken
-    in human_random (seed 2, 100 Hz), where the person's hand reaches the filtered arm (within
-    its limit). The report's per-region figures agree with the episode summaries of
-    SafetyMetrics (peak force, energy at the first impact)."""
+    unfiltered (over the hand's 0.49 J); filtered it no longer touches the person (the law counts
+    her approach over the arm's braking), so the filtered verdicts are taken on a hostile policy
+    that drives the cup into her (`ObstacleSeeker`, 1 kHz), within every region's limit. The
+    report's per-region figures agree with the episode summaries of SafetyMetrics (peak force,
+    energy at the first impact)."""
+    from policies import ObstacleSeeker
     from safe_hri_env.constraints.iso_ts_15066 import energy_limit
     from safe_hri_env.evaluation.iso_report import ContactLedger, region_rows
 
@@ -197,8 +198,9 @@ def test_the_iso_report_accounts_every_contact_against_its_regions_limits(tmp_pa
             seed=0, out=tmp_path, seconds=8.0, frame_skip=1, progress=False, report=True,
         )  # fmt: skip
         filtered, _ = evaluate(
-            policy_factory("scripted"), "SafeHRI-PickPlace-v0", "human_random", ("on",), episodes=1,
-            seed=2, out=tmp_path / "on", seconds=20.0, frame_skip=10, progress=False, report=True,
+            lambda env, seed: ObstacleSeeker(env, kinds=("human",)), "SafeHRI-PickPlace-v0", "human_crossing",
+            ("on",), episodes=1, seed=0, out=tmp_path / "on", seconds=4.0, frame_skip=1, progress=False,
+            report=True,
         )  # fmt: skip
     finally:
         iso.ContactLedger.__init__ = real
@@ -222,4 +224,4 @@ def test_the_iso_report_accounts_every_contact_against_its_regions_limits(tmp_pa
     assert ledgers[1].solve_times and not ledgers[0].solve_times  # the filter's QPs, timed
     assert "| – | – | – |" in text  # the filter's counts only where it is on
     on_text = (tmp_path / "on" / "iso_ts_15066_report.md").read_text()
-    assert "| filter on | 1 | 2000 |" in on_text
+    assert "| filter on | 1 | 4000 |" in on_text

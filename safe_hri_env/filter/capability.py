@@ -107,7 +107,7 @@ def torque_consistent_accel(
     states = sample_states(limits, template, samples, rng)
     if payload:
         states += [grasped_state(s, template) for s in sample_states(limits, template, samples // 2, rng)]
-    a = np.asarray(limits.a_max, float)
+    a = np.maximum(limits.a_max, -limits.a_min)  # the box's larger side, per joint
     rows, rhs = [], []
     unholdable, worst_joint, worst_excess = 0, -1, 0.0
     scored: list[tuple[float, SafetyState]] = []
