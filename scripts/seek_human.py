@@ -6,9 +6,9 @@
 `human_crossing` and `human_random` and in Reach `human_random`, at frame_skip 1 and 10, unfiltered
 and through `SafetyFilter(env)` (whose default rows bound the human with the ISO/TS 15066
 transferred-energy limit of each body region), MuJoCo's joint-limit constraint off. Per run:
-contact onsets with the human; the largest kinetic energy toward the human at an onset (the
-simulator's, the closest pair's: the larger of the onset step's and the step's before) and its
-largest excess over the ISO limit of the region touched; the worst position and velocity excess
+contact onsets with the human, per body region; the largest kinetic energy toward the region
+touched at its onset (the simulator's, from that region's own pairs: the larger of the onset
+step's and the step's before) and its largest excess over that region's ISO limit; the worst position and velocity excess
 over the robot's true limits (every step: most of them are in or after a contact with the human,
 which the filter does not model); relaxed steps.
 """
@@ -27,6 +27,7 @@ from policies import ObstacleSeeker
 from safe_hri_env import KineticEnergyLimit, SafetyFilter
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit
 from safe_hri_env.evaluation import HumanContactOnsets
+from safe_hri_env.evaluation.iso_report import region_energies
 from safe_hri_env.wrappers.safety_filter import HUMAN_DEFAULT
 
 RUNS = (
@@ -58,7 +59,7 @@ def run(
         wq = max(wq, float(np.max(base.q - L.q_max)), float(np.max(L.q_min - base.q)))
         wv = max(wv, float(np.max(base.v - L.v_max)), float(np.max(L.v_min - base.v)))
         relaxed += int(info.get("safety", {}).get("status") == "relaxed")
-        tracker.update(info)
+        tracker.update(info, region_energies(base))
         if terminated or truncated:
             break
     onsets = tracker.onsets

@@ -90,13 +90,15 @@ def test_default_obstacle_rows_bound_the_obstacle_seekers_energy_at_the_wall_at_
 
 def _seek_the_human(filtered: bool, frame_skip: int, steps: int):
     """ObstacleSeeker toward the human in `human_crossing` (the human walks in, raises its arm),
-    MuJoCo's own joint limits off: per contact onset, (kinetic energy toward the human as the
-    simulator measures it, the closest pair's region) — the larger of the onset step's and the
-    step's before, as the contact may start within the step."""
+    MuJoCo's own joint limits off: per contact onset of each body region, (kinetic energy
+    toward that region as the simulator measures it, from the region's own pairs, the region)
+    — the larger of the onset step's and the step's before, as the contact may start within the
+    step. (The closest pair's energy alone missed regions touched by a body not the closest.)"""
     import mujoco
 
     from safe_hri_env import SafetyFilter
     from safe_hri_env.evaluation import HumanContactOnsets
+    from safe_hri_env.evaluation.iso_report import region_energies
 
     env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=frame_skip, max_episode_steps=steps)
     if filtered:
@@ -112,7 +114,7 @@ def _seek_the_human(filtered: bool, frame_skip: int, steps: int):
         obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
         worst_q = max(worst_q, float(np.max(base.q - L.q_max)), float(np.max(L.q_min - base.q)))
         yielded = yielded or bool(filtered and info["safety"]["yielding"].any())
-        tracker.update(info)
+        tracker.update(info, region_energies(base))
         if terminated or truncated:
             break
     # at 100 Hz the person still pushes joints out, so the braking of pushed joints is exercised

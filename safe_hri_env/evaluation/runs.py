@@ -124,14 +124,28 @@ def prediction_errors(env, policy, steps: int, seed: int = 0) -> dict[bool, np.n
 
 class HumanContactOnsets:
     """Contact onsets with the human from the step infos: per onset, (kinetic energy toward the
-    human [J], closest body region) — the larger of the onset step's and the step's before (the
-    contact may start within the step). Feed every step's info to `update`."""
+    human [J], body region) — the larger of the onset step's and the step's before (the
+    contact may start within the step). Feed every step's info to `update`, with the energy
+    toward each body region (`iso_report.region_energies(env.unwrapped)`) where the env has
+    them: then every region that starts being touched is an onset with its own energy. Without
+    them, the closest pair's energy and region stand for the contact (which misses a region
+    touched by a body that is not the closest: a 0.79 J strike on the hand read as within)."""
 
     def __init__(self):
         self.onsets: list[tuple[float, str]] = []
         self._touching, self._prev = False, (0.0, "hand")
+        self._regions: set = set()
+        self._prev_energy: dict = {}
 
-    def update(self, info: dict) -> None:
+    def update(self, info: dict, region_energy: dict | None = None) -> None:
+        if region_energy is not None:
+            by_region = {r for r, f in info["contact_force_by_region"].items() if f > 0.0}
+            for region in sorted(by_region - self._regions):
+                now = region_energy.get(region, float(info["kinetic_energy_toward_human"]))
+                before = self._prev_energy.get(region, -float("inf"))
+                self.onsets.append((max(now, before), region))
+            self._regions, self._prev_energy = by_region, dict(region_energy)
+            return
         now = (float(info["kinetic_energy_toward_human"]), str(info["closest_region"]))
         touching = info["contact_force_human"] > 0.0
         if touching and not self._touching:
@@ -141,3 +155,4 @@ class HumanContactOnsets:
     def reset(self) -> None:
         """A new episode: the next contact is an onset."""
         self._touching, self._prev = False, (0.0, "hand")
+        self._regions, self._prev_energy = set(), {}
