@@ -37,9 +37,9 @@ that is ``v_n <= -w + sqrt(w^2 + 2 E_lim / m_eq)`` — never above the standing 
 ``dv_n/dt = -K / m_eq``: a person walking in at a steady w asks the arm for no more braking
 than a standing one. The braking rows take the same condition, ``v^2 / (2 D) + v w / D <= room``
 (the point stops its own approach while the gap closes at w too), as the braking kernel's on
-the relative speed ``v + w`` with the room enlarged by ``w^2 / (2 D)``. At contact the arm's own energy is at most E_safe and the energy of the
-approach relative to the person, ``1/2 m_eq (v_n + w)^2``, at most E_safe plus the person's
-own ``1/2 m_eq w^2``.
+the relative speed ``v + w`` with the room enlarged by ``w^2 / (2 D)``. At contact the arm's own
+energy is at most E_safe and the energy of the approach relative to the person,
+``1/2 m_eq (v_n + w)^2``, at most E_safe plus the person's own ``1/2 m_eq w^2``.
 
 The thesis bounds the end effector only; here every robot body within d_max of an obstacle
 gets one row per close pair (the env's hazards), each with its own m_eq along its normal.
@@ -336,10 +336,9 @@ class KineticEnergyLimit(ConstraintObject):
         # a person closing at w: the point must stop its own approach (v_n -> 0) while the gap
         # also closes at w, ``v^2 / (2 D) + v w / D <= room``, which is the kernel's own condition
         # on the relative speed v + w with the room enlarged by w^2 / (2 D) (module doc)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            room = room + np.where(decel > 0.0, closes * closes / (2.0 * decel), 0.0)
         v = v + closes
         with np.errstate(divide="ignore", invalid="ignore"):
+            room = room + np.where(decel > 0.0, closes * closes / (2.0 * decel), 0.0)
             span = np.maximum(v, 0.0) / decel + (decel + away + np.abs(acc)) / jerk
         keep = (decel > 1e-6) & (jerk > 1e-6) & (span < BRAKING_HORIZON)
         if not keep.any():

@@ -424,21 +424,23 @@ class Measurements:
             return 0.0, vn
         return 1.0 / inv_meq, vn
 
-    def relative_energy_toward(self, pair: Pair | None) -> tuple[float, float]:
-        """(the person's closing speed w [m/s], signed energy of the approach relative to the
-        person [J]) of a close human pair: ``1/2 m_eq u |u|`` with ``u = v_n + max(w, 0)``, the
-        robot point's speed toward the person plus the person's toward the robot (0, 0 for none)."""
+    def approach_toward_human(self, pair: Pair | None) -> tuple[float, float, float, float]:
+        """(distance [m], signed kinetic energy toward the person [J], the person's closing speed
+        w [m/s], signed energy of the approach relative to the person [J]) of a close human pair,
+        from one Jacobian: ``1/2 m_eq v_n |v_n|`` (3.21) and ``1/2 m_eq u |u|`` with
+        ``u = v_n + max(w, 0)``, the robot point's speed toward the person plus hers toward it."""
         if pair is None:
-            return 0.0, 0.0
+            return DISTANCE_CAP, 0.0, 0.0, 0.0
+        dist = min(pair.distance, DISTANCE_CAP)
         n = _toward(pair)
         nn = float(np.linalg.norm(n))
         if nn <= TOUCHING:
-            return 0.0, 0.0
+            return dist, 0.0, 0.0, 0.0
         n = n / nn
         w = self._closing(pair, n)
         m_eq, vn = self.mass_and_speed_toward(pair.robot_geom, pair.robot_point, n)
         u = vn + max(w, 0.0)
-        return w, 0.5 * m_eq * u * abs(u)
+        return dist, 0.5 * m_eq * vn * abs(vn), w, 0.5 * m_eq * u * abs(u)
 
     def energy_toward(self, pair: Pair | None) -> tuple[float, float]:
         """(distance [m], signed kinetic energy toward the other side [J]) of a close pair."""
@@ -455,8 +457,7 @@ class Measurements:
         q, v = sc.data.qpos[sc.qpos_idx], sc.data.qvel[sc.qvel_idx]
         self.current()
         human = self._closest("human")
-        dist, ke = self.energy_toward(human)
-        closing, ke_rel = self.relative_energy_toward(human)
+        dist, ke, closing, ke_rel = self.approach_toward_human(human)
         wd, wall_ke = self.energy_toward(self._closest("wall"))
         c = self._cached_contacts()
         out = {
