@@ -532,15 +532,21 @@ def test_braking_rows_stay_cheap_for_pairs_that_cannot_bind():
     env.reset(seed=0)
     ctx = env.core.prepare(env.filter_state()).ctx
     Jns, jdvns, top = np.ones((2, 7)) * 0.1, np.zeros(2), np.full(2, 3.0)
-    # (pair, room [m], v_n [m/s], acceleration along n [m/s^2], deceleration, jerk, person's closing [m/s])
-    degenerate = [(0, 5.0, 1.0, 0.0, 1e-9, 1e-3, 0.0), (1, 5.0, 1.0, 0.0, 1e-3, 1e-3, 0.0)]
-    assert ke._braking_rows(ctx, degenerate, Jns, jdvns, top, [], []) == ([], [])
-    rows, rhs = ke._braking_rows(ctx, [(0, 0.05, 1.0, 2.0, 1.0, 200.0, 0.0)], Jns, jdvns, top, [], [])
+
+    def brakes(*pairs):
+        """(pair, room [m], v_n [m/s], acceleration along n [m/s^2], deceleration, jerk,
+        person's closing [m/s]) per pair, as the rows' arrays"""
+        cols = list(zip(*pairs))
+        return (np.array(cols[0], dtype=int),) + tuple(np.array(c, dtype=float) for c in cols[1:])
+
+    degenerate = brakes((0, 5.0, 1.0, 0.0, 1e-9, 1e-3, 0.0), (1, 5.0, 1.0, 0.0, 1e-3, 1e-3, 0.0))
+    assert ke._braking_rows(ctx, degenerate, Jns, jdvns, top)[1].size == 0
+    rows, rhs = ke._braking_rows(ctx, brakes((0, 0.05, 1.0, 2.0, 1.0, 200.0, 0.0)), Jns, jdvns, top)
     assert len(rows) == 1 and rhs[0] < top[0]  # a real approach: its row binds below the box's reach
     # a person walking in takes room while the point brakes: within the room a standing person
     # leaves (v^2 / 2D = 0.5 of 0.6 m), a person closing at 0.1 m/s (+0.1 m) asks to brake now
-    _, standing = ke._braking_rows(ctx, [(0, 0.6, 1.0, 0.0, 1.0, 200.0, 0.0)], Jns, jdvns, top, [], [])
-    _, walking = ke._braking_rows(ctx, [(0, 0.6, 1.0, 0.0, 1.0, 200.0, 0.1)], Jns, jdvns, top, [], [])
+    _, standing = ke._braking_rows(ctx, brakes((0, 0.6, 1.0, 0.0, 1.0, 200.0, 0.0)), Jns, jdvns, top)
+    _, walking = ke._braking_rows(ctx, brakes((0, 0.6, 1.0, 0.0, 1.0, 200.0, 0.1)), Jns, jdvns, top)
     assert standing[0] > 0.0 > walking[0]
 
 

@@ -183,3 +183,124 @@ def test_the_batched_point_kinematics_are_those_of_each_point():
             worst = max(worst, float(np.abs(J[i] - kin.jacobian(body, P[i])).max()))
             worst = max(worst, float(np.abs(jdv[i] - kin.jdot_v(body, P[i])).max()))
     assert worst < 1e-12, worst
+
+
+def _energy_rows_pair_by_pair(law, ctx):
+    """The energy law row by row, one pair at a time, as `KineticEnergyLimit` evaluated it
+    before its rows were computed as arrays: (rows on a, right-hand sides), braking rows last."""
+    import math
+
+    from safe_hri_env.constraints.iso_ts_15066 import effective_mass, energy_limit
+    from safe_hri_env.constraints.kinetic_energy_limit import (
+        BRAKING_MARGIN,
+        BRAKING_MARGIN_SHARE,
+        braking_capability,
+    )
+
+    hazards = law.pairs(ctx.state.hazards)
+    if not hazards:
+        return np.zeros((0, 7)), np.zeros(0)
+    kin, T, state, L = ctx.kinematics, ctx.dt, ctx.state, ctx.limits
+    Jns = np.array([hz.normal @ kin.jacobian(hz.body, hz.point) for hz in hazards])
+    jdvns = np.array([hz.normal @ kin.jdot_v(hz.body, hz.point) for hz in hazards])
+    inv = np.array([Jn @ ctx.Minv_sym @ Jn for Jn in Jns])
+    aware = law.viability_aware and L is not None
+    if aware:
+        force, point_jerk, reach = braking_capability(ctx, Jns, jdvns, inv)
+    rows, rhs, brakes = [], [], []
+    for i, hz in enumerate(hazards):
+        vn = float(Jns[i] @ state.v)
+        d = hz.distance - T * max(vn, 0.0)
+        w = max(hz.closing, 0.0) if law.obstacle_motion != "none" else 0.0
+        d -= w * T
+        e_safe = energy_limit(hz.region) if law.e_safe == "iso" else float(law.e_safe)
+        if aware:
+            k_eff = min(law.k, float(force[i]))
+            e_lim = min(law.e_c_max, e_safe + k_eff * max(d - law.d_safe, 0.0))
+            if law.braking_rows and k_eff > 0.0 and inv[i] > IMMOBILE and math.isfinite(e_lim):
+                room = hz.distance - w * T - law.d_safe + e_safe / k_eff
+                room -= min(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * max(room, 0.0))
+                closes = w if law.obstacle_motion == "braking" else 0.0
+                x0dd = float(Jns[i] @ ctx.a_prev + jdvns[i])
+                brakes.append((i, room, vn, x0dd, k_eff * float(inv[i]), float(point_jerk[i]), closes))
+            if d > law.d_max and not 0.5 * float(reach[i]) ** 2 > e_lim * float(inv[i]):
+                continue
+        else:
+            e_lim = law.limit(d, hz.region)
+        if not math.isfinite(e_lim) or not inv[i] > IMMOBILE:
+            continue
+        m_eq = 1.0 / float(inv[i])
+        if law.formulation == "velocity":
+            if law.energy == "iso":
+                mu = 1.0 / (float(inv[i]) + 1.0 / effective_mass(hz.region))
+                u = math.copysign(math.sqrt(2.0 * abs(e_lim) / mu), e_lim) - w
+            elif law.obstacle_motion == "braking" and w > 0.0 and e_lim >= 0.0:
+                u = -w + math.sqrt(w * w + 2.0 * e_lim / m_eq)
+            else:
+                u = math.copysign(math.sqrt(2.0 * abs(e_lim) / m_eq), e_lim)
+            rows.append(T * Jns[i])
+            rhs.append(u - vn)
+        else:
+            dx = vn * T + 0.5 * (float(Jns[i] @ ctx.a_prev) + float(jdvns[i])) * T * T
+            if abs(dx) < 1e-12:
+                continue
+            rows.append(m_eq * dx * Jns[i])
+            rhs.append(e_lim - 0.5 * m_eq * vn * abs(vn) - m_eq * dx * float(jdvns[i]))
+    G, h = np.array(rows).reshape(-1, 7), np.array(rhs)
+    if brakes:
+        top = np.abs(Jns) @ np.maximum(L.a_max, -L.a_min) + np.abs(jdvns)
+        cols = list(zip(*brakes))
+        arrays = (np.array(cols[0], dtype=int),) + tuple(np.array(c, dtype=float) for c in cols[1:])
+        Gb, hb = law._braking_rows(ctx, arrays, Jns, jdvns, top)
+        G, h = np.vstack([G, Gb]), np.concatenate([h, hb])
+    return G, h
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"braking_rows": False},
+        {"viability_aware": False, "e_c_max": 0.5},
+        {"obstacle_motion": "none"},
+        {"obstacle_motion": "period", "e_safe": "iso"},
+        {"energy": "iso"},
+        {"formulation": "injected"},
+        {"formulation": "injected", "viability_aware": False},
+    ],
+)
+def test_the_energy_rows_of_all_pairs_at_once_are_those_of_each_pair(options):
+    """`KineticEnergyLimit.compute` evaluates the law for every pair as arrays: its rows are
+    those of the law evaluated pair by pair (random arm states with the person walking next to
+    the arm, through the filter's own step context), for every option that changes the law."""
+    from safe_hri_env.constraints import KineticEnergyLimit
+
+    law = KineticEnergyLimit(**options)
+    env = SafetyFilter(gym.make("SafeHRI-Reach-v0", scenario="human_random"), constraints=[law])
+    env.reset(seed=0)
+    rows = 0
+    for k, _ in enumerate(_random_states_of(env, 120)):
+        ctx = env.core.prepare(env.filter_state()).ctx
+        got = law.compute(ctx)
+        G, h = _energy_rows_pair_by_pair(law, ctx)
+        assert got.h.shape == h.shape, k
+        np.testing.assert_allclose(got.G[:, 7:], G, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got.h, h, rtol=1e-12, atol=1e-12)
+        rows += h.size
+    assert rows > 50  # the states put pairs within the law's reach
+
+
+def _random_states_of(env, n: int, seed: int = 1):
+    """Random arm states of a filtered Reach env (the person moved next to the arm)."""
+    base = env.unwrapped
+    sc, m, d, lim = base.scene, base.model, base.data, base.limits
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        d.qpos[sc.qpos_idx] = rng.uniform(lim.q_min, lim.q_max)
+        d.qvel[sc.qvel_idx] = rng.uniform(-2.0, 2.0, 7)
+        d.qpos[sc.human_qpos] = np.r_[
+            rng.uniform(-1.0, -0.4), rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3), rng.uniform(-1.5, 1.5, 3)
+        ]
+        d.qvel[sc.human_dof] = rng.uniform(-1.0, 1.0, len(sc.human_dof))  # the person moves: closing speeds
+        mujoco.mj_forward(m, d)
+        yield base

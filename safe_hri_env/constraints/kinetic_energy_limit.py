@@ -182,11 +182,12 @@ class KineticEnergyLimit(ConstraintObject):
         self.viability_aware = bool(viability_aware)
         self.braking_rows = bool(braking_rows)
         self._filtered: dict = {}
-        self.last: list = []  # per row: body, region, distance, E_lim, energy now [J]
+        self._last: list = []  # per row: body, region, distance, E_lim, energy now [J] (`last`)
+        self._last_parts: tuple | None = None
 
     def reset(self) -> None:
         self._filtered.clear()
-        self.last = []
+        self._last, self._last_parts = [], None
 
     def limit(self, d: float, region: str = "hand") -> float:
         """E_lim(d) [J], (3.17)/(3.22), the requested law; `region` matters only with e_safe="iso"."""
@@ -221,112 +222,137 @@ class KineticEnergyLimit(ConstraintObject):
 
     def compute(self, ctx: StepContext) -> Constraint:
         n = ctx.n
-        rows, rhs, self.last = [], [], []
+        self._last, self._last_parts = [], None
         hazards = self.pairs(ctx.state.hazards)
         if not hazards or ctx.robot is None:
             return Constraint.empty(n)
         kin, Minv = ctx.kinematics, ctx.Minv_sym
         T = ctx.dt
-        a_prev = ctx.a_prev
         state = ctx.state
-        dists = [self._distance((hz.body, hz.kind, hz.region), hz.distance, T) for hz in hazards]
+        if self.distance_filter > 0.0:
+            dists = np.array([self._distance((hz.body, hz.kind, hz.region), hz.distance, T) for hz in hazards])
+        else:
+            dists = np.array([hz.distance for hz in hazards], dtype=np.float64)
         # every pair's Jacobian along its normal, m_eq (3.21), v_n and n.J_dot v at once (one
-        # compiled call for all pairs: cheaper than telling the pairs out of reach apart first)
+        # compiled call for all pairs: cheaper than telling the pairs out of reach apart first);
+        # the law is then evaluated for all pairs as arrays, in pair order
         J, jdv = kin.points([hz.body for hz in hazards], np.array([hz.point for hz in hazards]))
         normals = np.array([hz.normal for hz in hazards])
         Jns = np.einsum("mi,min->mn", normals, J)
         inv = np.einsum("mn,nk,mk->m", Jns, Minv, Jns)
         vns = Jns @ state.v
         jdvns = np.einsum("mi,mi->m", normals, jdv)
-        Ja_prev = Jns @ a_prev
-        aware = self.viability_aware and ctx.limits is not None
+        Ja_prev = Jns @ ctx.a_prev
+        m = len(hazards)
+        if self.obstacle_motion != "none":
+            w = np.maximum(np.array([hz.closing for hz in hazards], dtype=np.float64), 0.0)
+        else:
+            w = np.zeros(m)
+        if self.e_safe == "iso":
+            e_safe = np.array([energy_limit(hz.region) for hz in hazards])
+        else:
+            e_safe = np.full(m, float(self.e_safe))
+        # the law must hold where the period ends: the robot closes T v_n of the gap in it
+        # (evaluated at the period's start, it was overrun by ~K T v_n: 4 mJ at 1 kHz, 30 mJ at
+        # 100 Hz in human_crossing), and the obstacle closes w T (while the arm brakes: in the row)
+        d = dists - T * np.maximum(vns, 0.0)
+        d = d - w * T
+        movable = inv > IMMOBILE
         L = ctx.limits
-        if aware:
-            force, point_jerk, reach = braking_capability(ctx, Jns, jdvns, inv)
-            brakes: list = []  # (pair, room [m], v_n, acceleration along n, deceleration, jerk)
-        for i, hz in enumerate(hazards):
-            vn, d = float(vns[i]), dists[i]
-            # the law must hold where the period ends: the robot closes T v_n of the gap in it
-            # (evaluated at the period's start, it was overrun by ~K T v_n: 4 mJ at 1 kHz,
-            # 30 mJ at 100 Hz in human_crossing)
-            d -= T * max(vn, 0.0)
-            w = max(hz.closing, 0.0) if self.obstacle_motion != "none" else 0.0
-            # and what the obstacle closes in the period (while the arm brakes: in the row)
-            d -= w * T
-            k_eff = self.k
+        aware = self.viability_aware and L is not None
+        brakes = None
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             if aware:
-                k_eff = min(self.k, float(force[i]))
-                x0dd = float(Ja_prev[i] + jdvns[i])  # the point's acceleration along n now
-                e_lim = self.effective_limit(d, hz.region, k_eff)
-                if self.braking_rows and k_eff > 0.0 and inv[i] > IMMOBILE and math.isfinite(e_lim):
-                    e_safe = energy_limit(hz.region) if self.e_safe == "iso" else float(self.e_safe)
-                    gap = dists[i] - w * T
-                    room = gap - self.d_safe + e_safe / k_eff
-                    room -= min(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * max(room, 0.0))
-                    closes = w if self.obstacle_motion == "braking" else 0.0
-                    brakes.append((i, room, vn, x0dd, k_eff * float(inv[i]), float(point_jerk[i]), closes))
-                if d > self.d_max and not 0.5 * float(reach[i]) ** 2 > e_lim * float(inv[i]):
-                    continue  # beyond d_max the energy row cannot bind this step: left out
+                force, point_jerk, reach = braking_capability(ctx, Jns, jdvns, inv)
+                k_eff = np.fmin(self.k, force)
+                e_lim = np.fmin(self.e_c_max, e_safe + k_eff * np.maximum(d - self.d_safe, 0.0))
+                finite = np.isfinite(e_lim)
+                if self.braking_rows:
+                    sel = np.flatnonzero((k_eff > 0.0) & movable & finite)
+                    if sel.size:
+                        room = (dists[sel] - w[sel] * T) - self.d_safe + e_safe[sel] / k_eff[sel]
+                        room = room - np.minimum(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * np.maximum(room, 0.0))
+                        closes = w[sel] if self.obstacle_motion == "braking" else np.zeros(sel.size)
+                        x0dd = Ja_prev[sel] + jdvns[sel]  # the point's acceleration along n now
+                        brakes = (sel, room, vns[sel], x0dd, k_eff[sel] * inv[sel], point_jerk[sel], closes)
+                # beyond d_max the energy row cannot bind this step: left out
+                beyond = (d > self.d_max) & ~(0.5 * reach * reach > e_lim * inv)
+                keep = ~beyond & finite & movable
             else:
-                e_lim = self.limit(d, hz.region)
-            if not math.isfinite(e_lim):
-                continue  # beyond d_max with no row there
-            if not inv[i] > IMMOBILE:
-                continue  # the point cannot move along the normal
-            m_eq = 1.0 / float(inv[i])
-            Jn = Jns[i]
-            e_now = 0.5 * m_eq * vn * abs(vn)  # (3.21)
+                k_eff = np.full(m, self.k)
+                e_lim = np.where(d > self.d_max, self.e_c_max, e_safe + self.k * np.maximum(d - self.d_safe, 0.0))
+                keep = np.isfinite(e_lim) & movable  # beyond d_max with no row there; immobile points
+            m_eq = 1.0 / inv
+            e_now = 0.5 * m_eq * vns * np.abs(vns)  # (3.21)
             if self.formulation == "velocity":
                 if self.energy == "iso":
                     # the approach relative to the person, with the reduced mass of the contact:
                     # 1/2 mu (v_n+ + w)^2 <= E_lim
-                    mu = 1.0 / (float(inv[i]) + 1.0 / effective_mass(hz.region))
-                    u = math.copysign(math.sqrt(2.0 * abs(e_lim) / mu), e_lim) - w
-                elif self.obstacle_motion == "braking" and w > 0.0 and e_lim >= 0.0:
-                    # what the person closes while the point brakes (module doc)
-                    u = -w + math.sqrt(w * w + 2.0 * e_lim / m_eq)
+                    mass = np.array([effective_mass(hz.region) for hz in hazards])
+                    mu = 1.0 / (inv + 1.0 / mass)
+                    u = np.copysign(np.sqrt(2.0 * np.abs(e_lim) / mu), e_lim) - w
                 else:
                     # (3.43): S(v_n+) <= E_lim  <=>  v_n + T Jn a <= sign(E) sqrt(2|E|/m_eq)
-                    u = math.copysign(math.sqrt(2.0 * abs(e_lim) / m_eq), e_lim)
-                rows.append(T * Jn)
-                rhs.append(u - vn)
+                    u = np.copysign(np.sqrt(2.0 * np.abs(e_lim) / m_eq), e_lim)
+                    if self.obstacle_motion == "braking":
+                        # what the person closes while the point brakes (module doc)
+                        walking = (w > 0.0) & (e_lim >= 0.0)
+                        u = np.where(walking, -w + np.sqrt(w * w + 2.0 * e_lim / m_eq), u)
+                idx = np.flatnonzero(keep)
+                G = T * Jns[idx]
+                h = u[idx] - vns[idx]
             else:
                 # (3.45)-(3.46): E_c,k + m_eq (Jn a + n.Jdv) Dx_n <= E_lim, Dx_n from (3.39)
-                jdvn = float(jdvns[i])
-                dx = vn * T + 0.5 * (float(Ja_prev[i]) + jdvn) * T * T
-                if abs(dx) < 1e-12:
-                    continue
-                rows.append(m_eq * dx * Jn)
-                rhs.append(e_lim - e_now - m_eq * dx * jdvn)
-            self.last.append(
-                {
-                    "body": hz.body,
-                    "region": hz.region,
-                    "kind": hz.kind,
-                    "distance": d,
-                    "limit": e_lim,
-                    "energy": e_now,
-                    "m_eq": m_eq,
-                    "point": hz.point,
-                    "normal": hz.normal,
-                    "k_eff": k_eff,
-                }
-            )
-        if aware and brakes and L is not None and self.braking_rows:
+                dx = vns * T + 0.5 * (Ja_prev + jdvns) * T * T
+                idx = np.flatnonzero(keep & (np.abs(dx) >= 1e-12))
+                G = (m_eq[idx] * dx[idx])[:, None] * Jns[idx]
+                h = e_lim[idx] - e_now[idx] - m_eq[idx] * dx[idx] * jdvns[idx]
+        self._last_parts = (hazards, idx, d, e_lim, e_now, m_eq, k_eff)
+        if brakes is not None:
             top = np.abs(Jns) @ np.maximum(L.a_max, -L.a_min) + np.abs(jdvns)
-            rows, rhs = self._braking_rows(ctx, brakes, Jns, jdvns, top, rows, rhs)
-        return Constraint.on_acceleration(rows, rhs, n)
+            Gb, hb = self._braking_rows(ctx, brakes, Jns, jdvns, top)
+            if hb.size:
+                G, h = np.vstack([G, Gb]), np.concatenate([h, hb])
+        if not h.size:
+            return Constraint.empty(n)
+        out = np.zeros((h.size, 2 * n))
+        out[:, n:] = G
+        return Constraint(out, h)
+
+    @property
+    def last(self) -> list:
+        """Per energy row of the last step: body, region, kind, distance [m] (where the period
+        ends), limit and energy now [J], m_eq [kg], point, normal, k_eff [N]."""
+        if self._last_parts is not None:
+            hazards, idx, d, e_lim, e_now, m_eq, k_eff = self._last_parts
+            self._last = [
+                {
+                    "body": hazards[i].body,
+                    "region": hazards[i].region,
+                    "kind": hazards[i].kind,
+                    "distance": float(d[i]),
+                    "limit": float(e_lim[i]),
+                    "energy": float(e_now[i]),
+                    "m_eq": float(m_eq[i]),
+                    "point": hazards[i].point,
+                    "normal": hazards[i].normal,
+                    "k_eff": float(k_eff[i]),
+                }
+                for i in idx
+            ]
+            self._last_parts = None
+        return self._last
 
     @staticmethod
-    def _braking_rows(ctx: StepContext, brakes: list, Jns, jdvns, top, rows: list, rhs: list):
+    def _braking_rows(ctx: StepContext, brakes: tuple, Jns, jdvns, top):
         """The braking kernel of Chapter 2 along each pair's normal (module doc, "Viability-
         aware"): the point's travel toward the obstacle as a one-dimensional joint whose position
         limit is the room left before the law's contact energy is used up, braked at the law's
         deceleration k_eff / m_eq under the jerk the joints give it. Its upper bound on the
         point's acceleration ``J_n a + n^T J_dot v`` is one more row per pair, where it can bind
-        (below `top`, the largest acceleration the joints' box gives the point)."""
-        idx = np.array([b[0] for b in brakes])
-        room, v, acc, decel, jerk, closes = (np.array([b[k] for b in brakes], dtype=np.float64) for k in range(1, 7))
+        (below `top`, the largest acceleration the joints' box gives the point). Returns the
+        rows on the acceleration and their right-hand sides (arrays)."""
+        idx, room, v, acc, decel, jerk, closes = brakes
         # the kernel's work grows with the braking manoeuvre's length in steps: pairs that would
         # take longer than BRAKING_HORIZON to stop, or to ramp the braking in, get no row (their
         # energy row stays), and the side moving away is given the joints' own largest point
@@ -341,20 +367,19 @@ class KineticEnergyLimit(ConstraintObject):
             room = room + np.where(decel > 0.0, closes * closes / (2.0 * decel), 0.0)
             span = np.maximum(v, 0.0) / decel + (decel + away + np.abs(acc)) / jerk
         keep = (decel > 1e-6) & (jerk > 1e-6) & (span < BRAKING_HORIZON)
+        empty = (np.zeros((0, Jns.shape[1])), np.zeros(0))
         if not keep.any():
-            return rows, rhs
+            return empty
         idx, room, v, acc, decel, jerk, away = (x[keep] for x in (idx, room, v, acc, decel, jerk, away))
         m = idx.shape[0]
         inf = np.full(m, np.inf)
-        limits = JointLimits(np.minimum(room, 0.0) - 1e3, room, -inf, inf, -decel, away, -jerk, jerk, -inf, inf)
+        limits = JointLimits.trusted(np.minimum(room, 0.0) - 1e3, room, -inf, inf, -decel, away, -jerk, jerk, -inf, inf)
         lo, hi = viable_bounds_unchecked(np.zeros(m), v, acc, limits, ctx.dt, ctx.c)
-        for k in np.flatnonzero((lo <= hi) & (room > 0.0)):
-            i = int(idx[k])
-            if hi[k] >= top[i]:
-                continue
-            rows.append(Jns[i])
-            rhs.append(float(hi[k] - jdvns[i]))
-        return rows, rhs
+        k = np.flatnonzero((lo <= hi) & (room > 0.0))
+        k = k[hi[k] < top[idx[k]]]
+        if not k.size:
+            return empty
+        return Jns[idx[k]], hi[k] - jdvns[idx[k]]
 
     def report(self) -> dict:
         """``info["safety"]["<name>_k_eff"]``: the slope [N] each row enforced this step, per

@@ -60,6 +60,16 @@ class JointLimits:
             if np.any(getattr(self, lo) > 0) or np.any(getattr(self, hi) < 0):
                 raise InvalidLimitsError(f"[{lo}, {hi}] must contain 0 (rest must be admissible)")
 
+    @classmethod
+    def trusted(cls, *values: np.ndarray) -> JointLimits:
+        """A record of float64 (n,) arrays the caller has built consistent, in field order,
+        without the checks (the filter's per-step braking problems along hazard normals: the
+        checks cost more than the kernel call they feed)."""
+        rec = object.__new__(cls)
+        for f, value in zip(fields(cls), values, strict=True):
+            object.__setattr__(rec, f.name, value)
+        return rec
+
     @property
     def n(self) -> int:
         """Number of joints."""
