@@ -308,7 +308,7 @@ class KineticEnergyLimit(ConstraintObject):
                 G = (m_eq[idx] * dx[idx])[:, None] * Jns[idx]
                 h = e_lim[idx] - e_now[idx] - m_eq[idx] * dx[idx] * jdvns[idx]
         self._last_parts = (hazards, idx, d, e_lim, e_now, m_eq, k_eff)
-        if brakes is not None:
+        if brakes is not None and L is not None:
             top = np.abs(Jns) @ np.maximum(L.a_max, -L.a_min) + np.abs(jdvns)
             Gb, hb = self._braking_rows(ctx, brakes, Jns, jdvns, top)
             if hb.size:
