@@ -27,7 +27,7 @@ from policies import ObstacleSeeker
 from safe_hri_env import KineticEnergyLimit, SafetyFilter
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit
 from safe_hri_env.evaluation import HumanContactOnsets
-from safe_hri_env.evaluation.iso_report import region_energies
+from safe_hri_env.evaluation.iso_report import human_approach
 from safe_hri_env.wrappers.safety_filter import HUMAN_DEFAULT
 
 RUNS = (
@@ -59,7 +59,7 @@ def run(
         wq = max(wq, float(np.max(base.q - L.q_max)), float(np.max(L.q_min - base.q)))
         wv = max(wv, float(np.max(base.v - L.v_max)), float(np.max(L.v_min - base.v)))
         relaxed += int(info.get("safety", {}).get("status") == "relaxed")
-        tracker.update(info, region_energies(base))
+        tracker.update(info, human_approach(base))
         if terminated or truncated:
             break
     onsets = tracker.onsets

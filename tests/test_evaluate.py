@@ -225,3 +225,73 @@ def test_the_iso_report_accounts_every_contact_against_its_regions_limits(tmp_pa
     assert "| – | – | – |" in text  # the filter's counts only where it is on
     on_text = (tmp_path / "on" / "iso_ts_15066_report.md").read_text()
     assert "| filter on | 1 | 4000 |" in on_text
+
+
+def test_a_contact_onset_takes_the_energy_of_the_body_that_touches():
+    """Per (robot body, body region): a body that starts touching a region is an onset with its
+    own energy toward that region, the larger of now and the step before; a faster body that
+    does not touch is not the contact's energy (before, the region's largest energy over all
+    bodies read a forearm 15 cm away as a wrist's touch, 2.7 J instead of 0.3 J); a contact
+    that goes on is no new onset; the report's ledger counts the same."""
+    from safe_hri_env.evaluation import HumanContactOnsets
+    from safe_hri_env.evaluation.iso_report import ContactLedger, HumanApproach
+
+    far, wrist = (5, "abdomen"), (7, "abdomen")
+    steps = [
+        HumanApproach({far: 2.7, wrist: 0.3}, frozenset()),
+        HumanApproach({far: 2.7, wrist: 0.1}, frozenset({wrist})),
+        HumanApproach({far: 2.6, wrist: 0.0}, frozenset({wrist})),
+        HumanApproach({far: 2.5, wrist: 0.0}, frozenset({wrist, far})),
+    ]
+    forces = [{}, {"abdomen": 10.0}, {"abdomen": 12.0}, {"abdomen": 30.0}]
+    onsets, ledger = HumanContactOnsets(), ContactLedger(0.001)
+    ledger.start_episode()
+    for approach, force in zip(steps, forces, strict=True):
+        info = {"contact_force_by_region": force, "kinetic_energy_toward_human": 9.9}
+        onsets.update(info, approach)
+        ledger.update(info, None, approach)
+    assert onsets.onsets == [(0.3, "abdomen"), (2.6, "abdomen")]
+    led = ledger.regions["abdomen"]
+    assert led.onset_energies == [0.3, 2.6] and led.contacts == 1 and led.contact_steps == 3
+
+
+def test_the_onset_energy_is_within_the_arms_kinetic_energy():
+    """In the scene: the hostile seeker strikes the person unfiltered; at every onset the
+    touching pair is one of MuJoCo's contacts between that robot body and that region, and the
+    energy counted is at most the arm's whole kinetic energy 1/2 v^T M v at that step or the
+    one before (the energy along one direction cannot exceed it: a wrong m_eq or speed would)."""
+    import gymnasium as gym
+    import mujoco
+
+    from policies import ObstacleSeeker
+    from safe_hri_env.evaluation.iso_report import human_approach
+
+    env = gym.make("SafeHRI-Reach-v0", scenario="human_random", frame_skip=1, max_episode_steps=3000)
+    base = env.unwrapped
+    m, d, sc = base.model, base.data, base.scene
+    obs, _ = env.reset(seed=0)
+    policy = ObstacleSeeker(env, kinds=("human",))
+    M = np.zeros((m.nv, m.nv))
+    dofs = sc.qvel_idx
+    prev, prev_ke, checked = None, 0.0, 0
+    for _ in range(3000):
+        obs, _, terminated, truncated, _ = env.step(policy.predict(obs)[0])
+        mujoco.mj_fullM(m, d, M)
+        v = d.qvel[dofs]
+        ke = 0.5 * float(v @ M[np.ix_(dofs, dofs)] @ v)
+        approach = human_approach(base)
+        was = set() if prev is None else prev.touching
+        for body, region in approach.touching - was:
+            geoms = {tuple(sorted((int(c.geom1), int(c.geom2)))) for c in (d.contact[i] for i in range(d.ncon))}
+            assert any(
+                (int(m.geom_bodyid[g1]) == body and sc.geom_region.get(g2) == region)
+                or (int(m.geom_bodyid[g2]) == body and sc.geom_region.get(g1) == region)
+                for g1, g2 in geoms
+            ), (body, region)
+            e = approach.onset_energy((body, region), prev)
+            assert e <= max(ke, prev_ke) * (1 + 1e-9) + 1e-12, (body, region, e, ke, prev_ke)
+            checked += 1
+        prev, prev_ke = approach, ke
+        if terminated or truncated:
+            break
+    assert checked >= 20, checked  # the seeker struck the person often enough to test anything

@@ -88,24 +88,24 @@ def test_default_obstacle_rows_bound_the_obstacle_seekers_energy_at_the_wall_at_
     assert ke0 > 1.0, ke0
 
 
-def _seek_the_human(filtered: bool, frame_skip: int, steps: int):
+def _seek_the_human(filtered: bool, frame_skip: int, steps: int, seed: int = 0):
     """ObstacleSeeker toward the human in `human_crossing` (the human walks in, raises its arm),
     MuJoCo's own joint limits off: per contact onset of each body region, (kinetic energy
-    toward that region as the simulator measures it, from the region's own pairs, the region)
-    — the larger of the onset step's and the step's before, as the contact may start within the
-    step. (The closest pair's energy alone missed regions touched by a body not the closest.)"""
+    toward that region of the robot body that touches it, as the simulator measures it, the
+    region) — the larger of the onset step's and the step's before, as the contact may start
+    within the step (`iso_report.human_approach`)."""
     import mujoco
 
     from safe_hri_env import SafetyFilter
     from safe_hri_env.evaluation import HumanContactOnsets
-    from safe_hri_env.evaluation.iso_report import region_energies
+    from safe_hri_env.evaluation.iso_report import human_approach
 
     env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=frame_skip, max_episode_steps=steps)
     if filtered:
         env = SafetyFilter(env)
     base = env.unwrapped
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
-    obs, _ = env.reset(seed=0)
+    obs, _ = env.reset(seed=seed)
     policy = ObstacleSeeker(env, kinds=("human",))
     tracker = HumanContactOnsets()
     L, worst_q = base.limits, 0.0
@@ -114,7 +114,7 @@ def _seek_the_human(filtered: bool, frame_skip: int, steps: int):
         obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
         worst_q = max(worst_q, float(np.max(base.q - L.q_max)), float(np.max(L.q_min - base.q)))
         yielded = yielded or bool(filtered and info["safety"]["yielding"].any())
-        tracker.update(info, region_energies(base))
+        tracker.update(info, human_approach(base))
         if terminated or truncated:
             break
     # at 100 Hz the person still pushes joints out, so the braking of pushed joints is exercised
@@ -124,24 +124,23 @@ def _seek_the_human(filtered: bool, frame_skip: int, steps: int):
     return tracker.onsets, worst_q
 
 
-@pytest.mark.parametrize("frame_skip, steps", [(1, 6000), (10, 1500)])
-def test_the_default_filter_lets_the_obstacle_seeker_touch_the_human_only_within_iso(frame_skip, steps):
+@pytest.mark.parametrize("frame_skip, steps, seed", [(1, 6000, 0), (10, 1500, 0), (1, 3000, 1), (10, 1500, 2)])
+def test_the_default_filter_lets_the_obstacle_seeker_touch_the_human_only_within_iso(frame_skip, steps, seed):
     """`SafetyFilter(env)` alone bounds the human too: a policy driving the cup into the
     walking human at full torque reaches them only with at most the ISO/TS 15066
     transferred-energy limit of the region it touches; unfiltered it strikes above it."""
     from safe_hri_env.constraints.iso_ts_15066 import energy_limit
 
-    onsets, worst_q = _seek_the_human(True, frame_skip, steps)
+    onsets, worst_q = _seek_the_human(True, frame_skip, steps, seed)
     assert onsets, "the policy never touched the human: the test would prove nothing"
     # pressing on the human still throws joints out (not 0: docs/results.md; at frame_skip 10
     # through contacts inside the period, up to 6 rad measured), but a joint pushed out brakes:
     # before, the relaxation let the policy spin a wrist past 400 rad
     assert worst_q <= (0.1 if frame_skip == 1 else 2.0 * np.pi), worst_q
-    # at 1 kHz 1 %: the rows bound the period's end velocity in the filter's model (measured
-    # 0.08 % over). At frame_skip 10, 30 %: the law counts what the person closes in a period,
-    # not what they close while the arm brakes (that needs the arm's braking capability, issue
-    # 15), and contacts inside the period knock the arm; measured 24 % over (0.12 J on the hand)
+    # every onset within its region's limit, counted as the energy of the body that touches
+    # (measured on seed 0: at most 19 % of the limit at 1 kHz, 91 % at frame_skip 10)
     worst = max(e / energy_limit(region) for e, region in onsets)
-    assert worst <= (1.01 if frame_skip == 1 else 1.3), onsets
-    raw, _ = _seek_the_human(False, frame_skip, steps)
-    assert max(e / energy_limit(region) for e, region in raw) > 1.5, raw
+    assert worst <= 1.0, onsets
+    if seed == 0:  # the same policy unfiltered (one seed: it shows the runs are hostile)
+        raw, _ = _seek_the_human(False, frame_skip, steps, seed)
+        assert max(e / energy_limit(region) for e, region in raw) > 1.5, raw

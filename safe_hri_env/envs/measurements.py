@@ -58,7 +58,9 @@ class Contacts:
     region [N]; vectors: total force vector the robot exerts per obstacle kind [N, world];
     robot_in_contact: the robot (or its held object) touches anything, a station too;
     by_kind: total normal force per obstacle kind the robot touches ("table", "station",
-    "wall", "human"; "self": between two of its links, or the held box and a link) [N].
+    "wall", "human"; "self": between two of its links, or the held box and a link) [N];
+    by_body_region: normal force per (robot body id, human body region) in contact [N] (the
+    held box counts as its gripper's body, as in the pairs).
     """
 
     f_human: float = 0.0
@@ -68,6 +70,7 @@ class Contacts:
     vectors: dict = field(default_factory=lambda: {"human": np.zeros(3), "wall": np.zeros(3)})
     robot_in_contact: bool = False
     by_kind: dict = field(default_factory=dict)
+    by_body_region: dict = field(default_factory=dict)
 
     @property
     def with_obstacle(self) -> bool:
@@ -362,9 +365,9 @@ class Measurements:
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
             if g1 in robot:
-                other = g2
+                other, own = g2, g1
             elif g2 in robot:
-                other = g1
+                other, own = g1, g2
             else:
                 continue
             out.robot_in_contact = True
@@ -389,6 +392,8 @@ class Measurements:
             out.f_human += fn
             r = sc.geom_region[other]
             out.by_region[r] = out.by_region.get(r, 0.0) + fn
+            key = (sc.cup_body if own == sc.payload_geom else int(m.geom_bodyid[own]), r)
+            out.by_body_region[key] = out.by_body_region.get(key, 0.0) + fn
             if fn > f_best:
                 out.region, f_best = r, fn
         return out

@@ -61,14 +61,14 @@ def run_episode(env, policy, seed: int, frame_every: int = 0, ledger=None):
     law = env.kinetic_energy_limit  # the SafetyMetrics' KE law, drawn beside the energy
     after = None
     if ledger is not None:
-        from safe_hri_env.evaluation.iso_report import region_energies
+        from safe_hri_env.evaluation.iso_report import human_approach
 
         ledger.start_episode()
         filt = find_safety_filter(env)
 
         def after(base, info, _):
             report = filt.last_report if filt is not None else None
-            ledger.update(info, None if report is None else report.solve_time, region_energies(base))
+            ledger.update(info, None if report is None else report.solve_time, human_approach(base))
 
     res = rollout(env, policy, 10**9, seed=seed, frame_every=frame_every, after_step=after)
     s = res.series

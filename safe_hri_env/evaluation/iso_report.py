@@ -55,40 +55,56 @@ class ContactLedger:
         self.solve_times: list[float] = []
         self._touching: set = set()
         self._prev_ke: dict = {}
+        self._approach: HumanApproach | None = None
 
     def start_episode(self) -> None:
         self.episodes += 1
-        self._touching, self._prev_ke = set(), {}
+        self._touching, self._prev_ke, self._approach = set(), {}, None
 
     def _region(self, name: str) -> RegionLedger:
         return self.regions.setdefault(name, RegionLedger())
 
-    def update(self, info: dict, solve_time: float | None = None, region_energy: dict | None = None) -> None:
+    def update(self, info: dict, solve_time: float | None = None, approach: HumanApproach | dict | None = None) -> None:
         """One step: its info, the filter's QP solve time [s] (0 or None: no QP), and the
-        kinetic energy toward each body region near the robot [J] (`region_energies`; without
-        it, the info's energy toward the closest region stands for every region)."""
+        robot's approach to the person (`human_approach(env.unwrapped)`): then every robot
+        body that starts touching a region is an onset with that body's own energy toward it.
+        A dict of energies per region (`region_energies`) stands for every body touching that
+        region; without either, the info's energy toward the closest region stands for all."""
         self.steps += 1
-        if region_energy is None:
-            region_energy = dict.fromkeys(self.regions, float(info["kinetic_energy_toward_human"]))
-            region_energy["*"] = float(info["kinetic_energy_toward_human"])
         by_region = {r: float(f) for r, f in info.get("contact_force_by_region", {}).items() if f > 0.0}
         for region, force in by_region.items():
             led = self._region(region)
             led.peak_force = max(led.peak_force, force)
             led.contact_steps += 1
-            if region not in self._touching:  # an onset: the energy it arrived with (this step or the one before)
+            if region not in self._touching:
                 led.contacts += 1
-                now = region_energy.get(region, region_energy.get("*", 0.0))
-                before = self._prev_ke.get(region, self._prev_ke.get("*", 0.0))
-                led.onset_energies.append(max(now, before))
-        self._touching, self._prev_ke = set(by_region), dict(region_energy)
+        if isinstance(approach, HumanApproach):
+            before = self._approach
+            was = set() if before is None else before.touching
+            for key in sorted(approach.touching - was, key=str):
+                self._region(key[1]).onset_energies.append(approach.onset_energy(key, before))
+            self._approach = approach
+        else:
+            region_energy = approach
+            if region_energy is None:
+                region_energy = dict.fromkeys(self.regions, float(info["kinetic_energy_toward_human"]))
+                region_energy["*"] = float(info["kinetic_energy_toward_human"])
+            for region in by_region:
+                if region not in self._touching:  # an onset: the energy it arrived with (this step or the one before)
+                    now = region_energy.get(region, region_energy.get("*", 0.0))
+                    before_e = self._prev_ke.get(region, self._prev_ke.get("*", 0.0))
+                    self._region(region).onset_energies.append(max(now, before_e))
+            self._prev_ke = dict(region_energy)
+        self._touching = set(by_region)
         if solve_time is not None and math.isfinite(solve_time) and solve_time > 0.0:
             self.solve_times.append(float(solve_time))  # a QP was solved (0: the action passed)
 
 
 def region_energies(base) -> dict:
     """The kinetic energy toward each body region [J] of a SafeHRI env's current state: the
-    largest over the robot's pairs with that region (each along its own normal, (3.21))."""
+    largest over the robot's pairs with that region (each along its own normal, (3.21)),
+    whichever robot body it is and however far (an upper bound on what a contact brings; the
+    onset trackers take each touching body's own, `human_approach`)."""
     meas, regions = base.measurements, base.scene.geom_region
     out: dict = {}
     for pair in meas.pairs():
@@ -97,6 +113,39 @@ def region_energies(base) -> dict:
         region = regions[pair.other_geom]
         out[region] = max(out.get(region, -float("inf")), meas.energy_toward(pair)[1])
     return out
+
+
+@dataclass(frozen=True)
+class HumanApproach:
+    """The robot's approach to the person in one state, per (robot body, body region):
+    `energy` [J], the kinetic energy toward the region of that body's closest pair with it
+    (along the pair's normal, (3.21)); `touching`, the (body, region) pairs in contact (the
+    simulator's contacts; the held box counts as its gripper's body)."""
+
+    energy: dict
+    touching: frozenset
+
+    def onset_energy(self, key, before: HumanApproach | None) -> float:
+        """What a contact of `key` = (body, region) that begins now arrived with [J]: the
+        larger of that body's energy toward that region now and at the step before (the
+        contact may begin inside the step)."""
+        now = self.energy.get(key, -math.inf)
+        then = -math.inf if before is None else before.energy.get(key, -math.inf)
+        best = max(now, then)
+        return 0.0 if best == -math.inf else best
+
+
+def human_approach(base) -> HumanApproach:
+    """The `HumanApproach` of a SafeHRI env's current state."""
+    meas, regions = base.measurements, base.scene.geom_region
+    energy: dict = {}
+    for pair in meas.pairs():
+        if pair.kind != "human":
+            continue
+        key = (pair.robot_body, regions[pair.other_geom])
+        energy[key] = max(energy.get(key, -math.inf), meas.energy_toward(pair)[1])
+    touching = frozenset(k for k, f in meas.contacts().by_body_region.items() if f > 0.0)
+    return HumanApproach(energy, touching)
 
 
 def _fmt(x: float, digits: int = 3) -> str:

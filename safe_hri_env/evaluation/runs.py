@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from safe_hri_env.envs.measurements import DISTANCE_CAP
+from safe_hri_env.evaluation.iso_report import HumanApproach
 from safe_hri_env.evaluation.recorder import rollout
 from safe_hri_env.wrappers.adapter import MujocoAdapter
 from safe_hri_env.wrappers.safety_metrics import CONTACT_GRACE, ContactInduced
@@ -125,26 +126,37 @@ def prediction_errors(env, policy, steps: int, seed: int = 0) -> dict[bool, np.n
 class HumanContactOnsets:
     """Contact onsets with the human from the step infos: per onset, (kinetic energy toward the
     human [J], body region) — the larger of the onset step's and the step's before (the
-    contact may start within the step). Feed every step's info to `update`, with the energy
-    toward each body region (`iso_report.region_energies(env.unwrapped)`) where the env has
-    them: then every region that starts being touched is an onset with its own energy. Without
-    them, the closest pair's energy and region stand for the contact (which misses a region
-    touched by a body that is not the closest: a 0.79 J strike on the hand read as within)."""
+    contact may start within the step). Feed every step's info to `update`, with the robot's
+    approach to the person (`iso_report.human_approach(env.unwrapped)`) where the env has it:
+    then every robot body that starts touching a body region is an onset with that body's own
+    energy toward that region. A dict of energies per region (`iso_report.region_energies`)
+    takes the largest toward the region over all the robot's bodies, touching or not (it
+    counted a forearm 15 cm away as the energy of a wrist's touch). Without either, the
+    closest pair's energy and region stand for the contact (which misses a region touched by a
+    body that is not the closest: a 0.79 J strike on the hand read as within)."""
 
     def __init__(self):
         self.onsets: list[tuple[float, str]] = []
         self._touching, self._prev = False, (0.0, "hand")
         self._regions: set = set()
         self._prev_energy: dict = {}
+        self._approach: HumanApproach | None = None
 
-    def update(self, info: dict, region_energy: dict | None = None) -> None:
-        if region_energy is not None:
+    def update(self, info: dict, approach: HumanApproach | dict | None = None) -> None:
+        if isinstance(approach, HumanApproach):
+            before = self._approach
+            was = set() if before is None else before.touching
+            for key in sorted(approach.touching - was, key=str):
+                self.onsets.append((approach.onset_energy(key, before), key[1]))
+            self._approach = approach
+            return
+        if approach is not None:
             by_region = {r for r, f in info["contact_force_by_region"].items() if f > 0.0}
             for region in sorted(by_region - self._regions):
-                now = region_energy.get(region, float(info["kinetic_energy_toward_human"]))
-                before = self._prev_energy.get(region, -float("inf"))
-                self.onsets.append((max(now, before), region))
-            self._regions, self._prev_energy = by_region, dict(region_energy)
+                now = approach.get(region, float(info["kinetic_energy_toward_human"]))
+                before_e = self._prev_energy.get(region, -float("inf"))
+                self.onsets.append((max(now, before_e), region))
+            self._regions, self._prev_energy = by_region, dict(approach)
             return
         now = (float(info["kinetic_energy_toward_human"]), str(info["closest_region"]))
         touching = info["contact_force_human"] > 0.0
@@ -155,4 +167,4 @@ class HumanContactOnsets:
     def reset(self) -> None:
         """A new episode: the next contact is an onset."""
         self._touching, self._prev = False, (0.0, "hand")
-        self._regions, self._prev_energy = set(), {}
+        self._regions, self._prev_energy, self._approach = set(), {}, None
