@@ -625,3 +625,26 @@ def test_the_persons_approach_over_the_braking_is_in_each_row():
             KineticEnergyLimit(**bad)
     with pytest.raises(InvalidConstraintError, match="effective mass"):
         KineticEnergyLimit(e_safe=0.05, energy="iso", kinds=("human", "wall"))
+
+
+def test_the_law_holds_at_100_hz_where_the_pairs_geometry_moves_within_the_period():
+    """`human_random` seed 2 at frame_skip 10, K = 10 N, the thesis controller
+    (scripts/energy_law.py): the rows bound the point's speed along the normal of the period's
+    start, and by the period's end the Jacobian has turned (the wrist swings past the hand at
+    ~0.17 m/s): without the geometry drift the requested law is overrun (measured 6 steps, up
+    to 2.7 mJ, in 20 s); with the last period's gain taken off the bound, never."""
+    over = {}
+    for drift in (False, True):
+        ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30, geometry_drift=drift)
+        env = SafetyFilter(
+            gym.make("SafeHRI-PickPlace-v0", scenario="human_random", frame_skip=10, max_episode_steps=10**7),
+            constraints=[ke],
+        )
+        series, summary = run(env, CartesianTracking(env), 20.0, seed=2, limit=ke.limit)
+        zone = series["distance"] <= ke.d_max
+        assert zone.sum() > 100  # the person came within the law's reach
+        excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
+        over[drift] = (int(np.sum(excess > 1e-6)), float(excess.max(initial=0.0)))
+        assert summary["filter_fallback"] == 0
+    assert over[False][0] > 2, over  # the geometry's drift shows
+    assert over[True][0] == 0, over

@@ -275,7 +275,8 @@ def test_the_energy_rows_of_all_pairs_at_once_are_those_of_each_pair(options):
     the arm, through the filter's own step context), for every option that changes the law."""
     from safe_hri_env.constraints import KineticEnergyLimit
 
-    law = KineticEnergyLimit(**options)
+    # the geometry drift (a memory of the last step's rows) has its own test in the simulator
+    law = KineticEnergyLimit(**options, geometry_drift=False)
     env = SafetyFilter(gym.make("SafeHRI-Reach-v0", scenario="human_random"), constraints=[law])
     env.reset(seed=0)
     rows = 0

@@ -41,6 +41,19 @@ the relative speed ``v + w`` with the room enlarged by ``w^2 / (2 D)``. At conta
 energy is at most E_safe and the energy of the approach relative to the person,
 ``1/2 m_eq (v_n + w)^2``, at most E_safe plus the person's own ``1/2 m_eq w^2``.
 
+The pair's geometry within the period (`geometry_drift=True`, the default). The velocity row
+bounds ``J_n(q_0) v_1``: the period's end velocity seen through the Jacobian, closest point
+and normal of its start. What the simulator measures at the period's end is ``J_n(q_1) v_1``,
+with the end's Jacobian, point and normal. The difference is first order in T: the point's
+own ``n^T J_dot v``, the closest point sliding over the link, and the normal turning. At 100 Hz,
+with the wrist swinging past the hand at 0.17 m/s, it was 3.5 % of the speed, and the law was
+overrun by up to 2.7 mJ. The gain changes smoothly from one period to the next, so each pair
+remembers its speed and Jacobian row. The next step then reads what the last period gained,
+``v_n - (v_n,prev + T J_n,prev a_prev)``, the speed now less the last row's prediction, and
+takes it off this period's bound. It never adds to the bound, and it is capped at one period
+of the point's largest acceleration. Taking the gain from ``n^T J_dot v`` alone made things
+worse: that term is only one of the three parts.
+
 The thesis bounds the end effector only; here every robot body within d_max of an obstacle
 gets one row per close pair (the env's hazards), each with its own m_eq along its normal.
 E_safe may be a number [J] or ``"iso"``: the ISO/TS 15066 transferred-energy limit of the
@@ -117,6 +130,11 @@ class KineticEnergyLimit(ConstraintObject):
         braking_rows: with `viability_aware`, also bound each pair's approach by the braking
             kernel of Chapter 2 along its normal (module doc, "Viability-aware"), so that the
             jerk-limited ramp into braking starts in time.
+        geometry_drift: the velocity formulation bounds ``J_n (v + T a)``, the point's speed
+            along the normal of the period's start; where the period ends, the Jacobian, the
+            closest point and the normal have moved (module doc, "The pair's geometry within
+            the period"). With True (default), what the last period gained that way along each
+            pair's normal is taken off the next period's bound (never added back).
     """
 
     name = "kinetic_energy"
@@ -139,6 +157,7 @@ class KineticEnergyLimit(ConstraintObject):
         viability_aware: bool = True,
         braking_rows: bool = True,
         energy: str = "robot",
+        geometry_drift: bool = True,
     ):
         if isinstance(e_safe, str):
             if e_safe != "iso":
@@ -181,12 +200,15 @@ class KineticEnergyLimit(ConstraintObject):
         self.energy = energy
         self.viability_aware = bool(viability_aware)
         self.braking_rows = bool(braking_rows)
+        self.geometry_drift = bool(geometry_drift)
+        self._geometry: dict = {}  # pair -> (v_n [m/s], J_n) at the last period's start
         self._filtered: dict = {}
         self._last: list = []  # per row: body, region, distance, E_lim, energy now [J] (`last`)
         self._last_parts: tuple | None = None
 
     def reset(self) -> None:
         self._filtered.clear()
+        self._geometry = {}
         self._last, self._last_parts = [], None
 
     def limit(self, d: float, region: str = "hand") -> float:
@@ -301,6 +323,8 @@ class KineticEnergyLimit(ConstraintObject):
                 idx = np.flatnonzero(keep)
                 G = T * Jns[idx]
                 h = u[idx] - vns[idx]
+                if self.geometry_drift:
+                    h = h - self._drift(hazards, Jns, vns, ctx, L)[idx]
             else:
                 # (3.45)-(3.46): E_c,k + m_eq (Jn a + n.Jdv) Dx_n <= E_lim, Dx_n from (3.39)
                 dx = vns * T + 0.5 * (Ja_prev + jdvns) * T * T
@@ -318,6 +342,27 @@ class KineticEnergyLimit(ConstraintObject):
         out = np.zeros((h.size, 2 * n))
         out[:, n:] = G
         return Constraint(out, h)
+
+    def _drift(self, hazards, Jns, vns, ctx: StepContext, L) -> np.ndarray:
+        """Per pair: how much faster [m/s] it approaches along its normal now than the last
+        period's model said it would, ``v_n - (v_n,prev + T J_n,prev a_prev)``, the gain from the
+        pair's geometry moving within the period (the Jacobian, the closest point and the normal
+        of the period's end are not those of its start), at least 0 and at most a period of the
+        point's largest acceleration (a pair seen for the first time: 0); remembers this step's."""
+        T, a_prev = ctx.dt, ctx.a_prev
+        keys = [(hz.body, hz.kind, hz.region) for hz in hazards]
+        gain = np.zeros(len(keys))
+        memory = self._geometry
+        for i, key in enumerate(keys):
+            seen = memory.get(key)
+            if seen is not None:
+                gain[i] = vns[i] - (seen[0] + T * float(seen[1] @ a_prev))
+        self._geometry = {key: (float(vns[i]), Jns[i]) for i, key in enumerate(keys)}
+        if L is None:
+            cap = np.full(len(keys), np.inf)
+        else:
+            cap = T * (np.abs(Jns) @ np.minimum(np.maximum(L.a_max, -L.a_min), A_CAP))
+        return np.clip(gain, 0.0, cap)
 
     @property
     def last(self) -> list:
