@@ -51,6 +51,10 @@ class ObstacleLimit(KineticEnergyLimit):
             off by default for objects: it removes nearly every step the thesis controller's
             table rows needed slack on (194 to 3 in 8 s), and it let `ObstacleSeeker` meet the
             wall with 0.10 J (seed 0; up to 0.05 J without it over four seeds; the law: 10 mJ).
+        geometry_drift: the last period's speed gain from the pair's geometry taken off the
+            bound, as in `KineticEnergyLimit`; off by default for objects: the closest point
+            jumps between a box's faces and edges, and with it `ObstacleSeeker` met the wall
+            with up to 0.18 J over four seeds at 1 kHz (0.10 J without).
     """
 
     name = "obstacles"
@@ -68,6 +72,7 @@ class ObstacleLimit(KineticEnergyLimit):
         except_bodies=(),
         viability_aware: bool = True,
         braking_rows: bool = False,
+        geometry_drift: bool = False,
     ):
         kinds = tuple(kinds)
         if not kinds or not all(isinstance(k_, str) for k_ in kinds):
@@ -86,6 +91,7 @@ class ObstacleLimit(KineticEnergyLimit):
             kinds=kinds,
             viability_aware=viability_aware,
             braking_rows=braking_rows,
+            geometry_drift=geometry_drift,
         )
         self.f_max, self.d_contact = float(f_max), float(d_contact)
         self.except_bodies = tuple(except_bodies)
