@@ -47,9 +47,10 @@ class ObstacleLimit(KineticEnergyLimit):
         except_bodies: robot bodies left out (the filter's default station rows leave out the
             tool, which carries the box onto its stations).
         viability_aware: K as an upper bound, as in `KineticEnergyLimit`.
-        braking_rows: the braking kernel along each pair's normal, as in `KineticEnergyLimit`.
-            Off by default here; the filter's default table row turns it on. It removes nearly
-            every step the thesis controller's table rows needed slack on (234 to 1 in 8 s).
+        braking_rows: the braking kernel along each pair's normal, as in `KineticEnergyLimit`;
+            off by default for objects. On the table it removes nearly every step the thesis
+            controller's table rows needed slack on (234 to 1 in 8 s), but under a limit seeker at
+            frame_skip 10 a substep then went 0.018 rad/s past a velocity limit (0.0015 without).
             At the wall it let `ObstacleSeeker` meet the wall with 0.10 J (seed 0; up to
             0.05 J without it over four seeds; the law: 10 mJ).
         geometry_drift: the last period's speed gain from the pair's geometry taken off the

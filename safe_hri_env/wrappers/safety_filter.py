@@ -243,15 +243,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         # the arm's links only (bounding the tool too slowed placing by 14 % and let the
         # contact whip the wrist: docs/results.md)
         rest, stations = tuple(k for k in kinds if k != "station"), "station" in kinds
-        # the table (and any other fixed surface) with the braking kernel along each pair's
-        # normal: the energy row alone cannot see the jerk-limited ramp into braking coming, and
-        # the thesis controller's box needed slack over the table on 234 steps of 8 s (1 with
-        # it; 17.3 -> 18.7 placements per minute). The wall keeps the energy row alone: with the
-        # kernel the obstacle seeker met it harder (docs/results.md, "Braking rows")
-        solid = tuple(k for k in rest if k != "wall")
-        out = [ObstacleLimit(kinds=solid, braking_rows=True)] if solid else []
-        if "wall" in rest:
-            out.append(ObstacleLimit(kinds=("wall",)))
+        out = [ObstacleLimit(kinds=rest)] if rest else []
         if stations:
             out.append(ObstacleLimit(kinds=("station",), except_bodies=spec.tool_bodies))
         return out + human
