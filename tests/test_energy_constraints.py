@@ -648,3 +648,25 @@ def test_the_law_holds_at_100_hz_where_the_pairs_geometry_moves_within_the_perio
         assert summary["filter_fallback"] == 0
     assert over[False][0] > 2, over  # the geometry's drift shows
     assert over[True][0] == 0, over
+
+
+@pytest.mark.parametrize(
+    "scenario, seed", [("human_crossing", 11), ("human_random", 0), ("human_random", 1), ("human_random", 3)]
+)
+def test_the_law_holds_at_100_hz_as_the_person_moves(scenario, seed):
+    """The thesis controller at frame_skip 10, K = 10 N (the default slope), 20 s with the
+    person walking and reaching (scripts/energy_law.py's runs): the arm's kinetic energy toward
+    the person, measured in the simulator at every step, never exceeds the requested law
+    E_safe + K (d - d_safe) at the simulator's distance (seed 2 of `human_random` is the test
+    above, with and without the geometry drift)."""
+    ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30)
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=10, max_episode_steps=10**7),
+        constraints=[ke],
+    )
+    series, summary = run(env, CartesianTracking(env), 20.0, seed=seed, limit=ke.limit)
+    zone = series["distance"] <= ke.d_max
+    assert zone.sum() > 50, zone.sum()  # the person came within the law's reach
+    excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
+    assert int(np.sum(excess > 1e-6)) == 0, float(excess.max())
+    assert summary["filter_fallback"] == 0
