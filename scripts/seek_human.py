@@ -6,9 +6,10 @@
 `human_crossing` and `human_random` and in Reach `human_random`, at frame_skip 1 and 10, unfiltered
 and through `SafetyFilter(env)` (whose default rows bound the human with the ISO/TS 15066
 transferred-energy limit of each body region), MuJoCo's joint-limit constraint off. Per run:
-contact onsets with the human, per body region; the largest kinetic energy toward the region
-touched at its onset (the simulator's, from that region's own pairs: the larger of the onset
-step's and the step's before) and its largest excess over that region's ISO limit; the worst position and velocity excess
+contact onsets with the human, per robot body and body region; the largest kinetic energy
+toward the region at an onset (the simulator's, of the robot body that touches it: the larger
+of the onset step's and the step's before, `iso_report.human_approach`) and its largest excess
+over that region's ISO limit; the worst position and velocity excess
 over the robot's true limits (every step: most of them are in or after a contact with the human,
 which the filter does not model); relaxed steps.
 """

@@ -435,23 +435,31 @@ def test_the_law_holds_where_the_period_ends_and_counts_the_persons_approach():
     assert checked >= 10
 
 
+def _law_overruns(scenario: str, seed: int, frame_skip: int, seconds: float, near: int = 0, **law):
+    """The thesis controller through `SafetyFilter(env, constraints=[KineticEnergyLimit(e_safe=0.05,
+    d_safe=0.10, d_max=0.30, **law)])` (scripts/energy_law.py): (steps over the requested law by
+    more than 1 uJ, the largest excess [J]), the arm's energy toward the person and the law at the
+    simulator's distance, every step within d_max; at least `near` such steps; no fallback."""
+    ke = KineticEnergyLimit(e_safe=0.05, d_safe=0.10, d_max=0.30, **law)
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=frame_skip, max_episode_steps=10**7),
+        constraints=[ke],
+    )
+    series, summary = run(env, CartesianTracking(env), seconds, seed=seed, limit=ke.limit)
+    zone = series["distance"] <= ke.d_max
+    assert zone.sum() >= near, zone.sum()  # the person came within the law's reach
+    excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
+    assert summary["filter_fallback"] == 0
+    return int(np.sum(excess > 1e-6)), float(excess.max(initial=0.0))
+
+
 def test_viability_aware_law_is_never_overrun_where_the_fixed_k_law_is():
     """The thesis' K = 50 N in `human_crossing` at 1 kHz (scripts/energy_law.py): the fixed law
     asks for more braking than the arm delivers within its bounds and is overrun (measured
     72 steps, up to 0.33 J over 8 s); taken as an upper bound it is never overrun."""
-    seconds = 6.0
-    over = {}
-    for aware in (False, True):
-        ke = KineticEnergyLimit(e_safe=0.05, k=50.0, d_safe=0.10, d_max=0.30, viability_aware=aware)
-        env = SafetyFilter(
-            gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=1, max_episode_steps=10**7),
-            constraints=[ke],
-        )
-        series, summary = run(env, CartesianTracking(env), seconds, seed=11, limit=ke.limit)
-        zone = series["distance"] <= ke.d_max
-        excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
-        over[aware] = (int(np.sum(excess > 1e-6)), float(excess.max(initial=0.0)))
-        assert summary["filter_fallback"] == 0
+    over = {
+        aware: _law_overruns("human_crossing", 11, 1, 6.0, k=50.0, viability_aware=aware) for aware in (False, True)
+    }
     assert over[False][0] > 10 and over[False][1] > 0.1, over  # hostile enough to fail
     assert over[True][0] == 0, over
 
@@ -461,19 +469,10 @@ def test_the_law_holds_while_the_person_walks_in():
     with only the period's approach of the person in the law it is overrun as she walks in
     (measured 35 steps, up to 5.5 mJ, in 8 s); with her approach over the arm's braking, never —
     measured against the requested law at the simulator's distance and the arm's energy."""
-    over = {}
-    for motion in ("period", "braking"):
-        ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30, obstacle_motion=motion)
-        env = SafetyFilter(
-            gym.make("SafeHRI-PickPlace-v0", scenario="human_random", frame_skip=1, max_episode_steps=10**7),
-            constraints=[ke],
-        )
-        series, summary = run(env, CartesianTracking(env), 8.0, seed=0, limit=ke.limit)
-        zone = series["distance"] <= ke.d_max
-        assert zone.sum() > 100  # the person came within the law's reach
-        excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
-        over[motion] = int(np.sum(excess > 1e-6))
-        assert summary["filter_fallback"] == 0
+    over = {
+        motion: _law_overruns("human_random", 0, 1, 8.0, near=100, k=10.0, obstacle_motion=motion)[0]
+        for motion in ("period", "braking")
+    }
     assert over["period"] > 10, over  # hostile enough to fail
     assert over["braking"] == 0, over
 
@@ -633,19 +632,10 @@ def test_the_law_holds_at_100_hz_where_the_pairs_geometry_moves_within_the_perio
     start, and by the period's end the Jacobian has turned (the wrist swings past the hand at
     ~0.17 m/s): without the geometry drift the requested law is overrun (measured 6 steps, up
     to 2.7 mJ, in 20 s); with the last period's gain taken off the bound, never."""
-    over = {}
-    for drift in (False, True):
-        ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30, geometry_drift=drift)
-        env = SafetyFilter(
-            gym.make("SafeHRI-PickPlace-v0", scenario="human_random", frame_skip=10, max_episode_steps=10**7),
-            constraints=[ke],
-        )
-        series, summary = run(env, CartesianTracking(env), 20.0, seed=2, limit=ke.limit)
-        zone = series["distance"] <= ke.d_max
-        assert zone.sum() > 100  # the person came within the law's reach
-        excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
-        over[drift] = (int(np.sum(excess > 1e-6)), float(excess.max(initial=0.0)))
-        assert summary["filter_fallback"] == 0
+    over = {
+        drift: _law_overruns("human_random", 2, 10, 20.0, near=100, k=10.0, geometry_drift=drift)
+        for drift in (False, True)
+    }
     assert over[False][0] > 2, over  # the geometry's drift shows
     assert over[True][0] == 0, over
 
@@ -659,14 +649,5 @@ def test_the_law_holds_at_100_hz_as_the_person_moves(scenario, seed):
     the person, measured in the simulator at every step, never exceeds the requested law
     E_safe + K (d - d_safe) at the simulator's distance (seed 2 of `human_random` is the test
     above, with and without the geometry drift)."""
-    ke = KineticEnergyLimit(e_safe=0.05, k=10.0, d_safe=0.10, d_max=0.30)
-    env = SafetyFilter(
-        gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=10, max_episode_steps=10**7),
-        constraints=[ke],
-    )
-    series, summary = run(env, CartesianTracking(env), 20.0, seed=seed, limit=ke.limit)
-    zone = series["distance"] <= ke.d_max
-    assert zone.sum() > 50, zone.sum()  # the person came within the law's reach
-    excess = series["ke_toward_human"][zone] - series["ke_limit"][zone]
-    assert int(np.sum(excess > 1e-6)) == 0, float(excess.max())
-    assert summary["filter_fallback"] == 0
+    over, worst = _law_overruns(scenario, seed, 10, 20.0, near=50, k=10.0)
+    assert over == 0, worst

@@ -16,21 +16,24 @@ from safe_hri_env.envs.measurements import INFO_KINDS, Measurements
 from safe_hri_env.robot.kinematics import IMMOBILE, PointKinematics
 
 
-def _random_states(env_id: str, scenario: str, n: int, seed: int = 0):
+def _random_states(env_id: str, scenario: str, n: int, seed: int = 0, env=None, human_every: int = 3):
     """Yield the env's base after putting the arm at random joint states (the human near the
-    arm every third state, the box held every other state in PickPlace)."""
-    env = gym.make(env_id, scenario=scenario)
-    env.reset(seed=seed)
+    arm and moving every `human_every`-th state, the box held every other state in PickPlace);
+    in `env` if given (already reset), else in a new `gym.make(env_id, scenario=scenario)`."""
+    if env is None:
+        env = gym.make(env_id, scenario=scenario)
+        env.reset(seed=seed)
     base = env.unwrapped
     sc, m, d, lim = base.scene, base.model, base.data, base.limits
     rng = np.random.default_rng(seed)
     for k in range(n):
         d.qpos[sc.qpos_idx] = rng.uniform(lim.q_min, lim.q_max)
         d.qvel[sc.qvel_idx] = rng.uniform(-2.0, 2.0, 7)
-        if k % 3 == 0 and "human" in scenario:
+        if k % human_every == 0 and "human" in scenario:
             d.qpos[sc.human_qpos] = np.r_[
                 rng.uniform(-1.4, -0.4), rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 0.3), rng.uniform(-1.5, 1.5, 3)
             ]
+            d.qvel[sc.human_dof] = rng.uniform(-1.0, 1.0, len(sc.human_dof))  # the person moves: closing speeds
         if "PickPlace" in env_id:
             if k % 2 == 0 and not sc.grasped:
                 mujoco.mj_forward(m, d)
@@ -280,7 +283,7 @@ def test_the_energy_rows_of_all_pairs_at_once_are_those_of_each_pair(options):
     env = SafetyFilter(gym.make("SafeHRI-Reach-v0", scenario="human_random"), constraints=[law])
     env.reset(seed=0)
     rows = 0
-    for k, _ in enumerate(_random_states_of(env, 120)):
+    for k, _ in enumerate(_random_states("SafeHRI-Reach-v0", "human_random", 120, seed=1, env=env, human_every=1)):
         ctx = env.core.prepare(env.filter_state()).ctx
         got = law.compute(ctx)
         G, h = _energy_rows_pair_by_pair(law, ctx)
@@ -289,19 +292,3 @@ def test_the_energy_rows_of_all_pairs_at_once_are_those_of_each_pair(options):
         np.testing.assert_allclose(got.h, h, rtol=1e-12, atol=1e-12)
         rows += h.size
     assert rows > 50  # the states put pairs within the law's reach
-
-
-def _random_states_of(env, n: int, seed: int = 1):
-    """Random arm states of a filtered Reach env (the person moved next to the arm)."""
-    base = env.unwrapped
-    sc, m, d, lim = base.scene, base.model, base.data, base.limits
-    rng = np.random.default_rng(seed)
-    for _ in range(n):
-        d.qpos[sc.qpos_idx] = rng.uniform(lim.q_min, lim.q_max)
-        d.qvel[sc.qvel_idx] = rng.uniform(-2.0, 2.0, 7)
-        d.qpos[sc.human_qpos] = np.r_[
-            rng.uniform(-1.0, -0.4), rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3), rng.uniform(-1.5, 1.5, 3)
-        ]
-        d.qvel[sc.human_dof] = rng.uniform(-1.0, 1.0, len(sc.human_dof))  # the person moves: closing speeds
-        mujoco.mj_forward(m, d)
-        yield base

@@ -247,6 +247,7 @@ class KineticEnergyLimit(ConstraintObject):
         self._last, self._last_parts = [], None
         hazards = self.pairs(ctx.state.hazards)
         if not hazards or ctx.robot is None:
+            self._geometry = {}  # a pair that comes back later starts afresh
             return Constraint.empty(n)
         kin, Minv = ctx.kinematics, ctx.Minv_sym
         T = ctx.dt

@@ -79,10 +79,8 @@ class ContactLedger:
             if region not in self._touching:
                 led.contacts += 1
         if isinstance(approach, HumanApproach):
-            before = self._approach
-            was = set() if before is None else before.touching
-            for key in sorted(approach.touching - was, key=str):
-                self._region(key[1]).onset_energies.append(approach.onset_energy(key, before))
+            for energy, region in approach.onsets(self._approach):
+                self._region(region).onset_energies.append(energy)
             self._approach = approach
         else:
             region_energy = approach
@@ -133,6 +131,12 @@ class HumanApproach:
         then = -math.inf if before is None else before.energy.get(key, -math.inf)
         best = max(now, then)
         return 0.0 if best == -math.inf else best
+
+    def onsets(self, before: HumanApproach | None) -> list[tuple[float, str]]:
+        """(energy [J], region) of every (body, region) contact that begins now, after
+        `before` (the previous step's approach; None: an episode's first step)."""
+        was = frozenset() if before is None else before.touching
+        return [(self.onset_energy(key, before), key[1]) for key in sorted(self.touching - was, key=str)]
 
 
 def human_approach(base) -> HumanApproach:

@@ -144,10 +144,7 @@ class HumanContactOnsets:
 
     def update(self, info: dict, approach: HumanApproach | dict | None = None) -> None:
         if isinstance(approach, HumanApproach):
-            before = self._approach
-            was = set() if before is None else before.touching
-            for key in sorted(approach.touching - was, key=str):
-                self.onsets.append((approach.onset_energy(key, before), key[1]))
+            self.onsets += approach.onsets(self._approach)
             self._approach = approach
             return
         if approach is not None:
