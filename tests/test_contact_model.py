@@ -56,7 +56,7 @@ def test_the_contact_model_is_the_simulator_at_its_anchor_and_linear_near_it(fra
         assert err < 1e-3 * np.max(np.abs(change)), (scale, err)
 
 
-def _robot_limit_steps(contact_model: bool, steps: int, policy_cls, frame_skip: int = 1):
+def _robot_limit_steps(contact_model: bool, steps: int, policy_cls, frame_skip: int = 1, seed: int = 0):
     """Steps past a position or velocity limit (the robot's true limits, MuJoCo's own joint
     limits off) in PickPlace `free` under `policy_cls`, and the worst velocity excess."""
     env = SafetyFilter(
@@ -65,8 +65,8 @@ def _robot_limit_steps(contact_model: bool, steps: int, policy_cls, frame_skip: 
     base = env.unwrapped
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
     L = base.limits
-    obs, _ = env.reset(seed=0)
-    policy = policy_cls(env, seed=0)
+    obs, _ = env.reset(seed=seed)
+    policy = policy_cls(env, seed=seed)
     bad, worst_v, modelled = 0, 0.0, 0
     for _ in range(steps):
         obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])

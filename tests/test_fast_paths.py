@@ -254,7 +254,7 @@ def _energy_rows_pair_by_pair(law, ctx):
         top = np.abs(Jns) @ np.maximum(L.a_max, -L.a_min) + np.abs(jdvns)
         cols = list(zip(*brakes))
         arrays = (np.array(cols[0], dtype=int),) + tuple(np.array(c, dtype=float) for c in cols[1:])
-        Gb, hb = law._braking_rows(ctx, arrays, Jns, jdvns, top)
+        Gb, hb = law._braking_rows(ctx, arrays, Jns, jdvns, top, law.braking_only)
         G, h = np.vstack([G, Gb]), np.concatenate([h, hb])
     return G, h
 

@@ -140,6 +140,8 @@ class KineticEnergyLimit(ConstraintObject):
     name = "kinetic_energy"
     soft = True
     needs_robot = True
+    #: braking rows only where the braking itself can bind, not the jerk box alone (`_braking_rows`)
+    braking_only = False
 
     def __init__(
         self,
@@ -335,7 +337,7 @@ class KineticEnergyLimit(ConstraintObject):
         self._last_parts = (hazards, idx, d, e_lim, e_now, m_eq, k_eff)
         if brakes is not None and L is not None:
             top = np.abs(Jns) @ np.maximum(L.a_max, -L.a_min) + np.abs(jdvns)
-            Gb, hb = self._braking_rows(ctx, brakes, Jns, jdvns, top)
+            Gb, hb = self._braking_rows(ctx, brakes, Jns, jdvns, top, self.braking_only)
             if hb.size:
                 G, h = np.vstack([G, Gb]), np.concatenate([h, hb])
         if not h.size:
@@ -390,7 +392,7 @@ class KineticEnergyLimit(ConstraintObject):
         return self._last
 
     @staticmethod
-    def _braking_rows(ctx: StepContext, brakes: tuple, Jns, jdvns, top):
+    def _braking_rows(ctx: StepContext, brakes: tuple, Jns, jdvns, top, braking_only: bool = False):
         """The braking kernel of Chapter 2 along each pair's normal (module doc, "Viability-
         aware"): the point's travel toward the obstacle as a one-dimensional joint whose position
         limit is the room left before the law's contact energy is used up, braked at the law's
@@ -423,6 +425,14 @@ class KineticEnergyLimit(ConstraintObject):
         lo, hi = viable_bounds_unchecked(np.zeros(m), v, acc, limits, ctx.dt, ctx.c)
         k = np.flatnonzero((lo <= hi) & (room > 0.0))
         k = k[hi[k] < top[idx[k]]]
+        if braking_only and k.size:
+            # a row only where the braking itself can bind: the kernel without the jerk box
+            # (j_max unbounded) must be below the point's largest acceleration. The box alone
+            # far from the obstacle is no braking: it held a pushed arm accelerating away from
+            # the table at 1 m/s^2 0.4 m above it, so the arm resisted the person's push
+            no_box = JointLimits.trusted(limits.q_min, room, -inf, inf, -decel, away, -jerk, inf, -inf, inf)
+            _, hi_free = viable_bounds_unchecked(np.zeros(m), v, acc, no_box, ctx.dt, ctx.c)
+            k = k[hi_free[k] < top[idx[k]]]
         if not k.size:
             return empty
         return Jns[idx[k]], hi[k] - jdvns[idx[k]]

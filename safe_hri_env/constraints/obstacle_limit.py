@@ -48,11 +48,11 @@ class ObstacleLimit(KineticEnergyLimit):
             tool, which carries the box onto its stations).
         viability_aware: K as an upper bound, as in `KineticEnergyLimit`.
         braking_rows: the braking kernel along each pair's normal, as in `KineticEnergyLimit`;
-            off by default for objects. On the table it removes nearly every step the thesis
-            controller's table rows needed slack on (234 to 1 in 8 s), but under a limit seeker at
-            frame_skip 10 a substep then went 0.018 rad/s past a velocity limit (0.0015 without).
-            At the wall it let `ObstacleSeeker` meet the wall with 0.10 J (seed 0; up to
-            0.05 J without it over four seeds; the law: 10 mJ).
+            off by default here, on in the filter's default table row (`SafetyFilter`'s
+            `obstacles="auto"`): it removes nearly every step the thesis controller's table rows
+            needed slack on (234 to 1 in 8 s). At the wall it let `ObstacleSeeker` meet the wall
+            with 0.10 J (seed 0; up to 0.05 J without it over four seeds; the law: 10 mJ), so
+            the wall and the stations keep the energy rows alone.
         geometry_drift: the last period's speed gain from the pair's geometry taken off the
             bound, as in `KineticEnergyLimit`; off by default for objects: the closest point
             jumps between a box's faces and edges, and with it `ObstacleSeeker` met the wall
@@ -61,6 +61,7 @@ class ObstacleLimit(KineticEnergyLimit):
 
     name = "obstacles"
     drops_jerk = False  # objects, not people: never leave the jerk-aware kernel for them
+    braking_only = True  # no braking row from the jerk box alone: a pushed arm is not held up
 
     def __init__(
         self,

@@ -14,6 +14,7 @@ be kept under its limit with a jerk-limited release of the acceleration ((2.12)â
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -114,10 +115,15 @@ def viable_acceleration_bounds(q, v, a_prev, limits: JointLimits, dt: float, c: 
     return viable_bounds_unchecked(q, v, a_prev, limits, dt, c)
 
 
-def viable_bounds_unchecked(q, v, a_prev, limits: JointLimits, dt: float, c: float):
+def viable_bounds_unchecked(q, v, a_prev, limits: JointLimits, dt: float, c: float, v_room=None):
     """`viable_acceleration_bounds` without the argument checks, for callers that hold
-    float64 arrays of the right shape already (the filter core, once per step)."""
+    float64 arrays of the right shape already (the filter core, once per step).
+
+    `v_room` = (below, above) [rad/s], below <= 0 <= above: the kernel of the velocity range
+    narrowed to [v_min - below, v_max - above] (the position limits and the boxes unchanged)."""
     S = limits.stacked
+    if v_room is not None:
+        S = dataclasses.replace(S, v_max=S.v_max - np.concatenate([v_room[1], -v_room[0]]))
     return bounds_kernel(
         q,
         v,

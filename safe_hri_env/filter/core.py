@@ -182,7 +182,7 @@ class FilterCore:
             seen = getattr(self.dynamics, "excursion", None) if anchor else None
             if seen is not None:
                 excursion = self._remember(seen)
-                lo, hi = self._inside_the_period(ctx, lo, hi, excursion)
+                lo, hi = self._inside_the_period(ctx, lo, hi, excursion, ctx.q_model, self.limits)
         raw = self._raw_rows(ctx)
         G, h, soft, names, weights = self._rows(raw, ctx.Minv, -(ctx.Minv @ ctx.b))
         free_lo, free_hi = self._yield_bounds(ctx, lo, hi) if self._yielding.any() else (lo, hi)
@@ -256,18 +256,28 @@ class FilterCore:
         self._excursion_memory = (below, above)
         return below, above
 
-    def _inside_the_period(self, ctx: StepContext, lo, hi, excursion):
+    def _inside_the_period(self, ctx: StepContext, lo, hi, excursion, q, limits: JointLimits):
         """Long periods: keep the period's end velocity as far inside its limits as the held
         torque's velocity strays between the period's ends (`excursion`: below <= 0 <= above),
-        so that every substep stays inside. Within the viability bounds' own range only: where
-        lo <= hi the cap never empties it, and crossed bounds (a state out of the kernel) are
-        left crossed for the relaxation to see."""
+        so that every substep stays inside. (lo, hi) are the bounds of `limits` at position
+        `q`; they become the kernel's of the velocity range narrowed by the excursion, so the
+        jerk-limited approach to a velocity limit starts braking early enough (capping the
+        end velocity alone left the cap to the jerk box: a substep 0.018 rad/s over, issue 13).
+        Where the narrowed kernel is empty (the excursion grew past what the state can still
+        brake for), the end velocity is capped within (lo, hi) instead: the cap never empties
+        them, and crossed bounds (a state out of the kernel) are left crossed for the
+        relaxation to see."""
         below, above = excursion
         L, v, T = self.limits, ctx.state.v, ctx.dt
+        lo_n, hi_n = viable_bounds_unchecked(q, v, ctx.a_prev, limits, T, ctx.c, v_room=excursion)
+        lo_n, hi_n = np.maximum(lo_n, lo), np.minimum(hi_n, hi)
         hi2 = np.maximum(np.minimum(hi, (L.v_max - above - v) / T), lo)
         lo2 = np.minimum(np.maximum(lo, (L.v_min - below - v) / T), hi2)
         inside = lo <= hi
-        return np.where(inside, lo2, lo), np.where(inside, hi2, hi)
+        narrowed = inside & (lo_n <= hi_n)
+        lo_out = np.where(narrowed, lo_n, np.where(inside, lo2, lo))
+        hi_out = np.where(narrowed, hi_n, np.where(inside, hi2, hi))
+        return lo_out, hi_out
 
     # -- recovery of a knocked joint ---------------------------------------------------------
     def _a_prev_for(self) -> np.ndarray:
@@ -495,7 +505,8 @@ class FilterCore:
             return out
         lo, hi = self.viability.jerk_free_bounds(step.ctx)
         if step.excursion is not None:
-            lo, hi = self._inside_the_period(step.ctx, lo, hi, step.excursion)
+            jf = self.viability.jerk_free_limits
+            lo, hi = self._inside_the_period(step.ctx, lo, hi, step.excursion, step.ctx.q_model, jf)
         qp = self._qp(step, raw, step.blocks(lo, hi))
         try:
             z = self._solve(qp)
@@ -524,10 +535,11 @@ class FilterCore:
         if drift is None:
             return out
         self.counts["reanchored"] += 1
-        lo, hi = viable_bounds_unchecked(ctx.state.q + drift, ctx.state.v, ctx.a_prev, self.limits, ctx.dt, ctx.c)
+        q_end = ctx.state.q + drift
+        lo, hi = viable_bounds_unchecked(q_end, ctx.state.v, ctx.a_prev, self.limits, ctx.dt, ctx.c)
         seen = getattr(self.dynamics, "excursion", None)  # of the rollout with `out`'s torque
         if seen is not None and step.excursion is not None:
-            lo, hi = self._inside_the_period(ctx, lo, hi, self._remember(seen))
+            lo, hi = self._inside_the_period(ctx, lo, hi, self._remember(seen), q_end, self.limits)
         if b is not None:
             step = dataclasses.replace(step, ctx=dataclasses.replace(ctx, b=b, drift=drift), lo=lo, hi=hi)
             a = step.Minv @ (out.tau - step.b)

@@ -242,8 +242,14 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         # the tool and its box must touch the stations to pick and place: there the rows bound
         # the arm's links only (bounding the tool too slowed placing by 14 % and let the
         # contact whip the wrist: docs/results.md)
-        rest, stations = tuple(k for k in kinds if k != "station"), "station" in kinds
+        # the table's row also gets the braking kernel along each pair's normal: the arm over
+        # the table cannot ramp into braking within one step once a one-step row binds
+        # (docs/results.md, "Braking rows for the table")
+        rest = tuple(k for k in kinds if k not in ("station", "table"))
         out = [ObstacleLimit(kinds=rest)] if rest else []
+        if "table" in kinds:
+            out.append(ObstacleLimit(kinds=("table",), braking_rows=True))
+        stations = "station" in kinds
         if stations:
             out.append(ObstacleLimit(kinds=("station",), except_bodies=spec.tool_bodies))
         return out + human
