@@ -356,12 +356,14 @@ def test_within_the_period_at_frame_skip_10():
     limits, so the joint accelerations swing within it (measured: up to 6.4 a_max per 1 ms
     substep, while the period's mean stays at a_max) and the velocity strays from the line
     between the period's ends. The filter holds the end velocity back by the excursion the
-    anchored rollout shows (`FilterCore._inside_the_period`): the overshoot at a substep fell
-    from 0.041 to 0.0015 rad/s; a velocity margin of 0.045 rad/s removes it (docs/results.md,
-    "Inside the control period")."""
+    anchored rollout shows, with the kernel of the velocity range narrowed by it
+    (`FilterCore._inside_the_period`): the overshoot at a substep fell from 0.041 to 0.0019 rad/s
+    (a cap on the end velocity alone: 0.018 once the table's braking kernel changed this
+    trajectory); a velocity margin of 0.045 rad/s removes it (docs/results.md, "Inside the
+    control period")."""
     default = _within_the_period(4000)
     assert default["q"] <= 0.0, default
-    assert default["v"] <= 0.005, default  # measured 0.0015; 0.041 without the excursion bound
+    assert default["v"] <= 0.005, default  # measured 0.0019; 0.041 without the excursion bound
     assert default["a_mean"] <= 1.0 + 1e-3, default
     margin = _within_the_period(4000, velocity_margin=0.045)
     assert margin["q"] <= 0.0 and margin["v"] <= 0.0, margin
