@@ -435,16 +435,26 @@ def test_the_law_holds_where_the_period_ends_and_counts_the_persons_approach():
     assert checked >= 10
 
 
-def _law_overruns(scenario: str, seed: int, frame_skip: int, seconds: float, near: int = 0, others=(), **law):
+def _law_overruns(
+    scenario: str, seed: int, frame_skip: int, seconds: float, near: int = 0, table_kernel: bool = True, **law
+):
     """The thesis controller through `SafetyFilter(env, constraints=[KineticEnergyLimit(e_safe=0.05,
-    d_safe=0.10, d_max=0.30, **law), *others])` (scripts/energy_law.py): (steps over the requested
-    law by more than 1 uJ, the largest excess [J]), the arm's energy toward the person and the law
-    at the simulator's distance, every step within d_max; at least `near` such steps; no fallback."""
+    d_safe=0.10, d_max=0.30, **law)])` (scripts/energy_law.py): (steps over the requested law by
+    more than 1 uJ, the largest excess [J]), the arm's energy toward the person and the law at the
+    simulator's distance, every step within d_max; at least `near` such steps; no fallback.
+    `table_kernel=False`: the default table row with its energy rows alone (no braking kernel),
+    the trajectories on which some cases below were found (the kernel, on by default since,
+    changes them so that the hostile stretch no longer occurs: docs/results.md)."""
+    from safe_hri_env import ObstacleLimit
+
     ke = KineticEnergyLimit(e_safe=0.05, d_safe=0.10, d_max=0.30, **law)
     env = SafetyFilter(
         gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=frame_skip, max_episode_steps=10**7),
-        constraints=[ke, *others],
+        constraints=[ke],
     )
+    tables = [c for c in env.core.constraints if isinstance(c, ObstacleLimit) and c.kinds == ("table",)]
+    assert len(tables) == 1 and tables[0].braking_rows  # the default table row, with its kernel
+    tables[0].braking_rows = table_kernel
     series, summary = run(env, CartesianTracking(env), seconds, seed=seed, limit=ke.limit)
     zone = series["distance"] <= ke.d_max
     assert zone.sum() >= near, zone.sum()  # the person came within the law's reach
@@ -453,24 +463,14 @@ def _law_overruns(scenario: str, seed: int, frame_skip: int, seconds: float, nea
     return int(np.sum(excess > 1e-6)), float(excess.max(initial=0.0))
 
 
-def _table_energy_rows():
-    """The default obstacle rows with the table's energy rows alone (no braking kernel): the
-    trajectories on which the cases below were found (the kernel, on by default since, changes
-    them so that the hostile stretch no longer occurs, or occurs elsewhere: docs/results.md)."""
-    from safe_hri_env import ObstacleLimit
-
-    tool = ("suction_cup",)  # SafetySpec.tool_bodies, as the default station rows
-    return (ObstacleLimit(kinds=("table",)), ObstacleLimit(kinds=("station",), except_bodies=tool))
-
-
 def test_viability_aware_law_is_never_overrun_where_the_fixed_k_law_is():
     """The thesis' K = 50 N in `human_crossing` at 1 kHz (scripts/energy_law.py): the fixed law
     asks for more braking than the arm delivers within its bounds and is overrun (measured
     72 steps, up to 0.33 J over 8 s); taken as an upper bound it is never overrun. The table has
-    its energy rows alone (`_table_energy_rows`): with the default braking kernel on the table
+    its energy rows alone (`table_kernel=False`): with the default braking kernel on the table
     this run is overrun on 11 steps by up to 3.6 mJ (docs/results.md)."""
     over = {
-        aware: _law_overruns("human_crossing", 11, 1, 6.0, k=50.0, viability_aware=aware, others=_table_energy_rows())
+        aware: _law_overruns("human_crossing", 11, 1, 6.0, k=50.0, viability_aware=aware, table_kernel=False)
         for aware in (False, True)
     }
     assert over[False][0] > 10 and over[False][1] > 0.1, over  # hostile enough to fail
@@ -482,11 +482,11 @@ def test_the_law_holds_while_the_person_walks_in():
     with only the period's approach of the person in the law it is overrun as she walks in
     (measured 35 steps, up to 5.5 mJ, in 8 s); with her approach over the arm's braking, never —
     measured against the requested law at the simulator's distance and the arm's energy. The
-    table has its energy rows alone (`_table_energy_rows`), the trajectory where she walks in."""
+    table has its energy rows alone (`table_kernel=False`), the trajectory where she walks in."""
     over = {
-        motion: _law_overruns(
-            "human_random", 0, 1, 8.0, near=100, k=10.0, obstacle_motion=motion, others=_table_energy_rows()
-        )[0]
+        motion: _law_overruns("human_random", 0, 1, 8.0, near=100, k=10.0, obstacle_motion=motion, table_kernel=False)[
+            0
+        ]
         for motion in ("period", "braking")
     }
     assert over["period"] > 10, over  # hostile enough to fail
@@ -651,9 +651,7 @@ def test_the_law_holds_at_100_hz_where_the_pairs_geometry_moves_within_the_perio
     its energy rows alone here, as when the case was found: the default table rows' braking
     kernel changes the trajectory so that this swing no longer occurs (docs/results.md)."""
     over = {
-        drift: _law_overruns(
-            "human_random", 2, 10, 20.0, near=100, k=10.0, geometry_drift=drift, others=_table_energy_rows()
-        )
+        drift: _law_overruns("human_random", 2, 10, 20.0, near=100, k=10.0, geometry_drift=drift, table_kernel=False)
         for drift in (False, True)
     }
     assert over[False][0] > 2, over  # the geometry's drift shows

@@ -260,8 +260,9 @@ class FilterCore:
         """Long periods: keep the period's end velocity as far inside its limits as the held
         torque's velocity strays between the period's ends (`excursion`: below <= 0 <= above),
         so that every substep stays inside. (lo, hi) are the bounds of `limits` at position
-        `q`; they become the kernel's of the velocity range narrowed by the excursion, so the
-        jerk-limited approach to a velocity limit starts braking early enough (capping the
+        `q`; they become the kernel's of the velocity range narrowed by the excursion (the
+        velocity bound (2.14)/(2.18) and the braking phase (2.49)-(2.53) on [v_min - below,
+        v_max - above]), so the jerk-limited approach to a velocity limit starts braking early enough (capping the
         end velocity alone left the cap to the jerk box: a substep 0.018 rad/s over, issue 13).
         Where the narrowed kernel is empty (the excursion grew past what the state can still
         brake for), the end velocity is capped within (lo, hi) instead: the cap never empties
