@@ -225,7 +225,14 @@ def _energy_rows_pair_by_pair(law, ctx):
                 room -= min(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * max(room, 0.0))
                 closes = w if law.obstacle_motion == "braking" else 0.0
                 x0dd = float(Jns[i] @ ctx.a_prev + jdvns[i])
-                brakes.append((i, room, vn, x0dd, k_eff * float(inv[i]), float(point_jerk[i]), closes))
+                if law.energy == "iso":
+                    cruise = math.sqrt(2.0 * e_safe * (float(inv[i]) + 1.0 / effective_mass(hz.region))) - w
+                elif law.obstacle_motion == "braking":
+                    cruise = -w + math.sqrt(w * w + 2.0 * e_safe * float(inv[i]))
+                else:
+                    cruise = math.sqrt(2.0 * e_safe * float(inv[i]))
+                near = hz.distance <= law.d_safe + BRAKING_MARGIN
+                brakes.append((i, room, vn, x0dd, k_eff * float(inv[i]), float(point_jerk[i]), closes, cruise, near))
             if d > law.d_max and not 0.5 * float(reach[i]) ** 2 > e_lim * float(inv[i]):
                 continue
         else:
@@ -253,7 +260,11 @@ def _energy_rows_pair_by_pair(law, ctx):
     if brakes:
         top = np.abs(Jns) @ np.maximum(L.a_max, -L.a_min) + np.abs(jdvns)
         cols = list(zip(*brakes))
-        arrays = (np.array(cols[0], dtype=int),) + tuple(np.array(c, dtype=float) for c in cols[1:])
+        arrays = (
+            (np.array(cols[0], dtype=int),)
+            + tuple(np.array(c, dtype=float) for c in cols[1:8])
+            + (np.array(cols[8], dtype=bool),)
+        )
         Gb, hb = law._braking_rows(ctx, arrays, Jns, jdvns, top, law.braking_only)
         G, h = np.vstack([G, Gb]), np.concatenate([h, hb])
     return G, h

@@ -299,7 +299,19 @@ class KineticEnergyLimit(ConstraintObject):
                         room = room - np.minimum(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * np.maximum(room, 0.0))
                         closes = w[sel] if self.obstacle_motion == "braking" else np.zeros(sel.size)
                         x0dd = Ja_prev[sel] + jdvns[sel]  # the point's acceleration along n now
-                        brakes = (sel, room, vns[sel], x0dd, k_eff[sel] * inv[sel], point_jerk[sel], closes)
+                        cruise = self._contact_speed(hazards, sel, e_safe, inv, w)
+                        near = dists[sel] <= self.d_safe + BRAKING_MARGIN
+                        brakes = (
+                            sel,
+                            room,
+                            vns[sel],
+                            x0dd,
+                            k_eff[sel] * inv[sel],
+                            point_jerk[sel],
+                            closes,
+                            cruise,
+                            near,
+                        )
                 # beyond d_max the energy row cannot bind this step: left out
                 beyond = (d > self.d_max) & ~(0.5 * reach * reach > e_lim * inv)
                 keep = ~beyond & finite & movable
@@ -345,6 +357,17 @@ class KineticEnergyLimit(ConstraintObject):
         out = np.zeros((h.size, 2 * n))
         out[:, n:] = G
         return Constraint(out, h)
+
+    def _contact_speed(self, hazards, sel, e_safe, inv, w) -> np.ndarray:
+        """Per selected pair: the approach speed [m/s] along the normal that carries E_safe,
+        the law's flat part below d_safe (the speed the velocity row allows there)."""
+        e, iv, ws = e_safe[sel], inv[sel], w[sel]
+        if self.energy == "iso":
+            mass = np.array([effective_mass(hazards[i].region) for i in sel])
+            return np.sqrt(2.0 * e * (iv + 1.0 / mass)) - ws
+        if self.obstacle_motion == "braking":
+            return -ws + np.sqrt(ws * ws + 2.0 * e * iv)
+        return np.sqrt(2.0 * e * iv)
 
     def _drift(self, hazards, Jns, vns, ctx: StepContext, L) -> np.ndarray:
         """Per pair: how much faster [m/s] it approaches along its normal now than the last
@@ -400,7 +423,8 @@ class KineticEnergyLimit(ConstraintObject):
         point's acceleration ``J_n a + n^T J_dot v`` is one more row per pair, where it can bind
         (below `top`, the largest acceleration the joints' box gives the point). Returns the
         rows on the acceleration and their right-hand sides (arrays)."""
-        idx, room, v, acc, decel, jerk, closes = brakes
+        idx, room, v, acc, decel, jerk, closes, cruise, near = brakes
+        v_own = v
         # the kernel's work grows with the braking manoeuvre's length in steps: pairs that would
         # take longer than BRAKING_HORIZON to stop, or to ramp the braking in, get no row (their
         # energy row stays), and the side moving away is given the joints' own largest point
@@ -419,20 +443,46 @@ class KineticEnergyLimit(ConstraintObject):
         if not keep.any():
             return empty
         idx, room, v, acc, decel, jerk, away = (x[keep] for x in (idx, room, v, acc, decel, jerk, away))
+        v_own, cruise, near = v_own[keep], cruise[keep], near[keep]
         m = idx.shape[0]
         inf = np.full(m, np.inf)
-        limits = JointLimits.trusted(np.minimum(room, 0.0) - 1e3, room, -inf, inf, -decel, away, -jerk, jerk, -inf, inf)
-        lo, hi = viable_bounds_unchecked(np.zeros(m), v, acc, limits, ctx.dt, ctx.c)
-        k = np.flatnonzero((lo <= hi) & (room > 0.0))
+        far = np.full(m, 1e3)
+        # two kernels, and the row is their union (each set is invariant on its own, so the
+        # union is too): the stop within the room (the working zone's law, extended), and the
+        # approach at no more than the contact speed, the law's flat part below d_safe, which
+        # the stop alone would forbid (it stops the point E_safe / K short of d_safe, so a
+        # point that may touch with E_safe rode a one-step velocity row there instead, and
+        # the jerk box then carried it past that row: 600 relaxed steps a minute of the thesis
+        # controller placing the box with the tool bounded at the stations)
+        v_cap = np.maximum(cruise - np.minimum(CRUISE_MARGIN, CRUISE_MARGIN_SHARE * cruise), 0.0)
+        stop = JointLimits.trusted(np.minimum(room, 0.0) - 1e3, room, -inf, inf, -decel, away, -jerk, jerk, -inf, inf)
+        slow = JointLimits.trusted(-far, far, -inf, v_cap, -decel, away, -jerk, jerk, -inf, inf)
+        lo, hi = viable_bounds_unchecked(np.zeros(m), v, acc, stop, ctx.dt, ctx.c)
+        lo_s, hi_s = viable_bounds_unchecked(np.zeros(m), v_own, acc, slow, ctx.dt, ctx.c)
+        ok_stop, ok_slow = (lo <= hi) & (room > 0.0), lo_s <= hi_s
+        # riding the contact speed, the next state can land a hair outside the kernel (the
+        # point's geometry moves within the step); by the obstacle the row then brakes as hard
+        # as the point's jerk allows instead of vanishing
+        behind = near & ~ok_slow
+        hi_s, ok_slow = np.where(behind, lo_s, hi_s), ok_slow | behind
+        hi_stop_only = np.where(ok_stop, hi, -np.inf)
+        hi = np.where(ok_stop & ok_slow, np.maximum(hi, hi_s), np.where(ok_stop, hi, hi_s))
+        k = np.flatnonzero(ok_stop | ok_slow)
         k = k[hi[k] < top[idx[k]]]
         if braking_only and k.size:
             # a row only where the braking itself can bind: the kernel without the jerk box
             # (j_max unbounded) must be below the point's largest acceleration. The box alone
             # far from the obstacle is no braking: it held a pushed arm accelerating away from
             # the table at 1 m/s^2 0.4 m above it, so the arm resisted the person's push
-            no_box = JointLimits.trusted(limits.q_min, room, -inf, inf, -decel, away, -jerk, inf, -inf, inf)
+            no_box = JointLimits.trusted(stop.q_min, room, -inf, inf, -decel, away, -jerk, inf, -inf, inf)
+            slow_free = JointLimits.trusted(-far, far, -inf, v_cap, -decel, away, -jerk, inf, -inf, inf)
             _, hi_free = viable_bounds_unchecked(np.zeros(m), v, acc, no_box, ctx.dt, ctx.c)
-            k = k[hi_free[k] < top[idx[k]]]
+            _, hi_free_s = viable_bounds_unchecked(np.zeros(m), v_own, acc, slow_free, ctx.dt, ctx.c)
+            hi_free = np.where(ok_stop & ok_slow, np.maximum(hi_free, hi_free_s), np.where(ok_stop, hi_free, hi_free_s))
+            # within BRAKING_MARGIN of d_safe the approach at the contact speed keeps its jerk
+            # box: there the point is about to touch, and without the box it rode the velocity
+            # row into the contact speed and past it
+            k = k[(hi_free[k] < top[idx[k]]) | (near[k] & ok_slow[k] & (hi_s[k] >= hi_stop_only[k]))]
         if not k.size:
             return empty
         return Jns[idx[k]], hi[k] - jdvns[idx[k]]
@@ -452,6 +502,11 @@ class KineticEnergyLimit(ConstraintObject):
 #: ObstacleSeeker met the wall with 60 mJ with the whole 20 mm, 14 mJ with a quarter)
 BRAKING_MARGIN = 0.02
 BRAKING_MARGIN_SHARE = 0.25
+
+#: [m/s] the braking rows' approach at the contact speed keeps this much below it (at most
+#: `CRUISE_MARGIN_SHARE` of it), so that the kernel binds before the energy row does
+CRUISE_MARGIN = 0.01
+CRUISE_MARGIN_SHARE = 0.05
 
 #: [s] braking manoeuvres (stop and ramp-in) longer than this get no braking row: the kernel's
 #: cost grows with their length in steps, and such a pair is far from binding
