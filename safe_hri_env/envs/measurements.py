@@ -34,6 +34,11 @@ REGION_RANGE = 0.5
 #: can begin and end inside a 10 ms period, and the period's end then shows none)
 IN_PERIOD_RANGE = 0.3
 TOUCHING = 1e-9  # closest points closer than this [m]: the pair touches or penetrates
+#: the held box's corners within this much [m] of its closest point to a table or a station
+#: are hazards of their own (`Measurements._corner_hazards`)
+CORNER_BAND = 0.03
+CORNER_KINDS = ("table", "station")
+_CORNER_SIGNS = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-1.0, 1.0) for z in (-1.0, 1.0)])
 LIMIT_TOL = 1e-9  # torque asked beyond its limit by more than this [N m] counts as excess
 
 
@@ -332,7 +337,39 @@ class Measurements:
                     closing,
                 )
             )
+            if p.robot_body == sc.cup_body and p.kind in CORNER_KINDS:
+                out += self._corner_hazards(p, names[p.robot_body])
         return tuple(out)
+
+    def _corner_hazards(self, p: Pair, body: str) -> list[Hazard]:
+        """The held box's corners within `CORNER_BAND` of the pair's distance to the same
+        obstacle box, each as a hazard of its own. A box face parallel to the obstacle's (the
+        box set down on a station or the table) has no single closest point: the one reported
+        jumps between its corners as the box tilts, and the other corners, turning with the
+        box, can carry more energy toward the obstacle than the one the row bounded."""
+        sc = self.scene
+        m, d = sc.model, sc.data
+        g, o = sc.payload_geom, p.other_geom
+        if not sc.grasped or int(m.geom_type[o]) != int(mujoco.mjtGeom.mjGEOM_BOX):
+            return []
+        half = m.geom_size[g]
+        R, c = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g]
+        corners = c + (_CORNER_SIGNS * half) @ R.T
+        Ro, co, ho = d.geom_xmat[o].reshape(3, 3), d.geom_xpos[o], m.geom_size[o]
+        local = (corners - co) @ Ro
+        near = co + np.clip(local, -ho, ho) @ Ro.T
+        gap = near - corners
+        dist = np.sqrt(np.einsum("ij,ij->i", gap, gap))
+        out = []
+        for k in np.flatnonzero((dist > TOUCHING) & (dist <= p.distance + CORNER_BAND)):
+            if float(np.abs(corners[k] - p.robot_point).max()) < 1e-6:
+                continue  # the pair's own closest point
+            out.append(
+                Hazard(
+                    body, corners[k].copy(), near[k].copy(), gap[k] / dist[k], float(dist[k]), p.kind, "obstacle", 0.0
+                )
+            )
+        return out
 
     # -- contacts ---------------------------------------------------------------------
     def contacts(self) -> Contacts:
