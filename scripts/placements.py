@@ -1,10 +1,11 @@
 """Task throughput: the thesis controller's placements per minute under the filter.
 
-    python scripts/placements.py [--seconds 90] [--scenario free] [--frame-skip 1] [--obstacles auto|off|tool]
+    python scripts/placements.py [--seconds 90] [--scenario free] [--frame-skip 1] [--obstacles auto|off|links]
 
 `CartesianTracking` drives `SafeHRI-PickPlace-v0` through `SafetyFilter(env)`: its defaults
-("auto"), without the obstacle rows ("off"), or with the tool and its box bounded at the
-stations too ("tool"). Printed: the time of each placement, placements per minute, steps past
+("auto": every body and the held box bounded at the table and the stations, with braking
+rows), without the obstacle rows ("off"), or with the stations bounding the arm's links only,
+with their energy rows alone ("links", the default before 0.3.0's tool-bounded stations). Printed: the time of each placement, placements per minute, steps past
 a joint limit (the robot's true limits), relaxed steps, and how far off its nominal pose each
 grasp took the box (it must not grow from cycle to cycle). docs/results.md compares them.
 """
@@ -28,11 +29,12 @@ def main():
     ap.add_argument("--seconds", type=float, default=90.0)
     ap.add_argument("--scenario", default="free")
     ap.add_argument("--frame-skip", type=int, default=1)
-    ap.add_argument("--obstacles", choices=("auto", "off", "tool"), default="auto")
+    ap.add_argument("--obstacles", choices=("auto", "off", "links"), default="auto")
     args = ap.parse_args()
     env = gym.make("SafeHRI-PickPlace-v0", scenario=args.scenario, frame_skip=args.frame_skip, max_episode_steps=10**9)
-    if args.obstacles == "tool":
-        env = SafetyFilter(env, constraints=[ObstacleLimit(kinds=("station",))])  # every body, the tool too
+    if args.obstacles == "links":
+        stations = ObstacleLimit(kinds=("station",), except_bodies=env.unwrapped.safety_spec().tool_bodies)
+        env = SafetyFilter(env, constraints=[stations])
     else:
         env = SafetyFilter(env, obstacles="auto" if args.obstacles == "auto" else False)
     base = env.unwrapped

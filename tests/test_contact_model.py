@@ -56,11 +56,20 @@ def test_the_contact_model_is_the_simulator_at_its_anchor_and_linear_near_it(fra
         assert err < 1e-3 * np.max(np.abs(change)), (scale, err)
 
 
-def _robot_limit_steps(contact_model: bool, steps: int, policy_cls, frame_skip: int = 1, seed: int = 0):
+def _robot_limit_steps(
+    contact_model: bool, steps: int, policy_cls, frame_skip: int = 1, seed: int = 0, tool_bounded: bool = True
+):
     """Steps past a position or velocity limit (the robot's true limits, MuJoCo's own joint
-    limits off) in PickPlace `free` under `policy_cls`, and the worst velocity excess."""
+    limits off) in PickPlace `free` under `policy_cls`, the worst velocity excess, and the
+    steps on the contact model. `tool_bounded=False`: the stations' rows leave the cup and its
+    box out, with the energy rows alone (the default before 0.3.0), so the box presses on them."""
+    from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
+
+    mine = [] if tool_bounded else [ObstacleLimit(kinds=("station",), except_bodies=("suction_cup",))]
     env = SafetyFilter(
-        gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip), contact_model=contact_model
+        gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip),
+        contact_model=contact_model,
+        constraints=mine,
     )
     base = env.unwrapped
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
@@ -81,16 +90,21 @@ def _robot_limit_steps(contact_model: bool, steps: int, policy_cls, frame_skip: 
 
 
 def test_uniform_torques_pressing_the_held_box_on_the_stations_stay_inside_with_the_contact_model():
-    """Uniform random torques at 1 kHz press the held box on the pick station: without the
-    contact model the reaction whips the wrist past its velocity limit (734 steps of 3000, up
-    to 3.2 rad/s); with it, 18 steps, up to 0.4 rad/s (measured). Not zero: the slope is a
-    linearisation at the last torque, and a touch that begins inside the period is not
-    modelled."""
-    off, worst_off, _ = _robot_limit_steps(False, 3000, RandomTorque)
-    on, worst_on, modelled = _robot_limit_steps(True, 3000, RandomTorque)
+    """Uniform random torques at 1 kHz press the held box on the pick station (its rows there
+    leave the tool out, so that it presses): without the contact model the reaction whips the
+    wrist past its velocity limit (measured 538 steps of 3000, up to 1.16 rad/s; 734, up to
+    3.2 rad/s, before the table's braking rows and the box's corners); with it, 13 steps, up
+    to 0.40 rad/s (18, 0.4 before). Not zero: the slope is a linearisation at the last torque, and a
+    touch that begins inside the period is not modelled. The default rows bound the tool at
+    the stations and keep the box from pressing hard: 26 steps up to 0.97 rad/s without the
+    contact model, 1 step of 0.03 rad/s with it (measured)."""
+    off, worst_off, _ = _robot_limit_steps(False, 3000, RandomTorque, tool_bounded=False)
+    on, worst_on, modelled = _robot_limit_steps(True, 3000, RandomTorque, tool_bounded=False)
     assert modelled > 20  # steps where the contact changed the period beyond CONTACT_TOL
     assert off > 100 and worst_off > 1.0, (off, worst_off)  # the test is hostile enough to fail
-    assert 20 * on <= off and 5 * worst_on <= worst_off, (on, off, worst_on, worst_off)
+    assert 20 * on <= off and 2 * worst_on <= worst_off, (on, off, worst_on, worst_off)
+    default, worst_default, _ = _robot_limit_steps(True, 3000, RandomTorque)
+    assert default <= on and worst_default <= worst_on, (default, on, worst_default, worst_on)
 
 
 def test_a_saturated_anchor_still_has_a_slope():

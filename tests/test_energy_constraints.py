@@ -435,6 +435,17 @@ def test_the_law_holds_where_the_period_ends_and_counts_the_persons_approach():
     assert checked >= 10
 
 
+def _one_point_per_pair(state):
+    """The state with one hazard per robot body, kind and region, the closest (the env reports
+    the held box's corners near the table and the stations as more of them, after it)."""
+    seen, keep = set(), []
+    for h in state.hazards:
+        if (h.body, h.kind, h.region) not in seen:
+            seen.add((h.body, h.kind, h.region))
+            keep.append(h)
+    return state.replace(hazards=tuple(keep))
+
+
 def _law_overruns(
     scenario: str, seed: int, frame_skip: int, seconds: float, near: int = 0, table_kernel: bool = True, **law
 ):
@@ -442,19 +453,21 @@ def _law_overruns(
     d_safe=0.10, d_max=0.30, **law)])` (scripts/energy_law.py): (steps over the requested law by
     more than 1 uJ, the largest excess [J]), the arm's energy toward the person and the law at the
     simulator's distance, every step within d_max; at least `near` such steps; no fallback.
-    `table_kernel=False`: the default table row with its energy rows alone (no braking kernel),
-    the trajectories on which some cases below were found (the kernel, on by default since,
-    changes them so that the hostile stretch no longer occurs: docs/results.md)."""
+    `table_kernel=False`: the table and the stations with the default rows of before their
+    braking kernels (energy rows alone; the stations leaving the tool out), and one point per
+    pair (no corners of the held box), the trajectories on which some cases below were found (the kernels, on by default since, change them so that
+    the hostile stretch no longer occurs: docs/results.md)."""
     from safe_hri_env import ObstacleLimit
 
     ke = KineticEnergyLimit(e_safe=0.05, d_safe=0.10, d_max=0.30, **law)
+    before = [ObstacleLimit(kinds=("table",)), ObstacleLimit(kinds=("station",), except_bodies=("suction_cup",))]
     env = SafetyFilter(
         gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=frame_skip, max_episode_steps=10**7),
-        constraints=[ke],
+        constraints=[ke] + ([] if table_kernel else before),
+        sensor=None if table_kernel else _one_point_per_pair,
     )
     tables = [c for c in env.core.constraints if isinstance(c, ObstacleLimit) and c.kinds == ("table",)]
-    assert len(tables) == 1 and tables[0].braking_rows  # the default table row, with its kernel
-    tables[0].braking_rows = table_kernel
+    assert len(tables) == 1 and tables[0].braking_rows == table_kernel  # the default table row has its kernel
     series, summary = run(env, CartesianTracking(env), seconds, seed=seed, limit=ke.limit)
     zone = series["distance"] <= ke.d_max
     assert zone.sum() >= near, zone.sum()  # the person came within the law's reach
@@ -550,9 +563,8 @@ def test_braking_rows_stay_cheap_for_pairs_that_cannot_bind():
 
     def brakes(*pairs):
         """(pair, room [m], v_n [m/s], acceleration along n [m/s^2], deceleration, jerk,
-        person's closing [m/s]) per pair, as the rows' arrays"""
-        cols = list(zip(*pairs))
-        return (np.array(cols[0], dtype=int),) + tuple(np.array(c, dtype=float) for c in cols[1:])
+        person's closing [m/s]) per pair, as the rows' arrays (no contact speed, not near)"""
+        return _brakes(*(p + (0.0, False) for p in pairs))
 
     degenerate = brakes((0, 5.0, 1.0, 0.0, 1e-9, 1e-3, 0.0), (1, 5.0, 1.0, 0.0, 1e-3, 1e-3, 0.0))
     assert ke._braking_rows(ctx, degenerate, Jns, jdvns, top)[1].size == 0
@@ -563,6 +575,51 @@ def test_braking_rows_stay_cheap_for_pairs_that_cannot_bind():
     _, standing = ke._braking_rows(ctx, brakes((0, 0.6, 1.0, 0.0, 1.0, 200.0, 0.0)), Jns, jdvns, top)
     _, walking = ke._braking_rows(ctx, brakes((0, 0.6, 1.0, 0.0, 1.0, 200.0, 0.1)), Jns, jdvns, top)
     assert standing[0] > 0.0 > walking[0]
+
+
+def _brakes(*pairs):
+    """The braking rows' per-pair arrays: (pair, room [m], v_n [m/s], acceleration along n
+    [m/s^2], deceleration [m/s^2], jerk [m/s^3], person's closing [m/s], contact speed [m/s],
+    within BRAKING_MARGIN of d_safe)."""
+    cols = list(zip(*pairs))
+    return (
+        (np.array(cols[0], dtype=int),)
+        + tuple(np.array(c, dtype=float) for c in cols[1:8])
+        + (np.array(cols[8], dtype=bool),)
+    )
+
+
+@pytest.mark.parametrize("braking_only", [False, True])
+def test_by_the_obstacle_the_braking_rows_let_a_point_touch_at_the_contact_speed_and_not_past_it(braking_only):
+    """Below d_safe the law is flat: the point may touch with E_safe, at the contact speed
+    sqrt(2 E_safe / m_eq). The stop within the room alone would forbid that (it stops the point
+    E_safe / K short of d_safe, and gives no row past it), so a point pressed on toward the
+    obstacle rode the one-step velocity row and its jerk box carried it past that row (the
+    thesis controller setting the box down on a station with the tool bounded: relaxed every
+    second). The rows are the union of that stop and an approach at the contact speed under
+    the point's jerk. Driven here by the largest acceleration the rows and the jerk allow, from
+    rest inside d_safe, the point reaches the contact speed and never exceeds it."""
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1))
+    env.reset(seed=0)
+    ctx = env.core.prepare(env.filter_state()).ctx
+    Jns, jdvns, top = np.zeros((1, 7)), np.zeros(1), np.full(1, 6.0)
+    Jns[0, 3] = 1.0  # the point moves with joint 3 along its normal
+    decel, jerk, cruise, T = 1.2, 225.0, 0.0485, ctx.dt
+    v, acc, fastest = 0.0, 0.0, 0.0
+    for _ in range(3000):
+        rows, rhs = KineticEnergyLimit._braking_rows(
+            ctx, _brakes((0, -0.006, v, acc, decel, jerk, 0.0, cruise, True)), Jns, jdvns, top, braking_only
+        )
+        assert len(rows) == 1, (v, acc)
+        acc = min(float(rhs[0]), acc + jerk * T)  # the most the row and the point's jerk allow
+        v += T * acc
+        fastest = max(fastest, v)
+    assert cruise * 0.9 < fastest <= cruise, fastest
+    # out of the safe zone with room to stop, the rows allow at least what the stop alone does
+    stop_only = _brakes((0, 0.05, 0.3, 0.5, decel, jerk, 0.0, 0.0, False))
+    union = _brakes((0, 0.05, 0.3, 0.5, decel, jerk, 0.0, cruise, True))
+    (_, a), (_, b) = (KineticEnergyLimit._braking_rows(ctx, x, Jns, jdvns, top) for x in (stop_only, union))
+    assert b[0] >= a[0]
 
 
 def test_a_person_walking_in_asks_the_arm_for_no_more_braking_than_a_standing_one():

@@ -375,9 +375,8 @@ def test_near_the_human_every_body_region_gets_its_own_pair():
         checked += len(want)
         # each hazard's closing speed: the person's point velocity (mj_jac) toward the robot's
         hazards, _, _ = base.measurements.for_filter()
-        for pair, hz in zip(base.measurements.pairs(), hazards, strict=True):
-            if pair.kind != "human":
-                continue
+        human = [h for h in hazards if h.kind == "human"]  # (the held box's corners come as more table/station hazards)
+        for pair, hz in zip([p for p in base.measurements.pairs() if p.kind == "human"], human, strict=True):
             jac = np.zeros((3, m.nv))
             mujoco.mj_jac(m, d, jac, None, pair.other_point, int(m.geom_bodyid[pair.other_geom]))
             assert abs(hz.closing + float(hz.normal @ (jac @ d.qvel))) < 1e-9
@@ -426,3 +425,31 @@ def test_the_safety_state_before_the_first_reset_is_the_initial_one():
     env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing").unwrapped
     state = env.safety_state()
     assert state.hazards and all(np.isfinite(h.distance) and h.distance >= 0.0 for h in state.hazards)
+
+
+def test_the_held_boxs_corners_near_a_table_or_station_are_hazards_of_their_own():
+    """The box's bottom face parallel to the table has no single closest point: each corner
+    within `CORNER_BAND` of the closest one is a hazard, at its own distance straight down to
+    the table top (the box sits level on the pick station after a reset, 4 cm above the table)."""
+
+    from safe_hri_env.envs.measurements import CORNER_BAND
+
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=1)
+    env.reset(seed=0)
+    base = env.unwrapped
+    m, d = base.model, base.data
+    assert base.grasped
+    table = [h for h in base.safety_state().hazards if h.kind == "table" and h.body == "suction_cup"]
+    top = d.geom_xpos[m.geom("table_top").id][2] + m.geom_size[m.geom("table_top").id][2]
+    g = m.geom("payload").id
+    R, c, half = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g], m.geom_size[g]
+    bottom = [c + R @ (half * (x, y, -1.0)) for x in (-1, 1) for y in (-1, 1)]
+    # the closest pair's point (a point of the face, or one of the corners) and the corners
+    assert len(table) in (4, 5), [h.point for h in table]
+    for corner in bottom:
+        (hz,) = [h for h in table if np.allclose(h.point, corner, atol=1e-6)]
+        assert abs(hz.distance - (corner[2] - top)) < 1e-9 and np.allclose(hz.normal, (0, 0, -1), atol=1e-6)
+    assert max(h.distance for h in table) - min(h.distance for h in table) <= CORNER_BAND
+    # released, the box is no longer the robot's: no corners
+    env.reset(seed=0, options={"grasped": False})
+    assert len([h for h in base.safety_state().hazards if h.kind == "table" and h.body == "suction_cup"]) == 1

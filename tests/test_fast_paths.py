@@ -265,7 +265,7 @@ def _energy_rows_pair_by_pair(law, ctx):
             + tuple(np.array(c, dtype=float) for c in cols[1:8])
             + (np.array(cols[8], dtype=bool),)
         )
-        Gb, hb = law._braking_rows(ctx, arrays, Jns, jdvns, top, law.braking_only)
+        Gb, hb = law._braking_rows(ctx, arrays, Jns, jdvns, top, law.braking_only, law.approach_at_contact_speed)
         G, h = np.vstack([G, Gb]), np.concatenate([h, hb])
     return G, h
 

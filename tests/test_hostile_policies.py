@@ -144,3 +144,72 @@ def test_the_default_filter_lets_the_obstacle_seeker_touch_the_human_only_within
     if seed == 0:  # the same policy unfiltered (one seed: it shows the runs are hostile)
         raw, _ = _seek_the_human(False, frame_skip, steps, seed)
         assert max(e / energy_limit(region) for e, region in raw) > 1.5, raw
+
+
+def _place_under_the_default_rows(seconds: float, frame_skip: int = 1):
+    """The thesis controller cycling pick-and-place through `SafetyFilter(env)`, MuJoCo's own
+    joint limits off: (placements, steps past a joint limit, relaxed steps out of contact,
+    largest kinetic energy toward a station of the held box as it is set down (the energy the
+    simulator gives the closest pair on the step before the release, or before a contact of
+    the held box with a station) [J], set-downs)."""
+    import mujoco
+
+    from policies import CartesianTracking
+    from safe_hri_env import SafetyFilter
+
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip, max_episode_steps=10**6)
+    )
+    base = env.unwrapped
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    L = base.limits
+    policy = CartesianTracking(env)
+    obs, _ = env.reset(seed=0)
+    meas = base.measurements
+    out = relaxed_free = 0
+    touching, ke_prev, onsets = False, 0.0, []
+    for _ in range(int(round(seconds / base.dt))):
+        held = base.grasped
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        out += bool(np.any(base.q > L.q_max) or np.any(base.q < L.q_min) or np.any(np.abs(base.v) > L.v_max))
+        s = info["safety"]
+        relaxed_free += s["status"] != "optimal" and not (s["contact_modelled"] or info["robot_in_contact"])
+        force = info["contact_force_by_obstacle"].get("station", 0.0) if base.grasped else 0.0
+        ke = meas.energy_toward(meas.closest("station"))[1] if base.grasped else 0.0
+        if held and not base.grasped:  # released: the box was set down on the station
+            onsets.append(ke_prev)
+        elif force > 0.0 and not touching:
+            onsets.append(max(ke, ke_prev))
+        touching, ke_prev = force > 0.0, ke
+    return info["placements"], out, relaxed_free, max(onsets, default=0.0), len(onsets)
+
+
+def test_the_default_rows_bound_the_tool_at_the_stations_and_the_box_is_still_placed():
+    """Issue 13: every robot body and the held box approach the stations with at most the
+    obstacle law's energy, the tool too, and placing still works. The thesis controller sets
+    the box down on the place station and back on the pick station at 1 kHz: no joint leaves
+    its limits (MuJoCo's own limits off), no step is relaxed out of contact, and the box
+    touches the stations gently. With the braking rows' stop alone (no approach at the contact
+    speed) and one closest point per box, the tool bounded there relaxed 886 steps in 30 s, and
+    with the stations' energy rows alone 1830 (docs/results.md, "The tool bounded at the
+    stations")."""
+    placements, out, relaxed_free, ke, n = _place_under_the_default_rows(10.0)
+    assert placements >= 2 and n >= 2, (placements, n)
+    assert out == 0 and relaxed_free == 0, (out, relaxed_free)
+    assert ke <= 0.02, ke  # the law: 10 mJ within 1 cm; measured in the simulator at the onset
+
+
+def test_the_obstacle_seeker_meets_the_table_and_the_stations_within_the_law_at_1khz():
+    """`SafetyFilter(env)` alone, the env as shipped, MuJoCo's joint limits off: the hostile
+    policy driving the cup and the 5 kg box at full torque into the table and the stations
+    reaches them, over two seeds, with at most the law's 10 mJ at every contact onset (as the
+    simulator measures the energy toward them) and no joint past its limits. With the tool left
+    out at the stations (the default before) it struck them with up to 0.22 J and went 0.99 rad/s
+    past a velocity limit; unfiltered, with 8.7 J (docs/results.md)."""
+    from safe_hri_env.constraints.obstacle_limit import OBSTACLE_E_SAFE
+
+    for seed in (0, 1):
+        wq, wv, ke, n = _seek_obstacles(True, 1, 2000, kinds=("table", "station"), seed=seed)
+        assert n > 0, "the policy never reached them: the test would prove nothing"
+        assert wq <= 0.0 and wv <= 0.0, (seed, wq, wv)
+        assert ke <= OBSTACLE_E_SAFE, (seed, ke)  # measured 9.0 mJ on both seeds

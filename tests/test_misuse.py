@@ -137,8 +137,10 @@ def test_the_users_own_wall_law_replaces_the_default_obstacle_rows_for_the_wall(
     default = [c for c in env.core.constraints if isinstance(c, ObstacleLimit)]
     kinds = [k for c in default for k in c.kinds]
     assert "wall" not in kinds and "table" in kinds and "station" in kinds, kinds
-    # the stations bound every body but the tool, which places the box on them
+    # the stations bound every body, the tool and its box too, with braking rows as the table's
     (stations,) = [c for c in default if "station" in c.kinds]
-    assert stations.except_bodies == env.safety_spec.tool_bodies == ("suction_cup",)
+    (table,) = [c for c in default if "table" in c.kinds]
+    assert stations.except_bodies == table.except_bodies == () and stations.braking_rows and table.braking_rows
+    assert stations.d_safe == 0.01 and table.d_safe == 0.02
     none = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="wall"), obstacles=False)
     assert not any(isinstance(c, ObstacleLimit) for c in none.core.constraints)

@@ -142,6 +142,10 @@ class KineticEnergyLimit(ConstraintObject):
     needs_robot = True
     #: braking rows only where the braking itself can bind, not the jerk box alone (`_braking_rows`)
     braking_only = False
+    #: the braking rows' approach at the contact speed below d_safe (`_braking_rows`); off for
+    #: the person, whose rows keep the stop E_safe / K short of d_safe (the approach is measured
+    #: at the table and the stations only: docs/results.md), on for `ObstacleLimit`
+    approach_at_contact_speed = False
 
     def __init__(
         self,
@@ -349,7 +353,7 @@ class KineticEnergyLimit(ConstraintObject):
         self._last_parts = (hazards, idx, d, e_lim, e_now, m_eq, k_eff)
         if brakes is not None and L is not None:
             top = np.abs(Jns) @ np.maximum(L.a_max, -L.a_min) + np.abs(jdvns)
-            Gb, hb = self._braking_rows(ctx, brakes, Jns, jdvns, top, self.braking_only)
+            Gb, hb = self._braking_rows(ctx, brakes, Jns, jdvns, top, self.braking_only, self.approach_at_contact_speed)
             if hb.size:
                 G, h = np.vstack([G, Gb]), np.concatenate([h, hb])
         if not h.size:
@@ -415,7 +419,9 @@ class KineticEnergyLimit(ConstraintObject):
         return self._last
 
     @staticmethod
-    def _braking_rows(ctx: StepContext, brakes: tuple, Jns, jdvns, top, braking_only: bool = False):
+    def _braking_rows(
+        ctx: StepContext, brakes: tuple, Jns, jdvns, top, braking_only: bool = False, contact_speed: bool = True
+    ):
         """The braking kernel of Chapter 2 along each pair's normal (module doc, "Viability-
         aware"): the point's travel toward the obstacle as a one-dimensional joint whose position
         limit is the room left before the law's contact energy is used up, braked at the law's
@@ -458,7 +464,11 @@ class KineticEnergyLimit(ConstraintObject):
         stop = JointLimits.trusted(np.minimum(room, 0.0) - 1e3, room, -inf, inf, -decel, away, -jerk, jerk, -inf, inf)
         slow = JointLimits.trusted(-far, far, -inf, v_cap, -decel, away, -jerk, jerk, -inf, inf)
         lo, hi = viable_bounds_unchecked(np.zeros(m), v, acc, stop, ctx.dt, ctx.c)
-        lo_s, hi_s = viable_bounds_unchecked(np.zeros(m), v_own, acc, slow, ctx.dt, ctx.c)
+        if contact_speed:
+            lo_s, hi_s = viable_bounds_unchecked(np.zeros(m), v_own, acc, slow, ctx.dt, ctx.c)
+        else:  # the stop alone (`approach_at_contact_speed` off)
+            lo_s, hi_s = np.full(m, np.inf), np.full(m, -np.inf)
+            near = np.zeros(m, dtype=bool)
         ok_stop, ok_slow = (lo <= hi) & (room > 0.0), lo_s <= hi_s
         # riding the contact speed, the next state can land a hair outside the kernel (the
         # point's geometry moves within the step); by the obstacle the row then brakes as hard

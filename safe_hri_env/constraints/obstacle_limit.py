@@ -30,6 +30,10 @@ from safe_hri_env.exceptions import InvalidConstraintError
 #: (the env reports the table and the stations within 0.5 m; longer laws placed faster but let the
 #: place contact push a joint out: docs/results.md)
 OBSTACLE_E_SAFE, OBSTACLE_K, OBSTACLE_D_SAFE, OBSTACLE_D_MAX = 0.01, 10.0, 0.02, 0.20
+#: the filter's default station rows allow the contact energy from 1 cm: the thesis controller
+#: sets the box down on them, and with 2 cm it placed 11 % slower than with the tool unbounded
+#: there (4 % with 1 cm, the same 10 mJ at contact; docs/results.md)
+STATION_D_SAFE = 0.01
 #: pressing rows: within 5 mm of an obstacle; off by default (f_max = inf): at 1 kHz a 20 N bound
 #: *added* limit excesses under hostile torques (ObstacleSeeker, `free`: 0 -> 230 steps past a
 #: position limit in 3000; the arm may no longer let the held box's weight rest on the station)
@@ -44,8 +48,8 @@ class ObstacleLimit(KineticEnergyLimit):
         e_safe, k, d_safe, d_max: the law, as in `KineticEnergyLimit` ([J], [N], [m], [m]).
         f_max: largest force [N] a command may press with on an obstacle within `d_contact` [m]
             (inf, the default: no pressing rows).
-        except_bodies: robot bodies left out (the filter's default station rows leave out the
-            tool, which carries the box onto its stations).
+        except_bodies: robot bodies left out (none by default: the filter's default rows
+            bound the tool and its box at the stations too).
         viability_aware: K as an upper bound, as in `KineticEnergyLimit`.
         braking_rows: the braking kernel along each pair's normal, as in `KineticEnergyLimit`;
             off by default here, on in the filter's default table row (`SafetyFilter`'s
@@ -62,6 +66,7 @@ class ObstacleLimit(KineticEnergyLimit):
     name = "obstacles"
     drops_jerk = False  # objects, not people: never leave the jerk-aware kernel for them
     braking_only = True  # no braking row from the jerk box alone: a pushed arm is not held up
+    approach_at_contact_speed = True  # the box is set down on the stations at the contact speed
 
     def __init__(
         self,

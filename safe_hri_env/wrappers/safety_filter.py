@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit
-from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
+from safe_hri_env.constraints.obstacle_limit import STATION_D_SAFE, ObstacleLimit
 from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.filter import FilterCore, FilterReport, MujocoDynamics, PinocchioDynamics, Prepared
 from safe_hri_env.filter.capability import MIN_SCALE, Capability, torque_consistent_accel
@@ -85,8 +85,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             everything the env knows: its solid obstacles (`SafetySpec.obstacle_kinds`:
             table, stations, wall) and the human (when `SafetySpec.hazard_kinds` has one).
             "auto": on each kind none of `constraints` bounds already, an `ObstacleLimit` for
-            the objects (the stations bound every body but the tool,
-            `SafetySpec.tool_bodies`) and `KineticEnergyLimit(e_safe="iso")` for the human
+            the objects (every robot body and the held box; braking rows at the table and
+            the stations) and `KineticEnergyLimit(e_safe="iso")` for the human
             (`HUMAN_DEFAULT`); an `ObstacleLimit` of your own (the human's default row
             stays); or False (none: e.g. to reproduce the thesis' configurations exactly).
         period_model: over a control period of several physics steps, "anchored" (M, b
@@ -239,19 +239,17 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if not (isinstance(obstacles, str) and obstacles == "auto"):
             raise ValueError(f"obstacles must be 'auto', False or an ObstacleLimit, got {obstacles!r}")
         kinds = tuple(k for k in spec.obstacle_kinds if k not in covered)
-        # the tool and its box must touch the stations to pick and place: there the rows bound
-        # the arm's links only (bounding the tool too slowed placing by 14 % and let the
-        # contact whip the wrist: docs/results.md)
-        # the table's row also gets the braking kernel along each pair's normal: the arm over
-        # the table cannot ramp into braking within one step once a one-step row binds
-        # (docs/results.md, "Braking rows for the table")
-        rest = tuple(k for k in kinds if k not in ("station", "table"))
+        # the table and the stations bound every body, the tool and its box too, with the
+        # braking kernel along each pair's normal: the arm over them cannot ramp into braking
+        # within one step once a one-step row binds, and setting the box down rides the
+        # law's contact speed; at the stations the contact energy is allowed from 1 cm, not 2
+        # (placing 8 % faster, the same 10 mJ: docs/results.md, "The tool bounded at the stations")
+        rest = tuple(k for k in kinds if k not in ("table", "station"))
         out = [ObstacleLimit(kinds=rest)] if rest else []
         if "table" in kinds:
             out.append(ObstacleLimit(kinds=("table",), braking_rows=True))
-        stations = "station" in kinds
-        if stations:
-            out.append(ObstacleLimit(kinds=("station",), except_bodies=spec.tool_bodies))
+        if "station" in kinds:
+            out.append(ObstacleLimit(kinds=("station",), d_safe=STATION_D_SAFE, braking_rows=True))
         return out + human
 
     def _setup_joints(self, m: mujoco.MjModel, spec: SafetySpec) -> None:
