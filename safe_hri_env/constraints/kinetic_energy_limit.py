@@ -458,7 +458,7 @@ class KineticEnergyLimit(ConstraintObject):
         # approach at no more than the contact speed, the law's flat part below d_safe, which
         # the stop alone would forbid (it stops the point E_safe / K short of d_safe, so a
         # point that may touch with E_safe rode a one-step velocity row there instead, and
-        # the jerk box then carried it past that row: 600 relaxed steps a minute of the thesis
+        # the jerk box then carried it past that row: 886 relaxed steps in 30 s of the thesis
         # controller placing the box with the tool bounded at the stations)
         v_cap = np.maximum(cruise - np.minimum(CRUISE_MARGIN, CRUISE_MARGIN_SHARE * cruise), 0.0)
         stop = JointLimits.trusted(np.minimum(room, 0.0) - 1e3, room, -inf, inf, -decel, away, -jerk, jerk, -inf, inf)
