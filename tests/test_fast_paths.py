@@ -188,17 +188,83 @@ def test_the_batched_point_kinematics_are_those_of_each_point():
     assert worst < 1e-12, worst
 
 
+def _braking_capability_numpy(ctx, Jns, jdvns, inv):
+    """`braking_capability` as NumPy on (pairs, joints) arrays, as it was before it was compiled."""
+    from safe_hri_env.constraints.kinetic_energy_limit import BRAKING_SHARE
+    from safe_hri_env.robot.limits import A_CAP, J_CAP
+
+    L = ctx.limits
+    a_lo, a_hi = np.maximum(L.a_min, -A_CAP), np.minimum(L.a_max, A_CAP)
+    brake = np.where(Jns > 0.0, a_lo, np.where(Jns < 0.0, a_hi, 0.0))
+    tau = brake @ ctx.M.T
+    room_hi, room_lo = L.tau_max - ctx.b, ctx.b - L.tau_min
+    with np.errstate(divide="ignore", invalid="ignore"):
+        over = np.where(tau > 0.0, tau / room_hi, np.where(tau < 0.0, -tau / room_lo, 0.0))
+    scale = 1.0 / np.maximum(1.0, np.max(np.where(np.isfinite(over), over, np.inf), axis=1))
+    decel = -(scale * np.einsum("mn,mn->m", Jns, brake) + jdvns)
+    movable = inv > IMMOBILE
+    force = np.full(inv.shape, np.inf)
+    force[movable] = BRAKING_SHARE * np.maximum(decel[movable], 0.0) / inv[movable]
+    jerk = BRAKING_SHARE * (np.abs(Jns) @ np.minimum(np.minimum(-L.j_min, L.j_max), J_CAP))
+    reach = ctx.state.v @ Jns.T + ctx.dt * (np.abs(Jns) @ np.maximum(a_hi, -a_lo) + np.abs(jdvns))
+    return force, jerk, np.maximum(reach, 0.0)
+
+
+def test_the_compiled_braking_capability_is_the_numpy_formula():
+    """The braking force, jerk and reach along every pair's normal from one compiled loop are
+    those of the NumPy formula, in real states beside the walking person, the payload held and
+    not: the arm's torques far from and beyond their limits (random velocities up to 2 rad/s)."""
+    from safe_hri_env.constraints.kinetic_energy_limit import braking_capability
+
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing"))
+    env.reset(seed=0)
+    seen = 0
+    for _ in _random_states("SafeHRI-PickPlace-v0", "human_crossing", 80, seed=2, env=env, human_every=1):
+        ctx = env.core.prepare(env.filter_state()).ctx
+        hz = ctx.state.hazards
+        J, _ = ctx.kinematics.points([h.body for h in hz], np.array([h.point for h in hz]))
+        Jns = np.einsum("mi,min->mn", np.array([h.normal for h in hz]), J)
+        jdvns = np.random.default_rng(seen).normal(size=len(hz))
+        inv = np.einsum("mn,nk,mk->m", Jns, ctx.Minv_sym, Jns)
+        inv[::5] = 0.0  # an immobile point's force is unbounded in both
+        for got, want in zip(braking_capability(ctx, Jns, jdvns, inv), _braking_capability_numpy(ctx, Jns, jdvns, inv)):
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+        seen += len(hz)
+    assert seen > 200
+
+
+def test_the_fused_one_dimensional_kernel_is_that_of_a_limits_record():
+    """`bounds_of_limits` (the braking rows' kernels, the limits stacked in the compiled call)
+    gives the bounds of `viable_bounds_unchecked` on the same limits as a `JointLimits` record,
+    bit for bit, over random one-dimensional problems with infinite limits among them."""
+    from safe_hri_env.constraints.braking import bounds_of_limits
+    from safe_hri_env.constraints.viability import viable_bounds_unchecked
+    from safe_hri_env.robot.limits import JointLimits
+
+    rng = np.random.default_rng(3)
+    m = 400
+    inf = np.full(m, np.inf)
+    room = rng.uniform(-0.05, 0.5, m)
+    floor = np.minimum(room, 0.0) - 1e3
+    v, acc = rng.uniform(-1.0, 2.0, m), rng.uniform(-20.0, 20.0, m)
+    decel, away, jerk = rng.uniform(0.5, 30.0, m), rng.uniform(1.0, 1e6, m), rng.uniform(10.0, 1e4, m)
+    v_cap = np.where(rng.random(m) < 0.5, rng.uniform(0.0, 1.0, m), np.inf)
+    for j_max in (jerk, inf):
+        for q_lo, q_hi, v_hi in ((floor, room, inf), (-inf, inf, v_cap)):
+            record = JointLimits.trusted(q_lo, q_hi, -inf, v_hi, -decel, away, -jerk, j_max, -inf, inf)
+            want = viable_bounds_unchecked(np.zeros(m), v, acc, record, 1e-3, 0.5)
+            got = bounds_of_limits(np.zeros(m), v, acc, q_lo, q_hi, -inf, v_hi, -decel, away, -jerk, j_max, 1e-3, 0.5)
+            for g, w in zip(got, want):
+                assert np.array_equal(g, w)
+
+
 def _energy_rows_pair_by_pair(law, ctx):
     """The energy law row by row, one pair at a time, as `KineticEnergyLimit` evaluated it
     before its rows were computed as arrays: (rows on a, right-hand sides), braking rows last."""
     import math
 
     from safe_hri_env.constraints.iso_ts_15066 import effective_mass, energy_limit
-    from safe_hri_env.constraints.kinetic_energy_limit import (
-        BRAKING_MARGIN,
-        BRAKING_MARGIN_SHARE,
-        braking_capability,
-    )
+    from safe_hri_env.constraints.kinetic_energy_limit import BRAKING_MARGIN, BRAKING_MARGIN_SHARE
 
     hazards = law.pairs(ctx.state.hazards)
     if not hazards:
@@ -209,7 +275,7 @@ def _energy_rows_pair_by_pair(law, ctx):
     inv = np.array([Jn @ ctx.Minv_sym @ Jn for Jn in Jns])
     aware = law.viability_aware and L is not None
     if aware:
-        force, point_jerk, reach = braking_capability(ctx, Jns, jdvns, inv)
+        force, point_jerk, reach = _braking_capability_numpy(ctx, Jns, jdvns, inv)
     rows, rhs, brakes = [], [], []
     for i, hz in enumerate(hazards):
         vn = float(Jns[i] @ state.v)
@@ -303,3 +369,23 @@ def test_the_energy_rows_of_all_pairs_at_once_are_those_of_each_pair(options):
         np.testing.assert_allclose(got.h, h, rtol=1e-12, atol=1e-12)
         rows += h.size
     assert rows > 50  # the states put pairs within the law's reach
+
+
+def test_the_compiled_box_corners_and_their_closest_points_are_the_numpy_formula():
+    """The held box's corners and their closest points on a station box from one compiled
+    call are those of the rotation matrices' products (random poses of both boxes, corners
+    inside and outside the other box)."""
+    from scipy.spatial.transform import Rotation
+
+    from safe_hri_env.envs.measurements import _CORNER_SIGNS, _box_corner_gaps
+
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        half, other_half = rng.uniform(0.01, 0.1, 3), rng.uniform(0.02, 0.3, 3)
+        R, Ro = (Rotation.random(random_state=rng).as_matrix() for _ in range(2))
+        c, co = rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.3, 0.3, 3)
+        corners = c + (_CORNER_SIGNS * half) @ R.T
+        near = co + np.clip((corners - co) @ Ro, -other_half, other_half) @ Ro.T
+        got = _box_corner_gaps(half, R.ravel(), c, other_half, Ro.ravel(), co)
+        for g, w in zip(got, (corners, near, np.linalg.norm(near - corners, axis=1))):
+            np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-14)

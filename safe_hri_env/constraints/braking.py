@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-from safe_hri_env.robot.limits import A_CAP
+from safe_hri_env.robot.limits import A_CAP, J_CAP
 
 try:  # compiled: the scalar braking maths runs ~50x faster (docs/benchmarks.md)
     from numba import njit
@@ -359,6 +359,45 @@ def bounds_kernel(
             hi = lo
         lo_out[i], hi_out[i] = lo, hi
     return lo_out, hi_out
+
+
+@njit(cache=True)
+def stack_limits(q_min, q_max, v_min, v_max, a_min, a_max, j_min, j_max):
+    """The limit arrays `bounds_kernel` takes, from the joints' limits (n,): the upper side of
+    each joint, then its lower side mirrored (q -> -q), infinite acceleration and jerk limits
+    capped at A_CAP / J_CAP, and the reciprocals the kernel divides by (each of shape (2n,);
+    `robot.limits.StackedLimits` holds them per record)."""
+    a_lo, a_hi = np.minimum(np.maximum(a_min, -A_CAP), A_CAP), np.minimum(np.maximum(a_max, -A_CAP), A_CAP)
+    j_lo, j_hi = np.minimum(np.maximum(j_min, -J_CAP), J_CAP), np.minimum(np.maximum(j_max, -J_CAP), J_CAP)
+    s_v_max = np.concatenate((v_max, -v_min))
+    s_a_min, s_j_min = np.concatenate((a_lo, -a_hi)), np.concatenate((j_lo, -j_hi))
+    s_j_max = np.concatenate((j_hi, -j_lo))
+    jn = np.maximum(-s_j_min, 1e-300)
+    jerk = np.minimum(jn, s_j_max)
+    return (
+        np.concatenate((q_max, -q_min)),
+        s_v_max,
+        np.isfinite(s_v_max),
+        s_a_min,
+        np.concatenate((a_hi, -a_lo)),
+        s_j_min,
+        s_j_max,
+        jn,
+        1.0 / jn,
+        1.0 / (-2.0 * s_a_min),
+        -s_a_min / jerk,
+        1.0 / jerk,
+    )
+
+
+@njit(cache=True)
+def bounds_of_limits(q, v, a_prev, q_min, q_max, v_min, v_max, a_min, a_max, j_min, j_max, dt, c):
+    """`bounds_kernel` for limits given as the joints' own arrays (n,), stacked here in the
+    same compiled call (the filter's per-step braking problems along hazard normals, whose
+    limits change every step: building a `JointLimits` record and stacking it in NumPy cost
+    several times the kernel)."""
+    S = stack_limits(q_min, q_max, v_min, v_max, a_min, a_max, j_min, j_max)
+    return bounds_kernel(q, v, a_prev, S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7], S[8], S[9], S[10], S[11], dt, c)
 
 
 def stop_position(q: float, v: float, a: float, dt: float, c: float, a_min: float, j_min: float, j_max: float) -> float:

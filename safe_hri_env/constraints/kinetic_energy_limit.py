@@ -67,13 +67,13 @@ import math
 import numpy as np
 
 from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, Constraint, ConstraintObject
+from safe_hri_env.constraints.braking import bounds_of_limits, njit
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.iso_ts_15066 import effective_mass, energy_limit
-from safe_hri_env.constraints.viability import viable_bounds_unchecked
 from safe_hri_env.exceptions import InvalidConstraintError
 from safe_hri_env.interface import Hazard
 from safe_hri_env.robot.kinematics import IMMOBILE, PointKinematics
-from safe_hri_env.robot.limits import A_CAP, J_CAP, JointLimits
+from safe_hri_env.robot.limits import A_CAP, J_CAP
 
 
 def equivalent_mass(Ju: np.ndarray, Minv: np.ndarray) -> float:
@@ -245,7 +245,7 @@ class KineticEnergyLimit(ConstraintObject):
         return [
             hz
             for hz in hazards
-            if hz.kind in self.kinds and (self.bodies is None or hz.body in self.bodies) and np.any(hz.normal)
+            if hz.kind in self.kinds and (self.bodies is None or hz.body in self.bodies) and hz.normal.any()
         ]
 
     def compute(self, ctx: StepContext) -> Constraint:
@@ -303,7 +303,8 @@ class KineticEnergyLimit(ConstraintObject):
                         room = room - np.minimum(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * np.maximum(room, 0.0))
                         closes = w[sel] if self.obstacle_motion == "braking" else np.zeros(sel.size)
                         x0dd = Ja_prev[sel] + jdvns[sel]  # the point's acceleration along n now
-                        cruise = self._contact_speed(hazards, sel, e_safe, inv, w)
+                        # the law's flat part below d_safe: the approach speed carrying E_safe
+                        cruise = self._allowed_speed(e_safe[sel], inv[sel], w[sel], hazards, sel)
                         near = dists[sel] <= self.d_safe + BRAKING_MARGIN
                         brakes = (
                             sel,
@@ -326,19 +327,7 @@ class KineticEnergyLimit(ConstraintObject):
             m_eq = 1.0 / inv
             e_now = 0.5 * m_eq * vns * np.abs(vns)  # (3.21)
             if self.formulation == "velocity":
-                if self.energy == "iso":
-                    # the approach relative to the person, with the reduced mass of the contact:
-                    # 1/2 mu (v_n+ + w)^2 <= E_lim
-                    mass = np.array([effective_mass(hz.region) for hz in hazards])
-                    mu = 1.0 / (inv + 1.0 / mass)
-                    u = np.copysign(np.sqrt(2.0 * np.abs(e_lim) / mu), e_lim) - w
-                else:
-                    # (3.43): S(v_n+) <= E_lim  <=>  v_n + T Jn a <= sign(E) sqrt(2|E|/m_eq)
-                    u = np.copysign(np.sqrt(2.0 * np.abs(e_lim) / m_eq), e_lim)
-                    if self.obstacle_motion == "braking":
-                        # what the person closes while the point brakes (module doc)
-                        walking = (w > 0.0) & (e_lim >= 0.0)
-                        u = np.where(walking, -w + np.sqrt(w * w + 2.0 * e_lim / m_eq), u)
+                u = self._allowed_speed(e_lim, inv, w, hazards, np.arange(m))
                 idx = np.flatnonzero(keep)
                 G = T * Jns[idx]
                 h = u[idx] - vns[idx]
@@ -362,16 +351,26 @@ class KineticEnergyLimit(ConstraintObject):
         out[:, n:] = G
         return Constraint(out, h)
 
-    def _contact_speed(self, hazards, sel, e_safe, inv, w) -> np.ndarray:
-        """Per selected pair: the approach speed [m/s] along the normal that carries E_safe,
-        the law's flat part below d_safe (the speed the velocity row allows there)."""
-        e, iv, ws = e_safe[sel], inv[sel], w[sel]
+    def _allowed_speed(self, e, inv, w, hazards, sel) -> np.ndarray:
+        """The approach speed [m/s] along the normal at which the pairs ``sel`` (of `hazards`,
+        with 1/m_eq `inv` and the obstacle's closing speed `w`) carry the energy `e` [J]: the
+        velocity row's bound on v_n at the period's end, and at e = E_safe the contact speed
+        of the braking rows. Called within `compute`'s floating-point error state (an
+        immobile point divides by 0)."""
+        m_eq = 1.0 / inv
         if self.energy == "iso":
+            # the approach relative to the person, with the reduced mass of the contact:
+            # 1/2 mu (v_n+ + w)^2 <= E_lim
             mass = np.array([effective_mass(hazards[i].region) for i in sel])
-            return np.sqrt(2.0 * e * (iv + 1.0 / mass)) - ws
+            mu = 1.0 / (inv + 1.0 / mass)
+            return np.copysign(np.sqrt(2.0 * np.abs(e) / mu), e) - w
+        # (3.43): S(v_n+) <= E_lim  <=>  v_n + T Jn a <= sign(E) sqrt(2|E|/m_eq)
+        u = np.copysign(np.sqrt(2.0 * np.abs(e) / m_eq), e)
         if self.obstacle_motion == "braking":
-            return -ws + np.sqrt(ws * ws + 2.0 * e * iv)
-        return np.sqrt(2.0 * e * iv)
+            # what the person closes while the point brakes (module doc)
+            walking = (w > 0.0) & (e >= 0.0)
+            u = np.where(walking, -w + np.sqrt(w * w + 2.0 * e / m_eq), u)
+        return u
 
     def _drift(self, hazards, Jns, vns, ctx: StepContext, L) -> np.ndarray:
         """Per pair: how much faster [m/s] it approaches along its normal now than the last
@@ -461,11 +460,13 @@ class KineticEnergyLimit(ConstraintObject):
         # the jerk box then carried it past that row: 886 relaxed steps in 30 s of the thesis
         # controller placing the box with the tool bounded at the stations)
         v_cap = np.maximum(cruise - np.minimum(CRUISE_MARGIN, CRUISE_MARGIN_SHARE * cruise), 0.0)
-        stop = JointLimits.trusted(np.minimum(room, 0.0) - 1e3, room, -inf, inf, -decel, away, -jerk, jerk, -inf, inf)
-        slow = JointLimits.trusted(-far, far, -inf, v_cap, -decel, away, -jerk, jerk, -inf, inf)
-        lo, hi = viable_bounds_unchecked(np.zeros(m), v, acc, stop, ctx.dt, ctx.c)
+        # each kernel a one-dimensional joint per pair (position, velocity, acceleration and
+        # jerk limits), its bounds in one compiled call
+        zero, dt, c = np.zeros(m), float(ctx.dt), float(ctx.c)
+        floor = np.minimum(room, 0.0) - 1e3
+        lo, hi = bounds_of_limits(zero, v, acc, floor, room, -inf, inf, -decel, away, -jerk, jerk, dt, c)
         if contact_speed:
-            lo_s, hi_s = viable_bounds_unchecked(np.zeros(m), v_own, acc, slow, ctx.dt, ctx.c)
+            lo_s, hi_s = bounds_of_limits(zero, v_own, acc, -far, far, -inf, v_cap, -decel, away, -jerk, jerk, dt, c)
         else:  # the stop alone (`approach_at_contact_speed` off)
             lo_s, hi_s = np.full(m, np.inf), np.full(m, -np.inf)
             near = np.zeros(m, dtype=bool)
@@ -484,10 +485,13 @@ class KineticEnergyLimit(ConstraintObject):
             # (j_max unbounded) must be below the point's largest acceleration. The box alone
             # far from the obstacle is no braking: it held a pushed arm accelerating away from
             # the table at 1 m/s^2 0.4 m above it, so the arm resisted the person's push
-            no_box = JointLimits.trusted(stop.q_min, room, -inf, inf, -decel, away, -jerk, inf, -inf, inf)
-            slow_free = JointLimits.trusted(-far, far, -inf, v_cap, -decel, away, -jerk, inf, -inf, inf)
-            _, hi_free = viable_bounds_unchecked(np.zeros(m), v, acc, no_box, ctx.dt, ctx.c)
-            _, hi_free_s = viable_bounds_unchecked(np.zeros(m), v_own, acc, slow_free, ctx.dt, ctx.c)
+            _, hi_free = bounds_of_limits(zero, v, acc, floor, room, -inf, inf, -decel, away, -jerk, inf, dt, c)
+            if contact_speed:
+                _, hi_free_s = bounds_of_limits(
+                    zero, v_own, acc, -far, far, -inf, v_cap, -decel, away, -jerk, inf, dt, c
+                )
+            else:
+                hi_free_s = np.full(m, -np.inf)
             hi_free = np.where(ok_stop & ok_slow, np.maximum(hi_free, hi_free_s), np.where(ok_stop, hi_free, hi_free_s))
             # within BRAKING_MARGIN of d_safe the approach at the contact speed keeps its jerk
             # box: there the point is about to touch, and without the box it rode the velocity
@@ -543,22 +547,47 @@ def braking_capability(ctx: StepContext, Jns: np.ndarray, jdvns: np.ndarray, inv
     """
     L = ctx.limits
     assert L is not None
-    a_lo, a_hi = np.maximum(L.a_min, -A_CAP), np.minimum(L.a_max, A_CAP)
-    # (m, n): the acceleration that brakes each pair; joints that do not move the point rest
-    brake = np.where(Jns > 0.0, a_lo, np.where(Jns < 0.0, a_hi, 0.0))
-    tau = brake @ ctx.M.T  # M a per pair
-    b = ctx.b
-    room_hi, room_lo = L.tau_max - b, b - L.tau_min
-    with np.errstate(divide="ignore", invalid="ignore"):
-        over = np.where(tau > 0.0, tau / room_hi, np.where(tau < 0.0, -tau / room_lo, 0.0))
-    scale = 1.0 / np.maximum(1.0, np.max(np.where(np.isfinite(over), over, np.inf), axis=1))
-    decel = -(scale * np.einsum("mn,mn->m", Jns, brake) + jdvns)
-    movable = inv > IMMOBILE
-    force = np.full(inv.shape, np.inf)  # a point that cannot move along its normal needs no braking
-    force[movable] = BRAKING_SHARE * np.maximum(decel[movable], 0.0) / inv[movable]
-    jerk = BRAKING_SHARE * (np.abs(Jns) @ np.minimum(np.minimum(-L.j_min, L.j_max), J_CAP))
-    reach = ctx.state.v @ Jns.T + ctx.dt * (np.abs(Jns) @ np.maximum(a_hi, -a_lo) + np.abs(jdvns))
-    return force, jerk, np.maximum(reach, 0.0)
+    return _braking_capability(
+        Jns, jdvns, inv, ctx.M, ctx.b, L.a_min, L.a_max, L.j_min, L.j_max, L.tau_min, L.tau_max, ctx.state.v, ctx.dt
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def _braking_capability(Jns, jdvns, inv, M, b, a_min, a_max, j_min, j_max, tau_min, tau_max, v, dt):
+    """`braking_capability` on arrays, one compiled loop over the pairs (it was ten NumPy
+    calls on (m, n) arrays, several times the arithmetic's cost)."""
+    m, n = Jns.shape
+    a_lo, a_hi = np.maximum(a_min, -A_CAP), np.minimum(a_max, A_CAP)
+    room_hi, room_lo = tau_max - b, b - tau_min
+    j_box = np.minimum(np.minimum(-j_min, j_max), J_CAP)
+    a_top = np.maximum(a_hi, -a_lo)
+    force, jerk, reach = np.empty(m), np.empty(m), np.empty(m)
+    brake = np.empty(n)
+    for i in range(m):
+        along, jk, top, vn = 0.0, 0.0, 0.0, 0.0
+        for k in range(n):
+            Jk = Jns[i, k]
+            # the acceleration that brakes the pair; joints that do not move the point rest
+            brake[k] = a_lo[k] if Jk > 0.0 else (a_hi[k] if Jk < 0.0 else 0.0)
+            along += Jk * brake[k]
+            jk += abs(Jk) * j_box[k]
+            top += abs(Jk) * a_top[k]
+            vn += v[k] * Jk
+        worst = 1.0
+        for r in range(n):
+            tau = 0.0  # (M a)_r
+            for k in range(n):
+                tau += M[r, k] * brake[k]
+            over = tau / room_hi[r] if tau > 0.0 else (-tau / room_lo[r] if tau < 0.0 else 0.0)
+            if not math.isfinite(over):
+                over = math.inf
+            worst = max(worst, over)
+        decel = -((1.0 / worst) * along + jdvns[i])
+        # a point that cannot move along its normal needs no braking
+        force[i] = BRAKING_SHARE * max(decel, 0.0) / inv[i] if inv[i] > IMMOBILE else math.inf
+        jerk[i] = BRAKING_SHARE * jk
+        reach[i] = max(vn + dt * (top + abs(jdvns[i])), 0.0)
+    return force, jerk, reach
 
 
 def braking_force_slope(

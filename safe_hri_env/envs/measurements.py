@@ -16,6 +16,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from safe_hri_env.constraints.braking import njit
 from safe_hri_env.envs.scenarios import Scenario
 from safe_hri_env.envs.scene import Scene
 from safe_hri_env.interface import Hazard, simulator_stamp
@@ -39,6 +40,38 @@ TOUCHING = 1e-9  # closest points closer than this [m]: the pair touches or pene
 CORNER_BAND = 0.03
 CORNER_KINDS = ("table", "station")
 _CORNER_SIGNS = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-1.0, 1.0) for z in (-1.0, 1.0)])
+
+
+@njit(cache=True)
+def _box_corner_gaps(half, xmat, xpos, other_half, other_xmat, other_xpos):
+    """(corners (8, 3), their closest points on the other box (8, 3), distances (8,)) [m]: the
+    eight corners of a box geom (half sizes, world rotation as MuJoCo's row-major 9-vector,
+    centre) and the closest point of another box to each (the corner in the other box's frame,
+    clamped to its half sizes). One compiled call: as NumPy on (8, 3) arrays it was a tenth of
+    the filter's state read."""
+    corners, near, dist = np.empty((8, 3)), np.empty((8, 3)), np.empty(8)
+    for k in range(8):
+        local = np.empty(3)
+        for i in range(3):  # the corner in the box's frame, then the world's
+            local[i] = _CORNER_SIGNS[k, i] * half[i]
+        for i in range(3):
+            corners[k, i] = xpos[i] + xmat[3 * i] * local[0] + xmat[3 * i + 1] * local[1] + xmat[3 * i + 2] * local[2]
+        for i in range(3):  # in the other box's frame (its rotation transposed), clamped
+            x = 0.0
+            for r in range(3):
+                x += (corners[k, r] - other_xpos[r]) * other_xmat[3 * r + i]
+            local[i] = min(max(x, -other_half[i]), other_half[i])
+        s = 0.0
+        for i in range(3):
+            w = other_xpos[i]
+            for r in range(3):
+                w += other_xmat[3 * i + r] * local[r]
+            near[k, i] = w
+            s += (w - corners[k, i]) ** 2
+        dist[k] = math.sqrt(s)
+    return corners, near, dist
+
+
 LIMIT_TOL = 1e-9  # torque asked beyond its limit by more than this [N m] counts as excess
 
 
@@ -352,21 +385,19 @@ class Measurements:
         g, o = sc.payload_geom, p.other_geom
         if not sc.grasped or int(m.geom_type[o]) != int(mujoco.mjtGeom.mjGEOM_BOX):
             return []
-        half = m.geom_size[g]
-        R, c = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g]
-        corners = c + (_CORNER_SIGNS * half) @ R.T
-        Ro, co, ho = d.geom_xmat[o].reshape(3, 3), d.geom_xpos[o], m.geom_size[o]
-        local = (corners - co) @ Ro
-        near = co + np.clip(local, -ho, ho) @ Ro.T
-        gap = near - corners
-        dist = np.sqrt(np.einsum("ij,ij->i", gap, gap))
+        corners, near, dist = _box_corner_gaps(
+            m.geom_size[g], d.geom_xmat[g], d.geom_xpos[g], m.geom_size[o], d.geom_xmat[o], d.geom_xpos[o]
+        )
         out = []
-        for k in np.flatnonzero((dist > TOUCHING) & (dist <= p.distance + CORNER_BAND)):
+        band = p.distance + CORNER_BAND
+        for k in range(8):
+            if not TOUCHING < dist[k] <= band:
+                continue
             if float(np.abs(corners[k] - p.robot_point).max()) < 1e-6:
                 continue  # the pair's own closest point
             out.append(
                 Hazard(
-                    body, corners[k].copy(), near[k].copy(), gap[k] / dist[k], float(dist[k]), p.kind, "obstacle", 0.0
+                    body, corners[k], near[k], (near[k] - corners[k]) / dist[k], float(dist[k]), p.kind, "obstacle", 0.0
                 )
             )
         return out

@@ -128,26 +128,10 @@ class StackedLimits:
 
     @classmethod
     def of(cls, lim: JointLimits) -> StackedLimits:
-        a_min, a_max = np.clip(lim.a_min, -A_CAP, A_CAP), np.clip(lim.a_max, -A_CAP, A_CAP)
-        j_min, j_max = np.clip(lim.j_min, -J_CAP, J_CAP), np.clip(lim.j_max, -J_CAP, J_CAP)
-        v_max = np.concatenate([lim.v_max, -lim.v_min])
-        s_a_min, s_j_min = np.concatenate([a_min, -a_max]), np.concatenate([j_min, -j_max])
-        s_j_max = np.concatenate([j_max, -j_min])
-        jn = np.maximum(-s_j_min, 1e-300)
-        jerk = np.minimum(jn, s_j_max)
+        from safe_hri_env.constraints.braking import stack_limits  # here: braking imports this module
+
         return cls(
-            q_max=np.concatenate([lim.q_max, -lim.q_min]),
-            v_max=v_max,
-            v_finite=np.isfinite(v_max),
-            a_min=s_a_min,
-            a_max=np.concatenate([a_max, -a_min]),
-            j_min=s_j_min,
-            j_max=s_j_max,
-            jn=jn,
-            inv_jn=1.0 / jn,
-            inv_2an=1.0 / (-2.0 * s_a_min),
-            an_over_jerk=-s_a_min / jerk,
-            inv_jerk=1.0 / jerk,
+            *stack_limits(lim.q_min, lim.q_max, lim.v_min, lim.v_max, lim.a_min, lim.a_max, lim.j_min, lim.j_max)
         )
 
 
