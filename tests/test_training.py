@@ -9,6 +9,9 @@ import pytest
 from safe_hri_cli import main as cli
 from safe_hri_env.training import NormalizedTorque, TrainConfig, make_env, train
 
+# the tests sharing the module's training run stay on one test worker (pyproject, addopts)
+pytestmark = pytest.mark.xdist_group("ppo_run")
+
 
 def _rows(path):
     with open(path) as fh:

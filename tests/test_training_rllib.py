@@ -14,6 +14,9 @@ pytest.importorskip("ray.rllib")
 from safe_hri_cli import main as cli
 from safe_hri_env.training import TrainConfig, train
 
+# the tests sharing the module's training run stay on one test worker (pyproject, addopts)
+pytestmark = pytest.mark.xdist_group("rllib_run")
+
 
 def _rows(path):
     with open(path) as fh:
