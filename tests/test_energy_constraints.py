@@ -466,7 +466,7 @@ def _law_overruns(
         constraints=[ke] + ([] if table_kernel else before),
         sensor=None if table_kernel else _one_point_per_pair,
     )
-    tables = [c for c in env.core.constraints if isinstance(c, ObstacleLimit) and c.kinds == ("table",)]
+    tables = [c for c in env.core.constraints if isinstance(c, ObstacleLimit) and "table" in c.kinds]
     assert len(tables) == 1 and tables[0].braking_rows == table_kernel  # the default table row has its kernel
     series, summary = run(env, CartesianTracking(env), seconds, seed=seed, limit=ke.limit)
     zone = series["distance"] <= ke.d_max

@@ -285,9 +285,9 @@ def _energy_rows_pair_by_pair(law, ctx):
         e_safe = energy_limit(hz.region) if law.e_safe == "iso" else float(law.e_safe)
         if aware:
             k_eff = min(law.k, float(force[i]))
-            e_lim = min(law.e_c_max, e_safe + k_eff * max(d - law.d_safe, 0.0))
+            e_lim = min(law.e_c_max, e_safe + k_eff * max(d - law.d_safe_of(hz.kind), 0.0))
             if law.braking_rows and k_eff > 0.0 and inv[i] > IMMOBILE and math.isfinite(e_lim):
-                room = hz.distance - w * T - law.d_safe + e_safe / k_eff
+                room = hz.distance - w * T - law.d_safe_of(hz.kind) + e_safe / k_eff
                 room -= min(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * max(room, 0.0))
                 closes = w if law.obstacle_motion == "braking" else 0.0
                 x0dd = float(Jns[i] @ ctx.a_prev + jdvns[i])
@@ -297,7 +297,7 @@ def _energy_rows_pair_by_pair(law, ctx):
                     cruise = -w + math.sqrt(w * w + 2.0 * e_safe * float(inv[i]))
                 else:
                     cruise = math.sqrt(2.0 * e_safe * float(inv[i]))
-                near = hz.distance <= law.d_safe + BRAKING_MARGIN
+                near = hz.distance <= law.d_safe_of(hz.kind) + BRAKING_MARGIN
                 brakes.append((i, room, vn, x0dd, k_eff * float(inv[i]), float(point_jerk[i]), closes, cruise, near))
             if d > law.d_max and not 0.5 * float(reach[i]) ** 2 > e_lim * float(inv[i]):
                 continue
@@ -389,3 +389,30 @@ def test_the_compiled_box_corners_and_their_closest_points_are_the_numpy_formula
         got = _box_corner_gaps(half, R.ravel(), c, other_half, Ro.ravel(), co)
         for g, w in zip(got, (corners, near, np.linalg.norm(near - corners, axis=1))):
             np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-14)
+
+
+def test_one_obstacle_constraint_with_d_safe_per_kind_gives_the_rows_of_one_per_kind():
+    """The filter's default table and station rows are one `ObstacleLimit` with d_safe per
+    kind: its rows are those of a constraint per kind (as the default was built before), bit
+    for bit and in the order of the hazards, at random states with the box held and not."""
+    from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
+
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free"))
+    (merged,) = [c for c in env.core.constraints if isinstance(c, ObstacleLimit) and "station" in c.kinds]
+    assert merged.d_safe == {"table": 0.02, "station": 0.01}
+    apart = [ObstacleLimit(kinds=(k,), d_safe=merged.d_safe_of(k), braking_rows=True) for k in ("table", "station")]
+    env.reset(seed=0)
+    rows = 0
+    for _ in _random_states("SafeHRI-PickPlace-v0", "free", 150, seed=5, env=env):
+        ctx = env.core.prepare(env.filter_state()).ctx
+        got = merged.compute(ctx)
+        parts = [c.compute(ctx) for c in apart]
+        want_G = np.vstack([p.G for p in parts])
+        want_h = np.concatenate([p.h for p in parts])
+        assert got.h.shape == want_h.shape
+        order_got = np.lexsort(np.column_stack([got.G, got.h]).T)
+        order_want = np.lexsort(np.column_stack([want_G, want_h]).T)
+        assert np.array_equal(got.G[order_got], want_G[order_want])
+        assert np.array_equal(got.h[order_got], want_h[order_want])
+        rows += got.h.size
+    assert rows > 100  # states near the table and the stations

@@ -137,10 +137,33 @@ def test_the_users_own_wall_law_replaces_the_default_obstacle_rows_for_the_wall(
     default = [c for c in env.core.constraints if isinstance(c, ObstacleLimit)]
     kinds = [k for c in default for k in c.kinds]
     assert "wall" not in kinds and "table" in kinds and "station" in kinds, kinds
-    # the stations bound every body, the tool and its box too, with braking rows as the table's
-    (stations,) = [c for c in default if "station" in c.kinds]
-    (table,) = [c for c in default if "table" in c.kinds]
-    assert stations.except_bodies == table.except_bodies == () and stations.braking_rows and table.braking_rows
-    assert stations.d_safe == 0.01 and table.d_safe == 0.02
+    # the stations bound every body, the tool and its box too, with braking rows as the table's,
+    # in one constraint with the contact energy allowed from 1 cm at the stations, 2 at the table
+    (braked,) = [c for c in default if "station" in c.kinds]
+    assert set(braked.kinds) == {"table", "station"} and braked.except_bodies == () and braked.braking_rows
+    assert braked.d_safe == {"table": 0.02, "station": 0.01}
+    assert braked.limit(0.015, kind="station") > braked.limit(0.015, kind="table") == braked.e_safe
     none = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="wall"), obstacles=False)
     assert not any(isinstance(c, ObstacleLimit) for c in none.core.constraints)
+
+
+@pytest.mark.parametrize(
+    "d_safe, message",
+    [
+        ({"table": 0.02}, "name every kind"),
+        ({"table": 0.02, "station": 0.01, "wall": 0.01}, "name every kind"),
+        ({"table": 0.02, "station": -0.01}, "0 <= d_safe <= d_max"),
+        ({"table": 0.02, "station": "x"}, "0 <= d_safe <= d_max"),
+        (0.5, "0 <= d_safe <= d_max"),
+    ],
+)
+def test_a_d_safe_per_kind_must_name_every_kind_with_a_distance_in_range(d_safe, message):
+    with pytest.raises(InvalidConstraintError, match=message):
+        ObstacleLimit(kinds=("table", "station"), d_safe=d_safe)
+
+
+def test_a_law_with_d_safe_per_kind_asks_which_kind_it_is_evaluated_for():
+    law = ObstacleLimit(kinds=("table", "station"), d_safe={"table": 0.02, "station": 0.01})
+    with pytest.raises(ValueError, match="give kind="):
+        law.limit(0.1)
+    assert law.d_safe_of("station") == 0.01 and law.d_safe_of("table") == 0.02

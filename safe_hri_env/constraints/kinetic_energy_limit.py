@@ -63,6 +63,8 @@ body region of each pair (`iso_ts_15066.TRANSFERRED_ENERGY_LIMIT`).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from numbers import Real
 
 import numpy as np
 
@@ -101,7 +103,9 @@ class KineticEnergyLimit(ConstraintObject):
             the LWR4's 5 rad/s^2 viability bounds the thesis' simulated 50 N overran the law
             by 0.38 J in human_crossing (docs/results.md); `estimate_braking_force` gives the torque
             limits' value, an upper bound.
-        d_safe: distance [m] below which the energy is at most e_safe.
+        d_safe: distance [m] below which the energy is at most e_safe; or a mapping giving it
+            per hazard kind, naming every kind in `kinds` (one law over several obstacle kinds
+            costs the filter one constraint's work per step, not one per kind).
         d_max: distance [m] beyond which the limit is e_c_max.
         e_c_max: energy allowed beyond d_max [J]; inf (default) drops those rows.
         formulation: "velocity" (3.43) or "injected" (3.45).
@@ -151,7 +155,7 @@ class KineticEnergyLimit(ConstraintObject):
         self,
         e_safe=0.05,
         k: float = 10.0,
-        d_safe: float = 0.10,
+        d_safe: float | Mapping[str, float] = 0.10,
         d_max: float = 0.30,
         e_c_max: float = math.inf,
         formulation: str = "velocity",
@@ -172,7 +176,13 @@ class KineticEnergyLimit(ConstraintObject):
             raise InvalidConstraintError(f"e_safe must be finite and >= 0 [J], got {e_safe!r}")
         if not (math.isfinite(k) and k >= 0.0):
             raise InvalidConstraintError(f"k must be finite and >= 0 [N], got {k!r}")
-        if not (0.0 <= d_safe <= d_max):
+        per_kind = dict(d_safe) if isinstance(d_safe, Mapping) else None
+        if per_kind is not None and set(per_kind) != set(kinds):
+            raise InvalidConstraintError(
+                f"d_safe per kind must name every kind of kinds={tuple(kinds)!r} and no other, got {sorted(per_kind)!r}"
+            )
+        values: list = list(per_kind.values()) if per_kind is not None else [d_safe]
+        if not all(isinstance(v, Real) and 0.0 <= float(v) <= d_max for v in values):
             raise InvalidConstraintError(f"need 0 <= d_safe <= d_max [m], got {d_safe!r}, {d_max!r}")
         if e_safe == "iso" and any(kind != "human" for kind in kinds):
             raise InvalidConstraintError("e_safe='iso' needs a body region: use it with kinds=('human',)")
@@ -198,7 +208,11 @@ class KineticEnergyLimit(ConstraintObject):
             raise InvalidConstraintError(
                 "energy='iso' needs a body region's effective mass: use it with kinds=('human',)"
             )
-        self.e_safe, self.k, self.d_safe, self.d_max = e_safe, float(k), float(d_safe), float(d_max)
+        self.e_safe, self.k, self.d_max = e_safe, float(k), float(d_max)
+        #: [m] the law's d_safe, or per hazard kind (a dict)
+        self.d_safe: float | dict[str, float] = (
+            {kind: float(v) for kind, v in per_kind.items()} if per_kind is not None else float(values[0])
+        )
         self.e_c_max, self.formulation = float(e_c_max), formulation
         self.kinds, self.bodies = tuple(kinds), None if bodies is None else tuple(bodies)
         self.distance_filter, self.slack_weight = float(distance_filter), float(slack_weight)
@@ -217,19 +231,30 @@ class KineticEnergyLimit(ConstraintObject):
         self._geometry = {}
         self._last, self._last_parts = [], None
 
-    def limit(self, d: float, region: str = "hand") -> float:
-        """E_lim(d) [J], (3.17)/(3.22), the requested law; `region` matters only with e_safe="iso"."""
+    def d_safe_of(self, kind: str | None = None) -> float:
+        """The law's d_safe [m] for hazards of `kind` (needed where it is given per kind)."""
+        if not isinstance(self.d_safe, dict):
+            return self.d_safe
+        if kind not in self.d_safe:
+            raise ValueError(
+                f"this law's d_safe is per kind {sorted(self.d_safe)}: give kind= one of them, got {kind!r}"
+            )
+        return self.d_safe[kind]
+
+    def limit(self, d: float, region: str = "hand", kind: str | None = None) -> float:
+        """E_lim(d) [J], (3.17)/(3.22), the requested law; `region` matters only with e_safe="iso",
+        `kind` only where d_safe is given per kind."""
         e_safe = energy_limit(region) if self.e_safe == "iso" else self.e_safe
         if d > self.d_max:
             return self.e_c_max
-        return e_safe + self.k * max(d - self.d_safe, 0.0)
+        return e_safe + self.k * max(d - self.d_safe_of(kind), 0.0)
 
-    def effective_limit(self, d: float, region: str, k_eff: float) -> float:
+    def effective_limit(self, d: float, region: str, k_eff: float, kind: str | None = None) -> float:
         """The law the energy rows enforce [J] at distance d [m] for a pair whose arm brakes
         with ``k_eff`` [N]: ``E_safe + k_eff (d - d_safe)``, at most E_c,max, and not only up to
         d_max (module doc, "Viability-aware")."""
         e_safe = energy_limit(region) if self.e_safe == "iso" else self.e_safe
-        return min(self.e_c_max, e_safe + k_eff * max(d - self.d_safe, 0.0))
+        return min(self.e_c_max, e_safe + k_eff * max(d - self.d_safe_of(kind), 0.0))
 
     def _distance(self, key, d: float, dt: float) -> float:
         if self.distance_filter <= 0.0:
@@ -286,6 +311,10 @@ class KineticEnergyLimit(ConstraintObject):
         # 100 Hz in human_crossing), and the obstacle closes w T (while the arm brakes: in the row)
         d = dists - T * np.maximum(vns, 0.0)
         d = d - w * T
+        if isinstance(self.d_safe, dict):
+            ds: float | np.ndarray = np.array([self.d_safe[hz.kind] for hz in hazards])
+        else:
+            ds = self.d_safe
         movable = inv > IMMOBILE
         L = ctx.limits
         aware = self.viability_aware and L is not None
@@ -294,18 +323,19 @@ class KineticEnergyLimit(ConstraintObject):
             if aware:
                 force, point_jerk, reach = braking_capability(ctx, Jns, jdvns, inv)
                 k_eff = np.fmin(self.k, force)
-                e_lim = np.fmin(self.e_c_max, e_safe + k_eff * np.maximum(d - self.d_safe, 0.0))
+                e_lim = np.fmin(self.e_c_max, e_safe + k_eff * np.maximum(d - ds, 0.0))
                 finite = np.isfinite(e_lim)
                 if self.braking_rows:
                     sel = np.flatnonzero((k_eff > 0.0) & movable & finite)
                     if sel.size:
-                        room = (dists[sel] - w[sel] * T) - self.d_safe + e_safe[sel] / k_eff[sel]
+                        ds_sel = ds[sel] if isinstance(ds, np.ndarray) else ds
+                        room = (dists[sel] - w[sel] * T) - ds_sel + e_safe[sel] / k_eff[sel]
                         room = room - np.minimum(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * np.maximum(room, 0.0))
                         closes = w[sel] if self.obstacle_motion == "braking" else np.zeros(sel.size)
                         x0dd = Ja_prev[sel] + jdvns[sel]  # the point's acceleration along n now
                         # the law's flat part below d_safe: the approach speed carrying E_safe
                         cruise = self._allowed_speed(e_safe[sel], inv[sel], w[sel], hazards, sel)
-                        near = dists[sel] <= self.d_safe + BRAKING_MARGIN
+                        near = dists[sel] <= ds_sel + BRAKING_MARGIN
                         brakes = (
                             sel,
                             room,
@@ -322,7 +352,7 @@ class KineticEnergyLimit(ConstraintObject):
                 keep = ~beyond & finite & movable
             else:
                 k_eff = np.full(m, self.k)
-                e_lim = np.where(d > self.d_max, self.e_c_max, e_safe + self.k * np.maximum(d - self.d_safe, 0.0))
+                e_lim = np.where(d > self.d_max, self.e_c_max, e_safe + self.k * np.maximum(d - ds, 0.0))
                 keep = np.isfinite(e_lim) & movable  # beyond d_max with no row there; immobile points
             m_eq = 1.0 / inv
             e_now = 0.5 * m_eq * vns * np.abs(vns)  # (3.21)

@@ -20,6 +20,7 @@ default: measured, it does more harm than good (`OBSTACLE_F_MAX`).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 from safe_hri_env.constraints.base import Constraint
 from safe_hri_env.constraints.context import StepContext
@@ -45,7 +46,9 @@ class ObstacleLimit(KineticEnergyLimit):
 
     Args:
         kinds: obstacle kinds bounded (the env's `SafetySpec.obstacle_kinds` by default in the filter).
-        e_safe, k, d_safe, d_max: the law, as in `KineticEnergyLimit` ([J], [N], [m], [m]).
+        e_safe, k, d_safe, d_max: the law, as in `KineticEnergyLimit` ([J], [N], [m], [m]);
+            d_safe may be given per kind (the filter's default: 2 cm at the table, 1 cm at the
+            stations, in one constraint).
         f_max: largest force [N] a command may press with on an obstacle within `d_contact` [m]
             (inf, the default: no pressing rows).
         except_bodies: robot bodies left out (none by default: the filter's default rows
@@ -73,7 +76,7 @@ class ObstacleLimit(KineticEnergyLimit):
         kinds=("table", "station", "wall"),
         e_safe: float = OBSTACLE_E_SAFE,
         k: float = OBSTACLE_K,
-        d_safe: float = OBSTACLE_D_SAFE,
+        d_safe: float | Mapping[str, float] = OBSTACLE_D_SAFE,
         d_max: float = OBSTACLE_D_MAX,
         f_max: float = OBSTACLE_F_MAX,
         d_contact: float = OBSTACLE_D_CONTACT,

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit
-from safe_hri_env.constraints.obstacle_limit import STATION_D_SAFE, ObstacleLimit
+from safe_hri_env.constraints.obstacle_limit import OBSTACLE_D_SAFE, STATION_D_SAFE, ObstacleLimit
 from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.filter import FilterCore, FilterReport, MujocoDynamics, PinocchioDynamics, Prepared
 from safe_hri_env.filter.capability import MIN_SCALE, Capability, torque_consistent_accel
@@ -244,12 +244,13 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         # within one step once a one-step row binds, and setting the box down rides the
         # law's contact speed; at the stations the contact energy is allowed from 1 cm, not 2
         # (placing 8 % faster, the same 10 mJ: docs/results.md, "The tool bounded at the stations")
+        # (one constraint for both: a constraint's fixed cost per step is most of its cost)
         rest = tuple(k for k in kinds if k not in ("table", "station"))
         out = [ObstacleLimit(kinds=rest)] if rest else []
-        if "table" in kinds:
-            out.append(ObstacleLimit(kinds=("table",), braking_rows=True))
-        if "station" in kinds:
-            out.append(ObstacleLimit(kinds=("station",), d_safe=STATION_D_SAFE, braking_rows=True))
+        d_safe = {"table": OBSTACLE_D_SAFE, "station": STATION_D_SAFE}
+        braked = tuple(k for k in ("table", "station") if k in kinds)
+        if braked:
+            out.append(ObstacleLimit(kinds=braked, d_safe={k: d_safe[k] for k in braked}, braking_rows=True))
         return out + human
 
     def _setup_joints(self, m: mujoco.MjModel, spec: SafetySpec) -> None:
