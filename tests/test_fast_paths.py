@@ -258,6 +258,61 @@ def test_the_fused_one_dimensional_kernel_is_that_of_a_limits_record():
                 assert np.array_equal(g, w)
 
 
+def _braking_rows_numpy(ctx, brakes, Jns, jdvns, top, braking_only=False, contact_speed=True):
+    """`KineticEnergyLimit._braking_rows` as NumPy, as it was before it was compiled."""
+    from safe_hri_env.constraints.braking import bounds_of_limits
+    from safe_hri_env.constraints.kinetic_energy_limit import (
+        BRAKING_HORIZON,
+        CRUISE_MARGIN,
+        CRUISE_MARGIN_SHARE,
+    )
+    from safe_hri_env.robot.limits import A_CAP
+
+    idx, room, v, acc, decel, jerk, closes, cruise, near = brakes
+    v_own = v
+    away = np.minimum(top[idx], A_CAP)
+    v = v + closes
+    with np.errstate(divide="ignore", invalid="ignore"):
+        room = room + np.where(decel > 0.0, closes * closes / (2.0 * decel), 0.0)
+        span = np.maximum(v, 0.0) / decel + (decel + away + np.abs(acc)) / jerk
+    keep = (decel > 1e-6) & (jerk > 1e-6) & (span < BRAKING_HORIZON)
+    empty = (np.zeros((0, Jns.shape[1])), np.zeros(0))
+    if not keep.any():
+        return empty
+    idx, room, v, acc, decel, jerk, away = (x[keep] for x in (idx, room, v, acc, decel, jerk, away))
+    v_own, cruise, near = v_own[keep], cruise[keep], near[keep]
+    m = idx.shape[0]
+    inf = np.full(m, np.inf)
+    far = np.full(m, 1e3)
+    v_cap = np.maximum(cruise - np.minimum(CRUISE_MARGIN, CRUISE_MARGIN_SHARE * cruise), 0.0)
+    zero, dt, c = np.zeros(m), float(ctx.dt), float(ctx.c)
+    floor = np.minimum(room, 0.0) - 1e3
+    lo, hi = bounds_of_limits(zero, v, acc, floor, room, -inf, inf, -decel, away, -jerk, jerk, dt, c)
+    if contact_speed:
+        lo_s, hi_s = bounds_of_limits(zero, v_own, acc, -far, far, -inf, v_cap, -decel, away, -jerk, jerk, dt, c)
+    else:  # the stop alone (`approach_at_contact_speed` off)
+        lo_s, hi_s = np.full(m, np.inf), np.full(m, -np.inf)
+        near = np.zeros(m, dtype=bool)
+    ok_stop, ok_slow = (lo <= hi) & (room > 0.0), lo_s <= hi_s
+    behind = near & ~ok_slow
+    hi_s, ok_slow = np.where(behind, lo_s, hi_s), ok_slow | behind
+    hi_stop_only = np.where(ok_stop, hi, -np.inf)
+    hi = np.where(ok_stop & ok_slow, np.maximum(hi, hi_s), np.where(ok_stop, hi, hi_s))
+    k = np.flatnonzero(ok_stop | ok_slow)
+    k = k[hi[k] < top[idx[k]]]
+    if braking_only and k.size:
+        _, hi_free = bounds_of_limits(zero, v, acc, floor, room, -inf, inf, -decel, away, -jerk, inf, dt, c)
+        if contact_speed:
+            _, hi_free_s = bounds_of_limits(zero, v_own, acc, -far, far, -inf, v_cap, -decel, away, -jerk, inf, dt, c)
+        else:
+            hi_free_s = np.full(m, -np.inf)
+        hi_free = np.where(ok_stop & ok_slow, np.maximum(hi_free, hi_free_s), np.where(ok_stop, hi_free, hi_free_s))
+        k = k[(hi_free[k] < top[idx[k]]) | (near[k] & ok_slow[k] & (hi_s[k] >= hi_stop_only[k]))]
+    if not k.size:
+        return empty
+    return Jns[idx[k]], hi[k] - jdvns[idx[k]]
+
+
 def _energy_rows_pair_by_pair(law, ctx):
     """The energy law row by row, one pair at a time, as `KineticEnergyLimit` evaluated it
     before its rows were computed as arrays: (rows on a, right-hand sides), braking rows last."""
@@ -331,7 +386,7 @@ def _energy_rows_pair_by_pair(law, ctx):
             + tuple(np.array(c, dtype=float) for c in cols[1:8])
             + (np.array(cols[8], dtype=bool),)
         )
-        Gb, hb = law._braking_rows(ctx, arrays, Jns, jdvns, top, law.braking_only, law.approach_at_contact_speed)
+        Gb, hb = _braking_rows_numpy(ctx, arrays, Jns, jdvns, top, law.braking_only, law.approach_at_contact_speed)
         G, h = np.vstack([G, Gb]), np.concatenate([h, hb])
     return G, h
 
@@ -416,3 +471,40 @@ def test_one_obstacle_constraint_with_d_safe_per_kind_gives_the_rows_of_one_per_
         assert np.array_equal(got.h[order_got], want_h[order_want])
         rows += got.h.size
     assert rows > 100  # states near the table and the stations
+
+
+@pytest.mark.parametrize("env_id, scenario", [("SafeHRI-PickPlace-v0", "free"), ("SafeHRI-Reach-v0", "human_random")])
+def test_the_compiled_braking_rows_are_those_of_the_numpy_formula(env_id, scenario):
+    """Every default constraint's braking rows from one compiled call are those of the NumPy
+    formula, bit for bit, on the arguments each step gives them: the table and the stations'
+    (the braking itself must bind, the approach at the contact speed) and the person's (the
+    stop alone, her approach over the braking), the box held and not."""
+    from safe_hri_env.constraints import KineticEnergyLimit
+
+    env = SafetyFilter(gym.make(env_id, scenario=scenario))
+    env.reset(seed=0)
+    laws = [c for c in env.core.constraints if isinstance(c, KineticEnergyLimit) and c.braking_rows]
+    assert laws
+    seen = []
+
+    def spy(original):
+        def call(*args):
+            out = original(*args)
+            seen.append((args, out))
+            return out
+
+        return call
+
+    for law in laws:
+        law._braking_rows = spy(law._braking_rows)
+    rows = 0
+    for _ in _random_states(env_id, scenario, 150, seed=6, env=env, human_every=1):
+        seen.clear()
+        ctx = env.core.prepare(env.filter_state()).ctx
+        for law in laws:
+            law.compute(ctx)
+        for args, (G, h) in seen:
+            G0, h0 = _braking_rows_numpy(*args)
+            assert np.array_equal(G, G0) and np.array_equal(h, h0)
+            rows += h.size
+    assert rows > 100

@@ -459,77 +459,14 @@ class KineticEnergyLimit(ConstraintObject):
         (below `top`, the largest acceleration the joints' box gives the point). Returns the
         rows on the acceleration and their right-hand sides (arrays)."""
         idx, room, v, acc, decel, jerk, closes, cruise, near = brakes
-        v_own = v
-        # the kernel's work grows with the braking manoeuvre's length in steps: pairs that would
-        # take longer than BRAKING_HORIZON to stop, or to ramp the braking in, get no row (their
-        # energy row stays), and the side moving away is given the joints' own largest point
-        # acceleration, not an unbounded one (a braking of 1e6 m/s^2 ramped in at a finite jerk
-        # took the kernel minutes: a hang in `human_crossing` under hostile torques)
-        away = np.minimum(top[idx], A_CAP)
-        # a person closing at w: the point must stop its own approach (v_n -> 0) while the gap
-        # also closes at w, ``v^2 / (2 D) + v w / D <= room``, which is the kernel's own condition
-        # on the relative speed v + w with the room enlarged by w^2 / (2 D) (module doc)
-        v = v + closes
-        with np.errstate(divide="ignore", invalid="ignore"):
-            room = room + np.where(decel > 0.0, closes * closes / (2.0 * decel), 0.0)
-            span = np.maximum(v, 0.0) / decel + (decel + away + np.abs(acc)) / jerk
-        keep = (decel > 1e-6) & (jerk > 1e-6) & (span < BRAKING_HORIZON)
-        empty = (np.zeros((0, Jns.shape[1])), np.zeros(0))
-        if not keep.any():
-            return empty
-        idx, room, v, acc, decel, jerk, away = (x[keep] for x in (idx, room, v, acc, decel, jerk, away))
-        v_own, cruise, near = v_own[keep], cruise[keep], near[keep]
-        m = idx.shape[0]
-        inf = np.full(m, np.inf)
-        far = np.full(m, 1e3)
-        # two kernels, and the row is their union (each set is invariant on its own, so the
-        # union is too): the stop within the room (the working zone's law, extended), and the
-        # approach at no more than the contact speed, the law's flat part below d_safe, which
-        # the stop alone would forbid (it stops the point E_safe / K short of d_safe, so a
-        # point that may touch with E_safe rode a one-step velocity row there instead, and
-        # the jerk box then carried it past that row: 886 relaxed steps in 30 s of the thesis
-        # controller placing the box with the tool bounded at the stations)
-        v_cap = np.maximum(cruise - np.minimum(CRUISE_MARGIN, CRUISE_MARGIN_SHARE * cruise), 0.0)
-        # each kernel a one-dimensional joint per pair (position, velocity, acceleration and
-        # jerk limits), its bounds in one compiled call
-        zero, dt, c = np.zeros(m), float(ctx.dt), float(ctx.c)
-        floor = np.minimum(room, 0.0) - 1e3
-        lo, hi = bounds_of_limits(zero, v, acc, floor, room, -inf, inf, -decel, away, -jerk, jerk, dt, c)
-        if contact_speed:
-            lo_s, hi_s = bounds_of_limits(zero, v_own, acc, -far, far, -inf, v_cap, -decel, away, -jerk, jerk, dt, c)
-        else:  # the stop alone (`approach_at_contact_speed` off)
-            lo_s, hi_s = np.full(m, np.inf), np.full(m, -np.inf)
-            near = np.zeros(m, dtype=bool)
-        ok_stop, ok_slow = (lo <= hi) & (room > 0.0), lo_s <= hi_s
-        # riding the contact speed, the next state can land a hair outside the kernel (the
-        # point's geometry moves within the step); by the obstacle the row then brakes as hard
-        # as the point's jerk allows instead of vanishing
-        behind = near & ~ok_slow
-        hi_s, ok_slow = np.where(behind, lo_s, hi_s), ok_slow | behind
-        hi_stop_only = np.where(ok_stop, hi, -np.inf)
-        hi = np.where(ok_stop & ok_slow, np.maximum(hi, hi_s), np.where(ok_stop, hi, hi_s))
-        k = np.flatnonzero(ok_stop | ok_slow)
-        k = k[hi[k] < top[idx[k]]]
-        if braking_only and k.size:
-            # a row only where the braking itself can bind: the kernel without the jerk box
-            # (j_max unbounded) must be below the point's largest acceleration. The box alone
-            # far from the obstacle is no braking: it held a pushed arm accelerating away from
-            # the table at 1 m/s^2 0.4 m above it, so the arm resisted the person's push
-            _, hi_free = bounds_of_limits(zero, v, acc, floor, room, -inf, inf, -decel, away, -jerk, inf, dt, c)
-            if contact_speed:
-                _, hi_free_s = bounds_of_limits(
-                    zero, v_own, acc, -far, far, -inf, v_cap, -decel, away, -jerk, inf, dt, c
-                )
-            else:
-                hi_free_s = np.full(m, -np.inf)
-            hi_free = np.where(ok_stop & ok_slow, np.maximum(hi_free, hi_free_s), np.where(ok_stop, hi_free, hi_free_s))
-            # within BRAKING_MARGIN of d_safe the approach at the contact speed keeps its jerk
-            # box: there the point is about to touch, and without the box it rode the velocity
-            # row into the contact speed and past it
-            k = k[(hi_free[k] < top[idx[k]]) | (near[k] & ok_slow[k] & (hi_s[k] >= hi_stop_only[k]))]
-        if not k.size:
-            return empty
-        return Jns[idx[k]], hi[k] - jdvns[idx[k]]
+        pos, hi = _braking_rows_kernel(
+            v, closes, acc, room, decel, jerk, top[idx], cruise, near, float(ctx.dt), float(ctx.c),
+            contact_speed, braking_only,
+        )  # fmt: skip
+        if not pos.size:
+            return np.zeros((0, Jns.shape[1])), np.zeros(0)
+        rows = idx[pos]
+        return Jns[rows], hi - jdvns[rows]
 
     def report(self) -> dict:
         """``info["safety"]["<name>_k_eff"]``: the slope [N] each row enforced this step, per
@@ -660,3 +597,85 @@ def estimate_braking_force(
         slopes.append(braking_force_slope(Jn, tau_min, tau_max, bias))
     ks = np.array(slopes)
     return {"min": float(ks.min()), "mean": float(ks.mean()), "samples": ks}
+
+
+@njit(cache=True, error_model="numpy")
+def _braking_rows_kernel(v_own, closes, acc, room, decel, jerk, top, cruise, near, dt, c, contact_speed, braking_only):
+    """`KineticEnergyLimit._braking_rows` on the selected pairs' arrays, in one compiled call:
+    (positions among them of the pairs that get a row, the row's bound on the point's
+    acceleration along its normal [m/s^2]). `top`: each pair's largest point acceleration the
+    joints' box gives."""
+    m0 = v_own.shape[0]
+    # the kernel's work grows with the braking manoeuvre's length in steps: pairs that would
+    # take longer than BRAKING_HORIZON to stop, or to ramp the braking in, get no row (their
+    # energy row stays), and the side moving away is given the joints' own largest point
+    # acceleration, not an unbounded one (a braking of 1e6 m/s^2 ramped in at a finite jerk
+    # took the kernel minutes: a hang in `human_crossing` under hostile torques)
+    keep = np.zeros(m0, dtype=np.bool_)
+    for i in range(m0):
+        span = max(v_own[i] + closes[i], 0.0) / decel[i] + (decel[i] + min(top[i], A_CAP) + abs(acc[i])) / jerk[i]
+        keep[i] = decel[i] > 1e-6 and jerk[i] > 1e-6 and span < BRAKING_HORIZON
+    pos = np.flatnonzero(keep)
+    m = pos.shape[0]
+    if m == 0:
+        return pos, np.zeros(0)
+    # a person closing at w: the point must stop its own approach (v_n -> 0) while the gap
+    # also closes at w, ``v^2 / (2 D) + v w / D <= room``, which is the kernel's own condition
+    # on the relative speed v + w with the room enlarged by w^2 / (2 D) (module doc)
+    vo, a, dec, jk, cap, nr = v_own[pos], acc[pos], decel[pos], jerk[pos], top[pos], near[pos]
+    w = closes[pos]
+    v = vo + w
+    rm = room[pos] + w * w / (2.0 * dec)
+    away = np.minimum(cap, A_CAP)
+    cr = cruise[pos]
+    # two kernels, and the row is their union (each set is invariant on its own, so the
+    # union is too): the stop within the room (the working zone's law, extended), and the
+    # approach at no more than the contact speed, the law's flat part below d_safe, which
+    # the stop alone would forbid (it stops the point E_safe / K short of d_safe, so a
+    # point that may touch with E_safe rode a one-step velocity row there instead, and
+    # the jerk box then carried it past that row: 886 relaxed steps in 30 s of the thesis
+    # controller placing the box with the tool bounded at the stations)
+    v_cap = np.maximum(cr - np.minimum(CRUISE_MARGIN, CRUISE_MARGIN_SHARE * cr), 0.0)
+    # each kernel a one-dimensional joint per pair (position, velocity, acceleration and
+    # jerk limits)
+    zero, inf, far = np.zeros(m), np.full(m, np.inf), np.full(m, 1e3)
+    floor = np.minimum(rm, 0.0) - 1e3
+    lo, hi = bounds_of_limits(zero, v, a, floor, rm, -inf, inf, -dec, away, -jk, jk, dt, c)
+    if contact_speed:
+        lo_s, hi_s = bounds_of_limits(zero, vo, a, -far, far, -inf, v_cap, -dec, away, -jk, jk, dt, c)
+    else:  # the stop alone (`approach_at_contact_speed` off)
+        lo_s, hi_s = np.full(m, np.inf), np.full(m, -np.inf)
+        nr = np.zeros(m, dtype=np.bool_)
+    ok_stop = (lo <= hi) & (rm > 0.0)
+    ok_slow = lo_s <= hi_s
+    # riding the contact speed, the next state can land a hair outside the kernel (the
+    # point's geometry moves within the step); by the obstacle the row then brakes as hard
+    # as the point's jerk allows instead of vanishing
+    behind = nr & ~ok_slow
+    hi_s = np.where(behind, lo_s, hi_s)
+    ok_slow = ok_slow | behind
+    hi_stop_only = np.where(ok_stop, hi, -np.inf)
+    hi = np.where(ok_stop & ok_slow, np.maximum(hi, hi_s), np.where(ok_stop, hi, hi_s))
+    k = np.flatnonzero((ok_stop | ok_slow) & (hi < cap))
+    if braking_only and k.shape[0]:
+        # a row only where the braking itself can bind: the kernel without the jerk box
+        # (j_max unbounded) must be below the point's largest acceleration. The box alone
+        # far from the obstacle is no braking: it held a pushed arm accelerating away from
+        # the table at 1 m/s^2 0.4 m above it, so the arm resisted the person's push
+        ik = inf[k]
+        _, hi_free = bounds_of_limits(
+            zero[k], v[k], a[k], floor[k], rm[k], -ik, ik, -dec[k], away[k], -jk[k], ik, dt, c
+        )
+        if contact_speed:
+            _, hi_free_s = bounds_of_limits(
+                zero[k], vo[k], a[k], -far[k], far[k], -ik, v_cap[k], -dec[k], away[k], -jk[k], ik, dt, c
+            )
+        else:
+            hi_free_s = np.full(k.shape[0], -np.inf)
+        both, stop_k = ok_stop[k] & ok_slow[k], ok_stop[k]
+        hi_free = np.where(both, np.maximum(hi_free, hi_free_s), np.where(stop_k, hi_free, hi_free_s))
+        # within BRAKING_MARGIN of d_safe the approach at the contact speed keeps its jerk
+        # box: there the point is about to touch, and without the box it rode the velocity
+        # row into the contact speed and past it
+        k = k[(hi_free < cap[k]) | (nr[k] & ok_slow[k] & (hi_s[k] >= hi_stop_only[k]))]
+    return pos[k], hi[k]
