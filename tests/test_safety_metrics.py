@@ -52,6 +52,18 @@ def test_auto_picks_the_filters_kinetic_energy_law():
         SafetyMetrics(gym.make("SafeHRI-Reach-v0"), kinetic_energy_limit=0.5)
 
 
+@pytest.mark.parametrize("env_id", ["SafeHRI-Reach-v0", "SafeHRI-PickPlace-v0"])
+def test_auto_picks_the_filters_law_on_the_human_not_an_obstacles(env_id):
+    """The default rows put the table's and the wall's `ObstacleLimit` (a KineticEnergyLimit on
+    objects) before the human's law in the filter; the cost was measured against the table's."""
+    from safe_hri_env import ObstacleLimit
+
+    filt = SafetyFilter(gym.make(env_id, scenario="human_random"))
+    assert isinstance(filt.core.constraints[0], ObstacleLimit)  # what it used to take
+    env = SafetyMetrics(filt)
+    assert env.kinetic_energy_limit.kinds == ("human",) and env.kinetic_energy_limit.e_safe == "iso"
+
+
 def _run(env, policy, steps):
     base = env.unwrapped
     lim = base.limits

@@ -71,11 +71,13 @@ class ContactInduced:
 
 
 def _kinetic_limit_in_chain(env):
-    """The KineticEnergyLimit of a SafetyFilter wrapped by `env`, or None."""
+    """The KineticEnergyLimit on the human of a SafetyFilter wrapped by `env`, or None (an
+    `ObstacleLimit`, a KineticEnergyLimit on objects, is not the human's law: the default
+    table and wall rows come first in the filter and were taken for it)."""
     filt = find_safety_filter(env)
     for con in filt.core.constraints if filt is not None else ():
         for c in (con, getattr(con, "kinetic", None)):
-            if isinstance(c, KineticEnergyLimit):
+            if isinstance(c, KineticEnergyLimit) and "human" in c.kinds:
                 return c
     return None
 
