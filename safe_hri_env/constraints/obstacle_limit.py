@@ -55,11 +55,11 @@ class ObstacleLimit(KineticEnergyLimit):
             bound the tool and its box at the stations too).
         viability_aware: K as an upper bound, as in `KineticEnergyLimit`.
         braking_rows: the braking kernel along each pair's normal, as in `KineticEnergyLimit`;
-            off by default here, on in the filter's default table row (`SafetyFilter`'s
-            `obstacles="auto"`): it removes nearly every step the thesis controller's table rows
-            needed slack on (234 to 1 in 8 s). At the wall it let `ObstacleSeeker` meet the wall
-            with 0.10 J (seed 0; up to 0.05 J without it over four seeds; the law: 10 mJ), so
-            the wall and the stations keep the energy rows alone.
+            off by default here, on in the filter's default rows for the table, the stations
+            and the wall (`SafetyFilter`'s `obstacles="auto"`): it removes nearly every step the
+            thesis controller's table rows needed slack on (234 to 1 in 8 s), and with the held
+            box's corners as hazards `ObstacleSeeker` meets the wall within the law's 10 mJ
+            (up to 35 mJ with the energy rows alone, four seeds).
         geometry_drift: the last period's speed gain from the pair's geometry taken off the
             bound, as in `KineticEnergyLimit`; off by default for objects: the closest point
             jumps between a box's faces and edges, and with it `ObstacleSeeker` met the wall

@@ -35,10 +35,10 @@ REGION_RANGE = 0.5
 #: can begin and end inside a 10 ms period, and the period's end then shows none)
 IN_PERIOD_RANGE = 0.3
 TOUCHING = 1e-9  # closest points closer than this [m]: the pair touches or penetrates
-#: the held box's corners within this much [m] of its closest point to a table or a station
-#: are hazards of their own (`Measurements._corner_hazards`)
+#: the held box's corners within this much [m] of its closest point to a table, a station or
+#: the wall are hazards of their own (`Measurements._corner_hazards`)
 CORNER_BAND = 0.03
-CORNER_KINDS = ("table", "station")
+CORNER_KINDS = ("table", "station", "wall")
 _CORNER_SIGNS = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-1.0, 1.0) for z in (-1.0, 1.0)])
 
 

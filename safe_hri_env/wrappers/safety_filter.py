@@ -239,16 +239,19 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         if not (isinstance(obstacles, str) and obstacles == "auto"):
             raise ValueError(f"obstacles must be 'auto', False or an ObstacleLimit, got {obstacles!r}")
         kinds = tuple(k for k in spec.obstacle_kinds if k not in covered)
-        # the table and the stations bound every body, the tool and its box too, with the
-        # braking kernel along each pair's normal: the arm over them cannot ramp into braking
-        # within one step once a one-step row binds, and setting the box down rides the
-        # law's contact speed; at the stations the contact energy is allowed from 1 cm, not 2
-        # (placing 8 % faster, the same 10 mJ: docs/results.md, "The tool bounded at the stations")
-        # (one constraint for both: a constraint's fixed cost per step is most of its cost)
-        rest = tuple(k for k in kinds if k not in ("table", "station"))
+        # the table, the stations and the wall bound every body, the tool and its box too,
+        # with the braking kernel along each pair's normal: the arm over them cannot ramp into
+        # braking within one step once a one-step row binds, and setting the box down rides
+        # the law's contact speed; at the stations the contact energy is allowed from 1 cm,
+        # not 2 (placing 8 % faster, the same 10 mJ: docs/results.md, "The tool bounded at the
+        # stations"); at the wall the kernel and the box's corners took the hostile seeker's
+        # onsets from up to 35 mJ to the law's 10 (docs/results.md, "The wall braked").
+        # One constraint for all three: a constraint's fixed cost per step is most of its cost.
+        # Kinds of the user's own envs keep the energy rows alone.
+        d_safe = {"table": OBSTACLE_D_SAFE, "station": STATION_D_SAFE, "wall": OBSTACLE_D_SAFE}
+        rest = tuple(k for k in kinds if k not in d_safe)
         out = [ObstacleLimit(kinds=rest)] if rest else []
-        d_safe = {"table": OBSTACLE_D_SAFE, "station": STATION_D_SAFE}
-        braked = tuple(k for k in ("table", "station") if k in kinds)
+        braked = tuple(k for k in d_safe if k in kinds)
         if braked:
             out.append(ObstacleLimit(kinds=braked, d_safe={k: d_safe[k] for k in braked}, braking_rows=True))
         return out + human
