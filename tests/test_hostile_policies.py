@@ -70,20 +70,21 @@ def _seek_obstacles(filtered: bool, frame_skip: int, steps: int, kinds=("table",
 
 def test_default_obstacle_rows_bound_the_obstacle_seekers_energy_at_the_wall_at_1khz():
     """`SafetyFilter(env)` alone, the env as shipped (5 kg box held, contacts on): the hostile
-    policy that drives the cup and the box into the wall at full torque reaches it, over four
-    seeds, with about a tenth of a joule at most, and the joints stay within 10 mrad of their
-    ranges; unfiltered it strikes the wall with > 1 J. The law's own 10 mJ is NOT met (measured
-    over 3000 steps per seed: up to 0.10 J, 0.14 J without the contact model; seed 0 alone, which
-    this test used to run, stayed within 10 mJ without it by chance): the steps before those
-    onsets are relaxed in free motion, the rows of several bodies near the wall needing slack
-    together (docs/results.md, "The contact in the period model")."""
+    policy that drives the cup and the box into the wall at full torque meets it, over four
+    seeds, within the law's 10 mJ, and no joint leaves its range; unfiltered it strikes the
+    wall with > 1 J. With the wall's energy rows alone the onsets reached 35 mJ; with the
+    braking rows but one point per pair, 37 mJ (docs/results.md, "The wall braked"). The
+    joints' velocity is NOT kept inside at every step (up to 0.23 rad/s over: the blow of a
+    contact that begins inside the step)."""
+    from safe_hri_env.constraints.obstacle_limit import OBSTACLE_E_SAFE
+
     worst = 0.0
     for seed in range(4):
         wq, _, ke, n = _seek_obstacles(True, 1, 2000, kinds=("wall",), scenario="wall", seed=seed)
         assert n > 0, "the policy never reached the wall: the test would prove nothing"
-        assert wq <= 0.01, (seed, wq)  # measured up to 5.6 mrad; 24 mrad without the contact model
+        assert wq <= 1e-3, (seed, wq)  # measured 0; 5.6 mrad with the wall's energy rows alone
         worst = max(worst, ke)
-    assert worst <= 0.15, worst
+    assert worst <= OBSTACLE_E_SAFE, worst  # measured 9.0-9.2 mJ
     _, _, ke0, _ = _seek_obstacles(False, 1, 2000, kinds=("wall",), scenario="wall")
     assert ke0 > 1.0, ke0
 
