@@ -48,7 +48,10 @@ def rllib_run(tmp_path_factory):
 def test_rllib_training_logs_the_filter_and_the_safety_metrics(rllib_run):
     out, path = rllib_run
     rows = _rows(out / "progress.csv")
-    assert len(rows) == 2 and int(rows[-1]["timesteps"]) >= 800
+    # two iterations of 400 steps; under load (the suite runs a test beside it on each core) the
+    # env runner's first sampling can time out and an iteration then logs 0 new steps
+    steps = [int(r["timesteps"]) for r in rows]
+    assert len(rows) >= 2 and steps[-1] >= 800 and steps == sorted(steps), steps
     last = rows[-1]
     for key in ("safety_cost", "safety_hard_violations", "safety_hard_violations_robot", "safety_intervention_rate"):
         assert key in last, key
