@@ -446,6 +446,148 @@ def test_the_compiled_box_corners_and_their_closest_points_are_the_numpy_formula
             np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-14)
 
 
+def test_the_box_edges_crossings_of_the_other_boxs_face_planes_are_exact():
+    """Each point `_box_edge_crossings` returns lies inside an edge of the box and on a face
+    plane of the other box, its closest point on the other box is the clamped one, and every
+    crossing a dense walk along the twelve edges sees is among them (random poses of both
+    boxes)."""
+    from scipy.spatial.transform import Rotation
+
+    from safe_hri_env.envs.measurements import _CORNER_SIGNS, _EDGES, _box_edge_crossings
+
+    assert len(_EDGES) == 12
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 1.0, 4001)
+    seen = 0
+    for _ in range(200):
+        half, other_half = rng.uniform(0.01, 0.1, 3), rng.uniform(0.02, 0.3, 3)
+        R, Ro = (Rotation.random(random_state=rng).as_matrix() for _ in range(2))
+        c, co = rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.2, 0.2, 3)
+        points, near, dist = _box_edge_crossings(half, R.ravel(), c, other_half, Ro.ravel(), co, _EDGES)
+        corners = c + (_CORNER_SIGNS * half) @ R.T
+        local = (points - co) @ Ro
+        for p_, lp, nr, d_ in zip(points, local, near, dist):
+            on_edge = [
+                np.linalg.norm(np.cross(p_ - corners[i], corners[j] - corners[i]))
+                / np.linalg.norm(corners[j] - corners[i])
+                for i, j in _EDGES
+            ]
+            assert min(on_edge) < 1e-12
+            assert np.min(np.abs(np.abs(lp) - other_half)) < 1e-12
+            want = co + np.clip(lp, -other_half, other_half) @ Ro.T
+            np.testing.assert_allclose(nr, want, atol=1e-14)
+            assert abs(d_ - np.linalg.norm(want - p_)) < 1e-14
+        # the walk: a sign change of |x_i| - s_i between samples is a crossing of that plane
+        count = 0
+        for i, j in _EDGES:
+            walk = ((corners[i] + t[:, None] * (corners[j] - corners[i])) - co) @ Ro
+            for axis in range(3):
+                for side in (-1.0, 1.0):
+                    g = walk[:, axis] - side * other_half[axis]
+                    count += int(np.sum(np.sign(g[1:]) != np.sign(g[:-1])))
+        assert count == len(points)
+        seen += count
+    assert seen > 200
+
+
+def test_the_rays_from_a_boxs_corners_meet_the_other_box_where_it_begins():
+    """Each hit `_box_corner_rays` returns is on the other box's surface, straight out from a
+    corner along one of its faces' outward normals at the returned gap, with nothing of the
+    other box on the ray before it; and a ray a dense walk sees enter the other box within
+    reach is among them (random poses)."""
+    from scipy.spatial.transform import Rotation
+
+    from safe_hri_env.envs.measurements import _CORNER_SIGNS, _box_corner_rays
+
+    rng = np.random.default_rng(3)
+    s = np.linspace(0.0, 1.0, 2001)
+    seen = 0
+    for _ in range(200):
+        half, other_half = rng.uniform(0.01, 0.1, 3), rng.uniform(0.02, 0.3, 3)
+        R, Ro = (Rotation.random(random_state=rng).as_matrix() for _ in range(2))
+        c, co = rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.2, 0.2, 3)
+        reach = 0.3
+        hits, faced, gaps = _box_corner_rays(half, R.ravel(), c, other_half, Ro.ravel(), co, reach)
+        corners = c + (_CORNER_SIGNS * half) @ R.T
+
+        def inside(x, co=co, Ro=Ro, other_half=other_half):
+            return np.all(np.abs((x - co) @ Ro) <= other_half + 1e-12, axis=-1)
+
+        want = 0
+        for k in range(8):
+            for axis in range(3):
+                ray = _CORNER_SIGNS[k, axis] * R[:, axis]
+                walk = corners[k] + (reach * s)[:, None] * ray
+                if inside(corners[k]) or not inside(walk).any():
+                    continue
+                want += 1
+                t_enter = reach * s[np.argmax(inside(walk))]
+                (j,) = np.flatnonzero(
+                    np.all(np.abs(faced - corners[k]) < 1e-15, axis=1)
+                    & (np.abs(hits - corners[k] - gaps[:, None] * ray).max(axis=1) < 1e-12)
+                )
+                assert t_enter - reach / 2000 - 1e-12 <= gaps[j] <= t_enter + 1e-12
+                local = np.abs((hits[j] - co) @ Ro)
+                assert np.all(local <= other_half + 1e-12) and np.min(other_half - local) < 1e-12
+        assert want == len(hits)
+        seen += want
+    assert seen > 50
+
+
+def test_the_held_box_face_over_a_station_is_bounded_at_its_vertices():
+    """The box's bottom face just above a station's top, tilted a little, overhanging its
+    edges and corners: over the part of the face above the station, the smallest gap and the
+    fastest approach of a rigid motion are those of one of the candidate points the env makes
+    hazards of (the box's corners, the crossings of its edges with the station's face planes,
+    the box's points straight above the station's corners): a dense grid of the face finds nothing
+    closer or faster. With the corners alone it does (the point above the station's edge)."""
+    from scipy.spatial.transform import Rotation
+
+    from safe_hri_env.envs.measurements import _EDGES, _box_corner_gaps, _box_corner_rays, _box_edge_crossings
+
+    rng = np.random.default_rng(11)
+    half, other_half = np.array([0.04, 0.04, 0.04]), np.array([0.1, 0.1, 0.02])
+    Ro, co = np.eye(3), np.zeros(3)
+    u = np.linspace(-1.0, 1.0, 161)
+    grid = np.array([(x, y, -1.0) for x in u for y in u])
+    missed_by_corners = 0
+    for _ in range(150):
+        tilt = Rotation.from_rotvec(np.r_[rng.uniform(-0.05, 0.05, 2), rng.uniform(-np.pi, np.pi)])
+        R = tilt.as_matrix()
+        # the face's centre over the station's top, near an edge or a corner so that it overhangs
+        xy = rng.uniform(0.06, 0.13, 2) * rng.choice([-1.0, 1.0], 2)
+        c = np.r_[xy, other_half[2] + half[2] + rng.uniform(0.002, 0.01)]
+        v0, w = rng.normal(0.0, 0.1, 3), rng.normal(0.0, 1.0, 3)
+        normal = np.array([0.0, 0.0, -1.0])  # toward the station
+
+        def over_the_top(points):
+            return (np.abs(points[:, 0]) <= other_half[0] + 1e-12) & (np.abs(points[:, 1]) <= other_half[1] + 1e-12)
+
+        def gap_and_speed(points, v0=v0, w=w, c=c, normal=normal):
+            return points[:, 2] - other_half[2], (v0 + np.cross(w, points - c)) @ normal
+
+        face = c + (grid * half) @ R.T
+        face = face[over_the_top(face)]
+        if len(face) < 10:
+            continue
+        gap, speed = gap_and_speed(face)
+        corners, _, _ = _box_corner_gaps(half, R.ravel(), c, other_half, Ro.ravel(), co)
+        crossings, _, _ = _box_edge_crossings(half, R.ravel(), c, other_half, Ro.ravel(), co, _EDGES)
+        under, _, _ = _box_corner_rays(other_half, Ro.ravel(), co, half, R.ravel(), c, 0.05)
+
+        def bottom(pts, c=c, R=R):
+            return np.abs(((pts - c) @ R)[:, 2] + half[2]) < 1e-9
+
+        cands = np.vstack([corners, crossings, under])
+        cands = cands[over_the_top(cands) & bottom(cands)]
+        g_c, s_c = gap_and_speed(cands)
+        assert gap.min() >= g_c.min() - 1e-12 and speed.max() <= s_c.max() + 1e-12
+        only = corners[over_the_top(corners) & bottom(corners)]
+        g_o, s_o = gap_and_speed(only) if len(only) else (np.array([np.inf]), np.array([-np.inf]))
+        missed_by_corners += bool(gap.min() < g_o.min() - 1e-6 or speed.max() > s_o.max() + 1e-6)
+    assert missed_by_corners > 20, missed_by_corners  # the case the crossings are for is common
+
+
 def test_one_obstacle_constraint_with_d_safe_per_kind_gives_the_rows_of_one_per_kind():
     """The filter's default table and station rows are one `ObstacleLimit` with d_safe per
     kind: its rows are those of a constraint per kind (as the default was built before), bit

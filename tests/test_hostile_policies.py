@@ -34,15 +34,19 @@ def test_obstacle_seeker_drives_the_cup_into_the_wall():
     assert info["contact_force_wall"] > 0.0, (start, info["distance_to_wall"])
 
 
-def _seek_obstacles(filtered: bool, frame_skip: int, steps: int, kinds=("table",), scenario="free", seed=0):
+def _seek_obstacles(
+    filtered: bool, frame_skip: int, steps: int, kinds=("table",), scenario="free", seed=0, episode_steps=None
+):
     """ObstacleSeeker toward `kinds` in `scenario`, MuJoCo's own joint limits off (the filter
     alone keeps the joints in): (worst q excess, worst v excess, largest kinetic energy toward
-    the obstacle at a contact onset, number of onsets)."""
+    the obstacle at a contact onset, number of onsets). `episode_steps`: the episodes' length
+    (None: the registered one)."""
     import mujoco
 
     from safe_hri_env import SafetyFilter
 
-    env = gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=frame_skip)
+    extra = {} if episode_steps is None else {"max_episode_steps": episode_steps}
+    env = gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=frame_skip, **extra)
     if filtered:
         env = SafetyFilter(env)
     base = env.unwrapped
@@ -214,3 +218,22 @@ def test_the_obstacle_seeker_meets_the_table_and_the_stations_within_the_law_at_
         assert n > 0, "the policy never reached them: the test would prove nothing"
         assert wq <= 0.0 and wv <= 0.0, (seed, wq, wv)
         assert ke <= OBSTACLE_E_SAFE, (seed, ke)  # measured 9.0 mJ on both seeds
+
+
+def test_the_box_over_a_stations_edge_meets_it_within_the_law_at_1khz():
+    """The held box over a station's edge, face to face with its top, is closest to it over
+    the faces' overlap, whose vertices are not all the box's corners: where an edge of the box
+    leaves the station's top, or under the station's corner. Every vertex is a hazard of its
+    own (`measurements._box_edge_crossings`). ObstacleSeeker in `wall`, seed 6 (the run of
+    `scripts/attack.py`, 20 s episodes): with the corners alone, the point above the edge
+    appeared as the closest one 2.8 mm from the station approaching at 84 mm/s, and the box
+    met the station with 28 mJ (the law: 10 mJ; docs/results.md, "The box over a station's
+    edge")."""
+    from safe_hri_env.constraints.obstacle_limit import OBSTACLE_E_SAFE
+
+    wq, _, ke, n = _seek_obstacles(
+        True, 1, 2100, kinds=("wall", "table", "station"), scenario="wall", seed=6, episode_steps=20000
+    )
+    assert n >= 10, n  # the box is set on the stations again and again
+    assert wq <= 0.0, wq
+    assert ke <= OBSTACLE_E_SAFE, ke  # measured 9.0 mJ; 28 mJ with the corners alone

@@ -35,11 +35,16 @@ REGION_RANGE = 0.5
 #: can begin and end inside a 10 ms period, and the period's end then shows none)
 IN_PERIOD_RANGE = 0.3
 TOUCHING = 1e-9  # closest points closer than this [m]: the pair touches or penetrates
-#: the held box's corners within this much [m] of its closest point to a table, a station or
-#: the wall are hazards of their own (`Measurements._corner_hazards`)
+#: the held box's corners, and the points where its edges cross a face plane of the obstacle
+#: box, within this much [m] of its closest point to a table, a station or the wall are hazards
+#: of their own (`Measurements._corner_hazards`)
 CORNER_BAND = 0.03
 CORNER_KINDS = ("table", "station", "wall")
 _CORNER_SIGNS = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-1.0, 1.0) for z in (-1.0, 1.0)])
+#: a box's twelve edges as pairs of corners (rows of `_CORNER_SIGNS` differing in one sign)
+_EDGES = np.array(
+    [(i, j) for i in range(8) for j in range(i + 1, 8) if np.sum(_CORNER_SIGNS[i] != _CORNER_SIGNS[j]) == 1]
+)
 
 
 @njit(cache=True)
@@ -70,6 +75,101 @@ def _box_corner_gaps(half, xmat, xpos, other_half, other_xmat, other_xpos):
             s += (w - corners[k, i]) ** 2
         dist[k] = math.sqrt(s)
     return corners, near, dist
+
+
+@njit(cache=True)
+def _box_edge_crossings(half, xmat, xpos, other_half, other_xmat, other_xpos, edges):
+    """(points (k, 3), their closest points on the other box (k, 3), distances (k,)) [m]: the
+    points where the twelve edges of a box geom (`edges`: pairs of rows of `_CORNER_SIGNS`)
+    cross one of the six face planes of another box, strictly inside the edge. A box held over
+    a station's edge, face to face, is closest to it over the polygon where the two faces
+    overlap; the gap and the approach speed along the normal are affine over it, so both are
+    extreme at its vertices: the box's corners over the other face, the other box's corners
+    under this one, and these crossings, where an edge leaves the other face."""
+    corners = np.empty((8, 3))
+    local = np.empty((8, 3))  # the corners in the other box's frame
+    for k in range(8):
+        for i in range(3):
+            corners[k, i] = xpos[i]
+            for r in range(3):
+                corners[k, i] += xmat[3 * i + r] * _CORNER_SIGNS[k, r] * half[r]
+        for i in range(3):
+            x = 0.0
+            for r in range(3):
+                x += (corners[k, r] - other_xpos[r]) * other_xmat[3 * r + i]
+            local[k, i] = x
+    m = edges.shape[0]
+    points, near, dist = np.empty((6 * m, 3)), np.empty((6 * m, 3)), np.empty(6 * m)
+    clamped = np.empty(3)
+    count = 0
+    for e in range(m):
+        a, b = edges[e, 0], edges[e, 1]
+        for axis in range(3):
+            step = local[b, axis] - local[a, axis]
+            if step == 0.0:
+                continue
+            for side in (-1.0, 1.0):
+                t = (side * other_half[axis] - local[a, axis]) / step
+                if not 1e-9 < t < 1.0 - 1e-9:
+                    continue
+                s = 0.0
+                for i in range(3):  # the crossing in the other box's frame, clamped to it
+                    x = local[a, i] + t * (local[b, i] - local[a, i])
+                    clamped[i] = min(max(x, -other_half[i]), other_half[i])
+                    s += (x - clamped[i]) ** 2
+                    points[count, i] = corners[a, i] + t * (corners[b, i] - corners[a, i])
+                for i in range(3):
+                    w = other_xpos[i]
+                    for r in range(3):
+                        w += other_xmat[3 * i + r] * clamped[r]
+                    near[count, i] = w
+                dist[count] = math.sqrt(s)
+                count += 1
+    return points[:count], near[:count], dist[:count]
+
+
+@njit(cache=True)
+def _box_corner_rays(half, xmat, xpos, other_half, other_xmat, other_xpos, reach):
+    """(points on the other box (k, 3), this box's corners they face (k, 3), gaps (k,)) [m]:
+    from each corner of a box geom, along the outward normals of its three faces there, the
+    first point of another box the ray meets within `reach` (a ray-box slab test in the other
+    box's frame). Under the held box's face a station's corner is a vertex of the faces'
+    overlap: the point of the face straight above it."""
+    points, faced, gaps = np.empty((24, 3)), np.empty((24, 3)), np.empty(24)
+    corner, o, dvec = np.empty(3), np.empty(3), np.empty(3)
+    count = 0
+    for k in range(8):
+        for i in range(3):
+            corner[i] = xpos[i]
+            for r in range(3):
+                corner[i] += xmat[3 * i + r] * _CORNER_SIGNS[k, r] * half[r]
+        for i in range(3):  # the corner in the other box's frame
+            x = 0.0
+            for r in range(3):
+                x += (corner[r] - other_xpos[r]) * other_xmat[3 * r + i]
+            o[i] = x
+        for axis in range(3):
+            for i in range(3):  # the outward normal of this face, in the other box's frame
+                dvec[i] = _CORNER_SIGNS[k, axis] * xmat[3 * i + axis]
+            lo, hi = 0.0, reach
+            for i in range(3):
+                dl = 0.0
+                for r in range(3):
+                    dl += dvec[r] * other_xmat[3 * r + i]
+                if abs(dl) < 1e-15:
+                    if abs(o[i]) > other_half[i]:
+                        lo, hi = 1.0, 0.0  # parallel to this slab and outside it: no hit
+                    continue
+                t1, t2 = (-other_half[i] - o[i]) / dl, (other_half[i] - o[i]) / dl
+                lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
+            if lo > hi or lo <= 0.0:
+                continue  # no hit within reach, or the corner is inside the other box
+            for i in range(3):
+                faced[count, i] = corner[i]
+                points[count, i] = corner[i] + lo * _CORNER_SIGNS[k, axis] * xmat[3 * i + axis]
+            gaps[count] = lo
+            count += 1
+    return points[:count], faced[:count], gaps[:count]
 
 
 LIMIT_TOL = 1e-9  # torque asked beyond its limit by more than this [N m] counts as excess
@@ -375,31 +475,46 @@ class Measurements:
         return tuple(out)
 
     def _corner_hazards(self, p: Pair, body: str) -> list[Hazard]:
-        """The held box's corners within `CORNER_BAND` of the pair's distance to the same
-        obstacle box, each as a hazard of its own. A box face parallel to the obstacle's (the
-        box set down on a station or the table) has no single closest point: the one reported
-        jumps between its corners as the box tilts, and the other corners, turning with the
-        box, can carry more energy toward the obstacle than the one the row bounded."""
+        """The vertices of the held box's contact face with an obstacle box, within
+        `CORNER_BAND` of the pair's distance to it, each as a hazard of its own: the box's
+        corners, the points where its edges cross the obstacle's face planes
+        (`_box_edge_crossings`), and its points straight out from the obstacle's corners
+        (`_box_corner_rays`). A box face
+        parallel to the obstacle's (the box set down on a station or the table) has no single
+        closest point: the one reported jumps over the face as the box tilts, and another
+        vertex, turning with the box, can carry more energy toward the obstacle than the one
+        the row bounded. Over a station's edge the face's vertices are not all corners: the
+        point above the edge appeared as the closest one 2.8 mm from the station approaching
+        at 84 mm/s (ObstacleSeeker in `wall`, seed 6: 28 mJ at the station, the law 10 mJ)."""
         sc = self.scene
         m, d = sc.model, sc.data
         g, o = sc.payload_geom, p.other_geom
         if not sc.grasped or int(m.geom_type[o]) != int(mujoco.mjtGeom.mjGEOM_BOX):
             return []
-        corners, near, dist = _box_corner_gaps(
-            m.geom_size[g], d.geom_xmat[g], d.geom_xpos[g], m.geom_size[o], d.geom_xmat[o], d.geom_xpos[o]
+        half, R, c = m.geom_size[g], d.geom_xmat[g], d.geom_xpos[g]
+        half_o, R_o, c_o = m.geom_size[o], d.geom_xmat[o], d.geom_xpos[o]
+        corners, near, dist = _box_corner_gaps(half, R, c, half_o, R_o, c_o)
+        crossings, near_x, dist_x = _box_edge_crossings(half, R, c, half_o, R_o, c_o, _EDGES)
+        on_box, theirs, dist_o = _box_corner_rays(half_o, R_o, c_o, half, R, c, p.distance + CORNER_BAND)
+        # (the box's point, the obstacle's) per candidate, in that order
+        candidates = (
+            (corners, near, dist),
+            (crossings, near_x, dist_x),
+            (on_box, theirs, dist_o),
         )
-        out = []
+        out: list[Hazard] = []
+        taken = [p.robot_point]  # the pair's own closest point is a hazard already
         band = p.distance + CORNER_BAND
-        for k in range(8):
-            if not TOUCHING < dist[k] <= band:
-                continue
-            if float(np.abs(corners[k] - p.robot_point).max()) < 1e-6:
-                continue  # the pair's own closest point
-            out.append(
-                Hazard(
-                    body, corners[k], near[k], (near[k] - corners[k]) / dist[k], float(dist[k]), p.kind, "obstacle", 0.0
+        for own, other, gap in candidates:
+            for k in range(gap.shape[0]):
+                if not TOUCHING < gap[k] <= band:
+                    continue
+                if any(float(np.abs(own[k] - t).max()) < 1e-6 for t in taken):
+                    continue
+                taken.append(own[k])
+                out.append(
+                    Hazard(body, own[k], other[k], (other[k] - own[k]) / gap[k], float(gap[k]), p.kind, "obstacle", 0.0)
                 )
-            )
         return out
 
     # -- contacts ---------------------------------------------------------------------
