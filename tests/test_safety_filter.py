@@ -322,6 +322,46 @@ def test_a_joint_knocked_past_its_velocity_limit_comes_back_at_motor_capability(
     assert env.counts["fallback"] == 0
 
 
+@pytest.mark.parametrize("frame_skip", [1, 10])
+def test_a_joint_pushed_past_its_position_limit_comes_back_within_its_speed_range(frame_skip):
+    """A joint found 1.5 mrad past the filter's position limit (0.5 mrad past the robot's),
+    still moving out, is braked at motor capability (it is recovering), but never faster than
+    its speed limit the other way: in the env as shipped (PickPlace, the 5 kg box held),
+    MuJoCo's joint limits off, a hostile policy, every joint in turn. At 100 Hz the wrist's
+    motor capability over its own inertia is ~1100 rad/s^2, and a period of it sent the
+    joint back at 11 rad/s (bang-bang in `wall`, seed 1: the arm then went 1.8 rad past a
+    range)."""
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip))
+    base = env.unwrapped
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    true, L = base.limits, env.limits
+    obs, _ = env.reset(seed=0)
+    policy = LimitSeeker(env, switch_every=50, seed=1)
+    worst = 0.0
+    for joint in range(7):
+        obs, _ = env.reset(seed=joint)
+        side = -1.0 if joint % 2 else 1.0  # past the upper limit, moving up, or the lower
+        q = np.zeros(7)  # the arm upright, touching nothing (the shoulder's limit: the elbow bent)
+        q[3] = side * 1.6 if joint == 1 else 0.0
+        q[joint] = (L.q_max[joint] + 1.5e-3) if side > 0 else (L.q_min[joint] - 1.5e-3)
+        base.data.qpos[base.qpos_idx] = q
+        base.data.qvel[base.qvel_idx] = 0.0
+        base.data.qvel[base.qvel_idx[joint]] = side * 0.06 * L.v_max[joint]
+        mujoco.mj_forward(base.model, base.data)
+        back = None
+        for k in range(int(round(0.2 / base.dt))):
+            obs, _, _, _, info = env.step(policy.predict(obs)[0])
+            if k == 0:
+                assert info["safety"]["recovering"][joint], (joint, info["safety"]["recovering"])
+            worst = max(worst, float(np.max(np.abs(base.v) - true.v_max)))
+            inside = true.q_min[joint] <= base.q[joint] <= true.q_max[joint]
+            if back is None and inside:
+                back = (k + 1) * base.dt
+        assert back is not None, joint
+    assert worst <= 1e-6, worst  # before: 8.9 rad/s over at 100 Hz
+    assert env.counts["fallback"] == 0
+
+
 def _within_the_period(steps: int, **filter_kwargs) -> dict:
     """Worst excess over the true limits at every physics substep of frame_skip 10
     (MuJoCo's control callback sees each one), model-exact, LimitSeeker; and the worst
