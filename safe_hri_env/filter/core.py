@@ -284,16 +284,16 @@ class FilterCore:
     def _a_prev_for(self) -> np.ndarray:
         """The previous command as the kernel's jerk box reads it: a joint that was recovering
         last step had its acceleration far outside the normal box, which says nothing about
-        the jerk to come, so its box starts from rest (0: viable at any speed within the
-        limits; clipped to the acceleration limit instead, a joint recovered to just inside its
-        speed limit was carried on past it by the jerk box: 12 mrad/s at 100 Hz); every joint's
-        after a step on the contact model is clipped back into the box (the contact set that
-        acceleration, not the command)."""
+        the jerk to come, so it is clipped back into the box (a joint still braking keeps
+        braking: from rest instead, an arm pressing the box on a station at 100 Hz drifted
+        0.18 rad past a range, 0.04 rad clipped); so is every joint's after a step on the
+        contact model (the contact set that acceleration, not the command)."""
         L = self.limits
-        a_prev = np.clip(self.a_prev, L.a_min, L.a_max) if self._contact_last else self.a_prev
+        if self._contact_last:
+            return np.clip(self.a_prev, L.a_min, L.a_max)
         if not self._recovering.any():
-            return a_prev
-        return np.where(self._recovering, 0.0, a_prev)
+            return self.a_prev
+        return np.where(self._recovering, np.clip(self.a_prev, L.a_min, L.a_max), self.a_prev)
 
     def _recovery_joints(self, state: SafetyState) -> np.ndarray:
         """Joints knocked past a velocity limit (by more than `RECOVERY_FRACTION` of it), or past
@@ -345,10 +345,13 @@ class FilterCore:
         can deliver (`RECOVERY_TORQUE_SHARE` of tau_max over the joint's own inertia) and any
         jerk, instead of the acceleration limit: a joint knocked to many times its velocity limit
         comes back in a few steps, not seconds. The braking never carries a recovering joint
-        past the velocity limit on the other side within the period: a wrist 1.5 mrad past its
-        position limit at 100 Hz was given its motor's 1108 rad/s^2 (the crossed bounds at
-        their cap), left the period at 11 rad/s the other way, and the arm went wild (bang-bang
-        in `wall`, seed 1: a joint 1.8 rad past its range)."""
+        past the velocity limit on the other side within the period, with room for the next
+        steps' jerk box to ramp its acceleration (clipped back to the acceleration limit,
+        `_a_prev_for`) to rest: ``a_max^2 / (2 j_max) + a_max T`` inside the limit. A wrist
+        1.5 mrad past its position limit at 100 Hz was given its motor's 1108 rad/s^2 (the
+        crossed bounds at their cap), left the period at 11 rad/s the other way, and the arm
+        went wild (bang-bang in `wall`, seed 1: a joint 1.8 rad past its range); stopped at
+        the limit itself, the ramp carried it 12 mrad/s past."""
         L, rec = self.limits, self._recovering
         cap = self._motor_deceleration(ctx)
         big = np.full(L.n, J_CAP)
@@ -360,8 +363,11 @@ class FilterCore:
         )
         lo, hi = viable_bounds_unchecked(ctx.q_model, ctx.state.v, ctx.a_prev, limits, ctx.dt, ctx.c)
         v, T = ctx.state.v, ctx.dt
-        floor = np.where(v >= L.v_min, (L.v_min - v) / T, -np.inf)
-        ceil = np.where(v <= L.v_max, (L.v_max - v) / T, np.inf)
+        a_top = np.maximum(L.a_max, -L.a_min)
+        ramp = a_top * a_top / (2.0 * np.minimum(L.j_max, -L.j_min)) + a_top * T
+        low, high = L.v_min + ramp, L.v_max - ramp  # the far side's speeds it may reach
+        floor = np.where(v > low, (low - v) / T, -np.inf)
+        ceil = np.where(v < high, (high - v) / T, np.inf)
         return np.where(rec, np.clip(lo, floor, ceil), lo), np.where(rec, np.clip(hi, floor, ceil), hi)
 
     def certify(self, state: SafetyState, raw_torque: np.ndarray):
