@@ -330,7 +330,7 @@ def test_a_joint_pushed_past_its_position_limit_comes_back_within_its_speed_rang
     MuJoCo's joint limits off, a hostile policy, every joint in turn. At 100 Hz the wrist's
     motor capability over its own inertia is ~1100 rad/s^2, and a period of it sent the
     joint back at 11 rad/s (bang-bang in `wall`, seed 1: the arm then went 1.8 rad past a
-    range)."""
+    range; docs/results.md, "A recovery that overshot")."""
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip))
     base = env.unwrapped
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
@@ -358,7 +358,9 @@ def test_a_joint_pushed_past_its_position_limit_comes_back_within_its_speed_rang
             if back is None and inside:
                 back = (k + 1) * base.dt
         assert back is not None, joint
-    assert worst <= 1e-6, worst  # before: 8.9 rad/s over at 100 Hz
+    # before: 16.7 rad/s over at 100 Hz, 0.32 at 1 kHz; braked to the far limit itself, with
+    # no room for the jerk ramp after it, 12 and 1.4 mrad/s
+    assert worst <= 1e-6, worst
     assert env.counts["fallback"] == 0
 
 
