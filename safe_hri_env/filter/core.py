@@ -347,7 +347,9 @@ class FilterCore:
         comes back in a few steps, not seconds. The braking never carries a recovering joint
         past the velocity limit on the other side within the period, with room for the next
         steps' jerk box to ramp its acceleration (clipped back to the acceleration limit,
-        `_a_prev_for`) to rest: ``a_max^2 / (2 j_max) + a_max T`` inside the limit. A wrist
+        `_a_prev_for`) to rest, ``T sum_k max(a_max - k j_max T, 0)`` inside the limit (about
+        ``a_max^2 / (2 j_max)``; 25 mrad/s for the LWR4 at 100 Hz, 0 where one period's jerk
+        spans the box). A wrist
         1.5 mrad past its position limit at 100 Hz was given its motor's 1108 rad/s^2 (the
         crossed bounds at their cap), left the period at 11 rad/s the other way, and the arm
         went wild (bang-bang in `wall`, seed 1: a joint 1.8 rad past its range); stopped at
@@ -363,8 +365,12 @@ class FilterCore:
         )
         lo, hi = viable_bounds_unchecked(ctx.q_model, ctx.state.v, ctx.a_prev, limits, ctx.dt, ctx.c)
         v, T = ctx.state.v, ctx.dt
+        # the ramp: the acceleration, clipped back to a_top, steps to rest by j T a period,
+        # and the speed moves by T (a_top - j T) + T (a_top - 2 j T) + ... meanwhile
         a_top = np.maximum(L.a_max, -L.a_min)
-        ramp = a_top * a_top / (2.0 * np.minimum(L.j_max, -L.j_min)) + a_top * T
+        step = np.minimum(L.j_max, -L.j_min) * T
+        k = np.floor(a_top / step)
+        ramp = T * (k * a_top - step * k * (k + 1.0) / 2.0)
         low, high = L.v_min + ramp, L.v_max - ramp  # the far side's speeds it may reach
         floor = np.where(v > low, (low - v) / T, -np.inf)
         ceil = np.where(v < high, (high - v) / T, np.inf)
