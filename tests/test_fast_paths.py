@@ -426,22 +426,30 @@ def test_the_energy_rows_of_all_pairs_at_once_are_those_of_each_pair(options):
     assert rows > 50  # the states put pairs within the law's reach
 
 
+def _random_box_pair(rng, spread=0.3):
+    """Two boxes at random poses: (half sizes, rotation, centre) of the held box's size range,
+    then of a station's; the rotations as 3 x 3 matrices."""
+    from scipy.spatial.transform import Rotation
+
+    half, other_half = rng.uniform(0.01, 0.1, 3), rng.uniform(0.02, 0.3, 3)
+    R, Ro = (Rotation.random(random_state=rng).as_matrix() for _ in range(2))
+    c, co = rng.uniform(-spread, spread, 3), rng.uniform(-spread, spread, 3)
+    return half, R, c, other_half, Ro, co
+
+
 def test_the_compiled_box_corners_and_their_closest_points_are_the_numpy_formula():
     """The held box's corners and their closest points on a station box from one compiled
     call are those of the rotation matrices' products (random poses of both boxes, corners
     inside and outside the other box)."""
-    from scipy.spatial.transform import Rotation
-
-    from safe_hri_env.envs.measurements import _CORNER_SIGNS, _box_corner_gaps
+    from safe_hri_env.envs.measurements import _CORNER_SIGNS, _box_corner_gaps, _box_corners
 
     rng = np.random.default_rng(4)
     for _ in range(300):
-        half, other_half = rng.uniform(0.01, 0.1, 3), rng.uniform(0.02, 0.3, 3)
-        R, Ro = (Rotation.random(random_state=rng).as_matrix() for _ in range(2))
-        c, co = rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.3, 0.3, 3)
+        half, R, c, other_half, Ro, co = _random_box_pair(rng)
         corners = c + (_CORNER_SIGNS * half) @ R.T
         near = co + np.clip((corners - co) @ Ro, -other_half, other_half) @ Ro.T
-        got = _box_corner_gaps(half, R.ravel(), c, other_half, Ro.ravel(), co)
+        got_corners, local = _box_corners(half, R.ravel(), c, Ro.ravel(), co)
+        got = (got_corners, *_box_corner_gaps(got_corners, local, other_half, Ro.ravel(), co))
         for g, w in zip(got, (corners, near, np.linalg.norm(near - corners, axis=1))):
             np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-14)
 
@@ -451,19 +459,17 @@ def test_the_box_edges_crossings_of_the_other_boxs_face_planes_are_exact():
     plane of the other box, its closest point on the other box is the clamped one, and every
     crossing a dense walk along the twelve edges sees is among them (random poses of both
     boxes)."""
-    from scipy.spatial.transform import Rotation
-
-    from safe_hri_env.envs.measurements import _CORNER_SIGNS, _EDGES, _box_edge_crossings
+    from safe_hri_env.envs.measurements import _CORNER_SIGNS, _EDGES, _box_corners, _box_edge_crossings
 
     assert len(_EDGES) == 12
     rng = np.random.default_rng(7)
     t = np.linspace(0.0, 1.0, 4001)
     seen = 0
     for _ in range(200):
-        half, other_half = rng.uniform(0.01, 0.1, 3), rng.uniform(0.02, 0.3, 3)
-        R, Ro = (Rotation.random(random_state=rng).as_matrix() for _ in range(2))
-        c, co = rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.2, 0.2, 3)
-        points, near, dist = _box_edge_crossings(half, R.ravel(), c, other_half, Ro.ravel(), co, _EDGES)
+        half, R, c, other_half, Ro, co = _random_box_pair(rng, 0.2)
+        points, near, dist = _box_edge_crossings(
+            *_box_corners(half, R.ravel(), c, Ro.ravel(), co), other_half, Ro.ravel(), co
+        )
         corners = c + (_CORNER_SIGNS * half) @ R.T
         local = (points - co) @ Ro
         for p_, lp, nr, d_ in zip(points, local, near, dist):
@@ -495,17 +501,13 @@ def test_the_rays_from_a_boxs_corners_meet_the_other_box_where_it_begins():
     corner along one of its faces' outward normals at the returned gap, with nothing of the
     other box on the ray before it; and a ray a dense walk sees enter the other box within
     reach is among them (random poses)."""
-    from scipy.spatial.transform import Rotation
-
     from safe_hri_env.envs.measurements import _CORNER_SIGNS, _box_corner_rays
 
     rng = np.random.default_rng(3)
     s = np.linspace(0.0, 1.0, 2001)
     seen = 0
     for _ in range(200):
-        half, other_half = rng.uniform(0.01, 0.1, 3), rng.uniform(0.02, 0.3, 3)
-        R, Ro = (Rotation.random(random_state=rng).as_matrix() for _ in range(2))
-        c, co = rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.2, 0.2, 3)
+        half, R, c, other_half, Ro, co = _random_box_pair(rng, 0.2)
         reach = 0.3
         hits, faced, gaps = _box_corner_rays(half, R.ravel(), c, other_half, Ro.ravel(), co, reach)
         corners = c + (_CORNER_SIGNS * half) @ R.T
@@ -543,7 +545,7 @@ def test_the_held_box_face_over_a_station_is_bounded_at_its_vertices():
     closer or faster. With the corners alone it does (the point above the station's edge)."""
     from scipy.spatial.transform import Rotation
 
-    from safe_hri_env.envs.measurements import _EDGES, _box_corner_gaps, _box_corner_rays, _box_edge_crossings
+    from safe_hri_env.envs.measurements import _box_corner_rays, _box_corners, _box_edge_crossings
 
     rng = np.random.default_rng(11)
     half, other_half = np.array([0.04, 0.04, 0.04]), np.array([0.1, 0.1, 0.02])
@@ -571,8 +573,8 @@ def test_the_held_box_face_over_a_station_is_bounded_at_its_vertices():
         if len(face) < 10:
             continue
         gap, speed = gap_and_speed(face)
-        corners, _, _ = _box_corner_gaps(half, R.ravel(), c, other_half, Ro.ravel(), co)
-        crossings, _, _ = _box_edge_crossings(half, R.ravel(), c, other_half, Ro.ravel(), co, _EDGES)
+        corners, local = _box_corners(half, R.ravel(), c, Ro.ravel(), co)
+        crossings, _, _ = _box_edge_crossings(corners, local, other_half, Ro.ravel(), co)
         under, _, _ = _box_corner_rays(other_half, Ro.ravel(), co, half, R.ravel(), c, 0.05)
 
         def bottom(pts, c=c, R=R):

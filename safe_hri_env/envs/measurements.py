@@ -35,9 +35,10 @@ REGION_RANGE = 0.5
 #: can begin and end inside a 10 ms period, and the period's end then shows none)
 IN_PERIOD_RANGE = 0.3
 TOUCHING = 1e-9  # closest points closer than this [m]: the pair touches or penetrates
-#: the held box's corners, and the points where its edges cross a face plane of the obstacle
-#: box, within this much [m] of its closest point to a table, a station or the wall are hazards
-#: of their own (`Measurements._corner_hazards`)
+#: the vertices of the held box's contact face with an obstacle box (its corners, its edges'
+#: crossings of the obstacle's face planes, its points out from the obstacle's corners) within
+#: this much [m] of its closest point to a table, a station or the wall are hazards of their
+#: own (`Measurements._corner_hazards`)
 CORNER_BAND = 0.03
 CORNER_KINDS = ("table", "station", "wall")
 _CORNER_SIGNS = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-1.0, 1.0) for z in (-1.0, 1.0)])
@@ -48,62 +49,68 @@ _EDGES = np.array(
 
 
 @njit(cache=True)
-def _box_corner_gaps(half, xmat, xpos, other_half, other_xmat, other_xpos):
-    """(corners (8, 3), their closest points on the other box (8, 3), distances (8,)) [m]: the
-    eight corners of a box geom (half sizes, world rotation as MuJoCo's row-major 9-vector,
-    centre) and the closest point of another box to each (the corner in the other box's frame,
-    clamped to its half sizes). One compiled call: as NumPy on (8, 3) arrays it was a tenth of
-    the filter's state read."""
-    corners, near, dist = np.empty((8, 3)), np.empty((8, 3)), np.empty(8)
-    for k in range(8):
-        local = np.empty(3)
-        for i in range(3):  # the corner in the box's frame, then the world's
-            local[i] = _CORNER_SIGNS[k, i] * half[i]
-        for i in range(3):
-            corners[k, i] = xpos[i] + xmat[3 * i] * local[0] + xmat[3 * i + 1] * local[1] + xmat[3 * i + 2] * local[2]
-        for i in range(3):  # in the other box's frame (its rotation transposed), clamped
-            x = 0.0
-            for r in range(3):
-                x += (corners[k, r] - other_xpos[r]) * other_xmat[3 * r + i]
-            local[i] = min(max(x, -other_half[i]), other_half[i])
-        s = 0.0
-        for i in range(3):
-            w = other_xpos[i]
-            for r in range(3):
-                w += other_xmat[3 * i + r] * local[r]
-            near[k, i] = w
-            s += (w - corners[k, i]) ** 2
-        dist[k] = math.sqrt(s)
-    return corners, near, dist
-
-
-@njit(cache=True)
-def _box_edge_crossings(half, xmat, xpos, other_half, other_xmat, other_xpos, edges):
-    """(points (k, 3), their closest points on the other box (k, 3), distances (k,)) [m]: the
-    points where the twelve edges of a box geom (`edges`: pairs of rows of `_CORNER_SIGNS`)
-    cross one of the six face planes of another box, strictly inside the edge. A box held over
-    a station's edge, face to face, is closest to it over the polygon where the two faces
-    overlap; the gap and the approach speed along the normal are affine over it, so both are
-    extreme at its vertices: the box's corners over the other face, the other box's corners
-    under this one, and these crossings, where an edge leaves the other face."""
-    corners = np.empty((8, 3))
-    local = np.empty((8, 3))  # the corners in the other box's frame
+def _box_corners(half, xmat, xpos, other_xmat, other_xpos):
+    """(corners (8, 3) [m] in the world, the same in another box's frame (8, 3)): the eight
+    corners of a box geom (half sizes, world rotation as MuJoCo's row-major 9-vector, centre);
+    the other box's frame is its rotation and centre."""
+    corners, local = np.empty((8, 3)), np.empty((8, 3))
     for k in range(8):
         for i in range(3):
             corners[k, i] = xpos[i]
             for r in range(3):
                 corners[k, i] += xmat[3 * i + r] * _CORNER_SIGNS[k, r] * half[r]
-        for i in range(3):
+        for i in range(3):  # the other box's rotation transposed
             x = 0.0
             for r in range(3):
                 x += (corners[k, r] - other_xpos[r]) * other_xmat[3 * r + i]
             local[k, i] = x
-    m = edges.shape[0]
-    points, near, dist = np.empty((6 * m, 3)), np.empty((6 * m, 3)), np.empty(6 * m)
+    return corners, local
+
+
+@njit(cache=True)
+def _clamped_onto(local, other_half, other_xmat, other_xpos):
+    """(closest points on a box (k, 3) [m] in the world, distances (k,)) of points given in
+    that box's frame (`local`, (k, 3)): each clamped to its half sizes."""
+    k_all = local.shape[0]
+    near, dist = np.empty((k_all, 3)), np.empty(k_all)
     clamped = np.empty(3)
+    for k in range(k_all):
+        s = 0.0
+        for i in range(3):
+            clamped[i] = min(max(local[k, i], -other_half[i]), other_half[i])
+            s += (local[k, i] - clamped[i]) ** 2
+        for i in range(3):
+            w = other_xpos[i]
+            for r in range(3):
+                w += other_xmat[3 * i + r] * clamped[r]
+            near[k, i] = w
+        dist[k] = math.sqrt(s)
+    return near, dist
+
+
+@njit(cache=True)
+def _box_corner_gaps(corners, local, other_half, other_xmat, other_xpos):
+    """(the corners' closest points on the other box (8, 3), distances (8,)) [m], the corners
+    as `_box_corners` gives them. One compiled call: as NumPy on (8, 3) arrays it was a tenth
+    of the filter's state read."""
+    return _clamped_onto(local, other_half, other_xmat, other_xpos)
+
+
+@njit(cache=True)
+def _box_edge_crossings(corners, local, other_half, other_xmat, other_xpos):
+    """(points (k, 3), their closest points on the other box (k, 3), distances (k,)) [m]: the
+    points where the twelve edges of a box (its corners as `_box_corners` gives them) cross
+    one of the six face planes of another box, strictly inside the edge. A box held over a
+    station's edge, face to face, is closest to it over the polygon where the two faces
+    overlap; the gap and the approach speed along the normal are affine over it, so both are
+    extreme at its vertices: the box's corners over the other face, the other box's corners
+    under this one (`_box_corner_rays`), and these crossings, where an edge leaves the other
+    face."""
+    m = _EDGES.shape[0]
+    points, at = np.empty((6 * m, 3)), np.empty((6 * m, 3))
     count = 0
     for e in range(m):
-        a, b = edges[e, 0], edges[e, 1]
+        a, b = _EDGES[e, 0], _EDGES[e, 1]
         for axis in range(3):
             step = local[b, axis] - local[a, axis]
             if step == 0.0:
@@ -112,20 +119,12 @@ def _box_edge_crossings(half, xmat, xpos, other_half, other_xmat, other_xpos, ed
                 t = (side * other_half[axis] - local[a, axis]) / step
                 if not 1e-9 < t < 1.0 - 1e-9:
                     continue
-                s = 0.0
-                for i in range(3):  # the crossing in the other box's frame, clamped to it
-                    x = local[a, i] + t * (local[b, i] - local[a, i])
-                    clamped[i] = min(max(x, -other_half[i]), other_half[i])
-                    s += (x - clamped[i]) ** 2
-                    points[count, i] = corners[a, i] + t * (corners[b, i] - corners[a, i])
                 for i in range(3):
-                    w = other_xpos[i]
-                    for r in range(3):
-                        w += other_xmat[3 * i + r] * clamped[r]
-                    near[count, i] = w
-                dist[count] = math.sqrt(s)
+                    at[count, i] = local[a, i] + t * (local[b, i] - local[a, i])
+                    points[count, i] = corners[a, i] + t * (corners[b, i] - corners[a, i])
                 count += 1
-    return points[:count], near[:count], dist[:count]
+    near, dist = _clamped_onto(at[:count], other_half, other_xmat, other_xpos)
+    return points[:count], near, dist
 
 
 @njit(cache=True)
@@ -135,38 +134,27 @@ def _box_corner_rays(half, xmat, xpos, other_half, other_xmat, other_xpos, reach
     first point of another box the ray meets within `reach` (a ray-box slab test in the other
     box's frame). Under the held box's face a station's corner is a vertex of the faces'
     overlap: the point of the face straight above it."""
+    corners, local = _box_corners(half, xmat, xpos, other_xmat, other_xpos)
     points, faced, gaps = np.empty((24, 3)), np.empty((24, 3)), np.empty(24)
-    corner, o, dvec = np.empty(3), np.empty(3), np.empty(3)
     count = 0
     for k in range(8):
-        for i in range(3):
-            corner[i] = xpos[i]
-            for r in range(3):
-                corner[i] += xmat[3 * i + r] * _CORNER_SIGNS[k, r] * half[r]
-        for i in range(3):  # the corner in the other box's frame
-            x = 0.0
-            for r in range(3):
-                x += (corner[r] - other_xpos[r]) * other_xmat[3 * r + i]
-            o[i] = x
         for axis in range(3):
-            for i in range(3):  # the outward normal of this face, in the other box's frame
-                dvec[i] = _CORNER_SIGNS[k, axis] * xmat[3 * i + axis]
             lo, hi = 0.0, reach
             for i in range(3):
-                dl = 0.0
+                dl = 0.0  # the face's outward normal, in the other box's frame
                 for r in range(3):
-                    dl += dvec[r] * other_xmat[3 * r + i]
+                    dl += _CORNER_SIGNS[k, axis] * xmat[3 * r + axis] * other_xmat[3 * r + i]
                 if abs(dl) < 1e-15:
-                    if abs(o[i]) > other_half[i]:
+                    if abs(local[k, i]) > other_half[i]:
                         lo, hi = 1.0, 0.0  # parallel to this slab and outside it: no hit
                     continue
-                t1, t2 = (-other_half[i] - o[i]) / dl, (other_half[i] - o[i]) / dl
+                t1, t2 = (-other_half[i] - local[k, i]) / dl, (other_half[i] - local[k, i]) / dl
                 lo, hi = max(lo, min(t1, t2)), min(hi, max(t1, t2))
             if lo > hi or lo <= 0.0:
                 continue  # no hit within reach, or the corner is inside the other box
             for i in range(3):
-                faced[count, i] = corner[i]
-                points[count, i] = corner[i] + lo * _CORNER_SIGNS[k, axis] * xmat[3 * i + axis]
+                faced[count, i] = corners[k, i]
+                points[count, i] = corners[k, i] + lo * _CORNER_SIGNS[k, axis] * xmat[3 * i + axis]
             gaps[count] = lo
             count += 1
     return points[:count], faced[:count], gaps[:count]
@@ -479,11 +467,10 @@ class Measurements:
         `CORNER_BAND` of the pair's distance to it, each as a hazard of its own: the box's
         corners, the points where its edges cross the obstacle's face planes
         (`_box_edge_crossings`), and its points straight out from the obstacle's corners
-        (`_box_corner_rays`). A box face
-        parallel to the obstacle's (the box set down on a station or the table) has no single
-        closest point: the one reported jumps over the face as the box tilts, and another
-        vertex, turning with the box, can carry more energy toward the obstacle than the one
-        the row bounded. Over a station's edge the face's vertices are not all corners: the
+        (`_box_corner_rays`). A box face parallel to the obstacle's (the box set down on a
+        station or the table) has no single closest point: the one reported jumps over the
+        face as the box tilts, and another vertex, turning with the box, can carry more energy
+        toward the obstacle than the one the row bounded. Over a station's edge the face's vertices are not all corners: the
         point above the edge appeared as the closest one 2.8 mm from the station approaching
         at 84 mm/s (ObstacleSeeker in `wall`, seed 6: 28 mJ at the station, the law 10 mJ)."""
         sc = self.scene
@@ -493,8 +480,9 @@ class Measurements:
             return []
         half, R, c = m.geom_size[g], d.geom_xmat[g], d.geom_xpos[g]
         half_o, R_o, c_o = m.geom_size[o], d.geom_xmat[o], d.geom_xpos[o]
-        corners, near, dist = _box_corner_gaps(half, R, c, half_o, R_o, c_o)
-        crossings, near_x, dist_x = _box_edge_crossings(half, R, c, half_o, R_o, c_o, _EDGES)
+        corners, local = _box_corners(half, R, c, R_o, c_o)
+        near, dist = _box_corner_gaps(corners, local, half_o, R_o, c_o)
+        crossings, near_x, dist_x = _box_edge_crossings(corners, local, half_o, R_o, c_o)
         on_box, theirs, dist_o = _box_corner_rays(half_o, R_o, c_o, half, R, c, p.distance + CORNER_BAND)
         # (the box's point, the obstacle's) per candidate, in that order
         candidates = (

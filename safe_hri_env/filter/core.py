@@ -349,11 +349,10 @@ class FilterCore:
         steps' jerk box to ramp its acceleration (clipped back to the acceleration limit,
         `_a_prev_for`) to rest, ``T sum_k max(a_max - k j_max T, 0)`` inside the limit (about
         ``a_max^2 / (2 j_max)``; 25 mrad/s for the LWR4 at 100 Hz, 0 where one period's jerk
-        spans the box). A wrist
-        1.5 mrad past its position limit at 100 Hz was given its motor's 1108 rad/s^2 (the
-        crossed bounds at their cap), left the period at 11 rad/s the other way, and the arm
-        went wild (bang-bang in `wall`, seed 1: a joint 1.8 rad past its range); stopped at
-        the limit itself, the ramp carried it 12 mrad/s past."""
+        spans the box). A wrist 1.5 mrad past its position limit at 100 Hz was given its
+        motor's 1108 rad/s^2 (the crossed bounds at their cap), left the period at 11 rad/s
+        the other way, and the arm went wild (bang-bang in `wall`, seed 1: a joint 1.8 rad
+        past its range); stopped at the limit itself, the ramp carried it 12 mrad/s past."""
         L, rec = self.limits, self._recovering
         cap = self._motor_deceleration(ctx)
         big = np.full(L.n, J_CAP)
