@@ -330,14 +330,18 @@ def test_a_joint_pushed_past_its_position_limit_comes_back_within_its_speed_rang
     MuJoCo's joint limits off, a hostile policy, every joint in turn. At 100 Hz the wrist's
     motor capability over its own inertia is ~1100 rad/s^2, and a period of it sent the
     joint back at 11 rad/s (bang-bang in `wall`, seed 1: the arm then went 1.8 rad past a
-    range; docs/results.md, "A recovery that overshot")."""
+    range; docs/results.md, "A recovery that overshot"). Nor is it thrown back in: it stops,
+    and returns no faster than its own acceleration limit brings it over what it is out by
+    (the motor's rate toward the inside sent a wrist pushed 5 mrad out on the table back at
+    2.7 rad/s in one 10 ms period, and the box into a station with 0.3 J; "A return that
+    was a throw")."""
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip))
     base = env.unwrapped
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
     true, L = base.limits, env.limits
     obs, _ = env.reset(seed=0)
     policy = LimitSeeker(env, switch_every=50, seed=1)
-    worst = 0.0
+    worst, inward = 0.0, 0.0
     for joint in range(7):
         obs, _ = env.reset(seed=joint)
         side = -1.0 if joint % 2 else 1.0  # past the upper limit, moving up, or the lower
@@ -354,6 +358,8 @@ def test_a_joint_pushed_past_its_position_limit_comes_back_within_its_speed_rang
             if k == 0:
                 assert info["safety"]["recovering"][joint], (joint, info["safety"]["recovering"])
             worst = max(worst, float(np.max(np.abs(base.v) - true.v_max)))
+            if back is None:  # until it is back inside, that step included
+                inward = max(inward, -side * float(base.v[joint]))
             inside = true.q_min[joint] <= base.q[joint] <= true.q_max[joint]
             if back is None and inside:
                 back = (k + 1) * base.dt
@@ -361,6 +367,10 @@ def test_a_joint_pushed_past_its_position_limit_comes_back_within_its_speed_rang
     # before: 16.7 rad/s over at 100 Hz, 0.32 at 1 kHz; braked to the far limit itself, with
     # no room for the jerk ramp after it, 12 and 1.4 mrad/s
     assert worst <= 1e-6, worst
+    # the return: from 1.5 mrad out, sqrt(2 a_max s) is 0.12 rad/s, and outside its range the
+    # kernel then accelerates it in at a_max: measured 0.12 rad/s at 1 kHz and 100 Hz, up to
+    # the step it is back inside; at the motor's rate toward the inside, 3.1 rad/s at both
+    assert inward <= 0.3, inward
     assert env.counts["fallback"] == 0
 
 

@@ -31,7 +31,10 @@ docs/results.md): what was tried and kept or dropped is there. Modelling also th
 that start *near* an obstacle (a touch may begin inside the period) made things worse: across
 the onset of a touch the slope is far off. Only steps that start in contact, and where the
 simulator's period differs from the free model's (`CONTACT_TOL`), pay for the rollouts (one,
-then n more, plus one per candidate torque).
+then n more, plus one per candidate torque). On those steps, and on steps that start close to
+an obstacle, the chosen torque's period is then simulated (`ContactModel.simulate`, one
+rollout), and where it leaves the bounds the step is certified again on this model linearised
+at the chosen torque (`FilterCore._checked`): the simulator judges both torques.
 """
 
 from __future__ import annotations
@@ -92,13 +95,33 @@ class ContactModel:
         self._frc_hi = np.where(limited, model.jnt_actfrcrange[jnt, 1], np.inf)
         self._gravcomp = model.jnt_actgravcomp[jnt].astype(bool)
         self._qpos0, self._qvel0 = 1, 1 + model.nq  # where qpos and qvel sit in a physics state
+        self._loaded: SafetyState | None = None  # the state the rollouts start from (`load`)
+
+    @property
+    def enabled(self) -> bool:
+        """The simulator has contacts on."""
+        return not int(self.model.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
 
     def applies(self, state: SafetyState) -> bool:
         """The period starts in contact: the robot (or what it holds) touches something (and
         the simulator has contacts on)."""
-        if int(self.model.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_CONTACT):
-            return False
-        return bool(state.touching)
+        return self.enabled and bool(state.touching)
+
+    def load(self, state: SafetyState) -> None:
+        """Take the simulator's present state as the start of the rollouts (`state`: the same
+        state as the filter reads it; the actuated joints are put where it says), once per step."""
+        if self._loaded is state:
+            return
+        m, d = self.model, self.data
+        mujoco.mj_getState(m, d, self._state, self._spec)
+        # the actuated joints where the filter sees them (the same as the simulator's, unless a
+        # caller hands the filter a state of its own)
+        self._state[self._qpos0 + self.qpos_adr] = state.q
+        self._state[self._qvel0 + self.dofs] = state.v
+        self._ctrl[:] = d.ctrl if self.period_controls is None else self.period_controls()
+        self._states[:] = self._state
+        self._warm[:] = d.qacc_warmstart
+        self._loaded = state
 
     def control_range(self, state: SafetyState) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) of the action's controls within which MuJoCo applies them unclamped: the
@@ -119,21 +142,13 @@ class ContactModel:
         (`control_range`: a clamped anchor has no slope); or None when `a_free`, the free
         model's acceleration for tau_0, is within `CONTACT_TOL` of the simulator's: the
         contact changes nothing the free model misses."""
-        m, d = self.model, self.data
-        mujoco.mj_getState(m, d, self._state, self._spec)
-        # the actuated joints where the filter sees them (the same as the simulator's, unless a
-        # caller hands the filter a state of its own)
-        self._state[self._qpos0 + self.qpos_adr] = state.q
-        self._state[self._qvel0 + self.dofs] = state.v
+        self.load(state)
         offset = 0.0 if state.bias_offset is None else state.bias_offset
         lo, hi = self.control_range(state)
         u0 = np.clip((np.asarray(tau_0, float) - offset) / self.gear, lo, hi)
         tau_0 = u0 * self.gear + offset
         C = self._ctrl
-        C[:] = d.ctrl if self.period_controls is None else self.period_controls()
         C[:, :, self.actuators] = u0
-        self._states[:] = self._state
-        self._warm[:] = d.qacc_warmstart
         n = self.dofs.shape[0]
         a0 = self._accelerations(1, state.v, dt)[0]
         if a_free is not None and np.max(np.abs(a0 - a_free)) <= CONTACT_TOL:
@@ -150,7 +165,8 @@ class ContactModel:
 
     def simulate(self, state: SafetyState, tau: np.ndarray, dt: float) -> np.ndarray:
         """The period's mean acceleration [rad/s^2] the simulator gives for the total torque
-        `tau` held, from the state of the last `__call__` (same step)."""
+        `tau` held, from `state` (the simulator's present one, `load`)."""
+        self.load(state)
         offset = 0.0 if state.bias_offset is None else state.bias_offset
         self._ctrl[0, :, self.actuators] = ((np.asarray(tau, float) - offset) / self.gear)[:, None]
         return self._accelerations(1, state.v, dt)[0]

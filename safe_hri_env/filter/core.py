@@ -43,6 +43,7 @@ from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, ConstraintObject
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.joint_viability import JointViability
 from safe_hri_env.constraints.viability import viable_bounds_unchecked
+from safe_hri_env.filter.contact import CONTACT_TOL
 from safe_hri_env.filter.qp import QP, NoSolutionFound, assemble, solve_daqp, solve_qp
 from safe_hri_env.filter.records import FilterReport, Outcome, Prepared
 from safe_hri_env.interface import SafetyState
@@ -67,6 +68,10 @@ RECOVERY_TORQUE_SHARE = 0.5  # share of the torque limit a recovering joint brak
 #: it gave way 8.8 cm (tests/test_energy_constraints.py -k push)
 YIELD_HOLD = 0.3
 RECOVERY_POSITION = 1e-3  # [rad] a joint this far past its position limit, moving out, has been pushed
+#: [m], [m/s] a period starting this close to an obstacle, plus this speed times the period,
+#: is simulated with the chosen torque too (`FilterCore._checked`)
+NEAR_MARGIN, NEAR_SPEED = 5e-3, 2.0
+RETURN_FLOOR = 0.5  # a joint past its position limit comes back at least this share of its return speed
 #: after the primary solver, in order, those installed: a dense active-set method (robust on the
 #: relaxed QPs with many slacks), an interior point, a proximal augmented Lagrangian
 BACKUP_SOLVERS = ("quadprog", "clarabel", "proxqp")
@@ -133,6 +138,7 @@ class FilterCore:
             "reanchored": 0,
             "contact_modelled": 0,
             "contact_rejected": 0,
+            "contact_checked": 0,
         }
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
         self.a_prev = np.zeros(limits.n)
@@ -195,11 +201,22 @@ class FilterCore:
         self.timing["dynamics"] += t1 - t0
         self.timing["bounds"] += t2 - t1
         step = Prepared(ctx, free_lo, free_hi, tau_lo, tau_hi, G, h, soft, names, weights, excursion)
-        if self.contact is None or not self.contact.applies(state):
+        if self.contact is None or not self.contact.enabled:
             return step
-        contact = self._in_contact(ctx, lo, hi)
-        if contact is None:
+        if self.contact.applies(state):
+            step = dataclasses.replace(step, recheck=(raw, lo, hi))
+            contact = self._in_contact(ctx, lo, hi)
+            if contact is not None:
+                return self._contact_step(step, contact)
             return step
+        # close to an obstacle: the chosen torque's period is simulated too (`_checked`)
+        return dataclasses.replace(step, recheck=(raw, lo, hi)) if self._near(state) else step
+
+    def _contact_step(self, step: Prepared, contact: tuple) -> Prepared:
+        """`step` (its `recheck` set) certified on the contact model `contact` (`_in_contact`'s
+        result) instead."""
+        assert step.recheck is not None
+        ctx, raw = step.ctx, step.recheck[0]
         lo_c, hi_c, accel_map, free_rows = contact
         if self._yielding.any():
             lo_c, hi_c = self._yield_bounds(ctx, lo_c, hi_c)
@@ -208,17 +225,39 @@ class FilterCore:
         G, h, soft, names, weights = self._rows(raw, *accel_map)
         if free_rows is not None:
             G, h, soft, names, weights = _append_rows((G, h, soft, names, weights), free_rows)
-        return Prepared(ctx, lo_c, hi_c, tau_lo, tau_hi, G, h, soft, names, weights, None, accel_map, free=step)
+        return Prepared(
+            ctx,
+            lo_c,
+            hi_c,
+            step.tau_lo,
+            step.tau_hi,
+            G,
+            h,
+            soft,
+            names,
+            weights,
+            None,
+            accel_map,
+            free=step,
+            recheck=step.recheck,
+        )
 
-    def _in_contact(self, ctx: StepContext, lo, hi):
+    def _near(self, state: SafetyState) -> bool:
+        """An obstacle the robot may reach within the period: a hazard closer than
+        `NEAR_MARGIN` plus `NEAR_SPEED` times the period."""
+        reach = NEAR_MARGIN + NEAR_SPEED * self.dt
+        return any(hz.distance < reach for hz in state.hazards)
+
+    def _in_contact(self, ctx: StepContext, lo, hi, tau_0=None):
         """A step that starts in contact (`filter.contact`): the viability bounds, without the
         jerk limit, on the simulator's model of the period with the contact, ``a = A tau + off``
-        linearised at the last torque; the free model's bounds (lo, hi) as soft rows where they
-        can hold. Returns (lo, hi, (A, off), free rows or None), or None where the contact
-        changes nothing the free model misses."""
+        linearised at `tau_0` (default: the last torque); the free model's bounds (lo, hi) as
+        soft rows where they can hold. Returns (lo, hi, (A, off), free rows or None), or None
+        where the contact changes nothing the free model misses."""
         assert self.contact is not None
         state = ctx.state
-        tau_0 = self.tau_prev if self.tau_prev is not None else ctx.b
+        if tau_0 is None:
+            tau_0 = self.tau_prev if self.tau_prev is not None else ctx.b
         model = self.contact(state, tau_0, self.dt, self.c, a_free=ctx.Minv @ (tau_0 - ctx.b))
         if model is None:  # the free model is right for this period
             return None
@@ -307,6 +346,8 @@ class FilterCore:
         outside |= ((state.q > L.q_max + RECOVERY_POSITION) & (state.v > 0.0)) | (
             (state.q < L.q_min - RECOVERY_POSITION) & (state.v < 0.0)
         )
+        # past a position limit, whichever way it moves: brought back in (`_position_return`)
+        past = (state.q > L.q_max + RECOVERY_POSITION) | (state.q < L.q_min - RECOVERY_POSITION)
         # yielded to while the robot touches something and `YIELD_HOLD` after (a push that
         # flickers is still a push); then nothing pushes any more and the joint recovers
         if state.touching:
@@ -315,7 +356,7 @@ class FilterCore:
             self._free_since = state.time
         free_for = 0.0 if self._free_since is None else state.time - self._free_since
         self._yielding = (self._yielding | (outside & bool(state.contact))) & outside & (free_for < YIELD_HOLD)
-        self._recovering = outside & ~self._yielding & (not state.touching)
+        self._recovering = (outside | past) & ~self._yielding & (not state.touching)
         return self._recovering
 
     def _motor_deceleration(self, ctx: StepContext) -> np.ndarray:
@@ -373,7 +414,34 @@ class FilterCore:
         low, high = L.v_min + ramp, L.v_max - ramp  # the far side's speeds it may reach
         floor = np.where(v > low, (low - v) / T, -np.inf)
         ceil = np.where(v < high, (high - v) / T, np.inf)
-        return np.where(rec, np.clip(lo, floor, ceil), lo), np.where(rec, np.clip(hi, floor, ceil), hi)
+        lo, hi = np.where(rec, np.clip(lo, floor, ceil), lo), np.where(rec, np.clip(hi, floor, ceil), hi)
+        return self._position_return(ctx, lo, hi, cap)
+
+    def _position_return(self, ctx: StepContext, lo, hi, cap):
+        """Recovering joints past a position limit: the period ends with the joint stopped, or
+        coming back in no faster than ``sqrt(2 a_max s)`` (s: how far out it is, a_max: the
+        acceleration limit toward the inside), as close to that as the motor's `cap` allows from
+        its speed now. Outside its range the kernel pins the command to the top of its box
+        toward the inside, and the recovery's box is the motor's: a wrist pushed 5 mrad past
+        its range on the table at 100 Hz was sent back at 301 rad/s^2, 2.7 rad/s in one
+        period, and swung the held box into a station with 0.3 J (docs/results.md, "A return
+        that was a throw"). Once stopped, the joint is no longer recovering, and the normal
+        kernel brings it in within its own acceleration and jerk limits."""
+        L, rec, T = self.limits, self._recovering, ctx.dt
+        q, v = ctx.state.q, ctx.state.v
+        below, above = rec & (q < L.q_min), rec & (q > L.q_max)
+        if not (below.any() or above.any()):
+            return lo, hi
+        with np.errstate(invalid="ignore"):
+            back_up = np.sqrt(2.0 * L.a_max * np.maximum(L.q_min - q, 0.0))  # inward is +
+            back_down = -np.sqrt(2.0 * -L.a_min * np.maximum(q - L.q_max, 0.0))  # inward is -
+        v_lo = np.where(below, RETURN_FLOOR * back_up, np.where(above, back_down, v))
+        v_hi = np.where(below, back_up, np.where(above, RETURN_FLOOR * back_down, v))
+        reach_lo, reach_hi = v - cap * T, v + cap * T
+        a_lo = (np.clip(v_lo, reach_lo, reach_hi) - v) / T
+        a_hi = (np.clip(v_hi, reach_lo, reach_hi) - v) / T
+        out = below | above
+        return np.where(out, a_lo, lo), np.where(out, a_hi, hi)
 
     def certify(self, state: SafetyState, raw_torque: np.ndarray):
         """(safe total torque [N m], FilterReport) for the raw total torque."""
@@ -391,18 +459,15 @@ class FilterCore:
         t0 = time.perf_counter()
         step, out, passed = self._decide(step, raw_torque)
         if step.free is not None:
-            # the free branch's side effects (counts, the excursion memory, the dynamics'
-            # last rollout, the last QP) are kept only if it is the one applied
-            kept = (dict(self.counts), self._excursion_memory, getattr(self.dynamics, "excursion", None), self.last_qp)
-            alt = self._decide(step.free, raw_torque)
-            better = self._simulated_excess(step, alt[1].tau) < self._simulated_excess(step, out.tau) - self.tol
-            if better and self._row_excess(step, alt[1].tau) <= self._row_excess(step, out.tau) + self.tol:
+            alt = self._try(step, out, lambda: self._decide(step.free, raw_torque))
+            if alt is not None:
                 step, out, passed = alt
                 self.counts["contact_rejected"] += 1
-            else:
-                self.counts, self._excursion_memory, self.last_qp = kept[0], kept[1], kept[3]
-                if hasattr(self.dynamics, "excursion"):
-                    self.dynamics.excursion = kept[2]
+        if step.recheck is not None:
+            alt = self._checked(step, raw_torque, out)
+            if alt is not None:
+                step, out, passed = alt
+                self.counts["contact_checked"] += 1
         if step.accel_map is not None:
             self.counts["contact_modelled"] += 1
         if not passed:
@@ -435,6 +500,44 @@ class FilterCore:
         if out.status == "optimal" and not out.jerk_dropped:
             out = self._reanchored(step, raw_torque, out)
         return step, out, False
+
+    def _try(self, judge: Prepared, out: Outcome, decide):
+        """The outcome of `decide()` if the simulator says its torque's period ends further
+        inside the viability bounds of `judge` (a contact step) than `out`'s, and it leaves
+        the constraint rows no further; else None, and `decide`'s side effects (counts, the
+        excursion memory, the dynamics' last rollout, the last QP) are undone."""
+        kept = (dict(self.counts), self._excursion_memory, getattr(self.dynamics, "excursion", None), self.last_qp)
+        alt = decide()
+        better = self._simulated_excess(judge, alt[1].tau) < self._simulated_excess(judge, out.tau) - self.tol
+        if better and self._row_excess(judge, alt[1].tau) <= self._row_excess(judge, out.tau) + self.tol:
+            return alt
+        self.counts, self._excursion_memory, self.last_qp = kept[0], kept[1], kept[3]
+        if hasattr(self.dynamics, "excursion"):
+            self.dynamics.excursion = kept[2]
+        return None
+
+    def _checked(self, step: Prepared, raw_torque: np.ndarray, out: Outcome):
+        """A step in contact or close to an obstacle (`Prepared.recheck`): the simulator steps
+        the period with `out`'s torque held, contacts included. Where that period ends outside
+        the step's viability bounds by more than `CONTACT_TOL` (a touch begins inside the
+        period; the contact the free model judged right at the last torque pushes at this one;
+        the contact model, linearised at the last torque, is off at this one), the step is
+        certified again on the contact model linearised at `out`'s torque, and that outcome
+        is kept if the simulator says it ends further inside (`_try`). Returns (step,
+        outcome, passed) or None."""
+        assert self.contact is not None
+        assert step.recheck is not None
+        _, lo, hi = step.recheck
+        state = step.ctx.state
+        a = self.contact.simulate(state, out.tau, self.dt)
+        ok = step.lo <= step.hi
+        if float(np.sum((np.maximum(a - step.hi, 0.0) + np.maximum(step.lo - a, 0.0))[ok])) <= CONTACT_TOL:
+            return None
+        contact = self._in_contact(step.ctx, lo, hi, tau_0=out.tau)
+        if contact is None:
+            return None
+        judge = self._contact_step(step.free if step.free is not None else step, contact)
+        return self._try(judge, out, lambda: self._decide(judge, raw_torque))
 
     @staticmethod
     def _row_excess(step: Prepared, tau: np.ndarray) -> float:
