@@ -447,7 +447,14 @@ def _one_point_per_pair(state):
 
 
 def _law_overruns(
-    scenario: str, seed: int, frame_skip: int, seconds: float, near: int = 0, table_kernel: bool = True, **law
+    scenario: str,
+    seed: int,
+    frame_skip: int,
+    seconds: float,
+    near: int = 0,
+    table_kernel: bool = True,
+    contact_model: bool = True,
+    **law,
 ):
     """The thesis controller through `SafetyFilter(env, constraints=[KineticEnergyLimit(e_safe=0.05,
     d_safe=0.10, d_max=0.30, **law)])` (scripts/energy_law.py): (steps over the requested law by
@@ -465,6 +472,7 @@ def _law_overruns(
         gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=frame_skip, max_episode_steps=10**7),
         constraints=[ke] + ([] if table_kernel else before),
         sensor=None if table_kernel else _one_point_per_pair,
+        contact_model=contact_model,
     )
     tables = [c for c in env.core.constraints if isinstance(c, ObstacleLimit) and "table" in c.kinds]
     assert len(tables) == 1 and tables[0].braking_rows == table_kernel  # the default table row has its kernel
@@ -702,17 +710,17 @@ def test_the_persons_approach_over_the_braking_is_in_each_row():
 def test_the_law_holds_at_100_hz_where_the_pairs_geometry_moves_within_the_period():
     """`human_random` seed 2 at frame_skip 10, K = 10 N, the thesis controller
     (scripts/energy_law.py): the rows bound the point's speed along the normal of the period's
-    start, and by the period's end the Jacobian has turned (the wrist swings past the hand at
-    ~0.17 m/s): without the geometry drift the requested law is overrun (measured 6 steps, up
+    start, and by the period's end the Jacobian has turned (the wrist swung past the hand at
+    ~0.17 m/s): without the geometry drift the requested law was overrun (measured 6 steps, up
     to 2.7 mJ, in 20 s); with the last period's gain taken off the bound, never. The table has
-    its energy rows alone here, as when the case was found: the default table rows' braking
-    kernel changes the trajectory so that this swing no longer occurs (docs/results.md)."""
-    over = {
-        drift: _law_overruns("human_random", 2, 10, 20.0, near=100, k=10.0, geometry_drift=drift, table_kernel=False)
-        for drift in (False, True)
-    }
-    assert over[False][0] > 2, over  # the geometry's drift shows
-    assert over[True][0] == 0, over
+    its energy rows alone here, as when the case was found. Since the pushed-out joints'
+    return (`FilterCore._position_return`) and the recovery's keeping the other joints'
+    excursion, the trajectory no longer has that swing, even with the contact model off: the
+    run without the drift is within the law too (seeds 2, 4, 5, 6 measured), so this asserts
+    the law with the drift on the run where it was found, and that the run comes close to the
+    person (docs/results.md, "The pair's geometry within the period")."""
+    over, worst = _law_overruns("human_random", 2, 10, 20.0, near=100, k=10.0, geometry_drift=True, table_kernel=False)
+    assert over == 0, worst
 
 
 @pytest.mark.parametrize(

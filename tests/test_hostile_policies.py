@@ -253,7 +253,7 @@ def test_the_obstacle_seeker_meets_the_table_and_the_stations_within_the_law_at_
     and 1.2 rad/s past the limits (in `scripts/attack.py`'s run, 0.22 J: a wrist pushed out
     on the table was thrown back and swung the box into a station; docs/results.md, "A touch
     inside the period"). The joints are not kept inside at every step: what a blow does
-    within the period is not undone (measured: 1.8 mrad, 0.38 rad/s)."""
+    within the period is not undone (measured: 3.6 mrad, 0.50 rad/s)."""
     from safe_hri_env.constraints.obstacle_limit import OBSTACLE_E_SAFE
 
     wq, wv, ke, n = _seek_obstacles(True, 10, 3000, kinds=("table", "station"), seed=0)

@@ -95,7 +95,7 @@ class ContactModel:
         self._frc_hi = np.where(limited, model.jnt_actfrcrange[jnt, 1], np.inf)
         self._gravcomp = model.jnt_actgravcomp[jnt].astype(bool)
         self._qpos0, self._qvel0 = 1, 1 + model.nq  # where qpos and qvel sit in a physics state
-        self._loaded: SafetyState | None = None  # the state the rollouts start from (`load`)
+        self._loaded: tuple | None = None  # (state, simulator time) the rollouts start from (`load`)
 
     @property
     def enabled(self) -> bool:
@@ -110,7 +110,7 @@ class ContactModel:
     def load(self, state: SafetyState) -> None:
         """Take the simulator's present state as the start of the rollouts (`state`: the same
         state as the filter reads it; the actuated joints are put where it says), once per step."""
-        if self._loaded is state:
+        if self._loaded is not None and self._loaded[0] is state and self._loaded[1] == self.data.time:
             return
         m, d = self.model, self.data
         mujoco.mj_getState(m, d, self._state, self._spec)
@@ -121,7 +121,7 @@ class ContactModel:
         self._ctrl[:] = d.ctrl if self.period_controls is None else self.period_controls()
         self._states[:] = self._state
         self._warm[:] = d.qacc_warmstart
-        self._loaded = state
+        self._loaded = (state, d.time)
 
     def control_range(self, state: SafetyState) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) of the action's controls within which MuJoCo applies them unclamped: the

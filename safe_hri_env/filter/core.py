@@ -148,6 +148,7 @@ class FilterCore:
         self._yielding = np.zeros(limits.n, bool)  # joints pushed out in a contact: not fought
         self._free_since: float | None = None  # time the robot last stopped touching anything
         self._contact_last = False  # the last step was certified on the contact model
+        self._anchor_a0: np.ndarray | None = None
         self._excursion_memory: tuple[np.ndarray, np.ndarray] | None = None  # `_remember`
         self._memory_before: tuple[np.ndarray, np.ndarray] | None = None
         n = limits.n
@@ -179,16 +180,17 @@ class FilterCore:
             state, self.dt, self.c, self._a_prev_for(), self.tau_prev, M, b, self.robot, drift, self.limits
         )
         self._memory_before = self._excursion_memory
+        self._anchor_a0 = None  # the contact's acceleration at the anchor (`_in_contact`)
         excursion = None
-        if self._recovery_joints(state).any():
-            lo, hi = self._recovery_bounds(ctx)
-            self._excursion_memory = None  # a recovery brakes at motor capability: start afresh
-        else:
-            lo, hi = self.viability.bounds(ctx)
-            seen = getattr(self.dynamics, "excursion", None) if anchor else None
-            if seen is not None:
-                excursion = self._remember(seen)
-                lo, hi = self._inside_the_period(ctx, lo, hi, excursion, ctx.q_model, self.limits)
+        recovering = self._recovery_joints(state)
+        lo, hi = self.viability.bounds(ctx)
+        seen = getattr(self.dynamics, "excursion", None) if anchor else None
+        if seen is not None:
+            excursion = self._remember(seen)
+            lo, hi = self._inside_the_period(ctx, lo, hi, excursion, ctx.q_model, self.limits)
+        if recovering.any():  # the other joints keep theirs, the period's excursion included
+            lo_r, hi_r = self._recovery_bounds(ctx)
+            lo, hi = np.where(recovering, lo_r, lo), np.where(recovering, hi_r, hi)
         raw = self._raw_rows(ctx)
         G, h, soft, names, weights = self._rows(raw, ctx.Minv, -(ctx.Minv @ ctx.b))
         free_lo, free_hi = self._yield_bounds(ctx, lo, hi) if self._yielding.any() else (lo, hi)
@@ -209,8 +211,11 @@ class FilterCore:
             if contact is not None:
                 return self._contact_step(step, contact)
             return step
-        # close to an obstacle: the chosen torque's period is simulated too (`_checked`)
-        return dataclasses.replace(step, recheck=(raw, lo, hi)) if self._near(state) else step
+        # close to an obstacle: the chosen torque's period is simulated too (`_checked`); not
+        # while a joint recovers (the contact model's bounds know no recovery)
+        if self._near(state) and not recovering.any():
+            return dataclasses.replace(step, recheck=(raw, lo, hi))
+        return step
 
     def _contact_step(self, step: Prepared, contact: tuple) -> Prepared:
         """`step` (its `recheck` set) certified on the contact model `contact` (`_in_contact`'s
@@ -251,11 +256,12 @@ class FilterCore:
     def _in_contact(self, ctx: StepContext, lo, hi, tau_0=None):
         """A step that starts in contact (`filter.contact`): the viability bounds, without the
         jerk limit, on the simulator's model of the period with the contact, ``a = A tau + off``
-        linearised at `tau_0` (default: the last torque); the free model's bounds (lo, hi) as
-        soft rows where they can hold. Returns (lo, hi, (A, off), free rows or None), or None
-        where the contact changes nothing the free model misses."""
+        linearised at `tau_0` (default: the last torque, the anchor); the free model's bounds
+        (lo, hi) as soft rows where they can hold. Returns (lo, hi, (A, off), free rows or
+        None), or None where the contact changes nothing the free model misses."""
         assert self.contact is not None
         state = ctx.state
+        at_anchor = tau_0 is None
         if tau_0 is None:
             tau_0 = self.tau_prev if self.tau_prev is not None else ctx.b
         model = self.contact(state, tau_0, self.dt, self.c, a_free=ctx.Minv @ (tau_0 - ctx.b))
@@ -265,9 +271,15 @@ class FilterCore:
         # the acceleration box widened to what the contact itself does at the anchor: the
         # command may not add to it, but is not made to fight it (with the box as it is, letting
         # go of a wall the arm pressed on sprang back faster than a_max, so the rows kept the arm
-        # pressing: 12 N instead of 0 under the thesis' energy profile limit, 3.52)
+        # pressing: 12 N instead of 0 under the thesis' energy profile limit, 3.52). Linearised
+        # elsewhere (`_checked`), the box is the anchor's still: widened to what the contact
+        # does at the torque chosen, it pinned a wrist out of its kernel to its top, and one
+        # period of 1203 rad/s^2 threw it to 9.8 rad/s (100 Hz, ObstacleSeeker in `free`, seed 1)
+        if at_anchor:
+            self._anchor_a0 = a0
         L = self.viability.jerk_free_limits
-        L = L.replace(a_min=np.minimum(L.a_min, a0), a_max=np.maximum(L.a_max, a0))
+        if self._anchor_a0 is not None:
+            L = L.replace(a_min=np.minimum(L.a_min, self._anchor_a0), a_max=np.maximum(L.a_max, self._anchor_a0))
         lo_c, hi_c = viable_bounds_unchecked(state.q + drift, state.v, ctx.a_prev, L, ctx.dt, ctx.c)
         ok = lo <= hi
         free = None
@@ -336,7 +348,7 @@ class FilterCore:
 
     def _recovery_joints(self, state: SafetyState) -> np.ndarray:
         """Joints knocked past a velocity limit (by more than `RECOVERY_FRACTION` of it), or past
-        a position limit (by more than `RECOVERY_POSITION`) and still moving out, by something the filter does not model, e.g. the
+        a position limit (by more than `RECOVERY_POSITION`: brought back in, `_position_return`), by something the filter does not model, e.g. the
         held box hitting a station or the wrist the table, once the robot touches nothing any more (braking hard into a contact presses harder on it). An
         excursion that began while the robot touched the human or a wall is yielded to instead
         (the energy constraints govern contact) until the joint is back inside."""
@@ -415,26 +427,29 @@ class FilterCore:
         floor = np.where(v > low, (low - v) / T, -np.inf)
         ceil = np.where(v < high, (high - v) / T, np.inf)
         lo, hi = np.where(rec, np.clip(lo, floor, ceil), lo), np.where(rec, np.clip(hi, floor, ceil), hi)
-        return self._position_return(ctx, lo, hi, cap)
+        return self._position_return(ctx, lo, hi, cap, (low, high))
 
-    def _position_return(self, ctx: StepContext, lo, hi, cap):
-        """Recovering joints past a position limit: the period ends with the joint stopped, or
-        coming back in no faster than ``sqrt(2 a_max s)`` (s: how far out it is, a_max: the
-        acceleration limit toward the inside), as close to that as the motor's `cap` allows from
-        its speed now. Outside its range the kernel pins the command to the top of its box
-        toward the inside, and the recovery's box is the motor's: a wrist pushed 5 mrad past
-        its range on the table at 100 Hz was sent back at 301 rad/s^2, 2.7 rad/s in one
-        period, and swung the held box into a station with 0.3 J (docs/results.md, "A return
-        that was a throw"). Once stopped, the joint is no longer recovering, and the normal
-        kernel brings it in within its own acceleration and jerk limits."""
+    def _position_return(self, ctx: StepContext, lo, hi, cap, speeds):
+        """Recovering joints past a position limit: the period ends with the joint coming back
+        in at between `RETURN_FLOOR` of ``sqrt(2 a_max s)`` and all of it (s: how far out it
+        is, a_max: the acceleration limit toward the inside; within `speeds`, the (low, high)
+        speeds a recovery may reach), as close to that as the motor's `cap` allows from its
+        speed now: a joint moving out is braked at up to `cap` first. Outside its range the
+        kernel pins the command to the top of its box toward the inside, and the recovery's
+        box is the motor's: a wrist pushed 5 mrad past its range on the table at 100 Hz was
+        sent back at 301 rad/s^2, 2.7 rad/s in one period, and swung the held box into a
+        station with 0.22 J (docs/results.md, "A return that was a throw"). Within
+        `RECOVERY_POSITION` of its range the joint no longer recovers, and the normal kernel
+        brings it in within its own acceleration and jerk limits."""
         L, rec, T = self.limits, self._recovering, ctx.dt
         q, v = ctx.state.q, ctx.state.v
         below, above = rec & (q < L.q_min), rec & (q > L.q_max)
         if not (below.any() or above.any()):
             return lo, hi
+        low, high = speeds
         with np.errstate(invalid="ignore"):
-            back_up = np.sqrt(2.0 * L.a_max * np.maximum(L.q_min - q, 0.0))  # inward is +
-            back_down = -np.sqrt(2.0 * -L.a_min * np.maximum(q - L.q_max, 0.0))  # inward is -
+            back_up = np.minimum(np.sqrt(2.0 * L.a_max * np.maximum(L.q_min - q, 0.0)), high)  # inward is +
+            back_down = np.maximum(-np.sqrt(2.0 * -L.a_min * np.maximum(q - L.q_max, 0.0)), low)  # inward is -
         v_lo = np.where(below, RETURN_FLOOR * back_up, np.where(above, back_down, v))
         v_hi = np.where(below, back_up, np.where(above, RETURN_FLOOR * back_down, v))
         reach_lo, reach_hi = v - cap * T, v + cap * T
@@ -454,7 +469,9 @@ class FilterCore:
         on the free model alone, and the simulator decides: the torque whose simulated period
         ends further inside the bounds is applied, unless it leaves the constraint rows further
         (the contact model is linearised at the last torque, and across a touch that begins
-        inside a long period it can be far off)."""
+        inside a long period it can be far off). In contact or near an obstacle
+        (`Prepared.recheck` set), the torque so chosen is then simulated, and certified again
+        on the contact model linearised at it where its period leaves the bounds (`_checked`)."""
         self.counts["steps"] += 1
         t0 = time.perf_counter()
         step, out, passed = self._decide(step, raw_torque)
@@ -501,15 +518,15 @@ class FilterCore:
             out = self._reanchored(step, raw_torque, out)
         return step, out, False
 
-    def _try(self, judge: Prepared, out: Outcome, decide):
+    def _try(self, judge: Prepared, out: Outcome, decide, rows: bool = True):
         """The outcome of `decide()` if the simulator says its torque's period ends further
-        inside the viability bounds of `judge` (a contact step) than `out`'s, and it leaves
-        the constraint rows no further; else None, and `decide`'s side effects (counts, the
-        excursion memory, the dynamics' last rollout, the last QP) are undone."""
+        inside the viability bounds of `judge` (a contact step) than `out`'s, and (`rows`) it
+        leaves the constraint rows no further; else None, and `decide`'s side effects (counts,
+        the excursion memory, the dynamics' last rollout, the last QP) are undone."""
         kept = (dict(self.counts), self._excursion_memory, getattr(self.dynamics, "excursion", None), self.last_qp)
         alt = decide()
         better = self._simulated_excess(judge, alt[1].tau) < self._simulated_excess(judge, out.tau) - self.tol
-        if better and self._row_excess(judge, alt[1].tau) <= self._row_excess(judge, out.tau) + self.tol:
+        if better and (not rows or self._row_excess(judge, alt[1].tau) <= self._row_excess(judge, out.tau) + self.tol):
             return alt
         self.counts, self._excursion_memory, self.last_qp = kept[0], kept[1], kept[3]
         if hasattr(self.dynamics, "excursion"):
@@ -523,8 +540,12 @@ class FilterCore:
         period; the contact the free model judged right at the last torque pushes at this one;
         the contact model, linearised at the last torque, is off at this one), the step is
         certified again on the contact model linearised at `out`'s torque, and that outcome
-        is kept if the simulator says it ends further inside (`_try`). Returns (step,
-        outcome, passed) or None."""
+        is kept if the simulator says it ends further inside (`_try`), even where it leaves
+        the constraint rows further: viability outranks them, and here both are judged on the
+        simulator's model at the torque applied (with the rows held too, the wrist went
+        20 mrad/s past its speed limit on the station at 1 kHz, to spare the rows 1.3
+        in the rows' units). The acceleration box stays the anchor's (`_in_contact`).
+        Returns (step, outcome, passed) or None."""
         assert self.contact is not None
         assert step.recheck is not None
         _, lo, hi = step.recheck
@@ -537,7 +558,7 @@ class FilterCore:
         if contact is None:
             return None
         judge = self._contact_step(step.free if step.free is not None else step, contact)
-        return self._try(judge, out, lambda: self._decide(judge, raw_torque))
+        return self._try(judge, out, lambda: self._decide(judge, raw_torque), rows=False)
 
     @staticmethod
     def _row_excess(step: Prepared, tau: np.ndarray) -> float:

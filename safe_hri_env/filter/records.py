@@ -83,7 +83,7 @@ class Prepared:
     #: in contact: the same step on the free model alone (the filter certifies both and keeps
     #: the torque the simulator says ends further inside the bounds)
     free: Prepared | None = None
-    #: on the free model in contact or close to an obstacle: (the constraints' raw rows, the
+    #: in contact or close to an obstacle: (the constraints' raw rows, the
     #: free viability bounds before any yielding) to certify the step again on the contact
     #: model at the chosen torque (`FilterCore._checked`); None: no check
     recheck: tuple | None = None
