@@ -518,14 +518,15 @@ class FilterCore:
             out = self._reanchored(step, raw_torque, out)
         return step, out, False
 
-    def _try(self, judge: Prepared, out: Outcome, decide, rows: bool = True):
+    def _try(self, judge: Prepared, out: Outcome, decide, rows: bool = True, a_out=None):
         """The outcome of `decide()` if the simulator says its torque's period ends further
         inside the viability bounds of `judge` (a contact step) than `out`'s, and (`rows`) it
         leaves the constraint rows no further; else None, and `decide`'s side effects (counts,
-        the excursion memory, the dynamics' last rollout, the last QP) are undone."""
+        the excursion memory, the dynamics' last rollout, the last QP) are undone. `a_out`:
+        `out`'s simulated acceleration, if known."""
         kept = (dict(self.counts), self._excursion_memory, getattr(self.dynamics, "excursion", None), self.last_qp)
         alt = decide()
-        better = self._simulated_excess(judge, alt[1].tau) < self._simulated_excess(judge, out.tau) - self.tol
+        better = self._simulated_excess(judge, alt[1].tau) < self._simulated_excess(judge, out.tau, a_out) - self.tol
         if better and (not rows or self._row_excess(judge, alt[1].tau) <= self._row_excess(judge, out.tau) + self.tol):
             return alt
         self.counts, self._excursion_memory, self.last_qp = kept[0], kept[1], kept[3]
@@ -551,14 +552,13 @@ class FilterCore:
         _, lo, hi = step.recheck
         state = step.ctx.state
         a = self.contact.simulate(state, out.tau, self.dt)
-        ok = step.lo <= step.hi
-        if float(np.sum((np.maximum(a - step.hi, 0.0) + np.maximum(step.lo - a, 0.0))[ok])) <= CONTACT_TOL:
+        if self._simulated_excess(step, out.tau, a) <= CONTACT_TOL:
             return None
         contact = self._in_contact(step.ctx, lo, hi, tau_0=out.tau)
         if contact is None:
             return None
         judge = self._contact_step(step.free if step.free is not None else step, contact)
-        return self._try(judge, out, lambda: self._decide(judge, raw_torque), rows=False)
+        return self._try(judge, out, lambda: self._decide(judge, raw_torque), rows=False, a_out=a)
 
     @staticmethod
     def _row_excess(step: Prepared, tau: np.ndarray) -> float:
@@ -570,11 +570,13 @@ class FilterCore:
         keep = np.array([name != "free_model" for name in step.names])
         return float(np.sum(over[keep]))
 
-    def _simulated_excess(self, step: Prepared, tau: np.ndarray) -> float:
-        """How far [rad/s^2] the period the simulator steps with `tau` held ends outside the
-        contact step's viability bounds (joints whose bounds can hold)."""
+    def _simulated_excess(self, step: Prepared, tau: np.ndarray, a=None) -> float:
+        """How far [rad/s^2] the period the simulator steps with `tau` held (its acceleration
+        `a`, if already simulated) ends outside the step's viability bounds (joints whose
+        bounds can hold)."""
         assert self.contact is not None
-        a = self.contact.simulate(step.ctx.state, tau, self.dt)
+        if a is None:
+            a = self.contact.simulate(step.ctx.state, tau, self.dt)
         ok = step.lo <= step.hi
         return float(np.sum(np.maximum(a - step.hi, 0.0)[ok] + np.maximum(step.lo - a, 0.0)[ok]))
 
