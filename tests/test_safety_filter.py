@@ -374,6 +374,54 @@ def test_a_joint_pushed_past_its_position_limit_comes_back_within_its_speed_rang
     assert env.counts["fallback"] == 0
 
 
+@pytest.mark.parametrize("frame_skip", [1, 10])
+def test_a_joint_knocked_out_of_its_kernel_inside_its_range_stops_before_its_limit(frame_skip):
+    """A joint inside its range but moving toward a limit faster than its acceleration limit
+    can stop it before the limit (here: at half its speed limit, with 10 % less room than the
+    stop at a_max needs) brakes harder, by what the stop lacks, and stays inside: in the env
+    as shipped (PickPlace, the box held), MuJoCo's joint limits off, a hostile policy, every
+    joint in turn. The kernel alone pinned such a joint to the top of its box, and it went
+    past its range by what the stop lacked: a wrist knocked there by the box striking a
+    station went 5 mrad past, 523 limit-steps in one 20 s episode of ObstacleSeeker at 1 kHz
+    (docs/results.md, "Out of the kernel inside the range"). Nor is it thrown: it brakes no
+    harder than the stop needs, far below what its motor could."""
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip))
+    base = env.unwrapped
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    true, L = base.limits, env.limits
+    obs, _ = env.reset(seed=0)
+    policy = LimitSeeker(env, switch_every=50, seed=1)
+    worst, hardest = 0.0, 0.0
+    for joint in range(7):
+        obs, _ = env.reset(seed=joint)
+        side = -1.0 if joint % 2 else 1.0  # toward the upper limit, or the lower
+        speed = 0.5 * L.v_max[joint]
+        a_in = -L.a_min[joint] if side > 0 else L.a_max[joint]
+        room = speed**2 / (2.0 * a_in) / 1.1  # 10 % short of the stop at the acceleration limit
+        q = np.zeros(7)  # the arm upright, touching nothing (the shoulder's limit: the elbow bent)
+        q[3] = side * 1.6 if joint == 1 else 0.0
+        q[joint] = (L.q_max[joint] - room) if side > 0 else (L.q_min[joint] + room)
+        base.data.qpos[base.qpos_idx] = q
+        base.data.qvel[base.qvel_idx] = 0.0
+        base.data.qvel[base.qvel_idx[joint]] = side * speed
+        mujoco.mj_forward(base.model, base.data)
+        before = env.counts["out_of_kernel"]
+        v_prev = float(base.v[joint])
+        for _ in range(int(round(0.5 / base.dt))):
+            obs, *_ = env.step(policy.predict(obs)[0])
+            worst = max(worst, float(base.q[joint] - true.q_max[joint]), float(true.q_min[joint] - base.q[joint]))
+            if side * v_prev > 0.0:  # still braking toward the limit
+                hardest = max(hardest, -side * (float(base.v[joint]) - v_prev) / base.dt)
+            v_prev = float(base.v[joint])
+        assert env.counts["out_of_kernel"] > before, joint
+        assert env.counts["fallback"] == 0, joint
+    # the kernel alone: the stop lacks 9 % of ~0.1 rad, several mrad past the filter's range
+    # and its 1 mrad margin to the robot's
+    assert worst <= 0.0, worst
+    # the stop needs ~1.1 a_max (at 100 Hz ~1.25: one period's travel is kept back)
+    assert hardest <= 1.5 * float(np.max(L.a_max)), hardest
+
+
 def _within_the_period(steps: int, **filter_kwargs) -> dict:
     """Worst excess over the true limits at every physics substep of frame_skip 10
     (MuJoCo's control callback sees each one), model-exact, LimitSeeker; and the worst

@@ -71,10 +71,38 @@ RECOVERY_POSITION = 1e-3  # [rad] a joint this far past its position limit, movi
 #: [m], [m/s] a period starting this close to an obstacle, plus this speed times the period,
 #: is simulated with the chosen torque too (`FilterCore._checked`)
 NEAR_MARGIN, NEAR_SPEED = 5e-3, 2.0
+#: [rad] a stop this much longer than the room left is out of the kernel (`_overrun_bounds`).
+#: At 100 Hz the period model leaves a model-exact arm riding its bounds up to 0.17 mrad out
+#: of it; the kernel's pin at the top of the box is right for that (the filter's position
+#: margin takes it), harder braking is not
+OVERRUN_TOL = 5e-4
 RETURN_FLOOR = 0.5  # a joint past its position limit comes back at least this share of its return speed
 #: after the primary solver, in order, those installed: a dense active-set method (robust on the
 #: relaxed QPs with many slacks), an interior point, a proximal augmented Lagrangian
 BACKUP_SOLVERS = ("quadprog", "clarabel", "proxqp")
+
+
+def _shortest_stop(speed, a, T: float, c: float):
+    """The least distance [rad] the discrete model's sampled position (``v+ = v + T a``,
+    ``q+ = q + T v + c T^2 a``) travels toward a limit from `speed`, decelerating at most at
+    `a` (no jerk limit): at full deceleration every period, the position rises while the speed
+    is above ``c a T``, for ``m = ceil(speed / (a T) - c)`` periods (the last may reverse the
+    speed, as a command of the kernel may). A jerk limit, or any other profile, travels
+    further, so a state whose stop exceeds the room is out of the kernel."""
+    m = np.maximum(np.ceil(speed / (a * T) - c), 0.0)
+    return T * (m * speed - a * T * m * (m - 1.0) / 2.0 - c * a * T * m)
+
+
+def _stopping_rate(speed, room, T: float, c: float, lo, hi, iterations: int = 40):
+    """The smallest deceleration in [lo, hi] whose `_shortest_stop` from `speed` fits `room`
+    (bisection: the stop shortens as the deceleration grows); `hi` where none does."""
+    a, b = np.array(lo, float), np.array(hi, float)
+    fits = _shortest_stop(speed, b, T, c) <= room
+    for _ in range(iterations):
+        mid = 0.5 * (a + b)
+        ok = _shortest_stop(speed, mid, T, c) <= room
+        a, b = np.where(ok, a, mid), np.where(ok, mid, b)
+    return np.where(fits, b, hi)
 
 
 class FilterCore:
@@ -139,6 +167,7 @@ class FilterCore:
             "contact_modelled": 0,
             "contact_rejected": 0,
             "contact_checked": 0,
+            "out_of_kernel": 0,
         }
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
         self.a_prev = np.zeros(limits.n)
@@ -191,6 +220,7 @@ class FilterCore:
         if recovering.any():  # the other joints keep theirs, the period's excursion included
             lo_r, hi_r = self._recovery_bounds(ctx)
             lo, hi = np.where(recovering, lo_r, lo), np.where(recovering, hi_r, hi)
+        lo, hi = self._overrun_bounds(ctx, lo, hi, recovering | self._yielding)
         raw = self._raw_rows(ctx)
         G, h, soft, names, weights = self._rows(raw, ctx.Minv, -(ctx.Minv @ ctx.b))
         free_lo, free_hi = self._yield_bounds(ctx, lo, hi) if self._yielding.any() else (lo, hi)
@@ -281,6 +311,9 @@ class FilterCore:
         if self._anchor_a0 is not None:
             L = L.replace(a_min=np.minimum(L.a_min, self._anchor_a0), a_max=np.maximum(L.a_max, self._anchor_a0))
         lo_c, hi_c = viable_bounds_unchecked(state.q + drift, state.v, ctx.a_prev, L, ctx.dt, ctx.c)
+        lo_c, hi_c = self._overrun_bounds(
+            ctx, lo_c, hi_c, self._recovering | self._yielding, state.q + drift, count=False
+        )
         ok = lo <= hi
         free = None
         if ok.any():
@@ -376,6 +409,59 @@ class FilterCore:
         (`RECOVERY_TORQUE_SHARE` of its torque limit)."""
         L = self.limits
         return RECOVERY_TORQUE_SHARE * np.minimum(L.tau_max, -L.tau_min) / np.diag(ctx.M)
+
+    def _overrides(self, ctx: StepContext, lo, hi, q=None):
+        """Bounds (lo, hi) taken again within a step (`_jerk_free`, `_reanchored`, at position
+        `q`) with the joints `prepare` sets otherwise set the same way: recovering
+        (`_recovery_bounds`), out of their kernel (`_overrun_bounds`), yielding
+        (`_yield_bounds`)."""
+        rec = self._recovering
+        if rec.any():
+            lo_r, hi_r = self._recovery_bounds(ctx)
+            lo, hi = np.where(rec, lo_r, lo), np.where(rec, hi_r, hi)
+        lo, hi = self._overrun_bounds(ctx, lo, hi, rec | self._yielding, q, count=False)
+        if self._yielding.any():
+            lo, hi = self._yield_bounds(ctx, lo, hi)
+        return lo, hi
+
+    def _overrun_bounds(self, ctx: StepContext, lo, hi, skip, q=None, count: bool = True):
+        """Joints out of their kernel inside their range: moving toward a position limit faster
+        than their acceleration limit can stop them before it (the shortest discrete stop at
+        that deceleration, no jerk limit, `_shortest_stop`, is longer than the room), e.g. after
+        a contact pushed them. The kernel can only pin such a joint to the top of its box, and
+        it overruns the limit by what the stop lacks: the held box struck a station at 1 kHz,
+        the contact pushed a wrist to 0.84 rad/s with 69 mrad to go where 5 rad/s^2 needs 71,
+        and it went 5 mrad past its range, 523 limit-steps in one 20 s episode
+        (docs/results.md, "Out of the kernel inside the range"). Such a joint brakes harder
+        instead, by what the stop lacks (the smallest deceleration whose shortest stop fits
+        the room, `_stopping_rate`; it may reverse the speed within the period, as a command
+        of the kernel may), at most what its motor delivers (`RECOVERY_TORQUE_SHARE`), without
+        the jerk limit; where no stop fits, it stops within the period, not thrown back; never
+        less than the kernel asks. Not while the robot touches the human or a wall: a push
+        there is yielded to, not fought (`_yield_bounds`). `skip`: joints whose bounds are set otherwise (recovering, yielding); `q`: the position the bounds were taken at (default
+        the model's). Counted (`count`: once a step) in ``counts["out_of_kernel"]``."""
+        L, T = self.limits, ctx.dt
+        v = ctx.state.v
+        q = ctx.q_model if q is None else q
+        up = v > 0.0
+        speed = np.abs(v)
+        room = np.where(up, L.q_max - q, q - L.q_min)
+        a_in = np.where(up, -L.a_min, L.a_max)  # the deceleration the limits allow
+        over = ~skip & (speed > 0.0) & (a_in > 0.0)
+        if ctx.state.contact or not over.any():  # touching the human or a wall: yielded to
+            return lo, hi
+        over &= _shortest_stop(speed, a_in, T, ctx.c) > room + OVERRUN_TOL
+        if not over.any():
+            return lo, hi
+        if count:
+            self.counts["out_of_kernel"] += 1
+        top = np.maximum(self._motor_deceleration(ctx), a_in)
+        fits = _shortest_stop(speed, top, T, ctx.c) <= room
+        rate = _stopping_rate(speed, room, T, ctx.c, a_in, top)
+        rate = np.where(fits, rate, np.minimum(rate, speed / T))  # no stop fits: stop, not thrown back
+        brake = np.where(up, -rate, rate)
+        brake = np.where(up, np.minimum(brake, hi), np.maximum(brake, lo))  # never weaker than the kernel
+        return np.where(over, brake, lo), np.where(over, brake, hi)
 
     def _yield_bounds(self, ctx: StepContext, lo, hi):
         """A joint pushed out of its limits in a contact brakes (down to rest, no jerk limit) at
@@ -655,6 +741,7 @@ class FilterCore:
         if step.excursion is not None:
             jf = self.viability.jerk_free_limits
             lo, hi = self._inside_the_period(step.ctx, lo, hi, step.excursion, step.ctx.q_model, jf)
+        lo, hi = self._overrides(step.ctx, lo, hi)
         qp = self._qp(step, raw, step.blocks(lo, hi))
         try:
             z = self._solve(qp)
@@ -688,6 +775,7 @@ class FilterCore:
         seen = getattr(self.dynamics, "excursion", None)  # of the rollout with `out`'s torque
         if seen is not None and step.excursion is not None:
             lo, hi = self._inside_the_period(ctx, lo, hi, self._remember(seen), q_end, self.limits)
+        lo, hi = self._overrides(ctx, lo, hi, q_end)
         if b is not None:
             step = dataclasses.replace(step, ctx=dataclasses.replace(ctx, b=b, drift=drift), lo=lo, hi=hi)
             a = step.Minv @ (out.tau - step.b)
