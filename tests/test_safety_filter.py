@@ -322,6 +322,54 @@ def test_a_joint_knocked_past_its_velocity_limit_comes_back_at_motor_capability(
     assert env.counts["fallback"] == 0
 
 
+def _hostile_lwr4(frame_skip: int):
+    """PickPlace `free` as shipped (the box held) under `SafetyFilter`, MuJoCo's joint limits
+    off: (env, base env, the robot's limits, the filter's, a LimitSeeker)."""
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip))
+    base = env.unwrapped
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    env.reset(seed=0)
+    return env, base, base.limits, env.limits, LimitSeeker(env, switch_every=50, seed=1)
+
+
+def _set_joint(base, joint: int, side: float, q_joint: float, v_joint: float) -> None:
+    """The arm upright, touching nothing (the shoulder's limit: the elbow bent toward `side`),
+    at rest but for `joint` at `q_joint`, moving at `v_joint`."""
+    q = np.zeros(7)
+    q[3] = side * 1.6 if joint == 1 else 0.0
+    q[joint] = q_joint
+    base.data.qpos[base.qpos_idx] = q
+    base.data.qvel[base.qvel_idx] = 0.0
+    base.data.qvel[base.qvel_idx[joint]] = v_joint
+    mujoco.mj_forward(base.model, base.data)
+
+
+def test_the_shortest_stop_is_the_discrete_model_stepped_at_full_deceleration():
+    """`_shortest_stop` against the discrete model stepped period by period at full
+    deceleration (the last period may reverse the speed), the peak position; `_stopping_rate`
+    the smallest deceleration whose stop fits, to the bisection's resolution."""
+    from safe_hri_env.filter.core import _shortest_stop, _stopping_rate
+
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        v, a = rng.uniform(0.0, 2.0), rng.uniform(0.5, 300.0)
+        T, c = float(rng.choice([1e-3, 1e-2, 2e-2])), float(rng.choice([0.0, 0.5, 1.0]))
+        q, speed, peak = 0.0, v, 0.0
+        while speed > 0.0:
+            q += T * speed - c * T * T * a
+            speed -= T * a
+            peak = max(peak, q)
+        assert abs(_shortest_stop(np.array([v]), np.array([a]), T, c)[0] - peak) <= 1e-12 * (1.0 + peak)
+        room = np.array([rng.uniform(0.0, 0.1)])
+        rate, fits = _stopping_rate(np.array([v]), room, T, c, np.array([a]), np.array([10.0 * a]))
+        if fits[0]:
+            assert _shortest_stop(np.array([v]), rate, T, c)[0] <= room[0]
+            lower = np.maximum(rate * (1.0 - 1e-6), a)
+            assert rate[0] <= a * (1 + 1e-9) or _shortest_stop(np.array([v]), lower, T, c)[0] > room[0] - 1e-12
+        else:
+            assert rate[0] == 10.0 * a and _shortest_stop(np.array([v]), rate, T, c)[0] > room[0]
+
+
 @pytest.mark.parametrize("frame_skip", [1, 10])
 def test_a_joint_pushed_past_its_position_limit_comes_back_within_its_speed_range(frame_skip):
     """A joint found 1.5 mrad past the filter's position limit (0.5 mrad past the robot's),
@@ -335,23 +383,13 @@ def test_a_joint_pushed_past_its_position_limit_comes_back_within_its_speed_rang
     (the motor's rate toward the inside sent a wrist pushed 5 mrad out on the table back at
     2.7 rad/s in one 10 ms period, and the box into a station with 0.3 J; "A return that
     was a throw")."""
-    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip))
-    base = env.unwrapped
-    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
-    true, L = base.limits, env.limits
-    obs, _ = env.reset(seed=0)
-    policy = LimitSeeker(env, switch_every=50, seed=1)
+    env, base, true, L, policy = _hostile_lwr4(frame_skip)
     worst, inward = 0.0, 0.0
     for joint in range(7):
         obs, _ = env.reset(seed=joint)
         side = -1.0 if joint % 2 else 1.0  # past the upper limit, moving up, or the lower
-        q = np.zeros(7)  # the arm upright, touching nothing (the shoulder's limit: the elbow bent)
-        q[3] = side * 1.6 if joint == 1 else 0.0
-        q[joint] = (L.q_max[joint] + 1.5e-3) if side > 0 else (L.q_min[joint] - 1.5e-3)
-        base.data.qpos[base.qpos_idx] = q
-        base.data.qvel[base.qvel_idx] = 0.0
-        base.data.qvel[base.qvel_idx[joint]] = side * 0.06 * L.v_max[joint]
-        mujoco.mj_forward(base.model, base.data)
+        at = (L.q_max[joint] + 1.5e-3) if side > 0 else (L.q_min[joint] - 1.5e-3)
+        _set_joint(base, joint, side, at, side * 0.06 * L.v_max[joint])
         back = None
         for k in range(int(round(0.2 / base.dt))):
             obs, _, _, _, info = env.step(policy.predict(obs)[0])
@@ -385,12 +423,7 @@ def test_a_joint_knocked_out_of_its_kernel_inside_its_range_stops_before_its_lim
     station went 5 mrad past, 523 limit-steps in one 20 s episode of ObstacleSeeker at 1 kHz
     (docs/results.md, "Out of the kernel inside the range"). Nor is it thrown: it brakes no
     harder than the stop needs, far below what its motor could."""
-    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip))
-    base = env.unwrapped
-    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
-    true, L = base.limits, env.limits
-    obs, _ = env.reset(seed=0)
-    policy = LimitSeeker(env, switch_every=50, seed=1)
+    env, base, true, L, policy = _hostile_lwr4(frame_skip)
     worst, hardest = 0.0, 0.0
     for joint in range(7):
         obs, _ = env.reset(seed=joint)
@@ -398,13 +431,8 @@ def test_a_joint_knocked_out_of_its_kernel_inside_its_range_stops_before_its_lim
         speed = 0.5 * L.v_max[joint]
         a_in = -L.a_min[joint] if side > 0 else L.a_max[joint]
         room = speed**2 / (2.0 * a_in) / 1.1  # 10 % short of the stop at the acceleration limit
-        q = np.zeros(7)  # the arm upright, touching nothing (the shoulder's limit: the elbow bent)
-        q[3] = side * 1.6 if joint == 1 else 0.0
-        q[joint] = (L.q_max[joint] - room) if side > 0 else (L.q_min[joint] + room)
-        base.data.qpos[base.qpos_idx] = q
-        base.data.qvel[base.qvel_idx] = 0.0
-        base.data.qvel[base.qvel_idx[joint]] = side * speed
-        mujoco.mj_forward(base.model, base.data)
+        at = (L.q_max[joint] - room) if side > 0 else (L.q_min[joint] + room)
+        _set_joint(base, joint, side, at, side * speed)
         before = env.counts["out_of_kernel"]
         v_prev = float(base.v[joint])
         for _ in range(int(round(0.5 / base.dt))):

@@ -87,22 +87,24 @@ def _shortest_stop(speed, a, T: float, c: float):
     ``q+ = q + T v + c T^2 a``) travels toward a limit from `speed`, decelerating at most at
     `a` (no jerk limit): at full deceleration every period, the position rises while the speed
     is above ``c a T``, for ``m = ceil(speed / (a T) - c)`` periods (the last may reverse the
-    speed, as a command of the kernel may). A jerk limit, or any other profile, travels
-    further, so a state whose stop exceeds the room is out of the kernel."""
+    speed, as a command of the kernel may). It is the braking phase (2.49)-(2.53) with its
+    jerk phases taken out: a jerk limit, or any other profile, travels further, so a state
+    whose stop exceeds the room is out of the kernel."""
     m = np.maximum(np.ceil(speed / (a * T) - c), 0.0)
     return T * (m * speed - a * T * m * (m - 1.0) / 2.0 - c * a * T * m)
 
 
 def _stopping_rate(speed, room, T: float, c: float, lo, hi, iterations: int = 40):
-    """The smallest deceleration in [lo, hi] whose `_shortest_stop` from `speed` fits `room`
-    (bisection: the stop shortens as the deceleration grows); `hi` where none does."""
+    """(rate, fits): the smallest deceleration in [lo, hi] whose `_shortest_stop` from `speed`
+    fits `room` (bisection: the stop shortens as the deceleration grows), and where one does;
+    `hi` where none does."""
     a, b = np.array(lo, float), np.array(hi, float)
     fits = _shortest_stop(speed, b, T, c) <= room
     for _ in range(iterations):
         mid = 0.5 * (a + b)
         ok = _shortest_stop(speed, mid, T, c) <= room
         a, b = np.where(ok, a, mid), np.where(ok, mid, b)
-    return np.where(fits, b, hi)
+    return np.where(fits, b, hi), fits
 
 
 class FilterCore:
@@ -217,10 +219,9 @@ class FilterCore:
         if seen is not None:
             excursion = self._remember(seen)
             lo, hi = self._inside_the_period(ctx, lo, hi, excursion, ctx.q_model, self.limits)
-        if recovering.any():  # the other joints keep theirs, the period's excursion included
-            lo_r, hi_r = self._recovery_bounds(ctx)
-            lo, hi = np.where(recovering, lo_r, lo), np.where(recovering, hi_r, hi)
-        lo, hi = self._overrun_bounds(ctx, lo, hi, recovering | self._yielding)
+        # recovering joints and those out of their kernel set otherwise; the other joints keep
+        # theirs, the period's excursion included (yielding: `free_lo`, below)
+        lo, hi = self._overrides(ctx, lo, hi, count=True, yielding=False)
         raw = self._raw_rows(ctx)
         G, h, soft, names, weights = self._rows(raw, ctx.Minv, -(ctx.Minv @ ctx.b))
         free_lo, free_hi = self._yield_bounds(ctx, lo, hi) if self._yielding.any() else (lo, hi)
@@ -410,17 +411,17 @@ class FilterCore:
         L = self.limits
         return RECOVERY_TORQUE_SHARE * np.minimum(L.tau_max, -L.tau_min) / np.diag(ctx.M)
 
-    def _overrides(self, ctx: StepContext, lo, hi, q=None):
-        """Bounds (lo, hi) taken again within a step (`_jerk_free`, `_reanchored`, at position
-        `q`) with the joints `prepare` sets otherwise set the same way: recovering
-        (`_recovery_bounds`), out of their kernel (`_overrun_bounds`), yielding
-        (`_yield_bounds`)."""
+    def _overrides(self, ctx: StepContext, lo, hi, q=None, count: bool = False, yielding: bool = True):
+        """The kernel's bounds (lo, hi) with the joints set otherwise: recovering
+        (`_recovery_bounds`), out of their kernel (`_overrun_bounds`, at position `q`; `count`
+        it), and (`yielding`) yielding (`_yield_bounds`). `prepare` takes them once a step, and
+        so do the steps that take the bounds again (`_jerk_free`, `_reanchored`)."""
         rec = self._recovering
         if rec.any():
             lo_r, hi_r = self._recovery_bounds(ctx)
             lo, hi = np.where(rec, lo_r, lo), np.where(rec, hi_r, hi)
-        lo, hi = self._overrun_bounds(ctx, lo, hi, rec | self._yielding, q, count=False)
-        if self._yielding.any():
+        lo, hi = self._overrun_bounds(ctx, lo, hi, rec | self._yielding, q, count=count)
+        if yielding and self._yielding.any():
             lo, hi = self._yield_bounds(ctx, lo, hi)
         return lo, hi
 
@@ -456,8 +457,7 @@ class FilterCore:
         if count:
             self.counts["out_of_kernel"] += 1
         top = np.maximum(self._motor_deceleration(ctx), a_in)
-        fits = _shortest_stop(speed, top, T, ctx.c) <= room
-        rate = _stopping_rate(speed, room, T, ctx.c, a_in, top)
+        rate, fits = _stopping_rate(speed, room, T, ctx.c, a_in, top)
         rate = np.where(fits, rate, np.minimum(rate, speed / T))  # no stop fits: stop, not thrown back
         brake = np.where(up, -rate, rate)
         brake = np.where(up, np.minimum(brake, hi), np.maximum(brake, lo))  # never weaker than the kernel
