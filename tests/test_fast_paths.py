@@ -233,6 +233,36 @@ def test_the_compiled_braking_capability_is_the_numpy_formula():
     assert seen > 200
 
 
+def test_the_compiled_velocity_kernel_exit_is_the_numpy_bound():
+    """`out_of_velocity_kernel` (compiled, per joint) says what the vectorised velocity bound
+    (2.14)-(2.15) of `viability.velocity_upper_bound` says, toward the limit each joint moves
+    to, on random states at and around the LWR4's speed limits and the boundary itself (the
+    least outward command of the jerk box exactly at the bound, plus or minus 1e-6 of the
+    tolerance), at 1, 10 and 20 ms; and nothing leaves an infinite speed limit."""
+    from safe_hri_env.constraints.braking import out_of_velocity_kernel
+    from safe_hri_env.constraints.viability import velocity_upper_bound
+    from safe_hri_env.robot.limits import LWR4_LIMITS as L
+
+    rng = np.random.default_rng(0)
+    tol, caught, cleared = 0.1, 0, 0
+    for T in (1e-3, 1e-2, 2e-2):
+        for _ in range(400):
+            v = rng.uniform(-1.1, 1.1, 7) * L.v_max
+            a = rng.uniform(-1.0, 1.0, 7) * L.a_max
+            up_bound = velocity_upper_bound(v, L.v_max, L.j_min, T)
+            down_bound = -velocity_upper_bound(-v, -L.v_min, -L.j_max, T)
+            if rng.random() < 0.5:  # on the boundary, just over or just under it
+                a = np.where(v > 0, up_bound - T * L.j_min, down_bound - T * L.j_max)
+                a += np.where(v > 0, 1.0, -1.0) * (tol + rng.choice([-1e-6, 1e-6], 7))
+            want = np.where(v > 0, a + T * L.j_min > up_bound + tol, a + T * L.j_max < down_bound - tol)
+            got = out_of_velocity_kernel(v, a, L.v_min, L.v_max, L.j_min, L.j_max, T, tol)
+            np.testing.assert_array_equal(got, want)
+            caught, cleared = caught + int(got.sum()), cleared + int((~got).sum())
+        inf = np.full(7, np.inf)
+        assert not out_of_velocity_kernel(v, 1e6 * np.sign(v), -inf, inf, L.j_min, L.j_max, T, tol).any()
+    assert caught > 1000 and cleared > 1000, (caught, cleared)
+
+
 def test_the_fused_one_dimensional_kernel_is_that_of_a_limits_record():
     """`bounds_of_limits` (the braking rows' kernels, the limits stacked in the compiled call)
     gives the bounds of `viable_bounds_unchecked` on the same limits as a `JointLimits` record,

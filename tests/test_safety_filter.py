@@ -450,6 +450,53 @@ def test_a_joint_knocked_out_of_its_kernel_inside_its_range_stops_before_its_lim
     assert hardest <= 1.5 * float(np.max(L.a_max)), hardest
 
 
+@pytest.mark.parametrize("frame_skip", [1, 10])
+def test_a_joint_out_of_its_velocity_kernel_stays_within_its_speed_limit(frame_skip):
+    """A joint accelerating out at its acceleration limit, found at its speed limit (as a
+    contact's blow leaves it): its acceleration cannot ramp down in the jerk box before the
+    limit, so it is out of its velocity kernel. Found 0.5 mrad/s inside the limit, it never
+    goes past it; found 1 % past it (less than a knocked joint's 5 %, so it does not recover),
+    it is back at the limit by the end of the first period, never further out, and not thrown
+    in (no further inside than the model's error). In the env as shipped (PickPlace, the box
+    held), MuJoCo's joint limits off, the policy pushing the joint out at full torque, every
+    joint, both ways. The kernel alone pinned the joint inside its limit to the jerk box's top
+    and it kept accelerating out (Reach, ObstacleSeeker at 1 kHz, seed 0: a wrist 47 mrad/s
+    past its limit for 20 ms after a contact step; docs/results.md, "Past a speed limit by a
+    little")."""
+    env, base, _, L, _ = _hostile_lwr4(frame_skip)
+    T, over_inside, slowest, further, inside = base.dt, 0.0, 0, 0.0, 0.0
+    for joint in range(7):
+        for side in (1.0, -1.0):
+            limit = float(L.v_max[joint] if side > 0 else -L.v_min[joint])
+            for excess in (-5e-4, 0.01 * limit):
+                env.reset(seed=joint)
+                push = np.zeros(7)
+                push[joint] = side * env.action_space.high[joint]
+                _set_joint(base, joint, side, 0.0, 0.0)
+                for _ in range(int(round(0.03 / T))):  # accelerating out at a_max (the jerk ramp up)
+                    env.step(push)
+                _set_joint(base, joint, side, float(base.q[joint]), side * (limit + excess))
+                back = None
+                for k in range(int(round(0.1 / T))):
+                    info = env.step(push)[-1]
+                    assert not info["safety"]["recovering"][joint], joint
+                    v = side * float(base.v[joint])
+                    if excess < 0.0:
+                        over_inside = max(over_inside, v - limit)
+                        continue
+                    further = max(further, v - (limit + excess))
+                    if back is None and v <= limit + 1e-6:
+                        back, inside = k + 1, max(inside, limit - v)
+                if excess > 0.0:
+                    assert back is not None, f"joint {joint} still past its speed limit after 0.1 s"
+                    slowest = max(slowest, back)
+    assert env.counts["fallback"] == 0
+    assert over_inside <= 1e-6, over_inside  # the kernel alone: 47 mrad/s at 1 kHz
+    assert slowest <= 1, slowest
+    assert further <= 1e-9, further
+    assert inside <= 0.01 * 0.01 * 1.96, inside
+
+
 def _within_the_period(steps: int, **filter_kwargs) -> dict:
     """Worst excess over the true limits at every physics substep of frame_skip 10
     (MuJoCo's control callback sees each one), model-exact, LimitSeeker; and the worst

@@ -400,6 +400,40 @@ def bounds_of_limits(q, v, a_prev, q_min, q_max, v_min, v_max, a_min, a_max, j_m
     return bounds_kernel(q, v, a_prev, S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7], S[8], S[9], S[10], S[11], dt, c)
 
 
+@njit(cache=True)
+def _velocity_release_bound(v: float, v_max: float, j: float, dt: float) -> float:
+    """(2.14)-(2.15) for one joint, upper side: the largest command whose release at jerk
+    `j` > 0 keeps v <= v_max (`viability.velocity_upper_bound`, scalar)."""
+    room = max(v_max - v, 0.0)
+    n_star = math.sqrt(2.0 * room / (j * dt * dt))
+    best = math.inf
+    for k in (math.floor(n_star), math.ceil(n_star)):
+        n = max(float(k), 1.0)
+        best = min(best, (v_max - v) / (n * dt) + (n - 1.0) * j * dt / 2.0)
+    return best
+
+
+@njit(cache=True)
+def out_of_velocity_kernel(v, a_prev, v_min, v_max, j_min, j_max, dt, tol):
+    """Joints (n,) whose least outward command in the jerk box, ``a_prev + dt j`` toward the
+    inside, is over the velocity bound (2.14)-(2.15) by more than `tol` [rad/s^2]: their
+    acceleration cannot ramp down before the speed limit (or back from past it), so they are
+    out of the velocity kernel. The side is the one the joint moves toward; an infinite
+    speed limit is never left."""
+    n = v.shape[0]
+    out = np.zeros(n, np.bool_)
+    for i in range(n):
+        if v[i] > 0.0 and math.isfinite(v_max[i]):
+            out[i] = (
+                a_prev[i] + dt * j_min[i] > _velocity_release_bound(v[i], v_max[i], max(-j_min[i], 1e-300), dt) + tol
+            )
+        elif v[i] < 0.0 and math.isfinite(v_min[i]):
+            out[i] = (
+                -a_prev[i] - dt * j_max[i] > _velocity_release_bound(-v[i], -v_min[i], max(j_max[i], 1e-300), dt) + tol
+            )
+    return out
+
+
 def stop_position(q: float, v: float, a: float, dt: float, c: float, a_min: float, j_min: float, j_max: float) -> float:
     """Position [rad] where the shortest non-reversing stop after command `a` ends (upper side).
 

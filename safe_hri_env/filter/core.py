@@ -40,6 +40,7 @@ import numpy as np
 import qpsolvers
 
 from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, ConstraintObject
+from safe_hri_env.constraints.braking import out_of_velocity_kernel
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.joint_viability import JointViability
 from safe_hri_env.constraints.viability import viable_bounds_unchecked
@@ -76,6 +77,8 @@ NEAR_MARGIN, NEAR_SPEED = 5e-3, 2.0
 #: of it; the kernel's pin at the top of the box is right for that (the filter's position
 #: margin takes it), harder braking is not
 OVERRUN_TOL = 5e-4
+#: [rad/s] a joint this far past a speed limit is out of its kernel (`_overrun_bounds`)
+OVERSPEED_TOL = 1e-4
 RETURN_FLOOR = 0.5  # a joint past its position limit comes back at least this share of its return speed
 #: after the primary solver, in order, those installed: a dense active-set method (robust on the
 #: relaxed QPs with many slacks), an interior point, a proximal augmented Lagrangian
@@ -176,6 +179,7 @@ class FilterCore:
         self.tau_prev: np.ndarray | None = None  # last total torque applied: the dynamics' anchor
         self.last_qp: QP | None = None  # the last QP solved, for inspection and benchmarks
         self._recovering = np.zeros(limits.n, bool)  # knocked joints, braking at motor capability
+        self._fast = np.zeros(limits.n, bool)  # past a speed limit (`_overrun_bounds`)
         self._yielding = np.zeros(limits.n, bool)  # joints pushed out in a contact: not fought
         self._free_since: float | None = None  # time the robot last stopped touching anything
         self._contact_last = False  # the last step was certified on the contact model
@@ -191,6 +195,7 @@ class FilterCore:
         self.tau_prev = None
         self._recovering = np.zeros(self.limits.n, bool)
         self._yielding = np.zeros(self.limits.n, bool)
+        self._fast = np.zeros(self.limits.n, bool)  # past a speed limit (`_overrun_bounds`)
         self._free_since = None
         self._contact_last = False
         self._excursion_memory = self._memory_before = None
@@ -313,7 +318,7 @@ class FilterCore:
             L = L.replace(a_min=np.minimum(L.a_min, self._anchor_a0), a_max=np.maximum(L.a_max, self._anchor_a0))
         lo_c, hi_c = viable_bounds_unchecked(state.q + drift, state.v, ctx.a_prev, L, ctx.dt, ctx.c)
         lo_c, hi_c = self._overrun_bounds(
-            ctx, lo_c, hi_c, self._recovering | self._yielding, state.q + drift, count=False
+            ctx, lo_c, hi_c, self._recovering | self._yielding, state.q + drift, count=False, jerk=False
         )
         ok = lo <= hi
         free = None
@@ -376,9 +381,11 @@ class FilterCore:
         L = self.limits
         if self._contact_last:
             return np.clip(self.a_prev, L.a_min, L.a_max)
-        if not self._recovering.any():
+        # so is a joint's brought back into its velocity kernel (`_overrun_bounds`)
+        reset = self._recovering | self._fast
+        if not reset.any():
             return self.a_prev
-        return np.where(self._recovering, np.clip(self.a_prev, L.a_min, L.a_max), self.a_prev)
+        return np.where(reset, np.clip(self.a_prev, L.a_min, L.a_max), self.a_prev)
 
     def _recovery_joints(self, state: SafetyState) -> np.ndarray:
         """Joints knocked past a velocity limit (by more than `RECOVERY_FRACTION` of it), or past
@@ -411,21 +418,24 @@ class FilterCore:
         L = self.limits
         return RECOVERY_TORQUE_SHARE * np.minimum(L.tau_max, -L.tau_min) / np.diag(ctx.M)
 
-    def _overrides(self, ctx: StepContext, lo, hi, q=None, count: bool = False, yielding: bool = True):
+    def _overrides(
+        self, ctx: StepContext, lo, hi, q=None, count: bool = False, yielding: bool = True, jerk: bool = True
+    ):
         """The kernel's bounds (lo, hi) with the joints set otherwise: recovering
         (`_recovery_bounds`), out of their kernel (`_overrun_bounds`, at position `q`; `count`
-        it), and (`yielding`) yielding (`_yield_bounds`). `prepare` takes them once a step, and
-        so do the steps that take the bounds again (`_jerk_free`, `_reanchored`)."""
+        it; `jerk`: (lo, hi) hold the jerk box), and (`yielding`) yielding (`_yield_bounds`).
+        `prepare` takes them once a step, and so do the steps that take the bounds again
+        (`_jerk_free`, `_reanchored`)."""
         rec = self._recovering
         if rec.any():
             lo_r, hi_r = self._recovery_bounds(ctx)
             lo, hi = np.where(rec, lo_r, lo), np.where(rec, hi_r, hi)
-        lo, hi = self._overrun_bounds(ctx, lo, hi, rec | self._yielding, q, count=count)
+        lo, hi = self._overrun_bounds(ctx, lo, hi, rec | self._yielding, q, count=count, jerk=jerk)
         if yielding and self._yielding.any():
             lo, hi = self._yield_bounds(ctx, lo, hi)
         return lo, hi
 
-    def _overrun_bounds(self, ctx: StepContext, lo, hi, skip, q=None, count: bool = True):
+    def _overrun_bounds(self, ctx: StepContext, lo, hi, skip, q=None, count: bool = True, jerk: bool = True):
         """Joints out of their kernel inside their range: moving toward a position limit faster
         than their acceleration limit can stop them before it (the shortest discrete stop at
         that deceleration, no jerk limit, `_shortest_stop`, is longer than the room), e.g. after
@@ -439,8 +449,22 @@ class FilterCore:
         of the kernel may), at most what its motor delivers (`RECOVERY_TORQUE_SHARE`), without
         the jerk limit; where no stop fits, it stops within the period, not thrown back; never
         less than the kernel asks. Not while the robot touches the human or a wall: a push
-        there is yielded to, not fought (`_yield_bounds`). `skip`: joints whose bounds are set otherwise (recovering, yielding); `q`: the position the bounds were taken at (default
-        the model's). Counted (`count`: once a step) in ``counts["out_of_kernel"]``."""
+        there is yielded to, not fought (`_yield_bounds`).
+
+        The same for the velocity kernel, where (lo, hi) hold the jerk box (`jerk`): a joint
+        whose least outward command in the jerk box is over the velocity bound (2.14)-(2.15)
+        (its acceleration cannot ramp down before the speed limit, nor back from past it) is
+        given no more acceleration out, and where past its limit, what brings it back by the
+        period's end, at most its motor's rate, never less than the kernel asks. After a
+        contact step the previous acceleration is clipped to the box's edge (`_a_prev_for`),
+        which is outward where the contact threw the joint out: the kernel pinned a wrist just
+        inside its speed limit to the jerk box's top, and it accelerated out for 20 ms, 47
+        mrad/s past its limit (Reach, ObstacleSeeker at 1 kHz; docs/results.md, "Past a speed
+        limit by a little").
+
+        `skip`: joints whose bounds are set otherwise (recovering, yielding); `q`: the position
+        the bounds were taken at (default the model's). Counted (`count`: once a step, the
+        bounds `prepare` takes) in ``counts["out_of_kernel"]``."""
         L, T = self.limits, ctx.dt
         v = ctx.state.v
         q = ctx.q_model if q is None else q
@@ -449,19 +473,40 @@ class FilterCore:
         room = np.where(up, L.q_max - q, q - L.q_min)
         a_in = np.where(up, -L.a_min, L.a_max)  # the deceleration the limits allow
         over = ~skip & (speed > 0.0) & (a_in > 0.0)
+        if count:
+            self._fast = np.zeros(L.n, bool)
         if ctx.state.contact or not over.any():  # touching the human or a wall: yielded to
             return lo, hi
+        # out of the velocity kernel: the least outward command the jerk box allows is over
+        # the velocity bound (2.14)-(2.15), so its ramp down overshoots the speed limit
+        if jerk:
+            out = out_of_velocity_kernel(v, ctx.a_prev, L.v_min, L.v_max, L.j_min, L.j_max, T, OVERSPEED_TOL / T)
+            fast = ~skip & out
+        else:
+            fast = np.zeros(L.n, bool)
         over &= _shortest_stop(speed, a_in, T, ctx.c) > room + OVERRUN_TOL
-        if not over.any():
+        if count:
+            self._fast = fast
+        if not (over.any() or fast.any()):
             return lo, hi
         if count:
             self.counts["out_of_kernel"] += 1
         top = np.maximum(self._motor_deceleration(ctx), a_in)
-        rate, fits = _stopping_rate(speed, room, T, ctx.c, a_in, top)
-        rate = np.where(fits, rate, np.minimum(rate, speed / T))  # no stop fits: stop, not thrown back
-        brake = np.where(up, -rate, rate)
-        brake = np.where(up, np.minimum(brake, hi), np.maximum(brake, lo))  # never weaker than the kernel
-        return np.where(over, brake, lo), np.where(over, brake, hi)
+        if fast.any():
+            # no more acceleration out, back at the limit by the period's end where past it,
+            # at most at the motor's rate, without the jerk box (from the outward edge it can
+            # only ramp the acceleration over); never weaker than the kernel
+            past = np.where(up, v - L.v_max, L.v_min - v)
+            rate = np.minimum(np.maximum(past / T, 0.0), top)
+            brake = np.where(up, np.minimum(-rate, hi), np.maximum(rate, lo))
+            lo, hi = np.where(fast, brake, lo), np.where(fast, brake, hi)
+        if over.any():
+            rate, fits = _stopping_rate(speed, room, T, ctx.c, a_in, top)
+            rate = np.where(fits, rate, np.minimum(rate, speed / T))  # no stop fits: stop, not thrown back
+            brake = np.where(up, -rate, rate)
+            brake = np.where(up, np.minimum(brake, hi), np.maximum(brake, lo))  # never weaker than the kernel
+            lo, hi = np.where(over, brake, lo), np.where(over, brake, hi)
+        return lo, hi
 
     def _yield_bounds(self, ctx: StepContext, lo, hi):
         """A joint pushed out of its limits in a contact brakes (down to rest, no jerk limit) at
@@ -741,7 +786,7 @@ class FilterCore:
         if step.excursion is not None:
             jf = self.viability.jerk_free_limits
             lo, hi = self._inside_the_period(step.ctx, lo, hi, step.excursion, step.ctx.q_model, jf)
-        lo, hi = self._overrides(step.ctx, lo, hi)
+        lo, hi = self._overrides(step.ctx, lo, hi, jerk=False)
         qp = self._qp(step, raw, step.blocks(lo, hi))
         try:
             z = self._solve(qp)
