@@ -248,13 +248,14 @@ def test_the_compiled_velocity_kernel_exit_is_the_numpy_bound():
     for T in (1e-3, 1e-2, 2e-2):
         for _ in range(400):
             v = rng.uniform(-1.1, 1.1, 7) * L.v_max
+            v[rng.random(7) < 0.05] = 0.0  # at rest: neither side
             a = rng.uniform(-1.0, 1.0, 7) * L.a_max
             up_bound = velocity_upper_bound(v, L.v_max, L.j_min, T)
             down_bound = -velocity_upper_bound(-v, -L.v_min, -L.j_max, T)
             if rng.random() < 0.5:  # on the boundary, just over or just under it
                 a = np.where(v > 0, up_bound - T * L.j_min, down_bound - T * L.j_max)
                 a += np.where(v > 0, 1.0, -1.0) * (tol + rng.choice([-1e-6, 1e-6], 7))
-            want = np.where(v > 0, a + T * L.j_min > up_bound + tol, a + T * L.j_max < down_bound - tol)
+            want = np.where(v > 0, a + T * L.j_min > up_bound + tol, (v < 0) & (a + T * L.j_max < down_bound - tol))
             got = out_of_velocity_kernel(v, a, L.v_min, L.v_max, L.j_min, L.j_max, T, tol)
             np.testing.assert_array_equal(got, want)
             caught, cleared = caught + int(got.sum()), cleared + int((~got).sum())

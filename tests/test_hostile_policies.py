@@ -255,6 +255,7 @@ def test_the_box_over_a_stations_edge_meets_it_within_the_law_at_1khz():
             1,
             marks=pytest.mark.xfail(
                 strict=True,
+                raises=AssertionError,
                 reason="32.7 mJ at a station since joints out of their velocity kernel are braked: the closest "
                 "pair jumps along the box's edge over the station's edge to a point whose normal is diagonal, "
                 "while the hazards there carry the faces' normals (docs/results.md, 'Past a speed limit by a little')",
@@ -271,10 +272,11 @@ def test_the_obstacle_seeker_meets_the_table_and_the_stations_near_the_law_at_10
     22 mrad and 1.2 rad/s past the limits (in `scripts/attack.py`'s run, 0.22 J: a wrist pushed
     out on the table was thrown back and swung the box into a station; docs/results.md, "A
     touch inside the period"). Not yet within the law on every seed: over seeds 0-5 the
-    largest onset is 9.3 / 32.7 / 9.5 / 9.7 / 181 / 12.1 mJ (the law: 10; seed 4: the box
-    pressed on the table at 467 N let go inside a period, the wrist whipped at 201 rad/s^2 and
-    swung the box into a station), and the joints are not kept inside at every step, as what
-    a blow does within the period is not undone (up to 13.6 mrad and 1.2 rad/s). Before
+    largest onset is 9.3 / 32.7 / 15.2 / 9.7 / 9.5 / 12.1 mJ (the law: 10; on one version of
+    this tree seed 4 met a station with 181 mJ: the box pressed on the table at 467 N let go
+    inside a period, the wrist whipped at 201 rad/s^2 and swung the box into it), and the
+    joints are not kept inside at every step, as what a blow does within the period is not
+    undone (up to 15.8 mrad and 1.4 rad/s). Before
     joints out of their velocity kernel were braked: 9.7-20 mJ, 8.8 mrad, 1.9 rad/s; before
     those out of their position kernel were: up to 44 mJ (seed 1) and 31 mrad (seed 4;
     docs/results.md, "Out of the kernel inside the range", "Past a speed limit by a
@@ -283,8 +285,8 @@ def test_the_obstacle_seeker_meets_the_table_and_the_stations_near_the_law_at_10
 
     wq, wv, ke, n = _seek_obstacles(True, 10, 3000, kinds=("table", "station"), seed=seed)
     assert n > 20, n
-    # measured 9.3 and 9.5 mJ on seeds 0 and 2 (10.3 and 9.9 before joints out of their
+    assert wq <= 0.02 and wv <= 2.5, (wq, wv)  # measured up to 15.8 mrad, 1.4 rad/s on seeds 0-2
+    # measured 9.3 and 15.2 mJ on seeds 0 and 2 (10.3 and 9.9 before joints out of their
     # velocity kernel were braked); seed 1 20.0 mJ before, 32.7 now (xfail, above); 44 mJ on
     # seed 1 before joints out of their position kernel were braked
     assert ke <= 2.2 * OBSTACLE_E_SAFE, ke
-    assert wq <= 0.02 and wv <= 2.5, (wq, wv)  # measured up to 8.2 mrad, 1.9 rad/s

@@ -457,14 +457,17 @@ def test_a_joint_out_of_its_velocity_kernel_stays_within_its_speed_limit(frame_s
     limit, so it is out of its velocity kernel. Found 0.5 mrad/s inside the limit, it never
     goes past it; found 1 % past it (less than a knocked joint's 5 %, so it does not recover),
     it is back at the limit by the end of the first period, never further out, and not thrown
-    in (no further inside than the model's error). In the env as shipped (PickPlace, the box
+    in: for 50 ms after, the policy still pushing out, it stays within one jerk step's speed
+    (T^2 j_max) and the model's error of its limit. In the env as shipped (PickPlace, the box
     held), MuJoCo's joint limits off, the policy pushing the joint out at full torque, every
     joint, both ways. The kernel alone pinned the joint inside its limit to the jerk box's top
     and it kept accelerating out (Reach, ObstacleSeeker at 1 kHz, seed 0: a wrist 47 mrad/s
     past its limit for 20 ms after a contact step; docs/results.md, "Past a speed limit by a
-    little")."""
+    little"); with the acceleration that brought it back clipped to the box only, it then
+    braked on at 5 rad/s^2 for 20 ms, 47 mrad/s inside."""
     env, base, _, L, _ = _hostile_lwr4(frame_skip)
     T, over_inside, slowest, further, inside = base.dt, 0.0, 0, 0.0, 0.0
+    before = env.counts["out_of_velocity_kernel"]
     for joint in range(7):
         for side in (1.0, -1.0):
             limit = float(L.v_max[joint] if side > 0 else -L.v_min[joint])
@@ -476,7 +479,7 @@ def test_a_joint_out_of_its_velocity_kernel_stays_within_its_speed_limit(frame_s
                 for _ in range(int(round(0.03 / T))):  # accelerating out at a_max (the jerk ramp up)
                     env.step(push)
                 _set_joint(base, joint, side, float(base.q[joint]), side * (limit + excess))
-                back = None
+                back, step_speed = None, T * T * float(L.j_max[joint])
                 for k in range(int(round(0.1 / T))):
                     info = env.step(push)[-1]
                     assert not info["safety"]["recovering"][joint], joint
@@ -486,15 +489,18 @@ def test_a_joint_out_of_its_velocity_kernel_stays_within_its_speed_limit(frame_s
                         continue
                     further = max(further, v - (limit + excess))
                     if back is None and v <= limit + 1e-6:
-                        back, inside = k + 1, max(inside, limit - v)
+                        back = k + 1
+                    if back is not None and k + 1 <= back + round(0.05 / T):
+                        inside = max(inside, (limit - v - 0.01 * excess) / step_speed)
                 if excess > 0.0:
                     assert back is not None, f"joint {joint} still past its speed limit after 0.1 s"
                     slowest = max(slowest, back)
+    assert env.counts["out_of_velocity_kernel"] > before
     assert env.counts["fallback"] == 0
     assert over_inside <= 1e-6, over_inside  # the kernel alone: 47 mrad/s at 1 kHz
     assert slowest <= 1, slowest
     assert further <= 1e-9, further
-    assert inside <= 0.01 * 0.01 * 1.96, inside
+    assert inside <= 1.0, inside  # in jerk steps' speed, past the model's error
 
 
 def _within_the_period(steps: int, **filter_kwargs) -> dict:

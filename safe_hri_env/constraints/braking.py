@@ -405,7 +405,7 @@ def _velocity_release_bound(v: float, v_max: float, j: float, dt: float) -> floa
     """(2.14)-(2.15) for one joint, upper side: the largest command whose release at jerk
     `j` > 0 keeps v <= v_max (`viability.velocity_upper_bound`, scalar)."""
     room = max(v_max - v, 0.0)
-    n_star = math.sqrt(2.0 * room / (j * dt * dt))
+    n_star = min(math.sqrt(2.0 * room / (j * dt * dt)), 1e15)  # (a jerk limit near 0: no overflow)
     best = math.inf
     for k in (math.floor(n_star), math.ceil(n_star)):
         n = max(float(k), 1.0)

@@ -77,7 +77,8 @@ NEAR_MARGIN, NEAR_SPEED = 5e-3, 2.0
 #: of it; the kernel's pin at the top of the box is right for that (the filter's position
 #: margin takes it), harder braking is not
 OVERRUN_TOL = 5e-4
-#: [rad/s] a joint this far past a speed limit is out of its kernel (`_overrun_bounds`)
+#: [rad/s] a joint whose least outward command in the jerk box would carry it this much past its
+#: speed limit in one period, over the velocity bound, is out of its velocity kernel (`_overrun_bounds`)
 OVERSPEED_TOL = 1e-4
 RETURN_FLOOR = 0.5  # a joint past its position limit comes back at least this share of its return speed
 #: after the primary solver, in order, those installed: a dense active-set method (robust on the
@@ -173,13 +174,14 @@ class FilterCore:
             "contact_rejected": 0,
             "contact_checked": 0,
             "out_of_kernel": 0,
+            "out_of_velocity_kernel": 0,
         }
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
         self.a_prev = np.zeros(limits.n)
         self.tau_prev: np.ndarray | None = None  # last total torque applied: the dynamics' anchor
         self.last_qp: QP | None = None  # the last QP solved, for inspection and benchmarks
         self._recovering = np.zeros(limits.n, bool)  # knocked joints, braking at motor capability
-        self._fast = np.zeros(limits.n, bool)  # past a speed limit (`_overrun_bounds`)
+        self._fast = np.zeros(limits.n, bool)  # out of the velocity kernel last step (`_overrun_bounds`)
         self._yielding = np.zeros(limits.n, bool)  # joints pushed out in a contact: not fought
         self._free_since: float | None = None  # time the robot last stopped touching anything
         self._contact_last = False  # the last step was certified on the contact model
@@ -195,7 +197,7 @@ class FilterCore:
         self.tau_prev = None
         self._recovering = np.zeros(self.limits.n, bool)
         self._yielding = np.zeros(self.limits.n, bool)
-        self._fast = np.zeros(self.limits.n, bool)  # past a speed limit (`_overrun_bounds`)
+        self._fast = np.zeros(self.limits.n, bool)  # out of the velocity kernel last step (`_overrun_bounds`)
         self._free_since = None
         self._contact_last = False
         self._excursion_memory = self._memory_before = None
@@ -377,15 +379,21 @@ class FilterCore:
         the jerk to come, so it is clipped back into the box (a joint still braking keeps
         braking: from rest instead, an arm pressing the box on a station at 100 Hz drifted
         0.18 rad past a range, 0.04 rad clipped); so is every joint's after a step on the
-        contact model (the contact set that acceleration, not the command)."""
+        contact model (the contact set that acceleration, not the command). A joint brought
+        back into its velocity kernel last step (`_overrun_bounds`, its acceleration set without
+        the jerk box) is clipped to where one jerk step reaches zero acceleration: clipped to
+        the acceleration box only, a joint sent back from 1 % past its limit at 1 kHz went on
+        braking at 5 rad/s^2 for 20 ms, 47 mrad/s inside its limit."""
         L = self.limits
+        a = self.a_prev
         if self._contact_last:
-            return np.clip(self.a_prev, L.a_min, L.a_max)
-        # so is a joint's brought back into its velocity kernel (`_overrun_bounds`)
-        reset = self._recovering | self._fast
-        if not reset.any():
-            return self.a_prev
-        return np.where(reset, np.clip(self.a_prev, L.a_min, L.a_max), self.a_prev)
+            a = np.clip(a, L.a_min, L.a_max)
+        elif self._recovering.any():
+            a = np.where(self._recovering, np.clip(a, L.a_min, L.a_max), a)
+        if self._fast.any():
+            T = self.dt
+            a = np.where(self._fast, np.clip(a, -T * L.j_max, -T * L.j_min), a)
+        return a
 
     def _recovery_joints(self, state: SafetyState) -> np.ndarray:
         """Joints knocked past a velocity limit (by more than `RECOVERY_FRACTION` of it), or past
@@ -455,7 +463,8 @@ class FilterCore:
         whose least outward command in the jerk box is over the velocity bound (2.14)-(2.15)
         (its acceleration cannot ramp down before the speed limit, nor back from past it) is
         given no more acceleration out, and where past its limit, what brings it back by the
-        period's end, at most its motor's rate, never less than the kernel asks. After a
+        period's end (as the kernel's velocity bound asks), at most at its motor's rate; its
+        previous acceleration is then clipped for the next jerk box (`_a_prev_for`). After a
         contact step the previous acceleration is clipped to the box's edge (`_a_prev_for`),
         which is outward where the contact threw the joint out: the kernel pinned a wrist just
         inside its speed limit to the jerk box's top, and it accelerated out for 20 ms, 47
@@ -464,7 +473,8 @@ class FilterCore:
 
         `skip`: joints whose bounds are set otherwise (recovering, yielding); `q`: the position
         the bounds were taken at (default the model's). Counted (`count`: once a step, the
-        bounds `prepare` takes) in ``counts["out_of_kernel"]``."""
+        bounds `prepare` takes) in ``counts["out_of_kernel"]`` (position) and
+        ``counts["out_of_velocity_kernel"]``."""
         L, T = self.limits, ctx.dt
         v = ctx.state.v
         q = ctx.q_model if q is None else q
@@ -490,15 +500,17 @@ class FilterCore:
         if not (over.any() or fast.any()):
             return lo, hi
         if count:
-            self.counts["out_of_kernel"] += 1
+            self.counts["out_of_kernel"] += bool(over.any())
+            self.counts["out_of_velocity_kernel"] += bool(fast.any())
         top = np.maximum(self._motor_deceleration(ctx), a_in)
         if fast.any():
             # no more acceleration out, back at the limit by the period's end where past it,
-            # at most at the motor's rate, without the jerk box (from the outward edge it can
-            # only ramp the acceleration over); never weaker than the kernel
+            # without the jerk box (from the outward edge it can only ramp the acceleration
+            # over): as the kernel's velocity bound asks, at least, but at most the motor's rate
+            # (past the limit that bound is the whole way back in one period)
             past = np.where(up, v - L.v_max, L.v_min - v)
-            rate = np.minimum(np.maximum(past / T, 0.0), top)
-            brake = np.where(up, np.minimum(-rate, hi), np.maximum(rate, lo))
+            rate = np.maximum(past / T, 0.0)
+            brake = np.where(up, np.maximum(np.minimum(-rate, hi), -top), np.minimum(np.maximum(rate, lo), top))
             lo, hi = np.where(fast, brake, lo), np.where(fast, brake, hi)
         if over.any():
             rate, fits = _stopping_rate(speed, room, T, ctx.c, a_in, top)
