@@ -136,9 +136,9 @@ def test_the_default_filter_lets_the_obstacle_seeker_touch_the_human_only_within
     onsets, worst_q, yielded = _seek_the_human(True, frame_skip, steps, seed)
     assert onsets, "the policy never touched the human: the test would prove nothing"
     # at 100 Hz on seed 0 the person still pushes joints out, so the braking of pushed joints
-    # is exercised there; at 1 kHz, since the contact model and the viability-aware law, no
-    # joint is pushed out any more in these runs, nor at 100 Hz on seed 2 since joints out of
-    # their velocity kernel are braked (measured), and the ISO and position checks carry those
+    # is exercised there (asserted); at 1 kHz, since the contact model and the viability-aware
+    # law, no joint is pushed out any more in these runs, and the ISO and position checks
+    # carry them (on one version of the velocity-kernel rule, seed 2 at 100 Hz pushed none out)
     assert yielded or (frame_skip, seed) != (10, 0), "no joint was ever pushed out: the braking went untested"
     # pressing on the human still throws joints out (not 0: docs/results.md; at frame_skip 10
     # through contacts inside the period, up to 6 rad measured), but a joint pushed out brakes:
@@ -247,23 +247,7 @@ def test_the_box_over_a_stations_edge_meets_it_within_the_law_at_1khz():
     assert ke <= OBSTACLE_E_SAFE, ke  # measured 9.0 mJ; 28 mJ with the corners alone
 
 
-@pytest.mark.parametrize(
-    "seed",
-    [
-        0,
-        pytest.param(
-            1,
-            marks=pytest.mark.xfail(
-                strict=True,
-                raises=AssertionError,
-                reason="32.7 mJ at a station since joints out of their velocity kernel are braked: the closest "
-                "pair jumps along the box's edge over the station's edge to a point whose normal is diagonal, "
-                "while the hazards there carry the faces' normals (docs/results.md, 'Past a speed limit by a little')",
-            ),
-        ),
-        2,
-    ],
-)
+@pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_obstacle_seeker_meets_the_table_and_the_stations_near_the_law_at_100hz(seed):
     """The same at the RL rate (frame_skip 10), where a touch may begin inside the 10 ms period
     and its blow is then in no model the filter held: the chosen torque's period is simulated
@@ -272,21 +256,20 @@ def test_the_obstacle_seeker_meets_the_table_and_the_stations_near_the_law_at_10
     22 mrad and 1.2 rad/s past the limits (in `scripts/attack.py`'s run, 0.22 J: a wrist pushed
     out on the table was thrown back and swung the box into a station; docs/results.md, "A
     touch inside the period"). Not yet within the law on every seed: over seeds 0-5 the
-    largest onset is 9.3 / 32.7 / 15.2 / 9.7 / 9.5 / 12.1 mJ (the law: 10; on one version of
-    this tree seed 4 met a station with 181 mJ: the box pressed on the table at 467 N let go
-    inside a period, the wrist whipped at 201 rad/s^2 and swung the box into it), and the
-    joints are not kept inside at every step, as what a blow does within the period is not
-    undone (up to 15.8 mrad and 1.4 rad/s). Before
-    joints out of their velocity kernel were braked: 9.7-20 mJ, 8.8 mrad, 1.9 rad/s; before
-    those out of their position kernel were: up to 44 mJ (seed 1) and 31 mrad (seed 4;
-    docs/results.md, "Out of the kernel inside the range", "Past a speed limit by a
+    largest onset is 10.3 / 10.5 / 9.9 / 11.9 / 15.0 / 9.7 mJ (the law: 10), and the joints
+    are not kept inside at every step, as what a blow does within the period is not undone
+    (up to 8.2 mrad and 1.9 rad/s). Before joints out of their velocity kernel were braked:
+    9.7-20 mJ (seed 1: 20.0), 8.8 mrad, 1.9 rad/s; with that rule on while the robot touched
+    something, seed 1 met a station with 32.7 mJ and seed 4 with 181 mJ (a box pressed on the
+    table at 467 N let go inside a period); before joints out of their position kernel were
+    braked: up to 44 mJ (seed 1) and 31 mrad (seed 4; docs/results.md, "Out of the kernel
+    inside the range", "Past a speed limit by a
     little")."""
     from safe_hri_env.constraints.obstacle_limit import OBSTACLE_E_SAFE
 
     wq, wv, ke, n = _seek_obstacles(True, 10, 3000, kinds=("table", "station"), seed=seed)
     assert n > 20, n
-    assert wq <= 0.02 and wv <= 2.5, (wq, wv)  # measured up to 15.8 mrad, 1.4 rad/s on seeds 0-2
-    # measured 9.3 and 15.2 mJ on seeds 0 and 2 (10.3 and 9.9 before joints out of their
-    # velocity kernel were braked); seed 1 20.0 mJ before, 32.7 now (xfail, above); 44 mJ on
-    # seed 1 before joints out of their position kernel were braked
+    assert wq <= 0.02 and wv <= 2.5, (wq, wv)  # measured up to 8.2 mrad, 1.9 rad/s on seeds 0-2
+    # measured 10.3, 10.5, 9.9 mJ (seed 1: 20.0 before joints out of their velocity kernel
+    # were braked; 44 mJ before those out of their position kernel were)
     assert ke <= 2.2 * OBSTACLE_E_SAFE, ke

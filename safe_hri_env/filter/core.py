@@ -469,7 +469,10 @@ class FilterCore:
         which is outward where the contact threw the joint out: the kernel pinned a wrist just
         inside its speed limit to the jerk box's top, and it accelerated out for 20 ms, 47
         mrad/s past its limit (Reach, ObstacleSeeker at 1 kHz; docs/results.md, "Past a speed
-        limit by a little").
+        limit by a little"). Not while the robot touches anything: like the recovery, braking
+        hard into a contact presses harder on it (with the rule on there, the thesis
+        controller's run of `human_random` at 100 Hz, seed 2, took a whipped wrist back while
+        touching the table, and 1.3 s later overran the energy law by 25 mJ).
 
         `skip`: joints whose bounds are set otherwise (recovering, yielding); `q`: the position
         the bounds were taken at (default the model's). Counted (`count`: once a step, the
@@ -489,7 +492,7 @@ class FilterCore:
             return lo, hi
         # out of the velocity kernel: the least outward command the jerk box allows is over
         # the velocity bound (2.14)-(2.15), so its ramp down overshoots the speed limit
-        if jerk:
+        if jerk and not ctx.state.touching:  # in contact, as the recovery, held off (`_recovery_joints`)
             out = out_of_velocity_kernel(v, ctx.a_prev, L.v_min, L.v_max, L.j_min, L.j_max, T, OVERSPEED_TOL / T)
             fast = ~skip & out
         else:
