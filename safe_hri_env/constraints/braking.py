@@ -310,6 +310,19 @@ def _position_upper_bound(
 
 
 @njit(cache=True)
+def _velocity_bound(room_v: float, jn: float, inv_jn: float, dt: float) -> float:
+    """(2.14)-(2.15), one side: the largest command whose release at jerk `jn` > 0
+    (`inv_jn` = 1 / jn) keeps the speed within `room_v` of its limit, min over n >= 1 of
+    ``room_v / (n dt) + (n - 1) jn dt / 2``; convex in n, so at floor(n*) or the next
+    (`viability.velocity_upper_bound`, vectorised)."""
+    n_star = math.sqrt(max(room_v, 0.0) * (2.0 / dt / dt) * inv_jn)
+    m = max(math.floor(min(n_star, 1e15)), 1.0)  # (a jerk limit near 0: no overflow)
+    half_jdt = jn * (0.5 * dt)
+    rd = room_v / dt
+    return min(rd / m + (m - 1.0) * half_jdt, rd / (m + 1.0) + m * half_jdt)
+
+
+@njit(cache=True)
 def bounds_kernel(
     q, v, a_prev, q_max, v_max, v_finite, a_min, a_max, j_min, j_max, jn, inv_jn, inv_2an, an_over_jerk, inv_jerk, dt, c
 ):
@@ -331,11 +344,7 @@ def bounds_kernel(
         hi = min(a_max[k], ak + dt * j_max[k])  # (2.11c), (2.11d)
         box_lo = max(a_min[k], ak + dt * j_min[k])
         if v_finite[k]:  # (2.14), (2.18)
-            room_v = v_max[k] - vk
-            m = max(math.floor(math.sqrt(max(room_v, 0.0) * (2.0 / dt / dt) * inv_jn[k])), 1.0)
-            half_jdt = jn[k] * (0.5 * dt)
-            rd = room_v / dt
-            hi = min(hi, rd / m + (m - 1.0) * half_jdt, rd / (m + 1.0) + m * half_jdt)
+            hi = min(hi, _velocity_bound(v_max[k] - vk, jn[k], inv_jn[k], dt))
         room = q_max[k] - qk
         x = max(hi, 0.0)
         v_peak = max(vk, 0.0) + x * (dt + 0.5 * x * inv_jn[k])
@@ -401,19 +410,6 @@ def bounds_of_limits(q, v, a_prev, q_min, q_max, v_min, v_max, a_min, a_max, j_m
 
 
 @njit(cache=True)
-def _velocity_release_bound(v: float, v_max: float, j: float, dt: float) -> float:
-    """(2.14)-(2.15) for one joint, upper side: the largest command whose release at jerk
-    `j` > 0 keeps v <= v_max (`viability.velocity_upper_bound`, scalar)."""
-    room = max(v_max - v, 0.0)
-    n_star = min(math.sqrt(2.0 * room / (j * dt * dt)), 1e15)  # (a jerk limit near 0: no overflow)
-    best = math.inf
-    for k in (math.floor(n_star), math.ceil(n_star)):
-        n = max(float(k), 1.0)
-        best = min(best, (v_max - v) / (n * dt) + (n - 1.0) * j * dt / 2.0)
-    return best
-
-
-@njit(cache=True)
 def out_of_velocity_kernel(v, a_prev, v_min, v_max, j_min, j_max, dt, tol):
     """Joints (n,) whose least outward command in the jerk box, ``a_prev + dt j`` toward the
     inside, is over the velocity bound (2.14)-(2.15) by more than `tol` [rad/s^2]: their
@@ -424,13 +420,11 @@ def out_of_velocity_kernel(v, a_prev, v_min, v_max, j_min, j_max, dt, tol):
     out = np.zeros(n, np.bool_)
     for i in range(n):
         if v[i] > 0.0 and math.isfinite(v_max[i]):
-            out[i] = (
-                a_prev[i] + dt * j_min[i] > _velocity_release_bound(v[i], v_max[i], max(-j_min[i], 1e-300), dt) + tol
-            )
+            j = max(-j_min[i], 1e-300)
+            out[i] = a_prev[i] - dt * j > _velocity_bound(v_max[i] - v[i], j, 1.0 / j, dt) + tol
         elif v[i] < 0.0 and math.isfinite(v_min[i]):
-            out[i] = (
-                -a_prev[i] - dt * j_max[i] > _velocity_release_bound(-v[i], -v_min[i], max(j_max[i], 1e-300), dt) + tol
-            )
+            j = max(j_max[i], 1e-300)
+            out[i] = -a_prev[i] - dt * j > _velocity_bound(v[i] - v_min[i], j, 1.0 / j, dt) + tol
     return out
 
 

@@ -486,20 +486,24 @@ class FilterCore:
         room = np.where(up, L.q_max - q, q - L.q_min)
         a_in = np.where(up, -L.a_min, L.a_max)  # the deceleration the limits allow
         over = ~skip & (speed > 0.0) & (a_in > 0.0)
-        if count:
-            self._fast = np.zeros(L.n, bool)
         if ctx.state.contact or not over.any():  # touching the human or a wall: yielded to
+            if count:
+                self._fast = np.zeros(L.n, bool)
             return lo, hi
         # out of the velocity kernel: the least outward command the jerk box allows is over
-        # the velocity bound (2.14)-(2.15), so its ramp down overshoots the speed limit
-        if jerk and not ctx.state.touching:  # in contact, as the recovery, held off (`_recovery_joints`)
-            out = out_of_velocity_kernel(v, ctx.a_prev, L.v_min, L.v_max, L.j_min, L.j_max, T, OVERSPEED_TOL / T)
-            fast = ~skip & out
-        else:
+        # the velocity bound (2.14)-(2.15), so its ramp down overshoots the speed limit; in
+        # contact held off, as the recovery is (`_recovery_joints`)
+        if not jerk or ctx.state.touching:
             fast = np.zeros(L.n, bool)
-        over &= _shortest_stop(speed, a_in, T, ctx.c) > room + OVERRUN_TOL
+        elif count:
+            fast = ~skip & out_of_velocity_kernel(
+                v, ctx.a_prev, L.v_min, L.v_max, L.j_min, L.j_max, T, OVERSPEED_TOL / T
+            )
+        else:  # prepare's, for the same speeds, previous command and skipped joints this step
+            fast = self._fast
         if count:
             self._fast = fast
+        over &= _shortest_stop(speed, a_in, T, ctx.c) > room + OVERRUN_TOL
         if not (over.any() or fast.any()):
             return lo, hi
         if count:
