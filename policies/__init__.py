@@ -1,6 +1,6 @@
 """Policies: turn observations into raw joint torques (no safety logic)."""
 
-from policies.bang_bang import BangBang
+from policies.bang_bang import BangBang, ViableBangBang
 from policies.base import Policy, split_obs
 from policies.cartesian_tracking import CartesianTracking
 from policies.joint_pd import JointPD
@@ -16,5 +16,6 @@ __all__ = [
     "ObstacleSeeker",
     "Policy",
     "RandomTorque",
+    "ViableBangBang",
     "split_obs",
 ]

@@ -10,6 +10,8 @@ import numpy as np
 
 from policies.base import Policy
 from safe_hri_env.wrappers.normalized_torque import to_torque
+from safe_hri_env.wrappers.safety_filter import find_safety_filter
+from safe_hri_env.wrappers.viable_actions import viable_action
 
 
 def load_run_config(path) -> dict:
@@ -32,6 +34,10 @@ class SB3Policy(Policy):
         algo: "ppo" or "sac"; default: from the run's config.json, else tried in turn.
         action_half_range: torques [N m] the model's +-1 maps to; default: from the run's
             config.json ("derived"), else the torque box.
+
+    A model trained on viable actions (``actions: "viable"`` in config.json, `ViableActions`)
+    acts through the env's `SafetyFilter`, whose bounds its [-1, 1] is a point of: on an env
+    without one it is refused (ValueError).
     """
 
     def __init__(self, env, path, algo: str | None = None, action_half_range=None):
@@ -46,6 +52,15 @@ class SB3Policy(Policy):
         algo = algo or config.get("algo")
         if algo == "ppo-lag":  # PPO with a Lagrangian: a PPO model
             algo = "ppo"
+        self.filter = None
+        self.viable_scale = config.get("derived", {}).get("viable_scale")  # None: the filter's default
+        if config.get("actions", "torque") == "viable":
+            self.filter = find_safety_filter(env)
+            if self.filter is None:
+                raise ValueError(
+                    f"{path} was trained on viable actions (a point of the filter's acceleration box): it "
+                    "acts only through a SafetyFilter (evaluate it with the filter on)"
+                )
         low, high = self.action_space.low, self.action_space.high
         self._mid = (low + high) / 2.0
         if action_half_range is None:
@@ -83,6 +98,8 @@ class SB3Policy(Policy):
         action, state = self.model.predict(
             observation, state=state, episode_start=episode_start, deterministic=deterministic
         )
+        if self.filter is not None:
+            return viable_action(self.filter, action, self.viable_scale)[0], state
         return to_torque(action, self._mid, self.action_half_range), state
 
     def act(self, obs: np.ndarray) -> np.ndarray:

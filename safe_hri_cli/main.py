@@ -73,6 +73,7 @@ def _train(args) -> int:
         "action_scale": args.action_scale,
         "checkpoint_every": args.checkpoint_every,
         "max_minutes": args.max_minutes,
+        "actions": args.actions,
     }
     if args.workers is not None:
         overrides["n_envs"] = args.workers
@@ -186,6 +187,13 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="what the agent's [-1, 1] maps to: 'inertia' (default: the same joint "
         "acceleration on every joint) or a fraction of the torque box",
+    )
+    tr.add_argument(
+        "--actions",
+        choices=("torque", "viable"),
+        default=None,
+        help="what the agent's [-1, 1] asks for: torques (default) or a point of the filter's viable "
+        "acceleration box (needs --filter on)",
     )
     tr.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints")
     tr.add_argument("--max-minutes", type=float, default=None, help="stop after this much wall time")

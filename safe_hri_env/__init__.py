@@ -35,6 +35,7 @@ from safe_hri_env.wrappers import (
     SafetyFilter,
     SafetyMetrics,
     ToSafetyGymnasium,
+    ViableActions,
 )
 
 __all__ = [
@@ -73,6 +74,7 @@ __all__ = [
     "TaskPhase",
     "TaskReference",
     "ToSafetyGymnasium",
+    "ViableActions",
     "naive_acceleration_bounds",
     "record_energy_profile",
     "rollout",

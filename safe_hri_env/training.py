@@ -30,8 +30,10 @@ from safe_hri_env.lagrangian import LAGRANGIAN_KEYS
 from safe_hri_env.wrappers.normalized_torque import NormalizedTorque, to_torque
 from safe_hri_env.wrappers.safety_filter import SafetyFilter
 from safe_hri_env.wrappers.safety_metrics import COST_TERMS, HARD_TERMS, SafetyMetrics, flatten_summary
+from safe_hri_env.wrappers.viable_actions import ViableActions
 
 __all__ = [
+    "ACTIONS",
     "ALGOS",
     "DEFAULT_HYPERPARAMS",
     "ENGINES",
@@ -48,6 +50,9 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 ALGOS = ("ppo", "sac", "ppo-lag")
+#: what the agent's [-1, 1] means: joint torques (`torque_half_range`, through `NormalizedTorque`),
+#: or a point of the viable acceleration box the filter allows this period (`ViableActions`)
+ACTIONS = ("torque", "viable")
 #: where a run trains: stable-baselines3 in this process and its subprocesses, or Ray RLlib
 #: (a local Ray instance or a cluster: `safe_hri_env.training_rllib`)
 ENGINES = ("sb3", "rllib")
@@ -109,6 +114,11 @@ class TrainConfig:
     engine: "sb3" or "rllib" (PPO on Ray RLlib, n_envs env runners, `training_rllib`; its
     hyperparams are RLlib's names, `training_rllib.DEFAULT_RLLIB_HYPERPARAMS`; normalize must be
     False). ray_address: the Ray cluster of an rllib run (default: RAY_ADDRESS, else a local one).
+    actions: "torque" (the agent's [-1, 1] scaled to torques by action_scale) or "viable"
+    (`ViableActions`: u asks for the zero action's acceleration plus ACTION_ACCELERATION * u,
+    the acceleration the "inertia" torque scale gives at the start posture, cut joint by joint
+    to the viability bounds of the period, so that nothing the articular bounds would project
+    is ever asked for; needs the filter; action_scale must stay at its default).
     """
 
     algo: str = "ppo"
@@ -128,6 +138,7 @@ class TrainConfig:
     out: str = "runs/reach"
     engine: str = "sb3"
     ray_address: str | None = None
+    actions: str = "torque"
 
     def __post_init__(self):
         if self.algo not in ALGOS:
@@ -147,6 +158,19 @@ class TrainConfig:
         if self.vec_env not in ("subproc", "dummy"):
             raise ValueError(f"vec_env must be 'subproc' or 'dummy', got {self.vec_env!r}")
         _check_action_scale(self.action_scale)
+        if self.actions not in ACTIONS:
+            raise ValueError(f"unknown actions {self.actions!r}; valid: {', '.join(ACTIONS)}")
+        if self.actions == "viable":
+            if self.engine != "sb3":
+                raise ValueError("actions='viable' trains on the sb3 engine (the rllib engine acts on torques)")
+            if not self.filter:
+                raise ValueError(
+                    "actions='viable' maps the agent's actions through the filter's bounds: it needs filter=True"
+                )
+            if self.action_scale != "inertia":
+                raise ValueError(
+                    f"action_scale={self.action_scale!r} scales torque actions; actions='viable' does not use it"
+                )
         if self.max_minutes is not None and not self.max_minutes > 0:
             raise ValueError(f"max_minutes must be > 0, got {self.max_minutes!r}")
         if int(self.timesteps) < 1 or int(self.n_envs) < 1:
@@ -219,16 +243,30 @@ def warn_energy_is_default() -> None:
 
 
 def make_env(
-    env_id: str, env_kwargs: dict | None = None, filter: bool = True, energy: bool = False, action_half_range=None
+    env_id: str,
+    env_kwargs: dict | None = None,
+    filter: bool = True,
+    energy: bool = False,
+    action_half_range=None,
+    actions: str = "torque",
+    viable_scale=None,
 ) -> gym.Env:
-    """One worker's env: the SafeHRI env, the filter (optional), SafetyMetrics, and (given
-    action_half_range [N m]) actions on [-1, 1] through `NormalizedTorque`."""
+    """One worker's env: the SafeHRI env, the filter (optional), SafetyMetrics, and actions on
+    [-1, 1]: through `NormalizedTorque` (given action_half_range [N m]), or with
+    ``actions="viable"`` through `ViableActions(env, scale=viable_scale)` (the filter's viable
+    acceleration box)."""
+    if actions not in ACTIONS:
+        raise ValueError(f"unknown actions {actions!r}; valid: {', '.join(ACTIONS)}")
+    if actions == "viable" and (not filter or action_half_range is not None):
+        raise ValueError("actions='viable' needs filter=True and no action_half_range (it maps to accelerations)")
     env = gym.make(env_id, **(env_kwargs or {}))
     if filter:
         if energy:
             warn_energy_is_default()
         env = SafetyFilter(env)
     env = SafetyMetrics(env)
+    if actions == "viable":
+        return ViableActions(env, scale=viable_scale)
     if action_half_range is not None:
         env = NormalizedTorque(env, action_half_range)
     return env
@@ -336,8 +374,12 @@ def train(config: TrainConfig, progress_bar: bool = True):
     out.mkdir(parents=True, exist_ok=True)
     probe = gym.make(config.env_id, **config.env_kwargs)
     half_range = torque_half_range(probe, config.action_scale)
+    derived: dict[str, Any] = {"algo_kwargs": config.algo_kwargs()}
+    if config.actions == "torque":
+        derived["action_half_range"] = half_range.tolist()
+    else:  # what u = +-1 adds to the rest acceleration (`ViableActions`): as on torques
+        derived["viable_scale"] = ACTION_ACCELERATION
     probe.close()
-    derived = {"action_half_range": half_range.tolist(), "algo_kwargs": config.algo_kwargs()}
     if config.algo == "ppo-lag":
         derived["lagrangian"] = config.lagrangian_kwargs()
     (out / "config.json").write_text(
@@ -357,7 +399,9 @@ def train(config: TrainConfig, progress_bar: bool = True):
             env_kwargs=config.env_kwargs,
             filter=config.filter,
             energy=config.energy,
-            action_half_range=half_range,
+            action_half_range=None if config.actions == "viable" else half_range,
+            actions=config.actions,
+            viable_scale=ACTION_ACCELERATION if config.actions == "viable" else None,
         ),
     )
     extra_callbacks = []

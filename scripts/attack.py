@@ -6,7 +6,8 @@
     python scripts/attack.py --scenarios human_crossing human_random reach
     python scripts/attack.py --torque-consistent on   # a_max lowered to what the torques deliver
 
-Every policy (bang-bang bursts, uniform noise, LimitSeeker, ObstacleSeeker) runs in every
+Every policy (bang-bang bursts, uniform noise, LimitSeeker, ObstacleSeeker, bang-bang bursts
+on the viable acceleration box) runs in every
 scenario of SafeHRI-PickPlace-v0 and in SafeHRI-Reach-v0, at each frame_skip, for `--steps`
 control steps (episodes of 20 s of simulated time at every frame_skip, reset with new seeds).
 Measured in the simulator against the robot's true limits (`env.unwrapped.limits`), with
@@ -31,7 +32,7 @@ import mujoco
 import numpy as np
 
 import safe_hri_env  # noqa: F401
-from policies import BangBang, LimitSeeker, ObstacleSeeker, RandomTorque
+from policies import BangBang, LimitSeeker, ObstacleSeeker, RandomTorque, ViableBangBang
 from safe_hri_env import SafetyFilter
 from safe_hri_env.envs.scenarios import SCENARIOS
 from safe_hri_env.envs.scene import PHYSICS_STEP
@@ -42,6 +43,8 @@ POLICIES = {
     "uniform": lambda env, seed: RandomTorque(env, seed=seed),
     "limit-seeker": lambda env, seed: LimitSeeker(env, switch_every=300, seed=seed),
     "obstacle-seeker": lambda env, seed: ObstacleSeeker(env),
+    # bursts at the edges of the viable acceleration box (`ViableActions`): every joint rides its bounds
+    "viable-bang-bang": lambda env, seed: ViableBangBang(env, seed=seed),
 }
 IMPACT_KINDS = ("human", "wall", "table", "station")
 EPISODE_SECONDS = 20.0  # the registered PickPlace episode at the default frame_skip 10

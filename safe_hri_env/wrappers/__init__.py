@@ -1,4 +1,4 @@
-"""Gymnasium glue: the SafetyFilter, SafetyMetrics and NormalizedTorque wrappers, the adapter
+"""Gymnasium glue: the SafetyFilter, SafetyMetrics, NormalizedTorque and ViableActions wrappers, the adapter
 for other MuJoCo envs, sensor models, the safety-gymnasium step convention."""
 
 from safe_hri_env.wrappers.adapter import MujocoAdapter, MujocoSimulation, Simulation
@@ -7,6 +7,7 @@ from safe_hri_env.wrappers.safety_filter import SafetyFilter, find_safety_filter
 from safe_hri_env.wrappers.safety_gymnasium import FromSafetyGymnasium, ToSafetyGymnasium
 from safe_hri_env.wrappers.safety_metrics import SafetyMetrics
 from safe_hri_env.wrappers.sensors import DistanceNoise
+from safe_hri_env.wrappers.viable_actions import ViableActions
 
 __all__ = [
     "DistanceNoise",
@@ -18,5 +19,6 @@ __all__ = [
     "SafetyMetrics",
     "Simulation",
     "ToSafetyGymnasium",
+    "ViableActions",
     "find_safety_filter",
 ]

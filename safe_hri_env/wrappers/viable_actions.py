@@ -1,0 +1,169 @@
+"""`ViableActions`: an action space whose every point is inside the viability bounds.
+
+An agent acting on joint torques through the `SafetyFilter` has its action projected
+whenever it leaves the viable set, coupling the joints in the QP's metric, so what it
+explores is not what it asked for. Here the agent asks, joint by joint, for an acceleration
+on top of the one the env's own zero action gives (gravity compensation, damping):
+``a = rest + scale u`` for ``u`` in [-1, 1]^n, cut to the viability bounds the filter holds
+this period, ``lo <= a <= hi``. The torque that realises it in the filter's own period model
+(``tau = M a + b``; in contact the simulator's linearised map, `Prepared.accel_map`) goes to
+the filter, which certifies it as any other: the articular bounds hold by construction, so
+it is changed only where the torque box or a constraint row (the human's energy law, the
+obstacles) binds.
+
+Near a limit, or moving fast toward one, the bounds shrink to what still lets the joint
+stop, and every u on that side asks for the edge. The bounds depend on the state, which a
+policy sees through its observation (positions, velocities).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from safe_hri_env.filter.records import Prepared
+from safe_hri_env.wrappers.safety_filter import SafetyFilter
+
+__all__ = [
+    "ViableActions",
+    "default_scale",
+    "rest_acceleration",
+    "viable_acceleration",
+    "viable_action",
+    "viable_torque",
+]
+
+
+def viable_acceleration(u, lo: np.ndarray, hi: np.ndarray, rest: np.ndarray, scale) -> np.ndarray:
+    """The acceleration the point u (clipped to [-1, 1]) asks for: ``rest + scale u``, cut to
+    the box [lo, hi] joint by joint. Where the bounds cross (lo > hi: the state has left the
+    kernel) their midpoint, which the filter then relaxes."""
+    u = np.clip(np.asarray(u, dtype=np.float64), -1.0, 1.0)
+    a = np.minimum(np.maximum(rest + scale * u, lo), hi)
+    return np.where(lo > hi, 0.5 * (lo + hi), a)
+
+
+def viable_torque(step: Prepared, a: np.ndarray) -> np.ndarray:
+    """The total torque [N m] whose period acceleration in `step`'s model is `a`."""
+    if step.accel_map is None:
+        return step.M @ a + step.b
+    A, off = step.accel_map
+    try:
+        return np.linalg.solve(A, a - off)
+    except np.linalg.LinAlgError:  # a singular contact map: its least-squares torque
+        return np.linalg.lstsq(A, a - off, rcond=None)[0]
+
+
+def viable_action(filt: SafetyFilter, u, scale=None) -> tuple[np.ndarray, np.ndarray | None, Prepared | None]:
+    """The filter's action (torque x gear, clipped to its box) for `u` in [-1, 1]^n on the
+    step `filt` prepares next (`viable_acceleration`; scale: `default_scale` if None), with the
+    acceleration asked for and that step. A non-finite `u` is handed on as NaN, for the
+    filter's `on_invalid` to answer (raise, or brake)."""
+    u = np.asarray(u, dtype=np.float64)
+    if not np.isfinite(u).all():
+        return np.full(filt.limits.n, np.nan), None, None
+    step = filt.constraint_rows()  # the filter certifies the same prepared step
+    scale = default_scale(filt) if scale is None else scale
+    a = viable_acceleration(u, step.lo, step.hi, rest_acceleration(filt, step), scale)
+    return filt._to_action(viable_torque(step, a), step.ctx.state), a, step
+
+
+def default_scale(filt: SafetyFilter) -> np.ndarray:
+    """Per joint, half the width of the acceleration limits in force [rad/s^2]: u = +-1 asks
+    for a joint's acceleration limit on top of what it does at rest."""
+    L = filt.limits
+    return 0.5 * (L.a_max - L.a_min)
+
+
+def rest_acceleration(filt: SafetyFilter, step: Prepared) -> np.ndarray:
+    """The period's acceleration under the env's own zero action (its gravity compensation,
+    and whatever damping or friction the model has act alone)."""
+    zero = np.zeros(filt.limits.n)
+    return step.accel(filt._to_torque(zero, step.ctx.state))
+
+
+class ViableActions(gym.ActionWrapper):
+    """Actions on [-1, 1]^n that ask for a point of the viable acceleration box.
+
+    Wraps an env with a `SafetyFilter` in its chain (wrappers that leave the action alone,
+    such as `SafetyMetrics`, may sit between them). Joint by joint, u asks for
+    ``rest + scale u`` [rad/s^2], cut to the viability bounds of this period
+    (`viable_acceleration`): u = 0 is the env's own zero action (gravity compensation,
+    damping), and no point of [-1, 1]^n asks for more than the joint may do now. The inner
+    env receives the torque that realises it in the filter's period model (clipped to the
+    action box), which the filter certifies as usual; ``info["viable_action"]`` gives the
+    acceleration asked for and the bounds it was cut to.
+
+    Args:
+        env: an env with a `SafetyFilter` in its chain.
+        scale: [rad/s^2], scalar or per joint, what u = +-1 adds to the rest acceleration;
+            default `default_scale` (the acceleration limits' half width).
+
+    Raises:
+        ValueError: no `SafetyFilter` in the chain, a wrapper between this and the filter
+            that changes the action space (the torques would be read as something else), or
+            a scale that is not positive and finite per joint.
+    """
+
+    def __init__(self, env: gym.Env, scale=None):
+        super().__init__(env)
+        filt = _filter_below(env)
+        self.filter: SafetyFilter = filt
+        n = filt.limits.n
+        if filt.action_space.shape != (n,):
+            raise ValueError(
+                f"ViableActions maps one acceleration per actuated joint ({n}); the filter's action space is "
+                f"{filt.action_space}"
+            )
+        if scale is None:
+            self.scale = default_scale(filt)
+        else:
+            try:
+                self.scale = np.broadcast_to(np.asarray(scale, dtype=np.float64), (n,)).copy()
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"scale must be a number or {n} numbers [rad/s^2], got {scale!r}") from exc
+            if not (np.isfinite(self.scale).all() and (self.scale > 0).all()):
+                raise ValueError(f"scale must be positive and finite per joint [rad/s^2], got {scale!r}")
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+        self.last_acceleration: np.ndarray | None = None
+        self.last_bounds: tuple[np.ndarray, np.ndarray] | None = None
+
+    def action(self, action):
+        u = np.asarray(action, dtype=np.float64)
+        if u.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {u.shape}")
+        out, a, step = viable_action(self.filter, u, self.scale)
+        self.last_acceleration = a
+        self.last_bounds = None if step is None else (step.lo.copy(), step.hi.copy())
+        return out
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(self.action(action))
+        info = dict(info)
+        if self.last_bounds is not None:
+            lo, hi = self.last_bounds
+            info["viable_action"] = {"acceleration": self.last_acceleration, "lo": lo, "hi": hi}
+        return obs, reward, terminated, truncated, info
+
+
+def _filter_below(env: gym.Env) -> SafetyFilter:
+    """The SafetyFilter under `env`, checking that nothing between changes the actions."""
+    chain: list[Any] = []
+    inner: Any = env
+    while inner is not None and not isinstance(inner, SafetyFilter):
+        chain.append(inner)
+        inner = getattr(inner, "env", None)
+    if inner is None:
+        raise ValueError(
+            "ViableActions needs a SafetyFilter in the env's chain, e.g. ViableActions(SafetyFilter(env)): "
+            "its viability bounds define the action space"
+        )
+    for wrapper in chain:
+        if wrapper.action_space != inner.action_space:
+            raise ValueError(
+                f"ViableActions must wrap the SafetyFilter with nothing between them that changes the action "
+                f"space: {type(wrapper).__name__} does ({inner.action_space} -> {wrapper.action_space})"
+            )
+    return inner
