@@ -6,7 +6,7 @@ import numpy as np
 
 from policies.base import Policy
 from safe_hri_env.wrappers.safety_filter import find_safety_filter
-from safe_hri_env.wrappers.viable_actions import viable_action
+from safe_hri_env.wrappers.viable_actions import check_scale, viable_action
 
 
 class BangBang(Policy):
@@ -60,7 +60,7 @@ class ViableBangBang(BangBang):
         if self.filter is None:
             raise TypeError("ViableBangBang acts through a SafetyFilter: wrap the env in one")
         super().__init__(self.filter, min_burst, max_burst, seed)
-        self.scale = float(scale)
+        self.scale = check_scale(scale, self.filter.limits.n)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return viable_action(self.filter, self._signs(), self.scale)[0]

@@ -10,14 +10,18 @@ import numpy as np
 
 from policies.base import Policy
 from safe_hri_env.wrappers.normalized_torque import to_torque
-from safe_hri_env.wrappers.safety_filter import find_safety_filter
-from safe_hri_env.wrappers.viable_actions import viable_action
+from safe_hri_env.wrappers.safety_filter import find_safety_filter, find_wrapper
+from safe_hri_env.wrappers.viable_actions import ViableActions, viable_action
 
 
 def load_run_config(path) -> dict:
-    """The config.json saved beside a model by ``safe-hri train`` ({} when there is none)."""
-    cfg = Path(path).with_name("config.json")
-    return json.loads(cfg.read_text()) if cfg.exists() else {}
+    """The config.json of the run a model belongs to ({} when there is none): beside the model
+    (``safe-hri train``'s model.zip), or in a folder above it (its checkpoints/)."""
+    for folder in list(Path(path).parents)[:3]:
+        cfg = folder / "config.json"
+        if cfg.exists():
+            return json.loads(cfg.read_text())
+    return {}
 
 
 class SB3Policy(Policy):
@@ -55,11 +59,16 @@ class SB3Policy(Policy):
         self.filter = None
         self.viable_scale = config.get("derived", {}).get("viable_scale")  # None: the filter's default
         if config.get("actions", "torque") == "viable":
+            if find_wrapper(env, ViableActions) is not None:
+                raise ValueError(
+                    f"{path} acts on viable actions and maps them to torques itself: give it the env "
+                    "without ViableActions (or step that env with model.predict directly)"
+                )
             self.filter = find_safety_filter(env)
             if self.filter is None:
                 raise ValueError(
                     f"{path} was trained on viable actions (a point of the filter's acceleration box): it "
-                    "acts only through a SafetyFilter (evaluate it with the filter on)"
+                    "acts only through a SafetyFilter (safe-hri evaluate --filter on)"
                 )
         low, high = self.action_space.low, self.action_space.high
         self._mid = (low + high) / 2.0

@@ -11,10 +11,20 @@ def _evaluate(args) -> int:
     from safe_hri_env.evaluation import ENVS, evaluate, format_table
 
     env_id = ENVS.get(args.env, args.env)
-    if args.policy.endswith(".zip") and args.env is None:
+    filters = ("off", "on") if args.filter == "both" else (args.filter,)
+    if args.policy.endswith(".zip"):
         from policies.sb3 import load_run_config
 
-        env_id = load_run_config(args.policy).get("env_id", ENVS["reach"])
+        saved = load_run_config(args.policy)
+        if args.env is None:
+            env_id = saved.get("env_id", ENVS["reach"])
+        if saved.get("actions") == "viable":  # its actions are a point of the filter's bounds
+            if args.filter == "off":
+                print("a model trained with --actions viable acts through the filter: use --filter on", file=sys.stderr)
+                return 2
+            if args.filter == "both":
+                print("the model acts on viable actions, through the filter: evaluating with the filter on only")
+                filters = ("on",)
     elif args.policy.startswith("rllib:") and args.env is None:
         import json
         from pathlib import Path
@@ -25,7 +35,6 @@ def _evaluate(args) -> int:
                 env_id = json.loads((folder / "config.json").read_text()).get("env_id", ENVS["reach"])
                 break
     env_id = env_id or ENVS["pickplace"]
-    filters = ("off", "on") if args.filter == "both" else (args.filter,)
     results, files = evaluate(
         policy_factory(args.policy),
         env_id,

@@ -39,8 +39,8 @@ def launch(name: str, seed: int, minutes: float, out: Path) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "safe_hri_cli.main", "train", "--algo", "ppo", "--env", "reach"]
     cmd += [*SETTINGS[name], "--timesteps", "100000000", "--max-minutes", str(minutes), "--seed", str(seed)]
     cmd += ["--checkpoint-every", "1000000000", "--out", str(folder), "--no-progress"]
-    log = open(out / f"{name}_seed{seed}.log", "w")
-    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+    with open(out / f"{name}_seed{seed}.log", "w") as log:  # the child keeps its own handle
+        return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
 
 
 def read(folder: Path) -> dict:
@@ -78,10 +78,12 @@ def main() -> int:
     for seed in args.seeds:
         todo = [n for n in args.settings if not (args.reuse and (out / f"{n}_seed{seed}" / "episodes.csv").exists())]
         procs = [launch(n, seed, args.minutes, out) for n in todo]
-        for name, proc in zip(todo, procs, strict=True):
-            if proc.wait() != 0:
+        codes = [proc.wait() for proc in procs]  # all run their budget; then failures are named
+        failed = [n for n, code in zip(todo, codes, strict=True) if code != 0]
+        if failed:
+            for name in failed:
                 print(f"{name} seed {seed} failed: see {out / f'{name}_seed{seed}.log'}", file=sys.stderr)
-                return 1
+            return 1
     runs = {n: [read(out / f"{n}_seed{s}") for s in args.seeds] for n in args.settings}
     edges = np.arange(0.0, args.minutes + 1e-9, args.bin)
     head = "| setting | " + " | ".join(f"success {b:g}–{e:g} min" for b, e in itertools.pairwise(edges)) + " |"

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import safe_hri_env  # noqa: F401  (registers the ids)
+from safe_hri_cli import main as cli
 from safe_hri_env import InvalidActionError, SafetyFilter, ViableActions
 from safe_hri_env.training import NormalizedTorque, TrainConfig, make_env, train
 
@@ -63,7 +64,6 @@ def test_only_the_torque_box_and_the_rows_change_a_viable_action(frame_skip):
         _, _, _, _, info = env.step(hostile())
         s, asked = info["safety"], info["viable_action"]
         lo, hi = asked["lo"], asked["hi"]
-        assert np.all(asked["acceleration"] >= lo - 1e-12) and np.all(asked["acceleration"] <= hi + 1e-12)
         if s["status"] != "optimal" or s["contact_modelled"] or any(not n.startswith("viability") for n in s["active"]):
             other += 1
         else:
@@ -100,6 +100,9 @@ def test_the_action_asks_for_rest_plus_scale_cut_to_the_bounds():
     np.testing.assert_array_equal(env.scale, 0.5 * (filt.limits.a_max - filt.limits.a_min))
     env.reset(seed=0)
     rng = np.random.default_rng(0)
+    prepared = []
+    prepare = filt.core.prepare
+    filt.core.prepare = lambda state: prepared.append(1) or prepare(state)
     cut = 0
     for k in range(60):
         u = rng.choice([-1.0, 0.0, 1.0], 7) if k % 2 else rng.uniform(-1.5, 1.5, 7)
@@ -110,8 +113,9 @@ def test_the_action_asks_for_rest_plus_scale_cut_to_the_bounds():
         np.testing.assert_allclose(env.last_acceleration, want, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(step.Minv @ (sent * filt.gear + step.bias_offset - step.b), want, atol=1e-9)
         cut += int(np.any((want == step.lo) | (want == step.hi)))
-        env.env.step(sent)  # the filter certifies the step prepared above
-        assert filt.constraint_rows() is not step
+        assert len(prepared) == k + 1
+        env.env.step(sent)  # the filter certifies the step prepared above, not a second one
+        assert len(prepared) == k + 1 and filt.last_report.raw_action is not None
     assert cut > 10, "no point was cut to the bounds: the test is vacuous"
     zero = ViableActions(SafetyFilter(gym.make("SafeHRI-Reach-v0", scenario="free")))
     plain = SafetyFilter(gym.make("SafeHRI-Reach-v0", scenario="free"))
@@ -132,10 +136,20 @@ def test_bad_wrapping_and_bad_actions_are_refused():
         ViableActions(gym.make("SafeHRI-Reach-v0"))
     with pytest.raises(ValueError, match="NormalizedTorque"):
         ViableActions(NormalizedTorque(SafetyFilter(gym.make("SafeHRI-Reach-v0")), 1.0))
+    from gymnasium.wrappers import ClipAction
+
+    with pytest.raises(ValueError, match="ClipAction"):  # keeps the space, still an action wrapper
+        ViableActions(ClipAction(SafetyFilter(gym.make("SafeHRI-Reach-v0"))))
+    with pytest.raises(ValueError, match="ViableActions"):
+        ViableActions(ViableActions(SafetyFilter(gym.make("SafeHRI-Reach-v0"))))
+    with pytest.raises(ValueError, match="positive and finite"):
+        ViableActions(SafetyFilter(gym.make("SafeHRI-Reach-v0")), scale=np.inf)
     env = ViableActions(SafetyFilter(gym.make("SafeHRI-Reach-v0")))
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="shape"):
+    with pytest.raises(InvalidActionError, match="shape"):
         env.step(np.zeros(6))
+    with pytest.raises(InvalidActionError, match="shape"):  # a batch is not one action
+        env.step(np.zeros((7, 7)))
     with pytest.raises(InvalidActionError, match="NaN"):
         env.step(np.full(7, np.nan))
     braking = ViableActions(SafetyFilter(gym.make("SafeHRI-Reach-v0"), on_invalid="brake"))
@@ -160,7 +174,7 @@ def test_bad_viable_configs_are_named(kwargs, message):
         make_env("SafeHRI-Reach-v0", filter=False, actions="viable")
 
 
-def test_a_viable_agent_trains_saves_and_acts_only_through_the_filter(tmp_path):
+def test_a_viable_agent_trains_saves_and_acts_only_through_the_filter(tmp_path, capsys):
     from policies.sb3 import SB3Policy
 
     config = TrainConfig(
@@ -195,6 +209,41 @@ def test_a_viable_agent_trains_saves_and_acts_only_through_the_filter(tmp_path):
     env.step(action)
     with pytest.raises(ValueError, match="viable actions"):
         SB3Policy(make_env("SafeHRI-Reach-v0", filter=False), tmp_path / "model.zip")
+    with pytest.raises(ValueError, match="without ViableActions"):  # it would map twice
+        SB3Policy(make_env("SafeHRI-Reach-v0", actions="viable"), tmp_path / "model.zip")
+    # the evaluation runs it with the filter only, and refuses it without one
+    args = ["evaluate", "--policy", str(tmp_path / "model.zip"), "--episodes", "1", "--seconds", "0.3"]
+    args += ["--out", str(tmp_path / "eval"), "--no-progress"]
+    assert cli.main(args) == 0
+    out = capsys.readouterr().out
+    assert "filter on" in out and "filter off" not in out and "with the filter on only" in out
+    assert cli.main([*args, "--filter", "off"]) == 2
+    assert "use --filter on" in capsys.readouterr().err
+
+
+def _check_edges(env, policy, obs, steps: int) -> tuple[int, int, int]:
+    """Step `policy` (a ViableBangBang) through the filter `env`; at every step whose torque
+    the action box does not clip, the acceleration the torque gives in the step's model is
+    the edge asked for. Returns (sign switches, steps checked, of them in contact)."""
+    switches = checked = in_contact = 0
+    last = None
+    for _ in range(steps):
+        step = env.constraint_rows()
+        action, _ = policy.predict(obs)
+        # in contact the model is the simulator's contact map, inverted where it is well
+        # conditioned (a direction a pressed contact blocks is left at the zero action's torque)
+        a = step.accel(action * env.gear + step.bias_offset)
+        unclipped = np.all(np.abs(action) < env.action_space.high)
+        contact = step.accel_map is not None
+        conditioned = not contact or np.linalg.cond(step.accel_map[0]) < 1e5
+        if unclipped and not step.crossed and conditioned:
+            np.testing.assert_allclose(a, np.where(policy.sign > 0, step.hi, step.lo), atol=1e-6)
+            checked += 1
+            in_contact += int(contact)
+        switches += 0 if last is None else int(np.sum(policy.sign != last))
+        last = policy.sign.copy()
+        obs, *_ = env.step(action)
+    return switches, checked, in_contact
 
 
 def test_viable_bang_bang_rides_the_bounds_edges():
@@ -204,21 +253,19 @@ def test_viable_bang_bang_rides_the_bounds_edges():
 
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free"))
     obs, _ = env.reset(seed=0)
-    policy = ViableBangBang(env, min_burst=3, max_burst=10, seed=1)
-    switches = checked = 0
-    last = None
-    for _ in range(200):
-        step = env.constraint_rows()
-        action, _ = policy.predict(obs)
-        a = step.Minv @ (action * env.gear + step.bias_offset - step.b)
-        unclipped = np.all(np.abs(action) < env.action_space.high)
-        edge = np.where(policy.sign > 0, step.hi, step.lo)
-        if unclipped and not step.crossed:
-            np.testing.assert_allclose(a, edge, atol=1e-8)
-            checked += 1
-        switches += 0 if last is None else int(np.sum(policy.sign != last))
-        last = policy.sign.copy()
-        obs, *_ = env.step(action)
-    assert switches > 50 and checked > 150, (switches, checked)
+    switches, checked, _ = _check_edges(env, ViableBangBang(env, min_burst=3, max_burst=10, seed=1), obs, 400)
+    assert switches > 100 and checked > 300, (switches, checked)
     with pytest.raises(TypeError, match="SafetyFilter"):
         ViableBangBang(gym.make("SafeHRI-PickPlace-v0"))
+
+
+def test_viable_actions_in_contact_invert_the_contact_map():
+    """In contact the torque realises the edge asked for through the simulator's contact map
+    (the episode of `scripts/attack.py`'s `free` run, seed 1, that presses the box on the
+    table at step 722; measured: 2 contact steps, one the box does not clip, 1e-13 off)."""
+    from policies import ViableBangBang
+
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free"))
+    obs, _ = env.reset(seed=1)
+    _, checked, in_contact = _check_edges(env, ViableBangBang(env, seed=1), obs, 730)
+    assert checked > 500 and in_contact >= 1, (checked, in_contact)

@@ -23,11 +23,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.filter.records import Prepared
 from safe_hri_env.wrappers.safety_filter import SafetyFilter
 
 __all__ = [
+    "CONTACT_RCOND",
     "ViableActions",
+    "check_scale",
     "default_scale",
     "rest_acceleration",
     "viable_acceleration",
@@ -45,36 +48,63 @@ def viable_acceleration(u, lo: np.ndarray, hi: np.ndarray, rest: np.ndarray, sca
     return np.where(lo > hi, 0.5 * (lo + hi), a)
 
 
-def viable_torque(step: Prepared, a: np.ndarray) -> np.ndarray:
-    """The total torque [N m] whose period acceleration in `step`'s model is `a`."""
+#: relative singular values below which the contact map's directions are left alone (`viable_torque`)
+CONTACT_RCOND = 1e-6
+
+
+def viable_torque(step: Prepared, a: np.ndarray, tau_ref: np.ndarray) -> np.ndarray:
+    """The total torque [N m] whose period acceleration in `step`'s model is `a`: on the free
+    model ``M a + b``; in contact (`Prepared.accel_map`, ``a = A tau + off``) the reference
+    torque `tau_ref` plus the least-squares change that moves its acceleration to `a`, with
+    the directions a pressed contact blocks (singular values under CONTACT_RCOND of the
+    largest) left at the reference instead of asking for unbounded torque there."""
     if step.accel_map is None:
         return step.M @ a + step.b
     A, off = step.accel_map
-    try:
-        return np.linalg.solve(A, a - off)
-    except np.linalg.LinAlgError:  # a singular contact map: its least-squares torque
-        return np.linalg.lstsq(A, a - off, rcond=None)[0]
+    change = np.linalg.lstsq(A, a - (A @ tau_ref + off), rcond=CONTACT_RCOND)[0]
+    return tau_ref + change
 
 
 def viable_action(filt: SafetyFilter, u, scale=None) -> tuple[np.ndarray, np.ndarray | None, Prepared | None]:
     """The filter's action (torque x gear, clipped to its box) for `u` in [-1, 1]^n on the
     step `filt` prepares next (`viable_acceleration`; scale: `default_scale` if None), with the
-    acceleration asked for and that step. A non-finite `u` is handed on as NaN, for the
-    filter's `on_invalid` to answer (raise, or brake)."""
+    acceleration asked for and that step. A `u` of the wrong shape raises InvalidActionError;
+    a non-finite one too, or with the filter's ``on_invalid="brake"`` is handed on as NaN for
+    the filter to brake."""
+    n = filt.limits.n
     u = np.asarray(u, dtype=np.float64)
+    if u.shape != (n,):
+        raise InvalidActionError(f"a viable action has shape ({n},), got {u.shape}")
     if not np.isfinite(u).all():
-        return np.full(filt.limits.n, np.nan), None, None
+        if filt.on_invalid == "raise":
+            raise InvalidActionError(f"viable action holds NaN or inf: {u}")
+        return np.full(n, np.nan), None, None  # the filter brakes and reports "fallback"
     step = filt.constraint_rows()  # the filter certifies the same prepared step
-    scale = default_scale(filt) if scale is None else scale
-    a = viable_acceleration(u, step.lo, step.hi, rest_acceleration(filt, step), scale)
-    return filt._to_action(viable_torque(step, a), step.ctx.state), a, step
+    scale = default_scale(filt) if scale is None else check_scale(scale, n)
+    rest_tau = filt._to_torque(np.zeros(n), step.ctx.state)  # the env's zero action
+    a = viable_acceleration(u, step.lo, step.hi, step.accel(rest_tau), scale)
+    return filt._to_action(viable_torque(step, a, rest_tau), step.ctx.state), a, step
 
 
 def default_scale(filt: SafetyFilter) -> np.ndarray:
     """Per joint, half the width of the acceleration limits in force [rad/s^2]: u = +-1 asks
     for a joint's acceleration limit on top of what it does at rest."""
     L = filt.limits
-    return 0.5 * (L.a_max - L.a_min)
+    return check_scale(0.5 * (L.a_max - L.a_min), L.n, "the acceleration limits' half width")
+
+
+def check_scale(scale, n: int, what: str = "scale") -> np.ndarray:
+    """`scale` as n positive finite values [rad/s^2]; ValueError naming it otherwise."""
+    try:
+        out = np.broadcast_to(np.asarray(scale, dtype=np.float64), (n,)).copy()
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what} must be a number or {n} numbers [rad/s^2], got {scale!r}") from exc
+    if not (np.isfinite(out).all() and (out > 0).all()):
+        raise ValueError(
+            f"{what} must be positive and finite per joint [rad/s^2], got {scale!r}"
+            + (" (give ViableActions a scale)" if what != "scale" else "")
+        )
+    return out
 
 
 def rest_acceleration(filt: SafetyFilter, step: Prepared) -> np.ndarray:
@@ -117,23 +147,15 @@ class ViableActions(gym.ActionWrapper):
                 f"ViableActions maps one acceleration per actuated joint ({n}); the filter's action space is "
                 f"{filt.action_space}"
             )
-        if scale is None:
-            self.scale = default_scale(filt)
-        else:
-            try:
-                self.scale = np.broadcast_to(np.asarray(scale, dtype=np.float64), (n,)).copy()
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"scale must be a number or {n} numbers [rad/s^2], got {scale!r}") from exc
-            if not (np.isfinite(self.scale).all() and (self.scale > 0).all()):
-                raise ValueError(f"scale must be positive and finite per joint [rad/s^2], got {scale!r}")
+        self.scale = default_scale(filt) if scale is None else check_scale(scale, n)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         self.last_acceleration: np.ndarray | None = None
         self.last_bounds: tuple[np.ndarray, np.ndarray] | None = None
 
     def action(self, action):
         u = np.asarray(action, dtype=np.float64)
-        if u.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {u.shape}")
+        if u.shape != self.action_space.shape and self.filter.on_invalid == "brake":
+            return np.full(self.filter.limits.n, np.nan)  # the filter brakes and reports "fallback"
         out, a, step = viable_action(self.filter, u, self.scale)
         self.last_acceleration = a
         self.last_bounds = None if step is None else (step.lo.copy(), step.hi.copy())
@@ -144,12 +166,15 @@ class ViableActions(gym.ActionWrapper):
         info = dict(info)
         if self.last_bounds is not None:
             lo, hi = self.last_bounds
-            info["viable_action"] = {"acceleration": self.last_acceleration, "lo": lo, "hi": hi}
+            a = self.last_acceleration
+            # per joint: the request rest + scale u lay beyond a bound and was cut to it
+            cut = (a <= lo) | (a >= hi)
+            info["viable_action"] = {"acceleration": a, "lo": lo, "hi": hi, "cut": cut}
         return obs, reward, terminated, truncated, info
 
 
 def _filter_below(env: gym.Env) -> SafetyFilter:
-    """The SafetyFilter under `env`, checking that nothing between changes the actions."""
+    """The SafetyFilter under `env`, with no action wrapper between them."""
     chain: list[Any] = []
     inner: Any = env
     while inner is not None and not isinstance(inner, SafetyFilter):
@@ -161,9 +186,10 @@ def _filter_below(env: gym.Env) -> SafetyFilter:
             "its viability bounds define the action space"
         )
     for wrapper in chain:
-        if wrapper.action_space != inner.action_space:
+        if isinstance(wrapper, (gym.ActionWrapper, ViableActions)) or wrapper.action_space != inner.action_space:
             raise ValueError(
-                f"ViableActions must wrap the SafetyFilter with nothing between them that changes the action "
-                f"space: {type(wrapper).__name__} does ({inner.action_space} -> {wrapper.action_space})"
+                f"ViableActions must wrap the SafetyFilter with no action wrapper between them: "
+                f"{type(wrapper).__name__} would change the torques it sends ({inner.action_space} -> "
+                f"{wrapper.action_space})"
             )
     return inner
