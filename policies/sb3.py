@@ -24,11 +24,24 @@ def load_run_config(path) -> dict:
     return {}
 
 
+def _statistics_of(path: Path) -> Path | None:
+    """The VecNormalize statistics saved with a model: vecnormalize.pkl beside a run's
+    model.zip, or beside a checkpoint <prefix>_<N>_steps.zip its
+    <prefix>_vecnormalize_<N>_steps.pkl (SB3's CheckpointCallback); None if there are none."""
+    candidates = [path.with_name("vecnormalize.pkl")]
+    stem = path.stem
+    if stem.endswith("_steps") and "_" in stem.removesuffix("_steps"):
+        prefix, steps = stem.removesuffix("_steps").rsplit("_", 1)
+        candidates.insert(0, path.with_name(f"{prefix}_vecnormalize_{steps}_steps.pkl"))
+    return next((c for c in candidates if c.exists()), None)
+
+
 class SB3Policy(Policy):
     """Act with a PPO or SAC model saved by ``safe-hri train`` (or any SB3 model on [-1, 1]).
 
-    Observations are normalised with the run's vecnormalize.pkl when it lies beside the
-    model. The model acts on [-1, 1] (training used `NormalizedTorque`); this policy maps its
+    Observations are normalised with the run's statistics when they lie beside the model
+    (vecnormalize.pkl, or a checkpoint's own); a model of a run that normalised its
+    observations (config.json) without them is refused. The model acts on [-1, 1] (training used `NormalizedTorque`); this policy maps its
     actions to the env's torque box the same way, so it is used on the plain (or filtered)
     env like the scripted policies.
 
@@ -90,13 +103,18 @@ class SB3Policy(Policy):
         shape = self.model.action_space.shape
         if shape != self.action_space.shape:
             raise ValueError(f"model acts on shape {shape}, the env on {self.action_space.shape}")
-        stats = path.with_name("vecnormalize.pkl")
+        stats = _statistics_of(path)
         self.obs_normalizer = None
-        if stats.exists():  # the observation statistics of training (VecNormalize)
+        if stats is not None:  # the observation statistics of training (VecNormalize)
             import pickle
 
             with open(stats, "rb") as fh:
                 self.obs_normalizer = pickle.load(fh)
+        elif config.get("normalize", False):
+            raise ValueError(
+                f"{path} was trained on normalised observations and no statistics lie beside it "
+                "(vecnormalize.pkl, or a checkpoint's <prefix>_vecnormalize_<N>_steps.pkl): its actions would be wrong"
+            )
         obs_shape = self.model.observation_space.shape
         if obs_shape != env.observation_space.shape:
             raise ValueError(f"model observes shape {obs_shape}, the env gives {env.observation_space.shape}")

@@ -152,3 +152,27 @@ def test_normalized_torque_rebuilds_from_its_spec():
     env = NormalizedTorque(gym.make("SafeHRI-Reach-v0"), 5.0)
     clone = gym.make(env.spec)
     assert isinstance(clone, NormalizedTorque) and np.all(clone.half_range == 5.0)
+
+
+def test_a_checkpoint_acts_with_its_own_observation_statistics(ppo_run, tmp_path):
+    """A checkpoint of a run is loaded with the statistics saved beside it (not raw
+    observations); without them the model is refused rather than fed unnormalised ones."""
+    import pickle
+    import shutil
+
+    from policies.sb3 import SB3Policy
+
+    out, _ = ppo_run
+    ckpt = sorted((out / "checkpoints").glob("ppo_*_steps.zip"))[0]
+    env = make_env("SafeHRI-Reach-v0", filter=True)
+    policy = SB3Policy(env, ckpt)
+    saved = ckpt.with_name(ckpt.name.replace("ppo_", "ppo_vecnormalize_").replace(".zip", ".pkl"))
+    with open(saved, "rb") as fh:
+        want = pickle.load(fh)
+    np.testing.assert_array_equal(policy.obs_normalizer.obs_rms.mean, want.obs_rms.mean)
+    lone = tmp_path / "checkpoints" / ckpt.name  # the run's config.json one folder up, no statistics
+    lone.parent.mkdir()
+    shutil.copy(ckpt, lone)
+    shutil.copy(out / "config.json", tmp_path / "config.json")
+    with pytest.raises(ValueError, match="normalised observations"):
+        SB3Policy(env, lone)
