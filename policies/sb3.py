@@ -11,7 +11,7 @@ import numpy as np
 from policies.base import Policy
 from safe_hri_env.wrappers.normalized_torque import to_torque
 from safe_hri_env.wrappers.safety_filter import find_safety_filter, find_wrapper
-from safe_hri_env.wrappers.viable_actions import ViableActions, viable_action
+from safe_hri_env.wrappers.viable_actions import ViableActions, check_scale, default_scale, viable_action
 
 
 def load_run_config(path) -> dict:
@@ -70,7 +70,7 @@ class SB3Policy(Policy):
         if algo == "ppo-lag":  # PPO with a Lagrangian: a PPO model
             algo = "ppo"
         self.filter = None
-        self.viable_scale = config.get("derived", {}).get("viable_scale")  # None: the filter's default
+        self.viable_scale = None
         if config.get("actions", "torque") == "viable":
             if find_wrapper(env, ViableActions) is not None:
                 raise ValueError(
@@ -83,6 +83,10 @@ class SB3Policy(Policy):
                     f"{path} was trained on viable actions (a point of the filter's acceleration box): it "
                     "acts only through a SafetyFilter (safe-hri evaluate --filter on)"
                 )
+            scale = config.get("derived", {}).get("viable_scale")  # none saved: the filter's default
+            self.viable_scale = (
+                default_scale(self.filter) if scale is None else check_scale(scale, self.filter.limits.n)
+            )
         low, high = self.action_space.low, self.action_space.high
         self._mid = (low + high) / 2.0
         if action_half_range is None:

@@ -156,6 +156,9 @@ def test_bad_wrapping_and_bad_actions_are_refused():
     braking.reset(seed=0)
     _, _, _, _, info = braking.step(np.full(7, np.inf))
     assert info["safety"]["status"] == "fallback" and "viable_action" not in info
+    braking.step(np.zeros(7))
+    _, _, _, _, info = braking.step(np.zeros(6))  # no stale request from the step before
+    assert info["safety"]["status"] == "fallback" and "viable_action" not in info
 
 
 @pytest.mark.parametrize(

@@ -32,7 +32,6 @@ __all__ = [
     "ViableActions",
     "check_scale",
     "default_scale",
-    "rest_acceleration",
     "viable_acceleration",
     "viable_action",
     "viable_torque",
@@ -67,7 +66,8 @@ def viable_torque(step: Prepared, a: np.ndarray, tau_ref: np.ndarray) -> np.ndar
 
 def viable_action(filt: SafetyFilter, u, scale=None) -> tuple[np.ndarray, np.ndarray | None, Prepared | None]:
     """The filter's action (torque x gear, clipped to its box) for `u` in [-1, 1]^n on the
-    step `filt` prepares next (`viable_acceleration`; scale: `default_scale` if None), with the
+    step `filt` prepares next (`viable_acceleration`; scale: n values as `check_scale` returns
+    them, checked once by the caller, or `default_scale` if None), with the
     acceleration asked for and that step. A `u` of the wrong shape raises InvalidActionError;
     a non-finite one too, or with the filter's ``on_invalid="brake"`` is handed on as NaN for
     the filter to brake."""
@@ -80,7 +80,7 @@ def viable_action(filt: SafetyFilter, u, scale=None) -> tuple[np.ndarray, np.nda
             raise InvalidActionError(f"viable action holds NaN or inf: {u}")
         return np.full(n, np.nan), None, None  # the filter brakes and reports "fallback"
     step = filt.constraint_rows()  # the filter certifies the same prepared step
-    scale = default_scale(filt) if scale is None else check_scale(scale, n)
+    scale = default_scale(filt) if scale is None else scale
     rest_tau = filt._to_torque(np.zeros(n), step.ctx.state)  # the env's zero action
     a = viable_acceleration(u, step.lo, step.hi, step.accel(rest_tau), scale)
     return filt._to_action(viable_torque(step, a, rest_tau), step.ctx.state), a, step
@@ -105,13 +105,6 @@ def check_scale(scale, n: int, what: str = "scale") -> np.ndarray:
             + (" (give ViableActions a scale)" if what != "scale" else "")
         )
     return out
-
-
-def rest_acceleration(filt: SafetyFilter, step: Prepared) -> np.ndarray:
-    """The period's acceleration under the env's own zero action (its gravity compensation,
-    and whatever damping or friction the model has act alone)."""
-    zero = np.zeros(filt.limits.n)
-    return step.accel(filt._to_torque(zero, step.ctx.state))
 
 
 class ViableActions(gym.ActionWrapper):
@@ -155,6 +148,7 @@ class ViableActions(gym.ActionWrapper):
     def action(self, action):
         u = np.asarray(action, dtype=np.float64)
         if u.shape != self.action_space.shape and self.filter.on_invalid == "brake":
+            self.last_acceleration = self.last_bounds = None
             return np.full(self.filter.limits.n, np.nan)  # the filter brakes and reports "fallback"
         out, a, step = viable_action(self.filter, u, self.scale)
         self.last_acceleration = a
