@@ -15,10 +15,10 @@ MuJoCo's own joint-limit constraint disabled by default (`mjDSBL_LIMIT`: the fil
 keeps the joints inside; `--joint-limits on` keeps it). A step past a limit is human-caused
 when it happens during a contact with the human, within 0.2 s after one, or continues an
 excursion that began so (`SafetyMetrics`' rule);
-every other one is robot-caused (a crash into the table, a station or the wall is the
+every other one is robot-caused (a crash into the table, a station, the wall or the free box is the
 robot's). Printed: steps past the position / velocity / torque limits (robot-caused,
 human-caused), the worst robot-caused excess, relaxed and fallback steps, the kinetic energy
-toward the obstacle at each contact onset (human, wall, table, station: the larger of the
+toward the obstacle at each contact onset (human, wall, table, station, the box lying free: the larger of the
 step before and the step of contact), and throughput.
 """
 
@@ -46,7 +46,7 @@ POLICIES = {
     # bursts at the edges of the viable acceleration box (`ViableActions`): every joint rides its bounds
     "viable-bang-bang": lambda env, seed: ViableBangBang(env, seed=seed),
 }
-IMPACT_KINDS = ("human", "wall", "table", "station")
+IMPACT_KINDS = ("human", "wall", "table", "station", "object")
 EPISODE_SECONDS = 20.0  # the registered PickPlace episode at the default frame_skip 10
 ENVS = [("SafeHRI-PickPlace-v0", s) for s in SCENARIOS] + [("SafeHRI-Reach-v0", "human_random")]
 
@@ -163,7 +163,7 @@ def main():
     consistent = {"auto": "auto", "on": True, "off": False}[args.torque_consistent]
     print(
         "| env / scenario | frame_skip | policy | q robot / human | v robot / human | tau robot / human "
-        "| worst robot q [rad] / v [rad/s] | relaxed / fallback | KE at human / wall / table / station contacts [J] (n, max) "
+        "| worst robot q [rad] / v [rad/s] | relaxed / fallback | KE at human / wall / table / station / free-box contacts [J] (n, max) "
         "| steps/s |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -217,7 +217,7 @@ def main():
                     g["impacts"][kind] = max([g["impacts"].get(kind, 0.0), *v])
     print("\nSummed over the policies (robot-caused / human-caused steps past each limit; largest KE at an impact):")
     print(
-        "| env / scenario | frame_skip | steps | q | v | tau | worst robot q / v | relaxed / fallback | KE human / wall / table / station [J] |"
+        "| env / scenario | frame_skip | steps | q | v | tau | worst robot q / v | relaxed / fallback | KE human / wall / table / station / free box [J] |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
     for (name, fs), g in groups.items():

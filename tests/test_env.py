@@ -453,3 +453,23 @@ def test_the_held_boxs_corners_near_a_table_or_station_are_hazards_of_their_own(
     # released, the box is no longer the robot's: no corners
     env.reset(seed=0, options={"grasped": False})
     assert len([h for h in base.safety_state().hazards if h.kind == "table" and h.body == "suction_cup"]) == 1
+
+
+def test_the_box_is_an_obstacle_of_the_cell_only_while_it_lies_free():
+    """The box to carry is a hazard of kind "object" while it lies free (the cup 5 mm above
+    its top at the start posture), none while it is held (its free body is parked then: the
+    held box is part of the robot), and Reach, which has no box, has no such kind."""
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="free")
+    base = env.unwrapped
+    assert base.measurements.obstacle_kinds == ("table", "station", "object")
+    assert "object" in base.safety_spec().obstacle_kinds
+    env.reset(seed=0, options={"grasped": False})
+    pair = base.measurements.closest("object")
+    assert pair is not None and pair.distance < 0.01, pair
+    assert any(h.kind == "object" for h in base.safety_state().hazards)
+    env.reset(seed=0)  # held
+    assert base.grasped
+    assert base.measurements.closest("object") is None
+    assert not any(h.kind == "object" for h in base.safety_state().hazards)
+    reach = gym.make("SafeHRI-Reach-v0").unwrapped
+    assert "object" not in reach.measurements.obstacle_kinds

@@ -622,15 +622,17 @@ def test_the_held_box_face_over_a_station_is_bounded_at_its_vertices():
 
 
 def test_one_obstacle_constraint_with_d_safe_per_kind_gives_the_rows_of_one_per_kind():
-    """The filter's default table and station rows are one `ObstacleLimit` with d_safe per
-    kind: its rows are those of a constraint per kind (as the default was built before), bit
-    for bit and in the order of the hazards, at random states with the box held and not."""
+    """The filter's default table, station and free-box rows are one `ObstacleLimit` with
+    d_safe per kind: its rows are those of a constraint per kind (as the default was built
+    before), bit for bit and in the order of the hazards, at random states with the box held
+    and not."""
     from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
 
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free"))
     (merged,) = [c for c in env.core.constraints if isinstance(c, ObstacleLimit) and "station" in c.kinds]
-    assert merged.d_safe == {"table": 0.02, "station": 0.01}
-    apart = [ObstacleLimit(kinds=(k,), d_safe=merged.d_safe_of(k), braking_rows=True) for k in ("table", "station")]
+    assert merged.d_safe == {"table": 0.02, "station": 0.01, "object": 0.01}
+    kinds = ("table", "station", "object")
+    apart = [ObstacleLimit(kinds=(k,), d_safe=merged.d_safe_of(k), braking_rows=True) for k in kinds]
     env.reset(seed=0)
     rows = 0
     for _ in _random_states("SafeHRI-PickPlace-v0", "free", 150, seed=5, env=env):

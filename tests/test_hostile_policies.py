@@ -35,12 +35,19 @@ def test_obstacle_seeker_drives_the_cup_into_the_wall():
 
 
 def _seek_obstacles(
-    filtered: bool, frame_skip: int, steps: int, kinds=("table",), scenario="free", seed=0, episode_steps=None
+    filtered: bool,
+    frame_skip: int,
+    steps: int,
+    kinds=("table",),
+    scenario="free",
+    seed=0,
+    episode_steps=None,
+    options=None,
 ):
     """ObstacleSeeker toward `kinds` in `scenario`, MuJoCo's own joint limits off (the filter
     alone keeps the joints in): (worst q excess, worst v excess, largest kinetic energy toward
     the obstacle at a contact onset, number of onsets). `episode_steps`: the episodes' length
-    (None: the registered one)."""
+    (None: the registered one); `options`: the resets' options."""
     import mujoco
 
     from safe_hri_env import SafetyFilter
@@ -52,7 +59,7 @@ def _seek_obstacles(
     base = env.unwrapped
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
     L = base.limits
-    obs, _ = env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed, options=options)
     policy = ObstacleSeeker(env, kinds=kinds)
     touching, ke_prev, onsets = {}, {}, []
     wq = wv = 0.0
@@ -68,8 +75,28 @@ def _seek_obstacles(
                 onsets.append(max(ke, ke_prev.get(kind, 0.0)))
             touching[kind], ke_prev[kind] = force > 0.0, ke
         if terminated or truncated:
-            obs, _ = env.reset()
+            obs, _ = env.reset(options=options)
     return wq, wv, max(onsets, default=0.0), len(onsets)
+
+
+@pytest.mark.parametrize("frame_skip, steps, seeds", [(1, 2000, (0,)), (10, 300, (0, 1, 2))])
+def test_the_default_filter_meets_the_box_lying_free_within_the_law(frame_skip, steps, seeds):
+    """The box lying free on the pick station is an obstacle of the env's ("object"), bounded
+    by the default rows as a station is: the seeker driving the cup into it at full torque
+    meets it within the law's 10 mJ, no joint past its range or speed (measured 9.0-9.1 mJ,
+    0 and 0); unfiltered it strikes with > 1 J. Before the box was an obstacle, the seeker
+    aimed at the station it lies on went up to 0.13 rad and 11.7 rad/s past the limits at
+    100 Hz (docs/results.md, "The box lying free")."""
+    from safe_hri_env.constraints.obstacle_limit import OBSTACLE_E_SAFE
+
+    free = {"grasped": False}
+    for seed in seeds:
+        wq, wv, ke, n = _seek_obstacles(True, frame_skip, steps, kinds=("object",), seed=seed, options=free)
+        assert n > 0, "the policy never touched the box: the test would prove nothing"
+        assert wq <= 0.0 and wv <= 0.0, (seed, wq, wv)
+        assert ke <= OBSTACLE_E_SAFE, (seed, ke)
+    _, _, ke0, _ = _seek_obstacles(False, frame_skip, steps, kinds=("object",), seed=seeds[0], options=free)
+    assert ke0 > 1.0, ke0
 
 
 def test_default_obstacle_rows_bound_the_obstacle_seekers_energy_at_the_wall_at_1khz():

@@ -138,10 +138,11 @@ def test_the_users_own_wall_law_replaces_the_default_obstacle_rows_for_the_wall(
     kinds = [k for c in default for k in c.kinds]
     assert "wall" not in kinds and "table" in kinds and "station" in kinds, kinds
     # the stations bound every body, the tool and its box too, with braking rows as the table's,
-    # in one constraint with the contact energy allowed from 1 cm at the stations, 2 at the table
+    # in one constraint with the contact energy allowed from 1 cm at the stations and the free
+    # box, 2 at the table
     (braked,) = [c for c in default if "station" in c.kinds]
-    assert set(braked.kinds) == {"table", "station"} and braked.except_bodies == () and braked.braking_rows
-    assert braked.d_safe == {"table": 0.02, "station": 0.01}
+    assert set(braked.kinds) == {"table", "station", "object"} and braked.except_bodies == () and braked.braking_rows
+    assert braked.d_safe == {"table": 0.02, "station": 0.01, "object": 0.01}
     assert braked.limit(0.015, kind="station") > braked.limit(0.015, kind="table") == braked.e_safe
     none = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="wall"), obstacles=False)
     assert not any(isinstance(c, ObstacleLimit) for c in none.core.constraints)

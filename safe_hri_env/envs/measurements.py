@@ -25,7 +25,7 @@ from safe_hri_env.robot.limits import JointLimits
 
 DISTANCE_CAP = 10.0  # distances are reported up to this [m]; beyond, "far"
 INFO_KINDS = ("human", "wall")  # the kinds the step info reports distances and energies for
-OBSTACLE_RANGE = 0.5  # the other obstacles (table, stations) are reported within this distance [m]
+OBSTACLE_RANGE = 0.5  # the other obstacles (table, stations, the free box) are reported within this distance [m]
 #: within this distance [m] of the human a robot body gets a pair per body region (each region has
 #: its own ISO/TS 15066 limit: with the closest region only, the law jumped from the forearm's
 #: 1.3 J to the hand's 0.49 J when the hand became the closer, too late to brake for)
@@ -233,6 +233,8 @@ class Measurements:
             [(g, k) for g, k in self._others if k in INFO_KINDS],
             [(g, k) for g, k in self._others if k not in INFO_KINDS],
         )
+        # while the box is held, its free body is parked: no obstacle
+        self._held_group = [(g, k) for g, k in self._groups[1] if k != "object"]
         #: the kinds of obstacle other than the human the cell measures distances to
         self.obstacle_kinds = tuple(dict.fromkeys(kind for _, kind in scene.obstacles()))
         #: every kind of hazard reported: the human (if any) and the obstacles
@@ -255,7 +257,7 @@ class Measurements:
 
     def current(self) -> Measurements:
         """Validate the cache against the simulator state (the public methods do)."""
-        stamp = simulator_stamp(self.scene.model, self.scene.data)
+        stamp = (simulator_stamp(self.scene.model, self.scene.data), self.scene.grasped)
         if stamp != self._stamp:
             self._stamp, self._pairs, self._contacts, self._nearest = stamp, [None, None], None, {}
         return self
@@ -274,7 +276,8 @@ class Measurements:
             pairs = self._pairs[i]
             if pairs is None:
                 cap = DISTANCE_CAP if i == 0 else OBSTACLE_RANGE
-                pairs = self._pairs[i] = self._closest_pairs(cap, self._groups[i])
+                group = self._held_group if i == 1 and self.scene.grasped else self._groups[i]
+                pairs = self._pairs[i] = self._closest_pairs(cap, group)
             out += pairs
         return out
 

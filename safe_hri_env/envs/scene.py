@@ -142,12 +142,18 @@ class Scene:
 
     def obstacles(self) -> list[tuple[int, str]]:
         """(geom, kind) of every solid obstacle of the cell other than the human: the table
-        ("table"), the stations ("station") and the wall ("wall"), those that collide."""
+        ("table"), the stations ("station"), the wall ("wall") and the box to carry while it
+        is not held ("object"; `Measurements` leaves it out while it is), those that collide
+        (Reach has no box; the held box is parked without contacts, so it counts by its
+        classes when free)."""
         m = self.model
         out = [(m.geom("table_top").id, "table")]
         out += [(m.geom(name).id, "station") for name in STATIONS]
         out.append((self.wall_geom, "wall"))
-        return [(int(g), kind) for g, kind in out if m.geom_contype[g] or m.geom_conaffinity[g]]
+        solid = [(int(g), kind) for g, kind in out if m.geom_contype[g] or m.geom_conaffinity[g]]
+        if any(self._object_collides):
+            solid.append((int(self.object_geom), "object"))
+        return solid
 
     # -- state -------------------------------------------------------------------------
     @property

@@ -83,10 +83,10 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             one the filter works on (e.g. `wrappers.sensors.DistanceNoise`); None: exact.
         obstacles: the default rows that keep every robot body and the held object off
             everything the env knows: its solid obstacles (`SafetySpec.obstacle_kinds`:
-            table, stations, wall) and the human (when `SafetySpec.hazard_kinds` has one).
+            table, stations, wall, the box while it lies free) and the human (when `SafetySpec.hazard_kinds` has one).
             "auto": on each kind none of `constraints` bounds already, an `ObstacleLimit` for
-            the objects (every robot body and the held box; braking rows at the table and
-            the stations) and `KineticEnergyLimit(e_safe="iso")` for the human
+            the objects (every robot body and the held box; braking rows at the table, the
+            stations, the wall and the free box) and `KineticEnergyLimit(e_safe="iso")` for the human
             (`HUMAN_DEFAULT`); an `ObstacleLimit` of your own (the human's default row
             stays); or False (none: e.g. to reproduce the thesis' configurations exactly).
         period_model: over a control period of several physics steps, "anchored" (M, b
@@ -245,10 +245,16 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         # the law's contact speed; at the stations the contact energy is allowed from 1 cm,
         # not 2 (placing 8 % faster, the same 10 mJ: docs/results.md, "The tool bounded at the
         # stations"); at the wall the kernel and the box's corners took the hostile seeker's
-        # onsets from up to 35 mJ to the law's 10 (docs/results.md, "The wall braked").
-        # One constraint for all three: a constraint's fixed cost per step is most of its cost.
+        # onsets from up to 35 mJ to the law's 10 (docs/results.md, "The wall braked"); the box
+        # lying free is met as a station is (the cup grasps it 5 mm above its top).
+        # One constraint for all of them: a constraint's fixed cost per step is most of its cost.
         # Kinds of the user's own envs keep the energy rows alone.
-        d_safe = {"table": OBSTACLE_D_SAFE, "station": STATION_D_SAFE, "wall": OBSTACLE_D_SAFE}
+        d_safe = {
+            "table": OBSTACLE_D_SAFE,
+            "station": STATION_D_SAFE,
+            "wall": OBSTACLE_D_SAFE,
+            "object": STATION_D_SAFE,
+        }
         rest = tuple(k for k in kinds if k not in d_safe)
         out = [ObstacleLimit(kinds=rest)] if rest else []
         braked = tuple(k for k in d_safe if k in kinds)
