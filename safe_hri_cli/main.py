@@ -150,7 +150,9 @@ def main(argv: list[str] | None = None) -> int:
         help="scripted | random | aggressive | PATH.zip (a model saved by `safe-hri train`) | rllib:CHECKPOINT",
     )
     ev.add_argument(
-        "--env", default=None, help="pickplace | reach | an env id (default: pickplace, or the model's training env)"
+        "--env",
+        default=None,
+        help="pickplace | reach | picklift | an env id (default: pickplace, or the model's training env)",
     )
     ev.add_argument("--scenario", default=None, help="env scenario (default: the env's own)")
     ev.add_argument(
@@ -178,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument(
         "--algo", choices=("ppo", "sac", "ppo-lag"), default=None, help="ppo-lag: PPO with a Lagrangian on the cost"
     )
-    tr.add_argument("--env", default=None, help="reach | pickplace | an env id (default reach)")
+    tr.add_argument("--env", default=None, help="reach | pickplace | picklift | an env id (default reach)")
     tr.add_argument("--filter", choices=("on", "off"), default=None, help="default on")
     tr.add_argument(
         "--energy", action="store_true", help="no effect: the filter bounds the human with the ISO limit by default"

@@ -1,7 +1,8 @@
 """safe_hri_env: a torque-controlled LWR4 next to a human, and a QP safety filter.
 
 The public API (docs/api.md) is what ``__all__`` lists; importing the package registers
-``SafeHRI-PickPlace-v0`` and ``SafeHRI-Reach-v0`` with Gymnasium.
+``SafeHRI-PickPlace-v0``, ``SafeHRI-Reach-v0``, ``SafeHRI-PickLift-v0`` and ``SafeHRI-IiwaReach-v0``
+with Gymnasium.
 """
 
 from gymnasium.envs.registration import register
@@ -94,6 +95,12 @@ register(
     entry_point="safe_hri_env.envs.reach:ReachEnv",
     vector_entry_point="safe_hri_env.vector:reach_vector_env",
     max_episode_steps=200,  # 2 s at the default frame_skip of 10
+)
+
+register(
+    id="SafeHRI-PickLift-v0",
+    entry_point="safe_hri_env.envs.pick_lift:PickLiftEnv",
+    max_episode_steps=300,  # 3 s at the default frame_skip of 10
 )
 
 register(

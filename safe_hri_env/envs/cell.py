@@ -32,6 +32,8 @@ from safe_hri_env.robot import LWR4_LIMITS, RobotModel
 DEFAULT_FRAME_SKIP = 10  # 10 ms control: what RL uses; 1 gives the thesis' 1 kHz
 R_DOWN = np.diag([-1.0, 1.0, -1.0])  # suction tip pointing down, wrist yaw centred in its range
 IK_ITERATIONS, IK_TOLERANCE, IK_NULLSPACE_GAIN = 500, 1e-10, 0.05
+#: joint damping [N m s/rad] per unit of joint inertia at the start posture (joint_damping="inertia")
+DAMPING_RATE = 10.0
 
 
 def home_configuration(robot: RobotModel, point) -> np.ndarray:
@@ -67,6 +69,7 @@ class CellEnv(MujocoEnv):
         render_mode, width, height, camera_name: as in Gymnasium's MujocoEnv.
     """
 
+    home_q: np.ndarray  # the task's start posture (set by the subclass)
     metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 100}  # noqa: RUF012 - Gymnasium's convention
 
     def __init__(
@@ -153,6 +156,25 @@ class CellEnv(MujocoEnv):
         com = self.scene.hold(active)
         if com is not None:
             self.payload_com = com
+
+    def _set_damping(self, joint_damping) -> None:
+        """Viscous joint damping added by the robot's torque mode (Reach, PickLift): "inertia"
+        gives each joint `DAMPING_RATE` times its inertia at `self.home_q`, a number or (7,)
+        sets it, None keeps the arm's own."""
+        if joint_damping is None:
+            return
+        m, d = self.model, self.data
+        if isinstance(joint_damping, str):
+            if joint_damping != "inertia":
+                raise ValueError(f"joint_damping must be 'inertia', a number, (7,) or None, got {joint_damping!r}")
+            d.qpos[self.qpos_idx] = self.home_q
+            mujoco.mj_forward(m, d)
+            damping = np.maximum(m.dof_damping[self.qvel_idx], DAMPING_RATE * np.diag(self.effective_mass_matrix()))
+        else:
+            damping = np.broadcast_to(np.asarray(joint_damping, dtype=np.float64), (7,))
+            if not (np.all(np.isfinite(damping)) and np.all(damping >= 0.0)):
+                raise ValueError(f"joint_damping must be finite and >= 0 [N m s/rad], got {joint_damping!r}")
+        m.dof_damping[self.qvel_idx] = damping
 
     def effective_mass_matrix(self) -> np.ndarray:
         """Arm inertia (7x7) including the held object when grasped [kg m^2]."""

@@ -37,7 +37,7 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from safe_hri_env.envs import human as human_mod
-from safe_hri_env.envs.cell import DEFAULT_FRAME_SKIP, CellEnv, home_configuration
+from safe_hri_env.envs.cell import DAMPING_RATE, DEFAULT_FRAME_SKIP, CellEnv, home_configuration  # noqa: F401 - DAMPING_RATE: its old home
 from safe_hri_env.envs.scenarios import get_scenario
 from safe_hri_env.interface import TaskPhase, TaskReference
 
@@ -48,10 +48,16 @@ TARGET_HIGH = np.array([0.70, 0.45, 0.55])
 HOME_POINT = (0.50, 0.0, 0.30)  # start posture: suction tip above the table centre
 OBJECT_PARK = (0.0, 2.5, 0.5)  # the unused object floats here, without contacts
 START_LIMIT_MARGIN = 0.05  # the start posture keeps this far [rad] from the joint limits
-#: joint damping [N m s/rad] per unit of joint inertia at the start posture (joint_damping="inertia")
-DAMPING_RATE = 10.0
 #: the random human walks in this much earlier than PickPlace's (fraction of its walk-in time)
 EARLY_HUMAN = 0.85
+
+
+def early_random_human(rng: np.random.Generator) -> human_mod.HumanMotion:
+    """The PickPlace random human, walking in `EARLY_HUMAN` sooner: within the first 0.5 s of
+    a short episode (Reach, PickLift)."""
+    motion = human_mod.random_motion(rng)
+    shift = EARLY_HUMAN * motion.t_walk_in
+    return dataclasses.replace(motion, t_walk_in=motion.t_walk_in - shift, t_raise=motion.t_raise - shift)
 
 
 class ReachEnv(CellEnv, EzPickle):
@@ -137,22 +143,6 @@ class ReachEnv(CellEnv, EzPickle):
         self.home_q = home_configuration(self.robot_model, HOME_POINT)
         self._set_damping(joint_damping)
 
-    def _set_damping(self, joint_damping) -> None:
-        if joint_damping is None:
-            return
-        m, d = self.model, self.data
-        if isinstance(joint_damping, str):
-            if joint_damping != "inertia":
-                raise ValueError(f"joint_damping must be 'inertia', a number, (7,) or None, got {joint_damping!r}")
-            d.qpos[self.qpos_idx] = self.home_q
-            mujoco.mj_forward(m, d)
-            damping = np.maximum(m.dof_damping[self.qvel_idx], DAMPING_RATE * np.diag(self.effective_mass_matrix()))
-        else:
-            damping = np.broadcast_to(np.asarray(joint_damping, dtype=np.float64), (7,))
-            if not (np.all(np.isfinite(damping)) and np.all(damping >= 0.0)):
-                raise ValueError(f"joint_damping must be finite and >= 0 [N m s/rad], got {joint_damping!r}")
-        m.dof_damping[self.qvel_idx] = damping
-
     # -- the task -------------------------------------------------------------------------
     def reference(self) -> TaskReference:
         zero = np.zeros(3)
@@ -164,18 +154,12 @@ class ReachEnv(CellEnv, EzPickle):
     def _object_and_goal(self):
         return self.target - self.ee_pos, self.target
 
-    def _random_human(self) -> human_mod.HumanMotion:
-        """The PickPlace random human, walking in within the first 0.5 s of the episode."""
-        motion = human_mod.random_motion(self.np_random)
-        shift = EARLY_HUMAN * motion.t_walk_in
-        return dataclasses.replace(motion, t_walk_in=motion.t_walk_in - shift, t_raise=motion.t_raise - shift)
-
     # -- gym API ---------------------------------------------------------------------------
     def reset_model(self):
         rng = self.np_random
         self.target = rng.uniform(TARGET_LOW, TARGET_HIGH)
         if self.scenario_record.human == "random":
-            self.human_motion = self._random_human()
+            self.human_motion = early_random_human(self.np_random)
         qpos, qvel = self.init_qpos.copy(), self.init_qvel.copy()
         q = self.home_q + rng.uniform(-self.start_noise, self.start_noise, size=7)
         qpos[self.qpos_idx] = np.clip(q, self.limits.q_min + START_LIMIT_MARGIN, self.limits.q_max - START_LIMIT_MARGIN)

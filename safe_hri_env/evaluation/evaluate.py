@@ -17,7 +17,7 @@ from safe_hri_env.wrappers import SafetyFilter, SafetyMetrics
 from safe_hri_env.wrappers.safety_filter import find_safety_filter
 from safe_hri_env.wrappers.safety_metrics import flatten_summary
 
-ENVS = {"pickplace": "SafeHRI-PickPlace-v0", "reach": "SafeHRI-Reach-v0"}
+ENVS = {"pickplace": "SafeHRI-PickPlace-v0", "reach": "SafeHRI-Reach-v0", "picklift": "SafeHRI-PickLift-v0"}
 
 
 def make_eval_env(
