@@ -139,7 +139,8 @@ class SafetySpec:
     if any; payload: what the arm may hold, or None; gear: torque per unit of action, per
     joint; limits: the robot's joint limits, or None (the user gives velocity, acceleration
     and jerk limits); gravity_compensation: the env adds the arm's gravity torque at every
-    physics substep; obstacle_kinds: the kinds of solid obstacle (other than the human) the
+    physics substep; payload_compensation: that torque includes the held payload's (a
+    controller told its tool load; SafeHRI-PickLift-v0); obstacle_kinds: the kinds of solid obstacle (other than the human) the
     env reports hazards for, which the filter's default `ObstacleLimit` bounds; hazard_kinds:
     every kind of hazard the env reports in its present configuration (the human if there is
     one, and the obstacle kinds); tool_bodies: the robot bodies that touch the task's
@@ -159,6 +160,7 @@ class SafetySpec:
     payload: Payload | None = None
     limits: JointLimits | None = None
     gravity_compensation: bool = False
+    payload_compensation: bool = False
     obstacle_kinds: tuple[str, ...] = ()
     hazard_kinds: tuple[str, ...] = ()
     tool_bodies: tuple[str, ...] = ()

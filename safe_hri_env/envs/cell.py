@@ -70,6 +70,7 @@ class CellEnv(MujocoEnv):
     """
 
     home_q: np.ndarray  # the task's start posture (set by the subclass)
+    payload_compensation = False  # the gravity compensation includes the held box (PickLift)
     metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"], "render_fps": 100}  # noqa: RUF012 - Gymnasium's convention
 
     def __init__(
@@ -224,6 +225,7 @@ class CellEnv(MujocoEnv):
             payload=Payload(self.payload, PAYLOAD_SIDE, PAYLOAD_COM.copy()),
             limits=self.limits,
             gravity_compensation=bool(self.gravity_compensation),
+            payload_compensation=bool(self.gravity_compensation and self.payload_compensation),
             obstacle_kinds=self.measurements.obstacle_kinds,
             hazard_kinds=self.measurements.hazard_kinds,
             tool_bodies=("suction_cup",),

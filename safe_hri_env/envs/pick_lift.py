@@ -16,8 +16,12 @@ Observation (float64, (49,)): the PickPlace layout (`safe_hri_env.envs.observati
 reference X* is the stage's target (the grasp point, then the lift point; velocity and
 acceleration zero), 29:32 the box's centre, 32:35 the lift point, 35 the grasp flag.
 
-Action: joint torques [N m] added to the arm's gravity compensation (not the box's), as in
-PickPlace; the robot adds joint damping (`joint_damping`, as in Reach).
+Action: joint torques [N m] added to gravity compensation, of the arm and (by default,
+`payload_compensation`) of the held box, as a controller told its tool load does; the robot
+adds joint damping (`joint_damping`, as in Reach). PickPlace compensates the arm only: there
+the box's 30 N m on the shoulder is the policy's to hold, beyond the [-1, 1] actions of
+`safe-hri train` (`torque_half_range`: 18 N m at the shoulder, 4.5 N m at the elbow, against
+the box's 30 and 15).
 
 Reward = reward_distance + reward_grasp + reward_success + reward_velocity + reward_effort +
 reward_contact (all in `info`), each with its `reward_*_weight` (default in brackets):
@@ -66,6 +70,8 @@ class PickLiftEnv(CellEnv, EzPickle):
             the lift counts as done.
         start_noise: half-width [rad] of the uniform noise on the start posture.
         joint_damping: as in `ReachEnv` ("inertia", a number, (7,) or None).
+        payload_compensation: the gravity compensation includes the held box (with
+            `gravity_compensation`; the filter reads it from the simulator as the arm's).
         reward_distance_weight, reward_grasp_weight, reward_success_weight,
             reward_velocity_weight, reward_effort_weight, reward_contact_weight: weights of
             the reward terms (module docstring).
@@ -83,6 +89,7 @@ class PickLiftEnv(CellEnv, EzPickle):
         success_tolerance: float = 0.05,
         start_noise: float = 0.05,
         joint_damping="inertia",
+        payload_compensation: bool = True,
         reward_distance_weight: float = 1.0,
         reward_grasp_weight: float = 0.25,
         reward_success_weight: float = 0.5,
@@ -116,6 +123,7 @@ class PickLiftEnv(CellEnv, EzPickle):
             success_tolerance,
             start_noise,
             joint_damping,
+            payload_compensation,
             reward_distance_weight,
             reward_grasp_weight,
             reward_success_weight,
@@ -154,6 +162,10 @@ class PickLiftEnv(CellEnv, EzPickle):
         )
         self.home_q = home_configuration(self.robot_model, self._grasp_point(BOX_REST) + (0.0, 0.0, START_HEIGHT))
         self._set_damping(joint_damping)
+        self.payload_compensation = bool(payload_compensation)
+        if self.payload_compensation and gravity_compensation:
+            # the payload body is massless while nothing is held: compensated only while it is
+            self.model.body_gravcomp[self.scene.payload_body] = 1.0
 
     @staticmethod
     def _grasp_point(box_centre) -> np.ndarray:

@@ -282,6 +282,7 @@ class PinocchioDynamics:
         substeps: physics steps per control period.
         payload: the solid cube the arm may hold (modelled while the state says grasped).
         gravity_compensation: the env adds the unloaded arm's gravity torque at every substep.
+        payload_compensation: ... and the held payload's too (with `gravity_compensation`).
     """
 
     supports_anchor = True
@@ -296,6 +297,7 @@ class PinocchioDynamics:
         substeps: int = 1,
         payload: Payload | None = None,
         gravity_compensation: bool = False,
+        payload_compensation: bool = False,
     ):
         self.model = model
         self.data = self.model.createData()
@@ -308,6 +310,10 @@ class PinocchioDynamics:
             self._models[True] = (loaded, loaded.createData())
             self._payload_com = None
             self.set_payload_com(payload.com)
+        # the model whose gravity the env compensates, held or not, each with a data of its own
+        self._compensated = {False: (self.model, self.model.createData())}
+        if payload is not None and payload_compensation:
+            self._compensated[True] = (self._models[True][0], self._models[True][0].createData())
         names = list(self.model.names)
         missing = [j for j in joint_names if j not in names]
         if missing:
@@ -336,6 +342,7 @@ class PinocchioDynamics:
         self._h = mj_model.opt.timestep if mj_model is not None else 0.0
         self._implicit = implicit_damping(mj_model) if mj_model is not None else False
         self.gravity_compensation = bool(gravity_compensation)
+        self.payload_compensation = bool(payload_compensation)
 
     @classmethod
     def from_mjcf(cls, path: str, joint_names, **kwargs) -> PinocchioDynamics:
@@ -382,7 +389,7 @@ class PinocchioDynamics:
         if tau_nom is None or self._n == 1 or not self._identity:
             return period_model(M, b, self._damping, v, self._h, self._n, self._implicit)
         q, v = np.asarray(q, float), np.asarray(v, float)
-        a_nom, jac, q_end = self._rollout(model, data, q, v, tau_nom, M)
+        a_nom, jac, q_end = self._rollout(model, data, q, v, tau_nom, M, grasped=grasped)
         T, c = self._n * self._h, (self._n + 1) / (2.0 * self._n)
         self.drift = q_end - q - T * v - c * T * T * a_nom
         if jac is not None:
@@ -404,13 +411,14 @@ class PinocchioDynamics:
         model, data = self._models[grasped]
         q, v = np.asarray(state.q, float), np.asarray(state.v, float)
         M = pin.crba(model, data, q)
-        a, _, q_end = self._rollout(model, data, q, v, np.asarray(tau, float), M, jacobian=False)
+        a, _, q_end = self._rollout(model, data, q, v, np.asarray(tau, float), M, jacobian=False, grasped=grasped)
         T, c = self._n * self._h, (self._n + 1) / (2.0 * self._n)
         return q_end - q - T * v - c * T * T * a
 
-    def _rollout(self, model, data, q, v, tau_nom, M0, jacobian: bool = True):
+    def _rollout(self, model, data, q, v, tau_nom, M0, jacobian: bool = True, grasped: bool = False):
         """Mean acceleration [rad/s^2] of n substeps of MuJoCo's Euler with tau_nom held,
         (explicit damping) its exact Jacobian in tau_nom, or None, and the end position [rad].
+        `grasped`: the payload is held (its gravity compensated too with `payload_compensation`).
 
         The sensitivities ``S_q = dq_i/dtau``, ``S_v = dv_i/dtau`` are carried through the
         substeps with Pinocchio's analytical ABA derivatives:
@@ -418,7 +426,7 @@ class PinocchioDynamics:
         compensation's derivative).
         """
         h, D = self._h, self._damping
-        arm, arm_data = self._models[False]
+        arm, arm_data = self._compensated[grasped and True in self._compensated]
         gc = self.gravity_compensation
         g0 = pin.computeGeneralizedGravity(arm, arm_data, q).copy() if gc else None
         qi, vi = q.copy(), v.copy()

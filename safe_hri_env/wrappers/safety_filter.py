@@ -402,6 +402,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             substeps=base.frame_skip,
             payload=spec.payload if self.model_payload else None,
             gravity_compensation=spec.gravity_compensation,
+            payload_compensation=spec.payload_compensation,
         )
         if spec.robot is not None:
             return PinocchioDynamics(spec.robot.model, self.joint_names, **kwargs)
