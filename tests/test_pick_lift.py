@@ -12,6 +12,21 @@ from safe_hri_env import SafetyFilter
 from safe_hri_env.envs.scene import PAYLOAD_SIDE
 
 
+@pytest.mark.parametrize("scenario", ["free", "human_random", "human_crossing"])
+def test_check_env_passes_filtered_and_not(scenario):
+    """Gymnasium's checker on the env and on `SafetyFilter(env)` (deterministic infos), in each
+    scenario; the episode is 3 s and the random human walks in within it."""
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("SafeHRI-PickLift-v0", scenario=scenario)
+    assert env.spec.max_episode_steps == 300
+    check_env(env.unwrapped, skip_render_check=True)
+    check_env(SafetyFilter(gym.make("SafeHRI-PickLift-v0", scenario=scenario)), skip_render_check=True)
+    if scenario == "human_random":
+        env.reset(seed=0)
+        assert env.unwrapped.human_motion.t_walk_in < 1.0
+
+
 def _limits_off(env):
     base = env.unwrapped
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
