@@ -139,7 +139,7 @@ class SafetyMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._cost = 0.0
         self._max_ke = 0.0
         self._ke_prev = 0.0
-        self._ke_impact = None
+        self._ke_impact: float | None = None
         self._peak_force = 0.0
         self._contact_steps = 0
         self._min_dist = np.inf
