@@ -8,13 +8,13 @@ with an infinite bound (+inf above, -inf below) is vacuous and dropped, not sent
 caller's (the filter: closeness to the raw torque in the M^-1 metric; a controller: its task).
 
 `assemble` returns a `QP`, whose `problem()` is an inspectable `qpsolvers.Problem`;
-`solve_qp` solves that with a primary solver and backups; `solve_daqp` solves the common
-QP (no slacks, two-sided rows, finite bounds) through DAQP's own interface, without the
-conversion (the filter core tries it first).
+`solve_qp` solves that with a primary solver and backups; `solve_daqp` solves it through
+DAQP's own interface, without qpsolvers' problem object (the filter core tries it first).
 """
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import warnings
 from dataclasses import dataclass
@@ -181,14 +181,33 @@ class NoSolutionFound(RuntimeError):
 
 
 def solve_daqp(qp: QP) -> np.ndarray | None:
-    """The common QP (no slacks, two-sided rows) straight through DAQP's own interface.
+    """z through DAQP's own interface, without qpsolvers' problem object and checks.
 
-    DAQP takes ``blower <= [I; A] x <= bupper`` with the first n rows as simple bounds, so the
-    two-sided rows need no doubling and no conversion. None when DAQP is missing, a bound is
-    not finite, or it reports no optimum: the caller then goes through qpsolvers.
+    DAQP takes ``blower <= [I; A] x <= bupper`` with the first n rows as simple bounds. The
+    common QP (no slacks, two-sided rows, finite bounds) goes in as it is, its two-sided rows
+    not doubled. Any other QP goes in exactly as qpsolvers hands it to DAQP (the one-sided
+    rows ``G z <= h`` below ``[ub; h]``, ``-1e30`` below), so the solution is the one
+    `solve_qp` with DAQP first returns (tests/test_fast_paths.py). None when DAQP is missing,
+    a bound of the common QP is not finite, or DAQP reports no optimum: the caller then goes
+    through `solve_qp`, its backups included.
     """
-    if daqp is None or qp.two_sided is None:
+    if daqp is None:
         return None
+    if qp.two_sided is None:
+        G, h = qp.Gh
+        m = h.shape[0]
+        bupper = np.empty(qp.ub.size + m)
+        bupper[: qp.ub.size] = qp.ub
+        bupper[qp.ub.size :] = h
+        blower = np.full(qp.ub.size + m, -1e30)
+        blower[: qp.lb.size] = qp.lb
+        sense = np.zeros(qp.ub.size + m, dtype=ctypes.c_int)
+        A = G if m else np.zeros((0, qp.q.size))
+        x, _, exitflag, _ = daqp.solve(qp.P, qp.q, A, bupper, blower, sense, primal_start=None)
+        if exitflag < 1 or x is None:
+            return None
+        x = np.asarray(x)
+        return x if np.isfinite(x).all() else None
     A, lower, upper = qp.two_sided
     bu = np.concatenate([qp.ub, upper])
     bl = np.concatenate([qp.lb, lower])
