@@ -80,6 +80,23 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
+_SUPPORT_MASKS: dict = {}
+
+
+def _support_mask(model: pin.Model) -> np.ndarray:
+    """(njoints, nv) bool: the velocity columns of the joints supporting each joint (itself
+    included), cached per model."""
+    mask = _SUPPORT_MASKS.get(id(model))
+    if mask is None or mask[0] is not model:
+        out = np.zeros((model.njoints, model.nv), bool)
+        for j in range(1, model.njoints):
+            for s in model.supports[j]:
+                if s > 0:
+                    out[j, model.joints[s].idx_v : model.joints[s].idx_v + model.joints[s].nv] = True
+        mask = _SUPPORT_MASKS[id(model)] = (model, out)
+    return mask[1]
+
+
 class PointKinematics:
     """Jacobians and J_dot v of link points for one robot state, computed once per state.
 
@@ -94,36 +111,42 @@ class PointKinematics:
         pin.forwardKinematics(model, data, q, v, np.zeros_like(v))
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        self._terms: dict = {}  # per joint: `_joint_terms`
+        self._stack: tuple | None = None  # every joint's terms, stacked (`_joint_stack`)
 
     def jacobian(self, body: str, point: np.ndarray) -> np.ndarray:
         """3 x n linear Jacobian of the world point `point` [m] moving with link `body`."""
         return link_point_jacobian(self.robot.model, self.robot.data, self.robot.joint_id_of_body(body), point)
 
-    def _joint_terms(self, j: int):
-        """Joint j's world Jacobian (6 x n), rotation, origin, and its frame's velocity and
-        acceleration (local: linear, angular), cached for this state."""
-        terms = self._terms.get(j)
-        if terms is None:
-            data = self.robot.data
-            vel, acc, oMi = data.v[j], data.a[j], data.oMi[j]
-            terms = self._terms[j] = (
-                pin.getJointJacobian(self.robot.model, data, j, pin.WORLD),
-                oMi.rotation.copy(),
-                oMi.translation.copy(),
-                np.concatenate([vel.linear, vel.angular, acc.linear, acc.angular]),
-            )
-        return terms
+    def _joint_stack(self):
+        """Per joint id: its world Jacobian (6 x n), rotation, origin, and its frame's velocity
+        and acceleration (local: linear, angular), stacked over the model's joints and computed
+        once for this state. The Jacobians are Pinocchio's ``data.J`` with the columns of the
+        joints that do not support the joint zeroed: what `pin.getJointJacobian` returns in the
+        world frame, entry for entry (tests/test_fast_paths.py)."""
+        if self._stack is None:
+            model, data = self.robot.model, self.robot.data
+            nj = model.njoints
+            J = np.where(_support_mask(model)[:, None, :], data.J[None, :, :], 0.0)
+            R = np.zeros((nj, 3, 3))
+            o = np.zeros((nj, 3))
+            va = np.zeros((nj, 12))
+            for j in range(1, nj):
+                oMi, vel, acc = data.oMi[j], data.v[j], data.a[j]
+                R[j] = oMi.rotation
+                o[j] = oMi.translation
+                va[j, 0:3], va[j, 3:6] = vel.linear, vel.angular
+                va[j, 6:9], va[j, 9:12] = acc.linear, acc.angular
+            self._stack = (J, R, o, va)
+        return self._stack
 
     def points(self, bodies, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(linear Jacobians (m, 3, n), J_dot v (m, 3)) of m world points, each moving with its
         link in `bodies`: `jacobian` and `jdot_v` of every point at once."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        terms = [self._joint_terms(self.robot.joint_id_of_body(b)) for b in bodies]
-        J = np.array([t[0] for t in terms])  # (m, 6, n)
-        R = np.array([t[1] for t in terms])  # (m, 3, 3)
-        o = np.array([t[2] for t in terms])
-        va = np.array([t[3] for t in terms])  # (m, 12)
+        joint_of = self.robot.joint_id_of_body
+        ids = np.array([joint_of(b) for b in bodies], dtype=np.intp)
+        J_all, R_all, o_all, va_all = self._joint_stack()
+        J, R, o, va = J_all[ids], R_all[ids], o_all[ids], va_all[ids]
         Jp = np.empty((len(points), 3, J.shape[2]))
         jdv = np.empty((len(points), 3))
         _points_kernel(J, R, o, va, points, Jp, jdv)
