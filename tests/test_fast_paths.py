@@ -685,3 +685,72 @@ def test_the_compiled_braking_rows_are_those_of_the_numpy_formula(env_id, scenar
             assert np.array_equal(G, G0) and np.array_equal(h, h0)
             rows += h.size
     assert rows > 100
+
+
+@pytest.mark.parametrize(
+    "env_id, scenario, frame_skip",
+    [
+        ("SafeHRI-PickPlace-v0", "free", 1),
+        ("SafeHRI-PickPlace-v0", "wall", 10),
+        ("SafeHRI-Reach-v0", "human_random", 10),
+    ],
+)
+def test_rows_that_cannot_bind_within_the_viability_bounds_leave_the_qp_unchanged(env_id, scenario, frame_skip):
+    """`Prepared.blocks` leaves out the constraint rows no acceleration within the viability
+    bounds can violate. Driven by hostile torques (full-box bursts, then uniform noise) into the
+    table, the stations and the person, every step's QP is solved with and without those rows:
+    the torques agree to 1e-9 N m, every row left out holds at the full QP's solution, and a
+    quarter of the rows or more are left out (the test would pass vacuously otherwise). DAQP's
+    own interface (`solve_daqp`) gives qpsolvers' DAQP solution of the full QP: bit for bit where
+    it has slacks (the same problem), to 1e-9 on the common QP (its two-sided rows not doubled)."""
+    from safe_hri_env.filter.core import SOFT_SLACK_CURVATURE
+    from safe_hri_env.filter.qp import NoSolutionFound, assemble, solve_daqp, solve_qp
+
+    env = SafetyFilter(gym.make(env_id, scenario=scenario, frame_skip=frame_skip))
+    env.reset(seed=3)
+    rng = np.random.default_rng(3)
+    lo, hi = env.action_space.low, env.action_space.high
+    rows = left_out = compared = 0
+    for t in range(300):
+        step = env.constraint_rows()
+        raw = rng.uniform(step.tau_lo, step.tau_hi) * (1.0 if t % 40 < 8 else 0.3)
+        W = step.metric
+        curvature = SOFT_SLACK_CURVATURE
+        qps = [
+            assemble(2.0 * W, -2.0 * W @ raw, step.blocks(prune=p), step.tau_lo, step.tau_hi, 1e-9, curvature)
+            for p in (True, False)
+        ]
+        solutions = []
+        for qp in qps:
+            try:
+                solutions.append(solve_qp(qp, ["daqp"]))
+            except NoSolutionFound:  # an infeasible step: the filter relaxes it
+                solutions.append(None)
+        assert (solutions[0] is None) == (solutions[1] is None)
+        out: list = []
+        if step.G.shape[0] and step.accel_map is None:
+            full, kept = step.blocks(prune=False)[-1], step.blocks()[1:]
+            kept_rows = [] if not kept else list(zip(kept[0].A.tolist(), kept[0].upper.tolist(), strict=True))
+            out = [
+                i
+                for i, row in enumerate(zip(full.A.tolist(), full.upper.tolist(), strict=True))
+                if row not in kept_rows
+            ]
+            rows += full.A.shape[0]
+            left_out += len(out)
+        if solutions[0] is not None:
+            tau, tau_full = solutions[0][:7], solutions[1][:7]
+            assert np.abs(tau - tau_full).max() <= 1e-9
+            for i in out:
+                assert step.G[i] @ tau_full <= step.h[i]
+            direct = solve_daqp(qps[1])
+            assert direct is not None
+            if qps[1].two_sided is None:  # slacks or one-sided rows: qpsolvers' DAQP problem itself
+                assert np.array_equal(direct, solutions[1])
+            else:  # the common QP, its two-sided rows not doubled
+                assert np.abs(direct - solutions[1]).max() <= 1e-9
+            compared += 1
+        _, _, terminated, truncated, _ = env.step(rng.uniform(lo, hi) * (1.0 if t % 40 < 8 else 0.3))
+        if terminated or truncated:
+            env.reset()
+    assert compared > 250 and rows > 200 and left_out > rows // 4

@@ -11,6 +11,10 @@ import numpy as np
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.filter.qp import RowBlock
 
+#: relative widening of the viability bounds before a constraint row is found unable to bind
+#: within them (`Prepared.binding_rows`): more than the QP solvers' feasibility tolerances
+PRUNE_TOL = 1e-5
+
 
 @dataclass
 class FilterReport:
@@ -143,11 +147,42 @@ class Prepared:
         h = self.h - margin * (1 + np.abs(self.h)) if margin else self.h
         return RowBlock(self.G, h, soft=self.soft, weights=self.weights)
 
-    def blocks(self, lo=None, hi=None, margin: float = 0.0, viability: bool = True) -> list[RowBlock]:
-        """Viability rows (optional), then the constraint rows."""
+    def blocks(
+        self, lo=None, hi=None, margin: float = 0.0, viability: bool = True, prune: bool = True
+    ) -> list[RowBlock]:
+        """Viability rows (optional), then the constraint rows. With the viability rows and
+        `prune`, a constraint row no acceleration within them can violate is left out
+        (`binding_rows`)."""
         out = [self.viability_block(lo, hi, margin)] if viability else []
         rows = self.rows_block(margin)
+        if rows is not None and viability and prune:
+            rows = self.binding_rows(rows, self.lo if lo is None else lo, self.hi if hi is None else hi)
         return out if rows is None else [*out, rows]
+
+    def binding_rows(self, rows: RowBlock, lo: np.ndarray, hi: np.ndarray) -> RowBlock | None:
+        """`rows` without those that hold for every acceleration within ``[lo, hi]`` widened by
+        `PRUNE_TOL` (None: none is left). On the free model the torque is ``tau = M a + b``, so
+        a row ``G_i tau <= h_i`` holds wherever the viability rows do if
+        ``sum_j max(g_ij lo_j, g_ij hi_j) + G_i b <= h_i`` with ``g = G M``. Such a row is inactive
+        at every point the QP can return: leaving it out (and its slack, which is 0 there) changes
+        the optimum by round-off only, and keeps the QP small, often with no slack at all
+        (docs/benchmarks.md). In contact (`accel_map`) every row is kept."""
+        if self.accel_map is not None:
+            return rows
+        with np.errstate(invalid="ignore", over="ignore"):
+            lo_w = lo - PRUNE_TOL * (1.0 + np.abs(lo))
+            hi_w = hi + PRUNE_TOL * (1.0 + np.abs(hi))
+            g = rows.A @ self.M
+            upper = np.maximum(g * lo_w, g * hi_w).sum(axis=1) + rows.A @ self.b
+            keep = ~(upper <= rows.upper)  # NaN (an infinite bound times 0) keeps the row
+        if keep.all():
+            return rows
+        if not keep.any():
+            return None
+        soft = None if rows.soft is None else rows.soft[keep]
+        weights = None if rows.weights is None else rows.weights[keep]
+        lower = None if rows.lower is None else rows.lower[keep]
+        return RowBlock(rows.A[keep], rows.upper[keep], lower, soft, weights)
 
 
 @dataclass
