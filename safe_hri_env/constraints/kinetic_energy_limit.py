@@ -267,11 +267,14 @@ class KineticEnergyLimit(ConstraintObject):
 
     def pairs(self, hazards) -> list[Hazard]:
         """The hazards this limit bounds among `hazards`."""
-        return [
-            hz
-            for hz in hazards
-            if hz.kind in self.kinds and (self.bodies is None or hz.body in self.bodies) and hz.normal.any()
-        ]
+        kinds, bodies = self.kinds, self.bodies
+        out = []
+        for hz in hazards:
+            if hz.kind in kinds and (bodies is None or hz.body in bodies):
+                nx, ny, nz = hz.normal.tolist()
+                if nx or ny or nz:  # a zero normal (unknown direction) bounds nothing
+                    out.append(hz)
+        return out
 
     def compute(self, ctx: StepContext) -> Constraint:
         n = ctx.n
@@ -283,21 +286,17 @@ class KineticEnergyLimit(ConstraintObject):
         kin, Minv = ctx.kinematics, ctx.Minv_sym
         T = ctx.dt
         state = ctx.state
+        m = len(hazards)
         if self.distance_filter > 0.0:
             dists = np.array([self._distance((hz.body, hz.kind, hz.region), hz.distance, T) for hz in hazards])
         else:
             dists = np.array([hz.distance for hz in hazards], dtype=np.float64)
-        # every pair's Jacobian along its normal, m_eq (3.21), v_n and n.J_dot v at once (one
-        # compiled call for all pairs: cheaper than telling the pairs out of reach apart first);
-        # the law is then evaluated for all pairs as arrays, in pair order
+        # every pair's Jacobian along its normal, 1/m_eq (3.21), v_n, n.J_dot v and J_n a_prev at
+        # once (compiled calls for all pairs: cheaper than telling the pairs out of reach apart
+        # first); the law is then evaluated for all pairs in one compiled pass, in pair order
         J, jdv = kin.points([hz.body for hz in hazards], np.array([hz.point for hz in hazards]))
         normals = np.array([hz.normal for hz in hazards])
-        Jns = np.einsum("mi,min->mn", normals, J)
-        inv = np.einsum("mn,nk,mk->m", Jns, Minv, Jns)
-        vns = Jns @ state.v
-        jdvns = np.einsum("mi,mi->m", normals, jdv)
-        Ja_prev = Jns @ ctx.a_prev
-        m = len(hazards)
+        Jns, inv, vns, jdvns, Ja_prev = _pair_terms(normals, J, jdv, Minv, state.v, ctx.a_prev)
         if self.obstacle_motion != "none":
             w = np.maximum(np.array([hz.closing for hz in hazards], dtype=np.float64), 0.0)
         else:
@@ -306,101 +305,40 @@ class KineticEnergyLimit(ConstraintObject):
             e_safe = np.array([energy_limit(hz.region) for hz in hazards])
         else:
             e_safe = np.full(m, float(self.e_safe))
-        # the law must hold where the period ends: the robot closes T v_n of the gap in it
-        # (evaluated at the period's start, it was overrun by ~K T v_n: 4 mJ at 1 kHz, 30 mJ at
-        # 100 Hz in human_crossing), and the obstacle closes w T (while the arm brakes: in the row)
-        d = dists - T * np.maximum(vns, 0.0)
-        d = d - w * T
         if isinstance(self.d_safe, dict):
-            ds: float | np.ndarray = np.array([self.d_safe[hz.kind] for hz in hazards])
+            ds = np.array([self.d_safe[hz.kind] for hz in hazards])
         else:
-            ds = self.d_safe
-        movable = inv > IMMOBILE
+            ds = np.full(m, self.d_safe)
         L = ctx.limits
         aware = self.viability_aware and L is not None
-        brakes = None
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            if aware:
-                force, point_jerk, reach = braking_capability(ctx, Jns, jdvns, inv)
-                k_eff = np.fmin(self.k, force)
-                e_lim = np.fmin(self.e_c_max, e_safe + k_eff * np.maximum(d - ds, 0.0))
-                finite = np.isfinite(e_lim)
-                if self.braking_rows:
-                    sel = np.flatnonzero((k_eff > 0.0) & movable & finite)
-                    if sel.size:
-                        ds_sel = ds[sel] if isinstance(ds, np.ndarray) else ds
-                        room = (dists[sel] - w[sel] * T) - ds_sel + e_safe[sel] / k_eff[sel]
-                        room = room - np.minimum(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * np.maximum(room, 0.0))
-                        closes = w[sel] if self.obstacle_motion == "braking" else np.zeros(sel.size)
-                        x0dd = Ja_prev[sel] + jdvns[sel]  # the point's acceleration along n now
-                        # the law's flat part below d_safe: the approach speed carrying E_safe
-                        cruise = self._allowed_speed(e_safe[sel], inv[sel], w[sel], hazards, sel)
-                        near = dists[sel] <= ds_sel + BRAKING_MARGIN
-                        brakes = (
-                            sel,
-                            room,
-                            vns[sel],
-                            x0dd,
-                            k_eff[sel] * inv[sel],
-                            point_jerk[sel],
-                            closes,
-                            cruise,
-                            near,
-                        )
-                # beyond d_max the energy row cannot bind this step: left out
-                beyond = (d > self.d_max) & ~(0.5 * reach * reach > e_lim * inv)
-                keep = ~beyond & finite & movable
-            else:
-                k_eff = np.full(m, self.k)
-                e_lim = np.where(d > self.d_max, self.e_c_max, e_safe + self.k * np.maximum(d - ds, 0.0))
-                keep = np.isfinite(e_lim) & movable  # beyond d_max with no row there; immobile points
-            m_eq = 1.0 / inv
-            e_now = 0.5 * m_eq * vns * np.abs(vns)  # (3.21)
-            if self.formulation == "velocity":
-                u = self._allowed_speed(e_lim, inv, w, hazards, np.arange(m))
-                idx = np.flatnonzero(keep)
-                G = T * Jns[idx]
-                h = u[idx] - vns[idx]
-                if self.geometry_drift:
-                    h = h - self._drift(hazards, Jns, vns, ctx, L)[idx]
-            else:
-                # (3.45)-(3.46): E_c,k + m_eq (Jn a + n.Jdv) Dx_n <= E_lim, Dx_n from (3.39)
-                dx = vns * T + 0.5 * (Ja_prev + jdvns) * T * T
-                idx = np.flatnonzero(keep & (np.abs(dx) >= 1e-12))
-                G = (m_eq[idx] * dx[idx])[:, None] * Jns[idx]
-                h = e_lim[idx] - e_now[idx] - m_eq[idx] * dx[idx] * jdvns[idx]
-        self._last_parts = (hazards, idx, d, e_lim, e_now, m_eq, k_eff)
-        if brakes is not None and L is not None:
-            top = np.abs(Jns) @ np.maximum(L.a_max, -L.a_min) + np.abs(jdvns)
+        if aware and L is not None:
+            force, point_jerk, reach = braking_capability(ctx, Jns, jdvns, inv)
+            a_top = np.maximum(L.a_max, -L.a_min)
+        else:
+            force = point_jerk = reach = np.zeros(m)
+            a_top = np.zeros(n)
+        velocity = self.formulation == "velocity"
+        gain = self._drift(hazards, Jns, vns, ctx, L) if velocity and self.geometry_drift else np.zeros(m)
+        iso = self.energy == "iso"
+        masses = np.array([effective_mass(hz.region) for hz in hazards]) if iso else np.ones(m)
+        braking = aware and self.braking_rows
+        G, h, idx, d, e_lim, e_now, m_eq, k_eff, sel, room, x0dd, cruise, near = _energy_rows(
+            dists, w, e_safe, ds, Jns, inv, vns, jdvns, Ja_prev, force, reach, gain, masses,
+            T, self.k, self.e_c_max, self.d_max, aware, braking, velocity, MOTIONS.index(self.obstacle_motion), iso,
+        )  # fmt: skip
+        if braking and sel.size and L is not None:
+            top = np.abs(Jns) @ a_top + np.abs(jdvns)
+            closes = w[sel] if self.obstacle_motion == "braking" else np.zeros(sel.size)
+            brakes = (sel, room, vns[sel], x0dd, k_eff[sel] * inv[sel], point_jerk[sel], closes, cruise, near)
             Gb, hb = self._braking_rows(ctx, brakes, Jns, jdvns, top, self.braking_only, self.approach_at_contact_speed)
             if hb.size:
                 G, h = np.vstack([G, Gb]), np.concatenate([h, hb])
+        self._last_parts = (hazards, idx, d, e_lim, e_now, m_eq, k_eff)
         if not h.size:
             return Constraint.empty(n)
         out = np.zeros((h.size, 2 * n))
         out[:, n:] = G
         return Constraint(out, h)
-
-    def _allowed_speed(self, e, inv, w, hazards, sel) -> np.ndarray:
-        """The approach speed [m/s] along the normal at which the pairs ``sel`` (of `hazards`,
-        with 1/m_eq `inv` and the obstacle's closing speed `w`) carry the energy `e` [J]: the
-        velocity row's bound on v_n at the period's end, and at e = E_safe the contact speed
-        of the braking rows. Called within `compute`'s floating-point error state (an
-        immobile point divides by 0)."""
-        m_eq = 1.0 / inv
-        if self.energy == "iso":
-            # the approach relative to the person, with the reduced mass of the contact:
-            # 1/2 mu (v_n+ + w)^2 <= E_lim
-            mass = np.array([effective_mass(hazards[i].region) for i in sel])
-            mu = 1.0 / (inv + 1.0 / mass)
-            return np.copysign(np.sqrt(2.0 * np.abs(e) / mu), e) - w
-        # (3.43): S(v_n+) <= E_lim  <=>  v_n + T Jn a <= sign(E) sqrt(2|E|/m_eq)
-        u = np.copysign(np.sqrt(2.0 * np.abs(e) / m_eq), e)
-        if self.obstacle_motion == "braking":
-            # what the person closes while the point brakes (module doc)
-            walking = (w > 0.0) & (e >= 0.0)
-            u = np.where(walking, -w + np.sqrt(w * w + 2.0 * e / m_eq), u)
-        return u
 
     def _drift(self, hazards, Jns, vns, ctx: StepContext, L) -> np.ndarray:
         """Per pair: how much faster [m/s] it approaches along its normal now than the last
@@ -555,6 +493,124 @@ def _braking_capability(Jns, jdvns, inv, M, b, a_min, a_max, j_min, j_max, tau_m
         jerk[i] = BRAKING_SHARE * jk
         reach[i] = max(vn + dt * (top + abs(jdvns[i])), 0.0)
     return force, jerk, reach
+
+
+@njit(cache=True)
+def _pair_terms(normals, J, jdv, Minv, v, a_prev):  # pragma: no cover - compiled
+    """Per pair (normals (m, 3), point Jacobians (m, 3, n), J_dot v (m, 3)): the Jacobian along
+    the normal J_n (m, n), 1/m_eq = J_n M^-1 J_n^T (3.21), v_n = J_n v, n^T J_dot v and
+    J_n a_prev, in one compiled loop (they were five NumPy contractions)."""
+    m, n = J.shape[0], J.shape[2]
+    Jns = np.empty((m, n))
+    inv, vns, jdvns, ja = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    for i in range(m):
+        for c in range(n):
+            Jns[i, c] = normals[i, 0] * J[i, 0, c] + normals[i, 1] * J[i, 1, c] + normals[i, 2] * J[i, 2, c]
+        total, speed, acc = 0.0, 0.0, 0.0
+        for r in range(n):
+            row = 0.0
+            for c in range(n):
+                row += Minv[r, c] * Jns[i, c]
+            total += Jns[i, r] * row
+            speed += Jns[i, r] * v[r]
+            acc += Jns[i, r] * a_prev[r]
+        inv[i], vns[i], ja[i] = total, speed, acc
+        jdvns[i] = normals[i, 0] * jdv[i, 0] + normals[i, 1] * jdv[i, 1] + normals[i, 2] * jdv[i, 2]
+    return Jns, inv, vns, jdvns, ja
+
+
+@njit(cache=True, inline="always")
+def _fmin(a, b):  # pragma: no cover - compiled
+    """np.fmin of two floats: the smaller, a NaN ignored."""
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a < b else b
+
+
+@njit(cache=True, inline="always")
+def _allowed_speed(e, inv, w, mass, motion, iso):  # pragma: no cover - compiled
+    """The approach speed [m/s] along the normal at which a pair (1/m_eq `inv`, the obstacle's
+    closing speed `w`, the body region's effective mass `mass` with `iso`) carries the energy
+    `e` [J]: the velocity row's bound on v_n at the period's end, and at e = E_safe the contact
+    speed of the braking rows."""
+    if iso:
+        # the approach relative to the person, with the reduced mass of the contact:
+        # 1/2 mu (v_n+ + w)^2 <= E_lim
+        mu = 1.0 / (inv + 1.0 / mass)
+        return math.copysign(math.sqrt(2.0 * abs(e) / mu), e) - w
+    m_eq = 1.0 / inv
+    # (3.43): S(v_n+) <= E_lim  <=>  v_n + T Jn a <= sign(E) sqrt(2|E|/m_eq)
+    if motion == 0 and w > 0.0 and e >= 0.0:
+        return -w + math.sqrt(w * w + 2.0 * e / m_eq)  # what the person closes while the point brakes
+    return math.copysign(math.sqrt(2.0 * abs(e) / m_eq), e)
+
+
+@njit(cache=True, error_model="numpy")
+def _energy_rows(
+    dists, w, e_safe, ds, Jns, inv, vns, jdvns, Ja_prev, force, reach, gain, masses,
+    T, k, e_c_max, d_max, aware, braking, velocity, motion, iso,
+):  # pragma: no cover - compiled  # fmt: skip
+    """`KineticEnergyLimit.compute`'s law for every pair in one compiled pass: the energy rows
+    on the acceleration (G (r, n), h (r,)), the pairs they are for, per pair the distance
+    where the period ends, E_lim, the energy now, m_eq and k_eff, and the braking rows'
+    selection and arrays (`_braking_rows`). `motion`: the index in MOTIONS."""
+    m, n = Jns.shape
+    d, e_lim, e_now = np.empty(m), np.empty(m), np.empty(m)
+    m_eq, k_eff = np.empty(m), np.empty(m)
+    keep = np.zeros(m, dtype=np.bool_)
+    chosen = np.zeros(m, dtype=np.bool_)
+    for i in range(m):
+        # the law must hold where the period ends: the robot closes T v_n of the gap in it, the
+        # obstacle w T (while the arm brakes: in the row)
+        d[i] = (dists[i] - T * max(vns[i], 0.0)) - w[i] * T
+        movable = inv[i] > IMMOBILE
+        if aware:
+            k_eff[i] = _fmin(k, force[i])
+            e_lim[i] = _fmin(e_c_max, e_safe[i] + k_eff[i] * max(d[i] - ds[i], 0.0))
+            finite = math.isfinite(e_lim[i])
+            chosen[i] = braking and k_eff[i] > 0.0 and movable and finite
+            # beyond d_max the energy row cannot bind this step: left out
+            beyond = d[i] > d_max and not (0.5 * reach[i] * reach[i] > e_lim[i] * inv[i])
+            keep[i] = not beyond and finite and movable
+        else:
+            k_eff[i] = k
+            e_lim[i] = e_c_max if d[i] > d_max else e_safe[i] + k * max(d[i] - ds[i], 0.0)
+            keep[i] = math.isfinite(e_lim[i]) and movable  # beyond d_max with no row there; immobile points
+        m_eq[i] = 1.0 / inv[i]
+        e_now[i] = 0.5 * m_eq[i] * vns[i] * abs(vns[i])  # (3.21)
+        if not velocity:
+            # (3.45)-(3.46): E_c,k + m_eq (Jn a + n.Jdv) Dx_n <= E_lim, Dx_n from (3.39)
+            dx = vns[i] * T + 0.5 * (Ja_prev[i] + jdvns[i]) * T * T
+            keep[i] = keep[i] and abs(dx) >= 1e-12
+    idx = np.flatnonzero(keep)
+    G, h = np.empty((idx.shape[0], n)), np.empty(idx.shape[0])
+    for r in range(idx.shape[0]):
+        i = idx[r]
+        if velocity:
+            u = _allowed_speed(e_lim[i], inv[i], w[i], masses[i], motion, iso)
+            for c in range(n):
+                G[r, c] = T * Jns[i, c]
+            h[r] = (u - vns[i]) - gain[i]
+        else:
+            dx = vns[i] * T + 0.5 * (Ja_prev[i] + jdvns[i]) * T * T
+            for c in range(n):
+                G[r, c] = (m_eq[i] * dx) * Jns[i, c]
+            h[r] = e_lim[i] - e_now[i] - m_eq[i] * dx * jdvns[i]
+    sel = np.flatnonzero(chosen)
+    s = sel.shape[0]
+    room, x0dd, cruise = np.empty(s), np.empty(s), np.empty(s)
+    near = np.zeros(s, dtype=np.bool_)
+    for r in range(s):
+        i = sel[r]
+        x = (dists[i] - w[i] * T) - ds[i] + e_safe[i] / k_eff[i]
+        room[r] = x - min(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * max(x, 0.0))
+        x0dd[r] = Ja_prev[i] + jdvns[i]  # the point's acceleration along n now
+        # the law's flat part below d_safe: the approach speed carrying E_safe
+        cruise[r] = _allowed_speed(e_safe[i], inv[i], w[i], masses[i], motion, iso)
+        near[r] = dists[i] <= ds[i] + BRAKING_MARGIN
+    return G, h, idx, d, e_lim, e_now, m_eq, k_eff, sel, room, x0dd, cruise, near
 
 
 def braking_force_slope(
