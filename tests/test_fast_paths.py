@@ -754,3 +754,38 @@ def test_rows_that_cannot_bind_within_the_viability_bounds_leave_the_qp_unchange
         if terminated or truncated:
             env.reset()
     assert compared > 250 and rows > 200 and left_out > rows // 4
+
+
+def test_the_compiled_pick_of_distinct_corner_candidates_is_the_python_loop():
+    """`_distinct_candidates` picks the held box's corner hazards as the loop it replaces did:
+    in order, a gap within (touching, band], and no point within 1e-6 of the pair's own
+    closest point or of one picked before (random candidate sets with repeated points, gaps
+    at the band's ends and NaN)."""
+    from safe_hri_env.envs.measurements import TOUCHING, _distinct_candidates
+
+    rng = np.random.default_rng(4)
+    picked_any = 0
+    for _ in range(300):
+        k = int(rng.integers(1, 30))
+        own = rng.uniform(-0.1, 0.1, (k, 3))
+        repeat = rng.integers(0, k, k // 3)
+        own[rng.integers(0, k, repeat.size)] = own[repeat] + rng.uniform(-5e-7, 5e-7, (repeat.size, 3))
+        first = own[int(rng.integers(0, k))].copy() if rng.random() < 0.5 else rng.uniform(-0.1, 0.1, 3)
+        band = float(rng.uniform(0.0, 0.05))
+        gap = rng.uniform(-0.01, 0.06, k)
+        gap[rng.integers(0, k, 2)] = band
+        gap[rng.integers(0, k)] = TOUCHING
+        if rng.random() < 0.2:
+            gap[rng.integers(0, k)] = np.nan
+        want, taken = [], [first]
+        for i in range(k):
+            if not TOUCHING < gap[i] <= band:
+                continue
+            if any(float(np.abs(own[i] - t).max()) < 1e-6 for t in taken):
+                continue
+            taken.append(own[i])
+            want.append(i)
+        got = _distinct_candidates(own, gap, first, TOUCHING, band, 1e-6).tolist()
+        assert got == want
+        picked_any += len(got)
+    assert picked_any > 300

@@ -68,6 +68,34 @@ def _box_corners(half, xmat, xpos, other_xmat, other_xpos):
 
 
 @njit(cache=True)
+def _distinct_candidates(own, gap, first, lo, band, tol):
+    """Indices, in order, of the candidate points `own` (k, 3) whose gap lies in (lo, band]
+    and that are not within `tol` (in every coordinate) of `first` or of a point picked before
+    them (`Measurements._corner_hazards`: a vertex shared by two candidate sets is one hazard)."""
+    k_all = own.shape[0]
+    out = np.empty(k_all, dtype=np.int64)
+    n = 0
+    for k in range(k_all):
+        if not lo < gap[k] <= band:
+            continue
+        same = True
+        for i in range(3):
+            if not abs(own[k, i] - first[i]) < tol:
+                same = False
+        for j in range(n):
+            if same:
+                break
+            same = True
+            for i in range(3):
+                if not abs(own[k, i] - own[out[j], i]) < tol:
+                    same = False
+        if not same:
+            out[n] = k
+            n += 1
+    return out[:n]
+
+
+@njit(cache=True)
 def _clamped_onto(local, other_half, other_xmat, other_xpos):
     """(closest points on a box (k, 3) [m] in the world, distances (k,)) of points given in
     that box's frame (`local`, (k, 3)): each clamped to its half sizes."""
@@ -488,25 +516,15 @@ class Measurements:
         crossings, near_x, dist_x = _box_edge_crossings(corners, local, half_o, R_o, c_o)
         on_box, theirs, dist_o = _box_corner_rays(half_o, R_o, c_o, half, R, c, p.distance + CORNER_BAND)
         # (the box's point, the obstacle's) per candidate, in that order
-        candidates = (
-            (corners, near, dist),
-            (crossings, near_x, dist_x),
-            (on_box, theirs, dist_o),
-        )
-        out: list[Hazard] = []
-        taken = [p.robot_point]  # the pair's own closest point is a hazard already
-        band = p.distance + CORNER_BAND
-        for own, other, gap in candidates:
-            for k in range(gap.shape[0]):
-                if not TOUCHING < gap[k] <= band:
-                    continue
-                if any(float(np.abs(own[k] - t).max()) < 1e-6 for t in taken):
-                    continue
-                taken.append(own[k])
-                out.append(
-                    Hazard(body, own[k], other[k], (other[k] - own[k]) / gap[k], float(gap[k]), p.kind, "obstacle", 0.0)
-                )
-        return out
+        own = np.concatenate((corners, crossings, on_box))
+        other = np.concatenate((near, near_x, theirs))
+        gap = np.concatenate((dist, dist_x, dist_o))
+        # the pair's own closest point is a hazard already
+        picked = _distinct_candidates(own, gap, p.robot_point, TOUCHING, p.distance + CORNER_BAND, 1e-6)
+        return [
+            Hazard(body, own[k], other[k], (other[k] - own[k]) / gap[k], float(gap[k]), p.kind, "obstacle", 0.0)
+            for k in picked.tolist()
+        ]
 
     # -- contacts ---------------------------------------------------------------------
     def contacts(self) -> Contacts:
