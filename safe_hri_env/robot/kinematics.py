@@ -7,8 +7,17 @@ For a point P fixed to the link of joint i, with the joint's WORLD-frame spatial
     J_dot_P v = R (a_i + w_i x r + w_i x (v_i + w_i x r))   with a = 0
 
 where r is P in the joint frame, (v_i, w_i) and a_i the joint frame's spatial velocity and
-acceleration expressed in that frame, R its rotation. These are the only implementations
-in the package; `RobotModel` and the energy constraints call them.
+acceleration expressed in that frame, R its rotation (`link_point_jdot_v`, one point). For
+many points at once (`PointKinematics.points`) the same in the world frame, without the
+joint frames: with the link's spatial velocity ``(v_o, w) = J v`` and spatial acceleration
+``(a_o, alpha) = J_dot v`` (q_ddot = 0) at the world origin, both from Pinocchio's world-frame
+Jacobians and their time variation::
+
+    J_dot_P v = a_o + alpha x p + w x (v_o + w x p)
+
+(the body-fixed point's acceleration: the spatial acceleration is the derivative of the
+spatial velocity in a fixed frame, and P moves at v_o + w x p). These are the only
+implementations in the package; `RobotModel` and the energy constraints call them.
 """
 
 from __future__ import annotations
@@ -46,9 +55,11 @@ def link_point_jdot_v(data: pin.Data, joint_id: int, point) -> np.ndarray:
 
 
 @njit(cache=True)
-def _points_kernel(J, R, o, va, P, Jp, jdv):  # pragma: no cover - compiled
-    """`PointKinematics.points` for m points: ``J_P = J_o - [p]x J_w`` and
-    ``J_dot_P v = R (a + aw x r + w x (v + w x r))``, r = R^T (p - o) (module docstring)."""
+def _points_kernel(J, V, A, P, Jp, jdv):  # pragma: no cover - compiled
+    """`PointKinematics.points` for m points, each with its link's world Jacobian J (m, 6, n),
+    spatial velocity V and acceleration A at the world origin (m, 6: linear, angular):
+    ``J_P = J_o - [p]x J_w`` and ``J_dot_P v = a_o + alpha x p + w x (v_o + w x p)`` (module
+    docstring)."""
     m, n = P.shape[0], J.shape[2]
     for k in range(m):
         px, py, pz = P[k, 0], P[k, 1], P[k, 2]
@@ -57,20 +68,14 @@ def _points_kernel(J, R, o, va, P, Jp, jdv):  # pragma: no cover - compiled
             Jp[k, 0, c] = J[k, 0, c] - (py * wz - pz * wy)
             Jp[k, 1, c] = J[k, 1, c] - (pz * wx - px * wz)
             Jp[k, 2, c] = J[k, 2, c] - (px * wy - py * wx)
-        dx, dy, dz = px - o[k, 0], py - o[k, 1], pz - o[k, 2]
-        r0 = R[k, 0, 0] * dx + R[k, 1, 0] * dy + R[k, 2, 0] * dz
-        r1 = R[k, 0, 1] * dx + R[k, 1, 1] * dy + R[k, 2, 1] * dz
-        r2 = R[k, 0, 2] * dx + R[k, 1, 2] * dy + R[k, 2, 2] * dz
-        vl0, vl1, vl2, w0, w1, w2 = va[k, 0], va[k, 1], va[k, 2], va[k, 3], va[k, 4], va[k, 5]
-        al0, al1, al2, aw0, aw1, aw2 = va[k, 6], va[k, 7], va[k, 8], va[k, 9], va[k, 10], va[k, 11]
-        vp0 = vl0 + (w1 * r2 - w2 * r1)
-        vp1 = vl1 + (w2 * r0 - w0 * r2)
-        vp2 = vl2 + (w0 * r1 - w1 * r0)
-        l0 = al0 + (aw1 * r2 - aw2 * r1) + (w1 * vp2 - w2 * vp1)
-        l1 = al1 + (aw2 * r0 - aw0 * r2) + (w2 * vp0 - w0 * vp2)
-        l2 = al2 + (aw0 * r1 - aw1 * r0) + (w0 * vp1 - w1 * vp0)
-        for i in range(3):
-            jdv[k, i] = R[k, i, 0] * l0 + R[k, i, 1] * l1 + R[k, i, 2] * l2
+        v0, v1, v2, w0, w1, w2 = V[k, 0], V[k, 1], V[k, 2], V[k, 3], V[k, 4], V[k, 5]
+        a0, a1, a2, b0, b1, b2 = A[k, 0], A[k, 1], A[k, 2], A[k, 3], A[k, 4], A[k, 5]
+        vp0 = v0 + (w1 * pz - w2 * py)  # the point's velocity
+        vp1 = v1 + (w2 * px - w0 * pz)
+        vp2 = v2 + (w0 * py - w1 * px)
+        jdv[k, 0] = a0 + (b1 * pz - b2 * py) + (w1 * vp2 - w2 * vp1)
+        jdv[k, 1] = a1 + (b2 * px - b0 * pz) + (w2 * vp0 - w0 * vp2)
+        jdv[k, 2] = a2 + (b0 * py - b1 * px) + (w0 * vp1 - w1 * vp0)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -108,8 +113,10 @@ class PointKinematics:
     def __init__(self, robot, q: np.ndarray, v: np.ndarray):
         self.robot, self.q, self.v = robot, q, v
         model, data = robot.model, robot.data
+        # the world-frame joint Jacobians and their time variation (`points`), then the joint
+        # frames' motion with a = 0 (`jdot_v`) and the frames (`RobotModel`'s link lookups)
+        pin.computeJointJacobiansTimeVariation(model, data, q, v)
         pin.forwardKinematics(model, data, q, v, np.zeros_like(v))
-        pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         self._stack: tuple | None = None  # every joint's terms, stacked (`_joint_stack`)
 
@@ -118,25 +125,18 @@ class PointKinematics:
         return link_point_jacobian(self.robot.model, self.robot.data, self.robot.joint_id_of_body(body), point)
 
     def _joint_stack(self):
-        """Per joint id: its world Jacobian (6 x n), rotation, origin, and its frame's velocity
-        and acceleration (local: linear, angular), stacked over the model's joints and computed
-        once for this state. The Jacobians are Pinocchio's ``data.J`` with the columns of the
-        joints that do not support the joint zeroed: what `pin.getJointJacobian` returns in the
-        world frame, entry for entry (tests/test_fast_paths.py)."""
+        """Per joint id: its world Jacobian (6 x n), its link's spatial velocity ``J v`` and
+        spatial acceleration ``J_dot v`` at the world origin (6: linear, angular), stacked over
+        the model's joints and computed once for this state. The Jacobians are Pinocchio's
+        ``data.J`` (and ``data.dJ``) with the columns of the joints that do not support the joint
+        zeroed: what `pin.getJointJacobian` returns in the world frame, entry for entry
+        (tests/test_fast_paths.py)."""
         if self._stack is None:
-            model, data = self.robot.model, self.robot.data
-            nj = model.njoints
-            J = np.where(_support_mask(model)[:, None, :], data.J[None, :, :], 0.0)
-            R = np.zeros((nj, 3, 3))
-            o = np.zeros((nj, 3))
-            va = np.zeros((nj, 12))
-            for j in range(1, nj):
-                oMi, vel, acc = data.oMi[j], data.v[j], data.a[j]
-                R[j] = oMi.rotation
-                o[j] = oMi.translation
-                va[j, 0:3], va[j, 3:6] = vel.linear, vel.angular
-                va[j, 6:9], va[j, 9:12] = acc.linear, acc.angular
-            self._stack = (J, R, o, va)
+            data = self.robot.data
+            mask = _support_mask(self.robot.model)[:, None, :]
+            J = np.where(mask, data.J[None, :, :], 0.0)
+            dJ = np.where(mask, data.dJ[None, :, :], 0.0)
+            self._stack = (J, J @ self.v, dJ @ self.v)
         return self._stack
 
     def points(self, bodies, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -145,11 +145,11 @@ class PointKinematics:
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         joint_of = self.robot.joint_id_of_body
         ids = np.array([joint_of(b) for b in bodies], dtype=np.intp)
-        J_all, R_all, o_all, va_all = self._joint_stack()
-        J, R, o, va = J_all[ids], R_all[ids], o_all[ids], va_all[ids]
+        J_all, V_all, A_all = self._joint_stack()
+        J, V, A = J_all[ids], V_all[ids], A_all[ids]
         Jp = np.empty((len(points), 3, J.shape[2]))
         jdv = np.empty((len(points), 3))
-        _points_kernel(J, R, o, va, points, Jp, jdv)
+        _points_kernel(J, V, A, points, Jp, jdv)
         return Jp, jdv
 
     def jdot_v(self, body: str, point: np.ndarray) -> np.ndarray:
