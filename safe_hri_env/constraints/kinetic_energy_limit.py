@@ -561,6 +561,8 @@ def _energy_rows(
     m_eq, k_eff = np.empty(m), np.empty(m)
     keep = np.zeros(m, dtype=np.bool_)
     chosen = np.zeros(m, dtype=np.bool_)
+    # (3.39): the step's displacement along n, with the acceleration commanded last step
+    dx = vns * T + 0.5 * (Ja_prev + jdvns) * T * T
     for i in range(m):
         # the law must hold where the period ends: the robot closes T v_n of the gap in it, the
         # obstacle w T (while the arm brakes: in the row)
@@ -581,9 +583,7 @@ def _energy_rows(
         m_eq[i] = 1.0 / inv[i]
         e_now[i] = 0.5 * m_eq[i] * vns[i] * abs(vns[i])  # (3.21)
         if not velocity:
-            # (3.45)-(3.46): E_c,k + m_eq (Jn a + n.Jdv) Dx_n <= E_lim, Dx_n from (3.39)
-            dx = vns[i] * T + 0.5 * (Ja_prev[i] + jdvns[i]) * T * T
-            keep[i] = keep[i] and abs(dx) >= 1e-12
+            keep[i] = keep[i] and abs(dx[i]) >= 1e-12
     idx = np.flatnonzero(keep)
     G, h = np.empty((idx.shape[0], n)), np.empty(idx.shape[0])
     for r in range(idx.shape[0]):
@@ -594,10 +594,10 @@ def _energy_rows(
                 G[r, c] = T * Jns[i, c]
             h[r] = (u - vns[i]) - gain[i]
         else:
-            dx = vns[i] * T + 0.5 * (Ja_prev[i] + jdvns[i]) * T * T
+            # (3.45)-(3.46): E_c,k + m_eq (Jn a + n.Jdv) Dx_n <= E_lim
             for c in range(n):
-                G[r, c] = (m_eq[i] * dx) * Jns[i, c]
-            h[r] = e_lim[i] - e_now[i] - m_eq[i] * dx * jdvns[i]
+                G[r, c] = (m_eq[i] * dx[i]) * Jns[i, c]
+            h[r] = e_lim[i] - e_now[i] - m_eq[i] * dx[i] * jdvns[i]
     sel = np.flatnonzero(chosen)
     s = sel.shape[0]
     room, x0dd, cruise = np.empty(s), np.empty(s), np.empty(s)

@@ -67,28 +67,27 @@ def _box_corners(half, xmat, xpos, other_xmat, other_xpos):
     return corners, local
 
 
+@njit(cache=True, inline="always")
+def _within(a, b, tol):  # pragma: no cover - compiled
+    """Every coordinate of the 3-vectors a and b within `tol` of the other's (NaN: not within)."""
+    return abs(a[0] - b[0]) < tol and abs(a[1] - b[1]) < tol and abs(a[2] - b[2]) < tol
+
+
 @njit(cache=True)
-def _distinct_candidates(own, gap, first, lo, band, tol):
+def _distinct_candidates(own, gap, first, lo, band, tol):  # pragma: no cover - compiled
     """Indices, in order, of the candidate points `own` (k, 3) whose gap lies in (lo, band]
     and that are not within `tol` (in every coordinate) of `first` or of a point picked before
     them (`Measurements._corner_hazards`: a vertex shared by two candidate sets is one hazard)."""
-    k_all = own.shape[0]
-    out = np.empty(k_all, dtype=np.int64)
+    out = np.empty(own.shape[0], dtype=np.int64)
     n = 0
-    for k in range(k_all):
+    for k in range(own.shape[0]):
         if not lo < gap[k] <= band:
             continue
-        same = True
-        for i in range(3):
-            if not abs(own[k, i] - first[i]) < tol:
-                same = False
-        for j in range(n):
-            if same:
-                break
-            same = True
-            for i in range(3):
-                if not abs(own[k, i] - own[out[j], i]) < tol:
-                    same = False
+        same = _within(own[k], first, tol)
+        j = 0
+        while not same and j < n:
+            same = _within(own[k], own[out[j]], tol)
+            j += 1
         if not same:
             out[n] = k
             n += 1

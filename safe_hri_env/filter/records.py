@@ -159,6 +159,12 @@ class Prepared:
             rows = self.binding_rows(rows, self.lo if lo is None else lo, self.hi if hi is None else hi)
         return out if rows is None else [*out, rows]
 
+    @cached_property
+    def _row_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """(G M, G b): the constraint rows on the free model's acceleration, once per step
+        (`binding_rows` is asked for them by every QP of the step, under different bounds)."""
+        return self.G @ self.M, self.G @ self.b
+
     def binding_rows(self, rows: RowBlock, lo: np.ndarray, hi: np.ndarray) -> RowBlock | None:
         """`rows` without those that hold for every acceleration within ``[lo, hi]`` widened by
         `PRUNE_TOL` (None: none is left). On the free model the torque is ``tau = M a + b``, so
@@ -172,8 +178,8 @@ class Prepared:
         with np.errstate(invalid="ignore", over="ignore"):
             lo_w = lo - PRUNE_TOL * (1.0 + np.abs(lo))
             hi_w = hi + PRUNE_TOL * (1.0 + np.abs(hi))
-            g = rows.A @ self.M
-            upper = np.maximum(g * lo_w, g * hi_w).sum(axis=1) + rows.A @ self.b
+            g, gb = self._row_terms if rows.A is self.G else (rows.A @ self.M, rows.A @ self.b)
+            upper = np.maximum(g * lo_w, g * hi_w).sum(axis=1) + gb
             keep = ~(upper <= rows.upper)  # NaN (an infinite bound times 0) keeps the row
         if keep.all():
             return rows
