@@ -121,3 +121,78 @@ def test_a_saturated_anchor_still_has_a_slope():
         _, S, _, used = model(state, tau_0, base.dt, 1.0)
         assert np.all(np.abs(np.diag(S)) > 1e-3), np.diag(S)  # every joint's torque moves it
         assert np.all(used <= base.limits.tau_max + 1e-9) and np.all(used >= base.limits.tau_min - 1e-9)
+
+
+def _least_row_slack(step, rows) -> float:
+    """The least total slack [row units] `rows` of a step need with the viability bounds on its
+    period model (``lo <= A tau + off <= hi``) and the torque box hard, every other soft row
+    free (an LP); inf where those bounds cannot hold at all (the relaxed path's case)."""
+    from scipy.optimize import linprog
+
+    A, off = step.accel_map if step.accel_map is not None else (step.Minv, -(step.Minv @ step.b))
+    hard = ~step.soft
+    n, m = A.shape[1], int(rows.sum())
+    G, h = step.G[rows], step.h[rows]
+    res = linprog(
+        np.r_[np.zeros(n), np.ones(m)],
+        A_ub=np.block(
+            [
+                [G, -np.eye(m)],
+                [step.G[hard], np.zeros((int(hard.sum()), m))],
+                [A, np.zeros((n, m))],
+                [-A, np.zeros((n, m))],
+            ]
+        ),
+        b_ub=np.r_[h, step.h[hard], step.hi - off, off - step.lo],
+        bounds=[*zip(step.tau_lo, step.tau_hi, strict=True), *[(0.0, None)] * m],
+        method="highs",
+    )
+    return float(res.fun) if res.status == 0 else np.inf
+
+
+def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
+    """The person's rows weigh their slack above every other soft row: where they can hold with
+    the viability bounds (an LP says so), the filter's QP holds them. With their weight equal to
+    the others', `ViableBangBang` with the person's hand pressing on the arm (human_crossing,
+    100 Hz, episode seed 7) traded them for the contact step's hedge (the free model's bounds,
+    soft): the cup's braking row toward her hand gave way by 1.2-8.9 m/s^2 on steps where it
+    could hold, and the cup then touched her hand with 2.17 J, her limit being 0.49 J
+    (docs/results.md, "The person's rows first"). Checked on every QP with rows of hers, in
+    and out of contact."""
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=10))
+    base, core = env.unwrapped, env.core
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    person = [con.name for con in core.constraints if "human" in getattr(con, "kinds", ())]
+    assert person == ["kinetic_energy"]
+    from policies import ViableBangBang
+
+    seen = []
+    decide = core._decide
+
+    def watched(step, raw):
+        out = decide(step, raw)
+        rows = np.isin(step.names, person) & step.soft
+        if rows.any() and len(set(step.names)) > 1:  # her rows beside others they could trade with
+            seen.append((step, out[1].tau, rows))
+        return out
+
+    core._decide = watched
+    checked, in_contact, given_way = 0, 0, []
+    for seed in (7, 3):
+        obs, _ = env.reset(seed=seed)
+        policy = ViableBangBang(env, seed=seed)
+        for _ in range(600):
+            obs, _, terminated, truncated, _ = env.step(policy.predict(obs)[0])
+            for step, tau, rows in seen:
+                if _least_row_slack(step, rows) > 1e-9:
+                    continue  # her rows cannot all hold: the least slack is the QP's to find
+                checked += 1
+                in_contact += step.accel_map is not None
+                over = np.max(step.G[rows] @ tau - step.h[rows])
+                if over > 1e-6 * (1.0 + np.max(np.abs(step.h[rows]))):
+                    given_way.append((seed, round(base.data.time, 3), step.accel_map is not None, over))
+            seen.clear()
+            if terminated or truncated:
+                break
+    assert checked >= 100 and in_contact >= 20, (checked, in_contact)
+    assert not given_way, given_way[:5]

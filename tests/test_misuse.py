@@ -168,3 +168,31 @@ def test_a_law_with_d_safe_per_kind_asks_which_kind_it_is_evaluated_for():
     with pytest.raises(ValueError, match="give kind="):
         law.limit(0.1)
     assert law.d_safe_of("station") == 0.01 and law.d_safe_of("table") == 0.02
+
+
+@pytest.mark.parametrize("weight", [0.0, -1.0, float("inf"), float("nan"), "x", None])
+def test_a_slack_weight_must_be_a_finite_positive_number(weight):
+    from safe_hri_env import EnergyProfile, EnergyProfileLimit
+
+    makers = [
+        lambda w: PotentialEnergyLimit(slack_weight=w),
+        lambda w: EnergyProfileLimit(EnergyProfile(dt=0.001), slack_weight=w),
+    ]
+    if weight is not None:  # None is KineticEnergyLimit's "default for its kinds"
+        makers.append(lambda w: KineticEnergyLimit(slack_weight=w))
+    for make in makers:
+        with pytest.raises(InvalidConstraintError, match="slack_weight"):
+            make(weight)
+
+
+def test_the_persons_rows_weigh_above_the_objects_and_come_first():
+    from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, PERSON_SLACK_WEIGHT
+
+    assert KineticEnergyLimit().slack_weight == PERSON_SLACK_WEIGHT > 10 * DEFAULT_SLACK_WEIGHT
+    assert KineticEnergyLimit(kinds=("wall",)).slack_weight == DEFAULT_SLACK_WEIGHT
+    assert ObstacleLimit().slack_weight == DEFAULT_SLACK_WEIGHT
+    assert KineticEnergyLimit(slack_weight=5.0).slack_weight == 5.0  # a user's weight is kept
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing"))
+    weights = {con.name: con.slack_weight for con in env.core.constraints}
+    assert weights == {"obstacles": DEFAULT_SLACK_WEIGHT, "kinetic_energy": PERSON_SLACK_WEIGHT}
+    assert env.core._person == {"kinetic_energy"}  # solved first where they need slack (`_person_first`)

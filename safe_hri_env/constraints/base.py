@@ -12,20 +12,39 @@ them instead of sending infinite bounds to the solver.
 Priorities, when the rows cannot all hold (the filter's relaxation order): torque limits are
 hard (physical); joint viability (`JointViability`) is relaxed first and only as far as it
 must; every other constraint is `soft` (energy limits), with an exact L1 penalty
-`slack_weight` on its slack.
+`slack_weight` on its slack. Among the soft rows the person's come first: a law bounding the
+human (`KineticEnergyLimit` with "human" in its kinds) weighs its slack `PERSON_SLACK_WEIGHT`,
+a hundred times the others' (objects' rows, a contact step's hedge), and where they still need
+slack the filter solves the QP again with them hard (`FilterCore._person_first`): where the
+person's rows can hold with the viability bounds, they hold, whatever else gives way.
 """
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from typing import NamedTuple
 
 import numpy as np
 
 from safe_hri_env.constraints.context import StepContext
+from safe_hri_env.exceptions import InvalidConstraintError
 
 #: L1 penalty per unit of slack of a soft row: large, so a row holds whenever it can
 DEFAULT_SLACK_WEIGHT = 1e6
+#: the same for the rows that bound the person: above every other soft row (module doc)
+PERSON_SLACK_WEIGHT = 1e8
+
+
+def check_slack_weight(value) -> float:
+    """`value` as a slack weight: a finite number > 0 (else `InvalidConstraintError`)."""
+    try:
+        w = float(value)
+    except (TypeError, ValueError):
+        raise InvalidConstraintError(f"slack_weight must be a finite number > 0, got {value!r}") from None
+    if not (math.isfinite(w) and w > 0.0):
+        raise InvalidConstraintError(f"slack_weight must be a finite number > 0, got {value!r}")
+    return w
 
 
 class Constraint(NamedTuple):

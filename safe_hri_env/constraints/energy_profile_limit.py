@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, Constraint, ConstraintObject
+from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, Constraint, ConstraintObject, check_slack_weight
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.potential_energy_limit import absolute_axis_rows, axis_energies, axis_terms, has_task
 from safe_hri_env.exceptions import InvalidConstraintError
@@ -83,7 +83,7 @@ class EnergyProfileLimit(ConstraintObject):
         if not isinstance(profile, EnergyProfile):
             raise InvalidConstraintError(f"profile must be an EnergyProfile, got {type(profile).__name__}")
         self.profile, self.eps, self.window = profile, axis_energies(eps, "eps"), float(window)
-        self.slack_weight = float(slack_weight)
+        self.slack_weight = check_slack_weight(slack_weight)
         self.last: dict = {}
 
     def compute(self, ctx: StepContext) -> Constraint:

@@ -68,7 +68,13 @@ from numbers import Real
 
 import numpy as np
 
-from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, Constraint, ConstraintObject
+from safe_hri_env.constraints.base import (
+    DEFAULT_SLACK_WEIGHT,
+    PERSON_SLACK_WEIGHT,
+    Constraint,
+    ConstraintObject,
+    check_slack_weight,
+)
 from safe_hri_env.constraints.braking import bounds_of_limits, njit
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.iso_ts_15066 import effective_mass, energy_limit
@@ -113,7 +119,9 @@ class KineticEnergyLimit(ConstraintObject):
         bodies: robot bodies bounded (None: all; ("suction_cup",) is the thesis' end effector).
         distance_filter: time constant [s] of a first-order filter on each pair's distance
             (0: raw distance, as the thesis feeds it).
-        slack_weight: penalty of the rows' slack when the QP must relax them.
+        slack_weight: penalty of the rows' slack when the QP must relax them (a finite number
+            > 0). None (default): `PERSON_SLACK_WEIGHT` when `kinds` has "human" (the person's
+            rows above every other soft row: `constraints.base`), else `DEFAULT_SLACK_WEIGHT`.
         obstacle_motion: how the obstacle's own approach (the walking person: `Hazard.closing`
             = w, positive toward the robot) enters the law (module doc, "The person's motion").
             "braking" (default; True): the law at the distance left at the period's end,
@@ -162,7 +170,7 @@ class KineticEnergyLimit(ConstraintObject):
         kinds=("human",),
         bodies=None,
         distance_filter: float = 0.0,
-        slack_weight: float = DEFAULT_SLACK_WEIGHT,
+        slack_weight: float | None = None,
         obstacle_motion="braking",
         viability_aware: bool = True,
         braking_rows: bool = True,
@@ -215,7 +223,10 @@ class KineticEnergyLimit(ConstraintObject):
         )
         self.e_c_max, self.formulation = float(e_c_max), formulation
         self.kinds, self.bodies = tuple(kinds), None if bodies is None else tuple(bodies)
-        self.distance_filter, self.slack_weight = float(distance_filter), float(slack_weight)
+        self.distance_filter = float(distance_filter)
+        if slack_weight is None:
+            slack_weight = PERSON_SLACK_WEIGHT if "human" in self.kinds else DEFAULT_SLACK_WEIGHT
+        self.slack_weight = check_slack_weight(slack_weight)
         self.obstacle_motion: str = obstacle_motion
         self.energy = energy
         self.viability_aware = bool(viability_aware)

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, Constraint, ConstraintObject
+from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, Constraint, ConstraintObject, check_slack_weight
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.exceptions import InvalidConstraintError
 from safe_hri_env.robot.kinematics import IMMOBILE
@@ -86,7 +86,7 @@ class PotentialEnergyLimit(ConstraintObject):
 
     def __init__(self, e_safe=(0.1, math.inf, math.inf), slack_weight: float = DEFAULT_SLACK_WEIGHT):
         self.e_safe = axis_energies(e_safe, "e_safe")
-        self.slack_weight = float(slack_weight)
+        self.slack_weight = check_slack_weight(slack_weight)
         self.last: dict = {}
 
     def energy(self, ctx: StepContext, a) -> np.ndarray:

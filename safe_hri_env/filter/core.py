@@ -18,9 +18,12 @@ directions: the filter prefers to change the motion of light links.
 1. pass-through: the raw torque satisfies every row: returned unchanged, no solve;
 2. strict: one QP; soft rows carry a slack with an exact L1 penalty (`slack_weight`) plus a
    small quadratic term, so they hold whenever they can. When a row of a constraint with
-   `drops_jerk` (the human's energy rows; not the obstacles') needs slack, the jerk limit
-   is dropped for the step if that removes or shrinks the slack (thesis
-   §3.7: jerk and energy rows can be incompatible), counted in ``counts["jerk_dropped"]``;
+   `drops_jerk` (the human's energy rows; not the obstacles') needs slack, the jerk limit is
+   dropped for the step if that removes or shrinks the slack (thesis §3.7: jerk and energy
+   rows can be incompatible), counted in ``counts["jerk_dropped"]``. Then the person's rows
+   come first: where they still need slack, the QP is solved again with them hard, and that
+   solution is taken where there is one (`_person_first`; the other soft rows, the objects'
+   and a contact step's hedge, give way instead);
 3. relaxed (the viability bounds cross: the state left the kernel by model error; or the
    strict QP is infeasible): a QP without the energy rows minimises the viability slacks
    first (the raw-torque term weighted `RELAXED_TRACKING_WEIGHT`); the bounds are widened
@@ -43,6 +46,7 @@ from safe_hri_env.constraints.base import DEFAULT_SLACK_WEIGHT, ConstraintObject
 from safe_hri_env.constraints.braking import out_of_velocity_kernel
 from safe_hri_env.constraints.context import StepContext
 from safe_hri_env.constraints.joint_viability import JointViability
+from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit
 from safe_hri_env.constraints.viability import viable_bounds_unchecked
 from safe_hri_env.filter.contact import CONTACT_TOL
 from safe_hri_env.filter.qp import QP, NoSolutionFound, assemble, solve_daqp, solve_qp
@@ -155,6 +159,15 @@ class FilterCore:
         self.viability = JointViability(limits)
         self._drift_band = np.maximum(DRIFT_BAND, DRIFT_BAND_SHARE * limits.a_max)
         self._jerk_droppers = {con.name for con in self.constraints if con.soft and con.drops_jerk}
+        #: the laws of the person's approach (`_person_first`): `KineticEnergyLimit`s with the
+        #: human among their kinds. Not `InteractionPhases`: its contact phase is a compliance
+        #: law, and made hard its rows kept an arm the person pushed from yielding (3.4 cm of the
+        #: hand's 9.7, 83 N at the peak, against 8.4 cm and 19 N; test_energy_constraints -k push_the_arm)
+        self._person = {
+            con.name
+            for con in self.constraints
+            if isinstance(con, KineticEnergyLimit) and con.soft and "human" in con.kinds
+        }
         self.dt, self.c, self.robot = float(dt), float(c), robot
         self.tau_box = (limits.tau_min, limits.tau_max) if tau_box is None else tau_box
         self.eps, self.tol = eps, tol
@@ -175,6 +188,7 @@ class FilterCore:
             "contact_checked": 0,
             "out_of_kernel": 0,
             "out_of_velocity_kernel": 0,
+            "person_first": 0,
         }
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
         self.a_prev = np.zeros(limits.n)
@@ -777,15 +791,60 @@ class FilterCore:
     def _strict(self, step: Prepared, raw) -> Outcome | None:
         if step.crossed:
             return None
-        qp = self._qp(step, raw, step.blocks())
         try:
-            z = self._solve(qp)
+            tau, slack = self._solve_rows(step, raw, step.lo, step.hi, person_first=False)
         except NoSolutionFound:
             return None
-        out = Outcome(np.clip(z[: qp.n], step.tau_lo, step.tau_hi), step.lo, step.hi, slack=qp.slack(z))
-        return (
-            self._jerk_free(step, raw, out) if out.slack > SLACK_TOL and self._slack_drops_jerk(step, out.tau) else out
-        )
+        out = Outcome(tau, step.lo, step.hi, slack=slack)
+        if out.slack > SLACK_TOL and self._slack_drops_jerk(step, out.tau):
+            out = self._jerk_free(step, raw, out)
+        # the person's rows first, after the thesis' rule (which may make them hold without
+        # the jerk limit)
+        first = self._person_first(step, raw, out.lo, out.hi, out.tau) if out.slack > SLACK_TOL else None
+        if first is not None:
+            out = Outcome(first[0], out.lo, out.hi, slack=first[1], jerk_dropped=out.jerk_dropped)
+        return out
+
+    def _solve_rows(self, step: Prepared, raw, lo, hi, person_first: bool = True) -> tuple[np.ndarray, float]:
+        """(torque, slack) of the QP under the viability bounds (lo, hi) and the step's rows,
+        with `person_first` the person's first (`_person_first`). Raises NoSolutionFound."""
+        qp = self._qp(step, raw, step.blocks(lo, hi))
+        z = self._solve(qp)
+        tau, slack = np.clip(z[: qp.n], step.tau_lo, step.tau_hi), qp.slack(z)
+        if person_first and slack > SLACK_TOL:
+            first = self._person_first(step, raw, lo, hi, tau)
+            if first is not None:
+                return first
+        return tau, slack
+
+    def _person_first(self, step: Prepared, raw, lo, hi, tau: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """The person's rows needed slack at `tau`: the same QP with them hard, if it has a
+        solution (torque, slack of the rows still soft); else None (also when there are none). A weight alone cannot
+        rank them: the other rows' slack is in other units (a contact step's hedge is in
+        rad/s^2 of a joint and often hundreds over, her braking rows in m/s^2 of a point),
+        and with equal weights the QP traded her rows for the hedge (docs/results.md, "The
+        person's rows first"). One more QP, on the steps where her rows needed slack."""
+        if not self._person:
+            return None
+        mine = np.fromiter((name in self._person for name in step.names), bool, len(step.names))
+        if not mine.any():
+            return None
+        h = step.h[mine]
+        tol = self.tol * (1.0 + np.abs(h))
+        if not (step.G[mine] @ tau > h + tol).any():
+            return None  # the slack is in other rows
+        qp = self._qp(step, raw, step.blocks(lo, hi, hard=mine))
+        z = solve_daqp(qp) if self.direct else None
+        if z is None:
+            try:
+                z = solve_qp(qp, self.solvers[:1], self.counts)
+            except NoSolutionFound:
+                return None
+        out = np.clip(z[: qp.n], step.tau_lo, step.tau_hi)
+        if (step.G[mine] @ out > h + 1e3 * tol).any():
+            return None  # the solver's answer does not hold them either
+        self.counts["person_first"] += 1
+        return out, qp.slack(z)
 
     def _slack_drops_jerk(self, step: Prepared, tau: np.ndarray) -> bool:
         """A row that needed slack at `tau` belongs to a constraint that may drop the jerk limit."""
@@ -806,15 +865,14 @@ class FilterCore:
             jf = self.viability.jerk_free_limits
             lo, hi = self._inside_the_period(step.ctx, lo, hi, step.excursion, step.ctx.q_model, jf)
         lo, hi = self._overrides(step.ctx, lo, hi, jerk=False)
-        qp = self._qp(step, raw, step.blocks(lo, hi))
         try:
-            z = self._solve(qp)
+            tau, slack = self._solve_rows(step, raw, lo, hi, person_first=False)
         except NoSolutionFound:
             return out
-        if qp.slack(z) >= out.slack - SLACK_TOL:
+        if slack >= out.slack - SLACK_TOL:
             return out
         self.counts["jerk_dropped"] += 1
-        return Outcome(np.clip(z[: qp.n], step.tau_lo, step.tau_hi), lo, hi, slack=qp.slack(z), jerk_dropped=True)
+        return Outcome(tau, lo, hi, slack=slack, jerk_dropped=True)
 
     def _reanchored(self, step: Prepared, raw, out: Outcome) -> Outcome:
         """Long periods: the period model was anchored on last step's torque. Near a viability
@@ -846,15 +904,13 @@ class FilterCore:
         tol = self.tol
         if (lo > hi).any() or ((a >= lo - tol * (1 + np.abs(lo))).all() and (a <= hi + tol * (1 + np.abs(hi))).all()):
             return out
-        qp = self._qp(step, raw, step.blocks(lo, hi))
         try:
-            z = self._solve(qp)
+            tau, slack = self._solve_rows(step, raw, lo, hi)
         except NoSolutionFound:
             return out
-        slack = qp.slack(z)
         if slack > out.slack + SLACK_TOL:
             return out
-        return Outcome(np.clip(z[: qp.n], step.tau_lo, step.tau_hi), lo, hi, slack=slack)
+        return Outcome(tau, lo, hi, slack=slack)
 
     def _relaxed(self, step: Prepared, raw) -> Outcome | None:
         """(a) the smallest violation of the viability bounds, energy rows left out; (b) the
@@ -869,12 +925,11 @@ class FilterCore:
         lo, hi = np.minimum(step.lo, a1), np.maximum(step.hi, a1)
         out = Outcome(tau, lo, hi, status="relaxed", slack=qp.slack(z))
         if step.G.shape[0]:
-            qp = self._qp(step, raw, step.blocks(lo, hi))
             try:
-                z = self._solve(qp)
+                tau, slack = self._solve_rows(step, raw, lo, hi)
             except NoSolutionFound:
                 return out
-            out.tau, out.slack = np.clip(z[: qp.n], step.tau_lo, step.tau_hi), out.slack + qp.slack(z)
+            out.tau, out.slack = tau, out.slack + slack
         return out
 
     def _brake(self, step: Prepared) -> Outcome:
