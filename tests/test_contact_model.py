@@ -123,76 +123,93 @@ def test_a_saturated_anchor_still_has_a_slope():
         assert np.all(used <= base.limits.tau_max + 1e-9) and np.all(used >= base.limits.tau_min - 1e-9)
 
 
-def _least_row_slack(step, rows) -> float:
-    """The least total slack [row units] `rows` of a step need with the viability bounds on its
-    period model (``lo <= A tau + off <= hi``) and the torque box hard, every other soft row
-    free (an LP); inf where those bounds cannot hold at all (the relaxed path's case)."""
+def _least_row_slack(step, rows, lo, hi) -> float:
+    """The least total slack [row units] `rows` of a step need with the viability bounds
+    (lo, hi) on its period model (``lo <= A tau + off <= hi``), its hard rows and the torque
+    box held, every other soft row free (an LP); inf where those cannot all hold (a crossed
+    step's bounds). Rows with an infinite bound hold anyway and are left out, as the filter does."""
     from scipy.optimize import linprog
 
     A, off = step.accel_map if step.accel_map is not None else (step.Minv, -(step.Minv @ step.b))
-    hard = ~step.soft
-    n, m = A.shape[1], int(rows.sum())
-    G, h = step.G[rows], step.h[rows]
+    finite = np.isfinite(step.h)
+    rows, hard = rows & finite, ~step.soft & finite
+    n, m, k = A.shape[1], int(rows.sum()), int(hard.sum())
+    lo_ok, hi_ok = np.isfinite(lo), np.isfinite(hi)
     res = linprog(
         np.r_[np.zeros(n), np.ones(m)],
         A_ub=np.block(
             [
-                [G, -np.eye(m)],
-                [step.G[hard], np.zeros((int(hard.sum()), m))],
-                [A, np.zeros((n, m))],
-                [-A, np.zeros((n, m))],
+                [step.G[rows], -np.eye(m)],
+                [step.G[hard], np.zeros((k, m))],
+                [A[hi_ok], np.zeros((int(hi_ok.sum()), m))],
+                [-A[lo_ok], np.zeros((int(lo_ok.sum()), m))],
             ]
         ),
-        b_ub=np.r_[h, step.h[hard], step.hi - off, off - step.lo],
+        b_ub=np.r_[step.h[rows], step.h[hard], (hi - off)[hi_ok], (off - lo)[lo_ok]],
         bounds=[*zip(step.tau_lo, step.tau_hi, strict=True), *[(0.0, None)] * m],
         method="highs",
     )
     return float(res.fun) if res.status == 0 else np.inf
 
 
+def _her_rows_over(step, tau, rows) -> float:
+    """The largest excess of `rows` at `tau`, each row against its own tolerance (0: they hold)."""
+    h = step.h[rows]
+    over = step.G[rows] @ tau - h
+    return float(np.max(np.where(over > 1e-6 * (1.0 + np.abs(h)), over, 0.0), initial=0.0))
+
+
 def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
-    """The person's rows weigh their slack above every other soft row: where they can hold with
-    the viability bounds (an LP says so), the filter's QP holds them. With their weight equal to
-    the others', `ViableBangBang` with the person's hand pressing on the arm (human_crossing,
-    100 Hz, episode seed 7) traded them for the contact step's hedge (the free model's bounds,
+    """The person's rows come first: where they can hold with the viability bounds (an LP says
+    so), the filter's QP holds them, and the torque applied does too. With her rows weighted
+    as the others, `ViableBangBang` with the person's hand pressing on the arm (human_crossing,
+    100 Hz, episode seed 7) traded them for a contact step's hedge (the free model's bounds,
     soft): the cup's braking row toward her hand gave way by 1.2-8.9 m/s^2 on steps where it
     could hold, and the cup then touched her hand with 2.17 J, her limit being 0.49 J
-    (docs/results.md, "The person's rows first"). Checked on every QP with rows of hers, in
-    and out of contact."""
+    (docs/results.md, "The person's rows first"). Checked on every QP with rows of hers beside
+    others, against the bounds of the QP's own outcome, and on the torque applied against the
+    step it was certified on."""
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=10))
     base, core = env.unwrapped, env.core
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
-    person = [con.name for con in core.constraints if "human" in getattr(con, "kinds", ())]
-    assert person == ["kinetic_energy"]
+    assert [con.name for con in core._person] == ["kinetic_energy"]
     from policies import ViableBangBang
 
-    seen = []
-    decide = core._decide
+    seen, applied = [], []
+    decide, finish = core._decide, core._finish
 
     def watched(step, raw):
         out = decide(step, raw)
-        rows = np.isin(step.names, person) & step.soft
-        if rows.any() and len(set(step.names)) > 1:  # her rows beside others they could trade with
-            seen.append((step, out[1].tau, rows))
+        if step.person is not None and not step.person.all():  # her rows beside others
+            seen.append((step, out[1]))
         return out
 
-    core._decide = watched
-    checked, in_contact, given_way = 0, 0, []
+    def finished(step, raw, out, t0):
+        if step.person is not None and not step.person.all():
+            applied.append((step, out))
+        return finish(step, raw, out, t0)
+
+    core._decide, core._finish = watched, finished
+    checked = in_contact = final = 0
+    given_way = []
     for seed in (7, 3):
         obs, _ = env.reset(seed=seed)
         policy = ViableBangBang(env, seed=seed)
         for _ in range(600):
             obs, _, terminated, truncated, _ = env.step(policy.predict(obs)[0])
-            for step, tau, rows in seen:
-                if _least_row_slack(step, rows) > 1e-9:
-                    continue  # her rows cannot all hold: the least slack is the QP's to find
-                checked += 1
-                in_contact += step.accel_map is not None
-                over = np.max(step.G[rows] @ tau - step.h[rows])
-                if over > 1e-6 * (1.0 + np.max(np.abs(step.h[rows]))):
-                    given_way.append((seed, round(base.data.time, 3), step.accel_map is not None, over))
+            for label, outcomes in (("qp", seen), ("applied", applied)):
+                for step, out in outcomes:
+                    if _least_row_slack(step, step.person, out.lo, out.hi) > 1e-9:
+                        continue  # her rows cannot all hold: the least slack is the QP's to find
+                    checked += label == "qp"
+                    final += label == "applied"
+                    in_contact += label == "qp" and step.accel_map is not None
+                    over = _her_rows_over(step, out.tau, step.person)
+                    if over > 0.0:
+                        given_way.append((label, seed, round(base.data.time, 3), step.accel_map is not None, over))
             seen.clear()
+            applied.clear()
             if terminated or truncated:
                 break
-    assert checked >= 100 and in_contact >= 20, (checked, in_contact)
+    assert checked >= 100 and in_contact >= 20 and final >= 50, (checked, in_contact, final)
     assert not given_way, given_way[:5]

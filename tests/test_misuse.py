@@ -190,9 +190,23 @@ def test_the_persons_rows_weigh_above_the_objects_and_come_first():
 
     assert KineticEnergyLimit().slack_weight == PERSON_SLACK_WEIGHT > 10 * DEFAULT_SLACK_WEIGHT
     assert KineticEnergyLimit(kinds=("wall",)).slack_weight == DEFAULT_SLACK_WEIGHT
+    # a law over the human and the wall has rows for both: neither the weight nor the solve
+    assert KineticEnergyLimit(kinds=("human", "wall")).slack_weight == DEFAULT_SLACK_WEIGHT
+    wall = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="wall"), constraints=[KineticEnergyLimit(kinds=("human", "wall"))]
+    )
+    assert wall.core._person == []
     assert ObstacleLimit().slack_weight == DEFAULT_SLACK_WEIGHT
     assert KineticEnergyLimit(slack_weight=5.0).slack_weight == 5.0  # a user's weight is kept
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing"))
     weights = {con.name: con.slack_weight for con in env.core.constraints}
     assert weights == {"obstacles": DEFAULT_SLACK_WEIGHT, "kinetic_energy": PERSON_SLACK_WEIGHT}
-    assert env.core._person == {"kinetic_energy"}  # solved first where they need slack (`_person_first`)
+    # the default human law, by identity (a user's wall law is also named "kinetic_energy")
+    human = [con for con in env.core.constraints if con.name == "kinetic_energy"]
+    assert len(env.core._person) == 1 and env.core._person[0] is human[0]
+    mine = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing"), constraints=[KineticEnergyLimit(kinds=("wall",))]
+    )
+    names = [con.name for con in mine.core.constraints]
+    assert names.count("kinetic_energy") == 2 and len(mine.core._person) == 1
+    assert mine.core._person[0].kinds == ("human",)

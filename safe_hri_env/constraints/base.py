@@ -13,10 +13,10 @@ Priorities, when the rows cannot all hold (the filter's relaxation order): torqu
 hard (physical); joint viability (`JointViability`) is relaxed first and only as far as it
 must; every other constraint is `soft` (energy limits), with an exact L1 penalty
 `slack_weight` on its slack. Among the soft rows the person's come first: a law bounding the
-human (`KineticEnergyLimit` with "human" in its kinds) weighs its slack `PERSON_SLACK_WEIGHT`,
-a hundred times the others' (objects' rows, a contact step's hedge), and where they still need
-slack the filter solves the QP again with them hard (`FilterCore._person_first`): where the
-person's rows can hold with the viability bounds, they hold, whatever else gives way.
+human alone (`KineticEnergyLimit(kinds=("human",))`, the filter's default) weighs its slack
+`PERSON_SLACK_WEIGHT`, a hundred times the others' (objects' rows, a contact step's hedge), and
+where a QP leaves them over the filter solves it again with them hard
+(`FilterCore._person_first`), and never trades a solution for one that leaves them further.
 """
 
 from __future__ import annotations

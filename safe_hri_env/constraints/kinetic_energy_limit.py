@@ -120,8 +120,10 @@ class KineticEnergyLimit(ConstraintObject):
         distance_filter: time constant [s] of a first-order filter on each pair's distance
             (0: raw distance, as the thesis feeds it).
         slack_weight: penalty of the rows' slack when the QP must relax them (a finite number
-            > 0). None (default): `PERSON_SLACK_WEIGHT` when `kinds` has "human" (the person's
-            rows above every other soft row: `constraints.base`), else `DEFAULT_SLACK_WEIGHT`.
+            > 0). None (default): `PERSON_SLACK_WEIGHT` when the law bounds the human alone
+            (kinds=("human",): the person's rows above the other soft rows, `constraints.base`),
+            else `DEFAULT_SLACK_WEIGHT` (a law over the human and the wall has rows for both,
+            and gets neither that weight nor the filter's person-first solve).
         obstacle_motion: how the obstacle's own approach (the walking person: `Hazard.closing`
             = w, positive toward the robot) enters the law (module doc, "The person's motion").
             "braking" (default; True): the law at the distance left at the period's end,
@@ -225,7 +227,7 @@ class KineticEnergyLimit(ConstraintObject):
         self.kinds, self.bodies = tuple(kinds), None if bodies is None else tuple(bodies)
         self.distance_filter = float(distance_filter)
         if slack_weight is None:
-            slack_weight = PERSON_SLACK_WEIGHT if "human" in self.kinds else DEFAULT_SLACK_WEIGHT
+            slack_weight = PERSON_SLACK_WEIGHT if self.kinds == ("human",) else DEFAULT_SLACK_WEIGHT
         self.slack_weight = check_slack_weight(slack_weight)
         self.obstacle_motion: str = obstacle_motion
         self.energy = energy

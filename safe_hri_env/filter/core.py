@@ -27,8 +27,9 @@ directions: the filter prefers to change the motion of light links.
 3. relaxed (the viability bounds cross: the state left the kernel by model error; or the
    strict QP is infeasible): a QP without the energy rows minimises the viability slacks
    first (the raw-torque term weighted `RELAXED_TRACKING_WEIGHT`); the bounds are widened
-   exactly to that solution and the QP is solved again with the energy rows soft:
-   ``status="relaxed"``. Torque limits stay hard (physical); viability outranks energy;
+   exactly to that solution and the QP is solved again with the energy rows soft (the
+   person's first): ``status="relaxed"``. Torque limits stay hard (physical); viability
+   outranks energy, the person's rows the other soft rows;
 4. brake: the solvers failed anyway: the acceleration in the jerk and acceleration box
    closest to stopping within one step, clipped to the torque limits, ``status="fallback"``.
 """
@@ -60,6 +61,9 @@ logger = logging.getLogger(__name__)
 RELAXED_TRACKING_WEIGHT = 1e-6  # relaxed QP: weight of the raw torque against the viability slacks (1)
 SOFT_SLACK_CURVATURE = 1.0  # quadratic term on the soft-row slacks (strict convexity)
 SLACK_TOL = 1e-9  # a solution using more slack than this counts as relaxed
+#: a row of the person's over by more than this (relative) needs slack (`_person_first`):
+#: above the QP solvers' primal tolerance, so that their round-off does not start a QP
+PERSON_TOL = 1e-6
 #: long periods: the fading memory of the velocity's excursions inside a period, per step
 EXCURSION_MEMORY = 0.98
 #: long periods: a command this close to a viability bound [rad/s^2] gets its own drift (`_reanchored`)
@@ -159,15 +163,16 @@ class FilterCore:
         self.viability = JointViability(limits)
         self._drift_band = np.maximum(DRIFT_BAND, DRIFT_BAND_SHARE * limits.a_max)
         self._jerk_droppers = {con.name for con in self.constraints if con.soft and con.drops_jerk}
-        #: the laws of the person's approach (`_person_first`): `KineticEnergyLimit`s with the
-        #: human among their kinds. Not `InteractionPhases`: its contact phase is a compliance
-        #: law, and made hard its rows kept an arm the person pushed from yielding (3.4 cm of the
+        #: the laws of the person's approach (`_person_first`), by identity: the soft
+        #: `KineticEnergyLimit`s that bound the human alone (a law over the human and the wall
+        #: has rows for both). Not `InteractionPhases`: its contact phase is a compliance law,
+        #: and made hard its rows kept an arm the person pushed from yielding (3.4 cm of the
         #: hand's 9.7, 83 N at the peak, against 8.4 cm and 19 N; test_energy_constraints -k push_the_arm)
-        self._person = {
-            con.name
+        self._person = [
+            con
             for con in self.constraints
-            if isinstance(con, KineticEnergyLimit) and con.soft and "human" in con.kinds
-        }
+            if isinstance(con, KineticEnergyLimit) and con.soft and con.kinds == ("human",)
+        ]
         self.dt, self.c, self.robot = float(dt), float(c), robot
         self.tau_box = (limits.tau_min, limits.tau_max) if tau_box is None else tau_box
         self.eps, self.tol = eps, tol
@@ -254,7 +259,20 @@ class FilterCore:
         tau_lo, tau_hi = np.maximum(L.tau_min, box_lo), np.minimum(L.tau_max, box_hi)
         self.timing["dynamics"] += t1 - t0
         self.timing["bounds"] += t2 - t1
-        step = Prepared(ctx, free_lo, free_hi, tau_lo, tau_hi, G, h, soft, names, weights, excursion)
+        step = Prepared(
+            ctx,
+            free_lo,
+            free_hi,
+            tau_lo,
+            tau_hi,
+            G,
+            h,
+            soft,
+            names,
+            weights,
+            excursion,
+            person=self._person_rows(raw, h.size),
+        )
         if self.contact is None or not self.contact.enabled:
             return step
         if self.contact.applies(state):
@@ -297,6 +315,7 @@ class FilterCore:
             accel_map,
             free=step,
             recheck=step.recheck,
+            person=self._person_rows(raw, h.size),
         )
 
     def _near(self, state: SafetyState) -> bool:
@@ -691,7 +710,11 @@ class FilterCore:
         kept = (dict(self.counts), self._excursion_memory, getattr(self.dynamics, "excursion", None), self.last_qp)
         alt = decide()
         better = self._simulated_excess(judge, alt[1].tau) < self._simulated_excess(judge, out.tau, a_out) - self.tol
-        if better and (not rows or self._row_excess(judge, alt[1].tau) <= self._row_excess(judge, out.tau) + self.tol):
+        if (
+            better
+            and (not rows or self._better_for_her(judge, alt[1].tau, 0.0, out.tau, 0.0) is not False)
+            and (not rows or self._row_excess(judge, alt[1].tau) <= self._row_excess(judge, out.tau) + self.tol)
+        ):
             return alt
         self.counts, self._excursion_memory, self.last_qp = kept[0], kept[1], kept[3]
         if hasattr(self.dynamics, "excursion"):
@@ -819,29 +842,30 @@ class FilterCore:
 
     def _person_first(self, step: Prepared, raw, lo, hi, tau: np.ndarray) -> tuple[np.ndarray, float] | None:
         """The person's rows needed slack at `tau`: the same QP with them hard, if it has a
-        solution (torque, slack of the rows still soft); else None (also when there are none). A weight alone cannot
-        rank them: the other rows' slack is in other units (a contact step's hedge is in
-        rad/s^2 of a joint and often hundreds over, her braking rows in m/s^2 of a point),
-        and with equal weights the QP traded her rows for the hedge (docs/results.md, "The
-        person's rows first"). One more QP, on the steps where her rows needed slack."""
-        if not self._person:
-            return None
-        mine = np.fromiter((name in self._person for name in step.names), bool, len(step.names))
-        if not mine.any():
-            return None
-        h = step.h[mine]
-        tol = self.tol * (1.0 + np.abs(h))
-        if not (step.G[mine] @ tau > h + tol).any():
+        solution (torque, slack of the rows still soft); else None (also when she has none).
+        A weight alone cannot rank them: the other rows' slack is in other units (a contact
+        step's hedge is in rad/s^2 of a joint and often hundreds over, her braking rows in m/s^2
+        of a point), and with equal weights the QP traded her rows for the hedge
+        (docs/results.md, "The person's rows first"). One more QP wherever a QP of the step
+        left her rows over."""
+        mine = step.person
+        if mine is None or self._her_excess(step, tau) <= 0.0:
             return None  # the slack is in other rows
         qp = self._qp(step, raw, step.blocks(lo, hi, hard=mine))
-        z = solve_daqp(qp) if self.direct else None
-        if z is None:
-            try:
+        t0 = time.perf_counter()
+        try:
+            if self.direct:  # DAQP alone: an infeasible QP (her rows cannot hold) is common here
+                z = solve_daqp(qp)
+            else:
                 z = solve_qp(qp, self.solvers[:1], self.counts)
-            except NoSolutionFound:
-                return None
+        except NoSolutionFound:
+            z = None
+        finally:
+            self.timing["solve"] += time.perf_counter() - t0
+        if z is None:
+            return None
         out = np.clip(z[: qp.n], step.tau_lo, step.tau_hi)
-        if (step.G[mine] @ out > h + 1e3 * tol).any():
+        if self._her_excess(step, out) > 0.0:
             return None  # the solver's answer does not hold them either
         self.counts["person_first"] += 1
         return out, qp.slack(z)
@@ -869,7 +893,8 @@ class FilterCore:
             tau, slack = self._solve_rows(step, raw, lo, hi, person_first=False)
         except NoSolutionFound:
             return out
-        if slack >= out.slack - SLACK_TOL:
+        her = self._better_for_her(step, tau, slack, out.tau, out.slack)
+        if her is False or (her is None and slack >= out.slack - SLACK_TOL):
             return out
         self.counts["jerk_dropped"] += 1
         return Outcome(tau, lo, hi, slack=slack, jerk_dropped=True)
@@ -908,7 +933,8 @@ class FilterCore:
             tau, slack = self._solve_rows(step, raw, lo, hi)
         except NoSolutionFound:
             return out
-        if slack > out.slack + SLACK_TOL:
+        her = self._better_for_her(step, tau, slack, out.tau, out.slack)
+        if her is False or (her is None and slack > out.slack + SLACK_TOL):
             return out
         return Outcome(tau, lo, hi, slack=slack)
 
@@ -970,6 +996,40 @@ class FilterCore:
             names += [con.name] * m
             weights += [con.slack_weight] * m
         return np.vstack(Gs), np.concatenate(hs), np.array(soft), names, np.array(weights)
+
+    def _person_rows(self, raw: list, total: int) -> np.ndarray | None:
+        """The mask of the rows of the person's laws among `total` rows whose first are
+        `raw`'s, in order (the ones after, a contact step's hedge, are not hers); None: none."""
+        if not self._person:
+            return None
+        mask = np.zeros(total, bool)
+        r = 0
+        for _, _, h, con in raw:
+            m = h.shape[0]
+            if any(con is p for p in self._person):
+                mask[r : r + m] = True
+            r += m
+        return mask if mask.any() else None
+
+    def _her_excess(self, step: Prepared, tau: np.ndarray) -> float:
+        """How far `tau` leaves the person's rows, summed [row units] (0 without any), counted
+        where a row is over by more than the solvers' tolerance."""
+        mine = step.person
+        if mine is None:
+            return 0.0
+        h = step.h[mine]
+        over = step.G[mine] @ tau - h
+        return float(np.sum(over[over > PERSON_TOL * (1.0 + np.abs(h))]))
+
+    def _better_for_her(self, step: Prepared, tau, slack: float, than_tau, than_slack: float) -> bool | None:
+        """True if (`tau`, `slack`) leaves the person's rows less far than (`than_tau`,
+        `than_slack`), False if further; None if as far (then the total slack decides)."""
+        mine, theirs = self._her_excess(step, tau), self._her_excess(step, than_tau)
+        if mine < theirs - PERSON_TOL * (1.0 + theirs):
+            return True
+        if mine > theirs + PERSON_TOL * (1.0 + theirs):
+            return False
+        return None
 
     @staticmethod
     def _hedge_slack(step: Prepared, tau: np.ndarray) -> float:

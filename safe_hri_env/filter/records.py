@@ -91,6 +91,9 @@ class Prepared:
     #: free viability bounds before any yielding) to certify the step again on the contact
     #: model at the chosen torque (`FilterCore._checked`); None: no check
     recheck: tuple | None = None
+    #: the rows of the laws of the person's approach (`FilterCore._person_first`), a mask
+    #: over the rows; None: none
+    person: np.ndarray | None = None
 
     def accel(self, tau: np.ndarray) -> np.ndarray:
         """The period's acceleration [rad/s^2] the viability bounds hold on, for the total torque `tau`."""
