@@ -170,7 +170,7 @@ def test_a_law_with_d_safe_per_kind_asks_which_kind_it_is_evaluated_for():
     assert law.d_safe_of("station") == 0.01 and law.d_safe_of("table") == 0.02
 
 
-@pytest.mark.parametrize("weight", [0.0, -1.0, float("inf"), float("nan"), "x", None])
+@pytest.mark.parametrize("weight", [0.0, -1.0, float("inf"), float("nan"), "x", True, None])
 def test_a_slack_weight_must_be_a_finite_positive_number(weight):
     from safe_hri_env import EnergyProfile, EnergyProfileLimit
 

@@ -38,6 +38,8 @@ PERSON_SLACK_WEIGHT = 1e8
 
 def check_slack_weight(value) -> float:
     """`value` as a slack weight: a finite number > 0 (else `InvalidConstraintError`)."""
+    if isinstance(value, bool):
+        raise InvalidConstraintError(f"slack_weight must be a finite number > 0, got {value!r}")
     try:
         w = float(value)
     except (TypeError, ValueError):

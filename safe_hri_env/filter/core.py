@@ -710,10 +710,12 @@ class FilterCore:
         kept = (dict(self.counts), self._excursion_memory, getattr(self.dynamics, "excursion", None), self.last_qp)
         alt = decide()
         better = self._simulated_excess(judge, alt[1].tau) < self._simulated_excess(judge, out.tau, a_out) - self.tol
-        if (
-            better
-            and (not rows or self._better_for_her(judge, alt[1].tau, 0.0, out.tau, 0.0) is not False)
-            and (not rows or self._row_excess(judge, alt[1].tau) <= self._row_excess(judge, out.tau) + self.tol)
+        if better and (
+            not rows
+            or (
+                self._better_for_her(judge, alt[1].tau, out.tau) is not False
+                and self._row_excess(judge, alt[1].tau) <= self._row_excess(judge, out.tau) + self.tol
+            )
         ):
             return alt
         self.counts, self._excursion_memory, self.last_qp = kept[0], kept[1], kept[3]
@@ -893,7 +895,7 @@ class FilterCore:
             tau, slack = self._solve_rows(step, raw, lo, hi, person_first=False)
         except NoSolutionFound:
             return out
-        her = self._better_for_her(step, tau, slack, out.tau, out.slack)
+        her = self._better_for_her(step, tau, out.tau)
         if her is False or (her is None and slack >= out.slack - SLACK_TOL):
             return out
         self.counts["jerk_dropped"] += 1
@@ -933,7 +935,7 @@ class FilterCore:
             tau, slack = self._solve_rows(step, raw, lo, hi)
         except NoSolutionFound:
             return out
-        her = self._better_for_her(step, tau, slack, out.tau, out.slack)
+        her = self._better_for_her(step, tau, out.tau)
         if her is False or (her is None and slack > out.slack + SLACK_TOL):
             return out
         return Outcome(tau, lo, hi, slack=slack)
@@ -1021,9 +1023,9 @@ class FilterCore:
         over = step.G[mine] @ tau - h
         return float(np.sum(over[over > PERSON_TOL * (1.0 + np.abs(h))]))
 
-    def _better_for_her(self, step: Prepared, tau, slack: float, than_tau, than_slack: float) -> bool | None:
-        """True if (`tau`, `slack`) leaves the person's rows less far than (`than_tau`,
-        `than_slack`), False if further; None if as far (then the total slack decides)."""
+    def _better_for_her(self, step: Prepared, tau, than_tau) -> bool | None:
+        """True if `tau` leaves the person's rows less far than `than_tau`, False if further;
+        None if as far (then the total slack decides)."""
         mine, theirs = self._her_excess(step, tau), self._her_excess(step, than_tau)
         if mine < theirs - PERSON_TOL * (1.0 + theirs):
             return True
