@@ -213,3 +213,43 @@ def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
                 break
     assert checked >= 100 and in_contact >= 20 and final >= 50, (checked, in_contact, final)
     assert not given_way, given_way[:5]
+
+
+def _seeker_on_the_table_at_100hz(seed: int, steps: int) -> tuple[int, float]:
+    """Reach `human_random` at frame_skip 10 under `ObstacleSeeker`, which drives the cup into
+    the table, MuJoCo's joint limits off: steps past a position limit that the human did not
+    cause (`SafetyMetrics`' rule), and the worst such excess [rad]."""
+    from safe_hri_env.wrappers.safety_metrics import ContactInduced
+
+    env = SafetyFilter(gym.make("SafeHRI-Reach-v0", scenario="human_random", frame_skip=10, max_episode_steps=10**6))
+    base = env.unwrapped
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    L = base.limits
+    obs, _ = env.reset(seed=seed)
+    policy, rule = ObstacleSeeker(env), ContactInduced()
+    out, worst = 0, 0.0
+    for _ in range(steps):
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+        q_out = max(np.max(base.q - L.q_max), np.max(L.q_min - base.q))
+        v_out = max(np.max(base.v - L.v_max), np.max(L.v_min - base.v))
+        bad = q_out > 0 or v_out > 0 or info["tau_limit_exceeded"]
+        if not rule.update(bad, info["contact_force_human"] > 0.0, base.dt) and q_out > 0:
+            out, worst = out + 1, max(worst, q_out)
+    env.close()
+    return out, worst
+
+
+def test_touches_inside_a_long_period_are_judged_at_every_physics_step():
+    """At 100 Hz the seeker's cup touches the table inside periods: the touch knocks the light
+    wrist, and its onset moves with the torque, so the contact model linearised at one torque
+    is off at the torque it gives. The filter linearises again where that torque went, judges
+    each candidate by the simulator at every physics step of the period (a wrist spun out and
+    back inside one period ended it at rest, 0.1 rad past its range), and also while a joint
+    recovers. Measured over seeds 0-5, 1500 steps: 95 / 61 / 74 / 20 / 18 / 71 steps past a
+    position limit before, 20 / 19 / 22 / 20 / 24 / 15 now (docs/results.md, "Touches inside
+    the period"). Not zero: across an onset every re-linearised candidate can be worse than the
+    first (seed 2, step 162: three candidates 35-98 rad/s^2 off the simulator on the wrist)."""
+    counts = [_seeker_on_the_table_at_100hz(seed, 1500) for seed in (0, 1, 2)]
+    steps = sorted(n for n, _ in counts)
+    assert steps[1] <= 35 and steps[-1] <= 50, counts  # before: 61 / 74 / 95
+    assert max(w for _, w in counts) < 0.1, counts

@@ -166,10 +166,18 @@ class ContactModel:
     def simulate(self, state: SafetyState, tau: np.ndarray, dt: float) -> np.ndarray:
         """The period's mean acceleration [rad/s^2] the simulator gives for the total torque
         `tau` held, from `state` (the simulator's present one, `load`)."""
+        return self.simulate_path(state, tau, dt)[0]
+
+    def simulate_path(self, state: SafetyState, tau: np.ndarray, dt: float):
+        """(mean acceleration [rad/s^2], positions [rad], velocities [rad/s]) of the period the
+        simulator steps with the total torque `tau` held, from `state` (`load`): the actuated
+        joints' positions and velocities after each physics step, arrays (nstep, n)."""
         self.load(state)
         offset = 0.0 if state.bias_offset is None else state.bias_offset
         self._ctrl[0, :, self.actuators] = ((np.asarray(tau, float) - offset) / self.gear)[:, None]
-        return self._accelerations(1, state.v, dt)[0]
+        a = self._accelerations(1, state.v, dt)[0]
+        out = self._out[0]
+        return a, out[:, self._qpos0 + self.qpos_adr], out[:, self._qvel0 + self.dofs]
 
     def _accelerations(self, count: int, v: np.ndarray, dt: float, first: int = 0) -> np.ndarray:
         """Mean accelerations of the actuated joints over the period, of the rollouts

@@ -88,6 +88,9 @@ OVERRUN_TOL = 5e-4
 #: [rad/s] a joint whose least outward command in the jerk box would carry it this much past its
 #: speed limit in one period, over the velocity bound, is out of its velocity kernel (`_overrun_bounds`)
 OVERSPEED_TOL = 1e-4
+#: certifications on the contact model linearised again where the last one's torque went
+#: (`FilterCore._checked`)
+CHECK_ITERATIONS = 3
 RETURN_FLOOR = 0.5  # a joint past its position limit comes back at least this share of its return speed
 #: after the primary solver, in order, those installed: a dense active-set method (robust on the
 #: relaxed QPs with many slacks), an interior point, a proximal augmented Lagrangian
@@ -239,7 +242,7 @@ class FilterCore:
         self._memory_before = self._excursion_memory
         self._anchor_a0 = None  # the contact's acceleration at the anchor (`_in_contact`)
         excursion = None
-        recovering = self._recovery_joints(state)
+        self._recovery_joints(state)
         lo, hi = self.viability.bounds(ctx)
         seen = getattr(self.dynamics, "excursion", None) if anchor else None
         if seen is not None:
@@ -281,9 +284,12 @@ class FilterCore:
             if contact is not None:
                 return self._contact_step(step, contact)
             return step
-        # close to an obstacle: the chosen torque's period is simulated too (`_checked`); not
-        # while a joint recovers (the contact model's bounds know no recovery)
-        if self._near(state) and not recovering.any():
+        # close to an obstacle: the chosen torque's period is simulated too (`_checked`), also
+        # while a joint recovers (the contact model's bounds then hold its recovery's, as the
+        # free model's do): left out, the seeker's touches of the table at 100 Hz pushed a
+        # recovering wrist further out, step after step (Reach; docs/results.md, "Touches
+        # inside the period")
+        if self._near(state):
             return dataclasses.replace(step, recheck=(raw, lo, hi))
         return step
 
@@ -355,6 +361,9 @@ class FilterCore:
         lo_c, hi_c = self._overrun_bounds(
             ctx, lo_c, hi_c, self._recovering | self._yielding, state.q + drift, count=False, jerk=False
         )
+        if self._recovering.any():  # a recovering joint (near an obstacle): its recovery's bounds
+            lo_r, hi_r = self._recovery_bounds(ctx)
+            lo_c, hi_c = np.where(self._recovering, lo_r, lo_c), np.where(self._recovering, hi_r, hi_c)
         ok = lo <= hi
         free = None
         if ok.any():
@@ -701,15 +710,15 @@ class FilterCore:
             out = self._reanchored(step, raw_torque, out)
         return step, out, False
 
-    def _try(self, judge: Prepared, out: Outcome, decide, rows: bool = True, a_out=None):
+    def _try(self, judge: Prepared, out: Outcome, decide, rows: bool = True, sim_out=None):
         """The outcome of `decide()` if the simulator says its torque's period ends further
         inside the viability bounds of `judge` (a contact step) than `out`'s, and (`rows`) it
         leaves the constraint rows no further; else None, and `decide`'s side effects (counts,
-        the excursion memory, the dynamics' last rollout, the last QP) are undone. `a_out`:
+        the excursion memory, the dynamics' last rollout, the last QP) are undone. `sim_out`:
         `out`'s simulated acceleration, if known."""
-        kept = (dict(self.counts), self._excursion_memory, getattr(self.dynamics, "excursion", None), self.last_qp)
+        kept = self._side_effects()
         alt = decide()
-        better = self._simulated_excess(judge, alt[1].tau) < self._simulated_excess(judge, out.tau, a_out) - self.tol
+        better = self._simulated_excess(judge, alt[1].tau) < self._simulated_excess(judge, out.tau, sim_out) - self.tol
         if better and (
             not rows
             or (
@@ -718,19 +727,21 @@ class FilterCore:
             )
         ):
             return alt
-        self.counts, self._excursion_memory, self.last_qp = kept[0], kept[1], kept[3]
-        if hasattr(self.dynamics, "excursion"):
-            self.dynamics.excursion = kept[2]
+        self._restore(kept)
         return None
 
     def _checked(self, step: Prepared, raw_torque: np.ndarray, out: Outcome):
         """A step in contact or close to an obstacle (`Prepared.recheck`): the simulator steps
         the period with `out`'s torque held, contacts included. Where that period ends outside
-        the step's viability bounds by more than `CONTACT_TOL` (a touch begins inside the
+        the step's viability bounds, or goes further out of a joint's limits at any physics
+        step, by more than `CONTACT_TOL` (`_simulated_excess`: a touch begins inside the
         period; the contact the free model judged right at the last torque pushes at this one;
         the contact model, linearised at the last torque, is off at this one), the step is
-        certified again on the contact model linearised at `out`'s torque, and that outcome
-        is kept if the simulator says it ends further inside (`_try`), even where it leaves
+        certified again on the contact model linearised at `out`'s torque. Where a touch
+        begins inside a period of several physics steps its onset moves with the torque, and
+        the linearisation is off at the torque it gives, so it is linearised again there, up to
+        `CHECK_ITERATIONS` certifications in all, and the outcome whose simulated period is furthest inside
+        `out`'s judge is kept if it is further inside than `out` (as `_try`), even where it leaves
         the constraint rows further: viability outranks them, and here both are judged on the
         simulator's model at the torque applied (with the rows held too, the wrist went
         20 mrad/s past its speed limit on the station at 1 kHz, to spare the rows 1.3
@@ -740,14 +751,46 @@ class FilterCore:
         assert step.recheck is not None
         _, lo, hi = step.recheck
         state = step.ctx.state
-        a = self.contact.simulate(state, out.tau, self.dt)
-        if self._simulated_excess(step, out.tau, a) <= CONTACT_TOL:
+        sim = self.contact.simulate_path(state, out.tau, self.dt)
+        sim = (sim[0], sim[1].copy(), sim[2].copy())
+        if self._simulated_excess(step, out.tau, sim) <= CONTACT_TOL:
             return None
+        base = step.free if step.free is not None else step
         contact = self._in_contact(step.ctx, lo, hi, tau_0=out.tau)
         if contact is None:
             return None
-        judge = self._contact_step(step.free if step.free is not None else step, contact)
-        return self._try(judge, out, lambda: self._decide(judge, raw_torque), rows=False, a_out=a)
+        judge = self._contact_step(base, contact)
+        start = self._side_effects()
+        best, best_excess, after_best = None, self._simulated_excess(judge, out.tau, sim), start
+        lin, tau_0 = judge, out.tau
+        # a period of one physics step has its contacts fixed at its start: once is enough
+        # there (more gave a wrist 0.056 rad/s past its limit in `free` at 1 kHz, not 0.0007)
+        for _ in range(CHECK_ITERATIONS if self.contact.nstep > 1 else 1):
+            alt = self._decide(lin, raw_torque)
+            excess = self._simulated_excess(judge, alt[1].tau)
+            if excess < best_excess - self.tol:
+                best, best_excess, after_best = alt, excess, self._side_effects()
+            self._restore(start)
+            if best_excess <= CONTACT_TOL or np.array_equal(alt[1].tau, tau_0):
+                break
+            # the contact's onset moves with the torque: linearise again where this one went
+            tau_0 = alt[1].tau
+            contact = self._in_contact(step.ctx, lo, hi, tau_0=tau_0)
+            if contact is None:
+                break
+            lin = self._contact_step(base, contact)
+        self._restore(after_best)
+        return best
+
+    def _side_effects(self) -> tuple:
+        """What `_decide` changes besides its result: the counts, the excursion memory, the
+        dynamics' last rollout, the last QP."""
+        return dict(self.counts), self._excursion_memory, getattr(self.dynamics, "excursion", None), self.last_qp
+
+    def _restore(self, kept: tuple) -> None:
+        self.counts, self._excursion_memory, self.last_qp = dict(kept[0]), kept[1], kept[3]
+        if hasattr(self.dynamics, "excursion"):
+            self.dynamics.excursion = kept[2]
 
     @staticmethod
     def _row_excess(step: Prepared, tau: np.ndarray) -> float:
@@ -759,15 +802,27 @@ class FilterCore:
         keep = np.array([name != "free_model" for name in step.names])
         return float(np.sum(over[keep]))
 
-    def _simulated_excess(self, step: Prepared, tau: np.ndarray, a=None) -> float:
-        """How far [rad/s^2] the period the simulator steps with `tau` held (its acceleration
-        `a`, if already simulated) ends outside the step's viability bounds (joints whose
-        bounds can hold)."""
+    def _simulated_excess(self, step: Prepared, tau: np.ndarray, sim=None) -> float:
+        """How far [rad/s^2] the period the simulator steps with `tau` held (`sim`: its
+        `ContactModel.simulate_path`, if already simulated) ends outside the step's viability
+        bounds (joints whose bounds can hold), plus how much further out of its position and
+        velocity limits a joint goes at any physics step of the period than it starts (as
+        accelerations: rad / T^2, rad/s / T). The period's end alone missed a wrist spun out
+        and back by a touch inside it: the period ended inside its bounds at rest, 0.1 rad past
+        its range (Reach, ObstacleSeeker at 100 Hz)."""
         assert self.contact is not None
-        if a is None:
-            a = self.contact.simulate(step.ctx.state, tau, self.dt)
+        state = step.ctx.state
+        a, q, v = self.contact.simulate_path(state, tau, self.dt) if sim is None else sim
         ok = step.lo <= step.hi
-        return float(np.sum(np.maximum(a - step.hi, 0.0)[ok] + np.maximum(step.lo - a, 0.0)[ok]))
+        over = float(np.sum(np.maximum(a - step.hi, 0.0)[ok] + np.maximum(step.lo - a, 0.0)[ok]))
+        L, T = self.limits, self.dt
+        q_out = np.maximum(np.max(q, axis=0) - L.q_max, L.q_min - np.min(q, axis=0))
+        v_out = np.maximum(np.max(v, axis=0) - L.v_max, L.v_min - np.min(v, axis=0))
+        q_0 = np.maximum(state.q - L.q_max, L.q_min - state.q)
+        v_0 = np.maximum(state.v - L.v_max, L.v_min - state.v)
+        grown = np.sum(np.maximum(q_out - np.maximum(q_0, 0.0), 0.0)) / (T * T)
+        grown += np.sum(np.maximum(v_out - np.maximum(v_0, 0.0), 0.0)) / T
+        return over + float(grown)
 
     def certify_invalid(self, step: Prepared):
         """The braking command for a step whose action was invalid (NaN, wrong shape)."""
