@@ -13,7 +13,7 @@ import pytest
 from filter_steps import steps_with_model
 
 import safe_hri_env  # noqa: F401
-from policies import LimitSeeker, RandomTorque
+from policies import LimitSeeker, ObstacleSeeker, RandomTorque
 from safe_hri_env import SafetyFilter
 
 
@@ -548,3 +548,32 @@ def test_within_the_period_at_frame_skip_10():
     assert default["a_mean"] <= 1.0 + 1e-3, default
     margin = _within_the_period(4000, velocity_margin=0.045)
     assert margin["q"] <= 0.0 and margin["v"] <= 0.0, margin
+
+
+def test_the_torque_asked_stays_within_its_limits_over_a_long_period():
+    """The env adds the compensated gravity to the held action at every substep, so at frame_skip
+    10 a total torque at its limit at the period's start is past it by the period's end as
+    the arm moves (the env's `tau_limit_exceeded`: action plus the gravity compensation then).
+    The filter's torque box is held back by the gravity's change along the period, and a torque
+    near a limit by its own period's. `ObstacleSeeker` against the wall (no human), MuJoCo's
+    joint limits off: measured 13 and 12 such steps in 3000 for seeds 0 and 1 before, 0 and 1 now
+    (the one left: a touch inside the period, which the contact-free rollout does not see)."""
+    counts = []
+    for seed in (0, 1):
+        env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="wall", frame_skip=10))
+        base = env.unwrapped
+        base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+        obs, _ = env.reset(seed=seed)
+        policy, n, at_limit = ObstacleSeeker(env), 0, 0
+        L = base.limits
+        for _ in range(3000):
+            obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+            n += info["tau_limit_exceeded"]
+            total = info["safety"]["action"] + base.safety_state().bias_offset
+            at_limit += bool(np.any(np.abs(total - L.tau_max) < 0.5) or np.any(np.abs(total - L.tau_min) < 0.5))
+            if terminated or truncated:
+                obs, _ = env.reset()
+        env.close()
+        counts.append((n, at_limit))
+    assert sum(a for _, a in counts) > 30, counts  # the seeker drives torques to their limits (measured 42-46)
+    assert sum(n for n, _ in counts) <= 2, counts

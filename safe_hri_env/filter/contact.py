@@ -32,9 +32,11 @@ that start *near* an obstacle (a touch may begin inside the period) made things 
 the onset of a touch the slope is far off. Only steps that start in contact, and where the
 simulator's period differs from the free model's (`CONTACT_TOL`), pay for the rollouts (one,
 then n more, plus one per candidate torque). On those steps, and on steps that start close to
-an obstacle, the chosen torque's period is then simulated (`ContactModel.simulate`, one
-rollout), and where it leaves the bounds the step is certified again on this model linearised
-at the chosen torque (`FilterCore._checked`): the simulator judges both torques.
+an obstacle, the chosen torque's period is then simulated (`ContactModel.simulate_path`, one
+rollout, every physics step of it), and where it leaves the bounds, or a joint's limits at any
+physics step, the step is certified again on this model linearised at the chosen torque, and
+at frame_skip > 1 again where that certification's torque went (`FilterCore._checked`): the
+simulator judges every torque.
 """
 
 from __future__ import annotations

@@ -91,6 +91,9 @@ OVERSPEED_TOL = 1e-4
 #: certifications on the contact model linearised again where the last one's torque went
 #: (`FilterCore._checked`)
 CHECK_ITERATIONS = 3
+#: a torque this share of its limit (plus twice the last period's gravity change) from a limit
+#: has its own period's gravity rolled out (`FilterCore._gravity_held`)
+GRAVITY_BAND = 0.01
 RETURN_FLOOR = 0.5  # a joint past its position limit comes back at least this share of its return speed
 #: after the primary solver, in order, those installed: a dense active-set method (robust on the
 #: relaxed QPs with many slacks), an interior point, a proximal augmented Lagrangian
@@ -259,7 +262,15 @@ class FilterCore:
         if state.bias_offset is not None:
             box_lo, box_hi = box_lo + state.bias_offset, box_hi + state.bias_offset
         L = self.limits
-        tau_lo, tau_hi = np.maximum(L.tau_min, box_lo), np.minimum(L.tau_max, box_hi)
+        tau_min, tau_max = L.tau_min, L.tau_max
+        gravity = getattr(self.dynamics, "gravity_change", None) if anchor else None
+        if gravity is not None:
+            # the env adds the compensated gravity at every substep of a period the action is
+            # held for: the total torque asked is within the limits at each one, not only at
+            # the start (at the start alone, 401 of the 10^6-step run's 2 622 robot-caused
+            # limit-steps were torques 0.0002-0.1 N m past a limit by the period's end)
+            tau_min, tau_max = tau_min - gravity[0], tau_max - gravity[1]
+        tau_lo, tau_hi = np.maximum(tau_min, box_lo), np.minimum(tau_max, box_hi)
         self.timing["dynamics"] += t1 - t0
         self.timing["bounds"] += t2 - t1
         step = Prepared(
@@ -1104,7 +1115,7 @@ class FilterCore:
         if status in ("relaxed", "fallback"):
             self.counts[status] += 1
         self.counts["intervened"] += 1
-        tau = out.tau
+        tau = self._gravity_held(step, out.tau)
         a_cmd = step.accel(tau)
         self.a_prev, self.tau_prev = a_cmd, tau
         self._contact_last = step.accel_map is not None
@@ -1126,6 +1137,29 @@ class FilterCore:
             step.accel_map is not None,
         )
         return tau, report
+
+    def _gravity_held(self, step: Prepared, tau: np.ndarray) -> np.ndarray:
+        """`tau` with the total torque asked within the limits at every substep of the period:
+        the env adds the compensated gravity at each, and the torque box (`prepare`) held back
+        by how far it moves along the period of the last torque. Near a limit the period of
+        `tau` itself is rolled out (its path differs: a torque at a limit accelerates a light
+        wrist hard), and `tau` is brought in by what that period's gravity moves past it."""
+        change = getattr(self.dynamics, "gravity_change", None)
+        drift = getattr(self.dynamics, "period_drift", None)
+        if change is None or drift is None or not self.anchor:
+            return tau
+        L = self.limits
+        band = GRAVITY_BAND * np.maximum(L.tau_max, -L.tau_min) + 2.0 * np.maximum(change[1], -change[0])
+        if not ((tau > L.tau_max - band).any() or (tau < L.tau_min + band).any()):
+            return tau
+        kept = self.dynamics.excursion
+        try:
+            drift(step.ctx.state, tau)
+            g_lo, g_hi = self.dynamics.gravity_change
+        finally:
+            self.dynamics.excursion, self.dynamics.gravity_change = kept, change
+        lo, hi = L.tau_min - g_lo, L.tau_max - g_hi  # g_lo <= 0 <= g_hi: inside the limits
+        return np.where(lo <= hi, np.clip(tau, lo, hi), tau)
 
     @staticmethod
     def _active(step: Prepared, a, tau, lo, hi, rtol: float = 1e-6) -> list:

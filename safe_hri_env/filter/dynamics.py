@@ -338,6 +338,10 @@ class PinocchioDynamics:
         #: (below, above) [rad/s] how far the last rollout's velocity strayed from the line
         #: between the period's ends, per joint (None when the period is not anchored)
         self.excursion: tuple[np.ndarray, np.ndarray] | None = None
+        #: (lowest, highest) [N m] change of the compensated gravity the env adds, from the
+        #: period's start over its substeps and its end, of the last rollout (None: no
+        #: compensation or not anchored; `FilterCore.prepare`'s torque box)
+        self.gravity_change: tuple[np.ndarray, np.ndarray] | None = None
         self._along = np.linspace(0.0, 1.0, self._n + 1)[:, None]  # substep ends, share of the period
         self._h = mj_model.opt.timestep if mj_model is not None else 0.0
         self._implicit = implicit_damping(mj_model) if mj_model is not None else False
@@ -385,7 +389,7 @@ class PinocchioDynamics:
         b = pin.rnea(model, data, qq, vv, self._a0)
         if not self._identity:
             M, b = M[np.ix_(self.idx_v, self.idx_v)], b[self.idx_v]
-        self.drift = self.excursion = None
+        self.drift = self.excursion = self.gravity_change = None
         if tau_nom is None or self._n == 1 or not self._identity:
             return period_model(M, b, self._damping, v, self._h, self._n, self._implicit)
         q, v = np.asarray(q, float), np.asarray(v, float)
@@ -435,8 +439,13 @@ class PinocchioDynamics:
         no_gravity = np.zeros((k, k))
         path = np.empty((self._n + 1, k))  # the velocities at the substeps' ends
         path[0] = v
+        g_lo, g_hi = np.zeros(k), np.zeros(k)
         for i in range(self._n):
-            tau = tau_nom if g0 is None else tau_nom + pin.computeGeneralizedGravity(arm, arm_data, qi) - g0
+            tau = tau_nom
+            if g0 is not None and i > 0:
+                dg = pin.computeGeneralizedGravity(arm, arm_data, qi) - g0
+                g_lo, g_hi = np.minimum(g_lo, dg), np.maximum(g_hi, dg)
+                tau = tau_nom + dg
             if not jacobian and not self._implicit:  # explicit damping: M^-1 (tau - b - D v) by ABA
                 vi = vi + h * pin.aba(model, data, qi, vi, tau - D * vi)
             elif self._implicit or not jacobian:
@@ -457,5 +466,11 @@ class PinocchioDynamics:
         # them (the held torque meets coupling terms that change within the period)
         dev = path - (v + self._along * (vi - v))
         self.excursion = (np.minimum(dev.min(axis=0), 0.0), np.maximum(dev.max(axis=0), 0.0))
+        # how far the compensated gravity, which the env adds to the held action at each
+        # substep, moves from its value at the period's start (FilterCore.prepare's torque box)
+        if g0 is not None:  # and at the period's end, where the next period starts
+            dg = pin.computeGeneralizedGravity(arm, arm_data, qi) - g0
+            g_lo, g_hi = np.minimum(g_lo, dg), np.maximum(g_hi, dg)
+        self.gravity_change = None if g0 is None else (g_lo, g_hi)
         T = self._n * h
         return (vi - v) / T, (None if self._implicit or not jacobian else Sv / T), qi
