@@ -227,7 +227,7 @@ def test_a_viable_agent_trains_saves_and_acts_only_through_the_filter(tmp_path, 
 def _check_edges(env, policy, obs, steps: int) -> tuple[int, int, int]:
     """Step `policy` (a ViableBangBang) through the filter `env`; at every step whose torque
     the action box does not clip, the acceleration the torque gives in the step's model is
-    the edge asked for. Returns (sign switches, steps checked, of them in contact)."""
+    what it asks for (the edge, within the policy's scale of the rest acceleration). Returns (sign switches, steps checked, of them in contact)."""
     switches = checked = in_contact = 0
     last = None
     for _ in range(steps):
@@ -235,12 +235,21 @@ def _check_edges(env, policy, obs, steps: int) -> tuple[int, int, int]:
         action, _ = policy.predict(obs)
         # in contact the model is the simulator's contact map, inverted where it is well
         # conditioned (a direction a pressed contact blocks is left at the zero action's torque)
-        a = step.accel(action * env.gear + step.bias_offset)
-        unclipped = np.all(np.abs(action) < env.action_space.high)
+        tau = action * env.gear + step.bias_offset
+        a = step.accel(tau)
+        # clipped by the action box or by the step's torque box (which at frame_skip > 1 is held
+        # back by the gravity compensation's change along the period)
+        unclipped = np.all(np.abs(action) < env.action_space.high) and np.all(
+            (tau > step.tau_lo + 1e-9) & (tau < step.tau_hi - 1e-9)
+        )
         contact = step.accel_map is not None
         conditioned = not contact or np.linalg.cond(step.accel_map[0]) < 1e5
         if unclipped and not step.crossed and conditioned:
-            np.testing.assert_allclose(a, np.where(policy.sign > 0, step.hi, step.lo), atol=1e-6)
+            # the edge, or the rest acceleration +- the scale where the edge is further (a
+            # contact step's box is widened to what the contact does: a wrist's lo -386 rad/s^2)
+            rest = step.accel(step.bias_offset)
+            asked = np.clip(rest + policy.scale * policy.sign, step.lo, step.hi)
+            np.testing.assert_allclose(a, asked, atol=1e-6)
             checked += 1
             in_contact += int(contact)
         switches += 0 if last is None else int(np.sum(policy.sign != last))

@@ -267,8 +267,8 @@ class FilterCore:
         if gravity is not None:
             # the env adds the compensated gravity at every substep of a period the action is
             # held for: the total torque asked is within the limits at each one, not only at
-            # the start (at the start alone, 401 of the 10^6-step run's 2 622 robot-caused
-            # limit-steps were torques 0.0002-0.1 N m past a limit by the period's end)
+            # the start (at the start alone, every torque step traced against the wall at
+            # 100 Hz was one 0.0002-0.1 N m past a limit by the period's end)
             tau_min, tau_max = tau_min - gravity[0], tau_max - gravity[1]
         tau_lo, tau_hi = np.maximum(tau_min, box_lo), np.minimum(tau_max, box_hi)
         self.timing["dynamics"] += t1 - t0
