@@ -203,6 +203,7 @@ class FilterCore:
         }
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
         self.a_prev = np.zeros(limits.n)
+        self._gravity_change: tuple | None = None  # this step's (`prepare`; `_gravity_held`)
         self.tau_prev: np.ndarray | None = None  # last total torque applied: the dynamics' anchor
         self.last_qp: QP | None = None  # the last QP solved, for inspection and benchmarks
         self._recovering = np.zeros(limits.n, bool)  # knocked joints, braking at motor capability
@@ -220,6 +221,7 @@ class FilterCore:
         """Forget the previous command and every constraint's memory; zero the counts."""
         self.a_prev = np.zeros(self.limits.n)
         self.tau_prev = None
+        self._gravity_change = None
         self._recovering = np.zeros(self.limits.n, bool)
         self._yielding = np.zeros(self.limits.n, bool)
         self._fast = np.zeros(self.limits.n, bool)  # out of the velocity kernel last step (`_overrun_bounds`)
@@ -264,6 +266,7 @@ class FilterCore:
         L = self.limits
         tau_min, tau_max = L.tau_min, L.tau_max
         gravity = getattr(self.dynamics, "gravity_change", None) if anchor else None
+        self._gravity_change = gravity
         if gravity is not None:
             # the env adds the compensated gravity at every substep of a period the action is
             # held for: the total torque asked is within the limits at each one, not only at
@@ -692,6 +695,9 @@ class FilterCore:
             self.counts["contact_modelled"] += 1
         if not passed:
             return self._finish(step, raw_torque, out, t0)
+        held = self._gravity_held(step, raw_torque)
+        if held is not raw_torque:  # a raw torque near a limit that its own period's gravity carries past it
+            return self._finish(step, raw_torque, Outcome(held, step.lo, step.hi), t0, held=True)
         a_raw = step.accel(raw_torque)
         self.a_prev, self.tau_prev = a_raw, raw_torque
         self._contact_last = step.accel_map is not None
@@ -721,15 +727,14 @@ class FilterCore:
             out = self._reanchored(step, raw_torque, out)
         return step, out, False
 
-    def _try(self, judge: Prepared, out: Outcome, decide, rows: bool = True, sim_out=None):
+    def _try(self, judge: Prepared, out: Outcome, decide, rows: bool = True):
         """The outcome of `decide()` if the simulator says its torque's period ends further
         inside the viability bounds of `judge` (a contact step) than `out`'s, and (`rows`) it
         leaves the constraint rows no further; else None, and `decide`'s side effects (counts,
-        the excursion memory, the dynamics' last rollout, the last QP) are undone. `sim_out`:
-        `out`'s simulated acceleration, if known."""
+        the excursion memory, the dynamics' last rollout, the last QP) are undone."""
         kept = self._side_effects()
         alt = decide()
-        better = self._simulated_excess(judge, alt[1].tau) < self._simulated_excess(judge, out.tau, sim_out) - self.tol
+        better = self._simulated_excess(judge, alt[1].tau) < self._simulated_excess(judge, out.tau) - self.tol
         if better and (
             not rows
             or (
@@ -763,7 +768,6 @@ class FilterCore:
         _, lo, hi = step.recheck
         state = step.ctx.state
         sim = self.contact.simulate_path(state, out.tau, self.dt)
-        sim = (sim[0], sim[1].copy(), sim[2].copy())
         if self._simulated_excess(step, out.tau, sim) <= CONTACT_TOL:
             return None
         base = step.free if step.free is not None else step
@@ -796,12 +800,16 @@ class FilterCore:
     def _side_effects(self) -> tuple:
         """What `_decide` changes besides its result: the counts, the excursion memory, the
         dynamics' last rollout, the last QP."""
-        return dict(self.counts), self._excursion_memory, getattr(self.dynamics, "excursion", None), self.last_qp
+        dyn = self.dynamics
+        rollout = getattr(dyn, "excursion", None), getattr(dyn, "gravity_change", None)
+        return dict(self.counts), self._excursion_memory, rollout, self.last_qp
 
     def _restore(self, kept: tuple) -> None:
         self.counts, self._excursion_memory, self.last_qp = dict(kept[0]), kept[1], kept[3]
         if hasattr(self.dynamics, "excursion"):
-            self.dynamics.excursion = kept[2]
+            self.dynamics.excursion = kept[2][0]
+        if hasattr(self.dynamics, "gravity_change"):
+            self.dynamics.gravity_change = kept[2][1]
 
     @staticmethod
     def _row_excess(step: Prepared, tau: np.ndarray) -> float:
@@ -1109,13 +1117,13 @@ class FilterCore:
         hedge = np.array([name == "free_model" for name in step.names])
         return float(np.sum(over[hedge]))
 
-    def _finish(self, step: Prepared, raw, out: Outcome, t0: float):
+    def _finish(self, step: Prepared, raw, out: Outcome, t0: float, held: bool = False):
         out.slack = max(out.slack - self._hedge_slack(step, out.tau), 0.0)
         status = "relaxed" if out.status == "optimal" and out.slack > SLACK_TOL else out.status
         if status in ("relaxed", "fallback"):
             self.counts[status] += 1
         self.counts["intervened"] += 1
-        tau = self._gravity_held(step, out.tau)
+        tau = out.tau if held else self._gravity_held(step, out.tau)
         a_cmd = step.accel(tau)
         self.a_prev, self.tau_prev = a_cmd, tau
         self._contact_last = step.accel_map is not None
@@ -1143,23 +1151,28 @@ class FilterCore:
         the env adds the compensated gravity at each, and the torque box (`prepare`) held back
         by how far it moves along the period of the last torque. Near a limit the period of
         `tau` itself is rolled out (its path differs: a torque at a limit accelerates a light
-        wrist hard), and `tau` is brought in by what that period's gravity moves past it."""
-        change = getattr(self.dynamics, "gravity_change", None)
-        drift = getattr(self.dynamics, "period_drift", None)
-        if change is None or drift is None or not self.anchor:
+        wrist hard), and `tau` is brought in by what that period's gravity moves past it (`tau`
+        itself where nothing changes). The torque so brought in is not certified again: it
+        moves by what the gravity moves along the period, 0.0002-0.1 N m where measured.
+        A first step (no anchor yet) is left as it is."""
+        change, drift = self._gravity_change, getattr(self.dynamics, "period_drift", None)
+        if change is None or drift is None:
             return tau
         L = self.limits
         band = GRAVITY_BAND * np.maximum(L.tau_max, -L.tau_min) + 2.0 * np.maximum(change[1], -change[0])
         if not ((tau > L.tau_max - band).any() or (tau < L.tau_min + band).any()):
             return tau
-        kept = self.dynamics.excursion
+        kept = self.dynamics.excursion, self.dynamics.gravity_change
         try:
             drift(step.ctx.state, tau)
             g_lo, g_hi = self.dynamics.gravity_change
         finally:
-            self.dynamics.excursion, self.dynamics.gravity_change = kept, change
-        lo, hi = L.tau_min - g_lo, L.tau_max - g_hi  # g_lo <= 0 <= g_hi: inside the limits
-        return np.where(lo <= hi, np.clip(tau, lo, hi), tau)
+            self.dynamics.excursion, self.dynamics.gravity_change = kept
+        # g_lo <= 0 <= g_hi: only ever inward, and within the step's torque box
+        lo = np.maximum(L.tau_min - g_lo, step.tau_lo)
+        hi = np.minimum(L.tau_max - g_hi, step.tau_hi)
+        out = np.where(lo <= hi, np.clip(tau, lo, hi), tau)
+        return tau if np.array_equal(out, tau) else out
 
     @staticmethod
     def _active(step: Prepared, a, tau, lo, hi, rtol: float = 1e-6) -> list:
