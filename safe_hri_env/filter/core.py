@@ -168,6 +168,7 @@ class FilterCore:
                 raise TypeError(f"{con!r} is not a ConstraintObject")
         self.viability = JointViability(limits)
         self._drift_band = np.maximum(DRIFT_BAND, DRIFT_BAND_SHARE * limits.a_max)
+        self._gravity_band = GRAVITY_BAND * np.maximum(limits.tau_max, -limits.tau_min)  # `_gravity_held`
         self._jerk_droppers = {con.name for con in self.constraints if con.soft and con.drops_jerk}
         #: the laws of the person's approach (`_person_first`), by identity: the soft
         #: `KineticEnergyLimit`s that bound the human alone (a law over the human and the wall
@@ -1159,7 +1160,7 @@ class FilterCore:
         if change is None or drift is None:
             return tau
         L = self.limits
-        band = GRAVITY_BAND * np.maximum(L.tau_max, -L.tau_min) + 2.0 * np.maximum(change[1], -change[0])
+        band = self._gravity_band + 2.0 * np.maximum(change[1], -change[0])
         if not ((tau > L.tau_max - band).any() or (tau < L.tau_min + band).any()):
             return tau
         kept = self.dynamics.excursion, self.dynamics.gravity_change
