@@ -25,6 +25,7 @@ from safe_hri_env.constraints import braking_force_slope, estimate_braking_force
 from safe_hri_env.constraints.context import symmetric_inverse
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit, force_limit
 from safe_hri_env.constraints.kinetic_energy_limit import equivalent_mass
+from safe_hri_env.constraints.obstacle_limit import blow_projection
 from safe_hri_env.constraints.potential_energy_limit import axis_terms
 from safe_hri_env.envs.human import SHOULDER_OFFSET, Standing
 from safe_hri_env.envs.scene import PAYLOAD_COM, PAYLOAD_SIDE
@@ -583,6 +584,40 @@ def test_braking_rows_stay_cheap_for_pairs_that_cannot_bind():
     _, standing = ke._braking_rows(ctx, brakes((0, 0.6, 1.0, 0.0, 1.0, 200.0, 0.0)), Jns, jdvns, top)
     _, walking = ke._braking_rows(ctx, brakes((0, 0.6, 1.0, 0.0, 1.0, 200.0, 0.1)), Jns, jdvns, top)
     assert standing[0] > 0.0 > walking[0]
+
+
+def test_a_sticking_blow_stops_the_struck_point_with_the_least_change_of_kinetic_energy():
+    """`blow_projection` (the impact rows of `ObstacleLimit`): from MuJoCo's own inertia and
+    point Jacobian at random states, the joint velocities after the blow, P v, leave the struck
+    point at rest, are the velocities nearest v in the inertia's metric that do (found here
+    through a basis of the Jacobian's null space instead), and carry no more kinetic energy."""
+    env = gym.make("SafeHRI-Reach-v0", scenario="free")
+    base = env.unwrapped
+    env.reset(seed=0)
+    m, d = base.model, base.data
+    dofs = np.array([m.joint(j).dofadr[0] for j in base.safety_spec().joint_names])
+    qadr = np.array([m.joint(j).qposadr[0] for j in base.safety_spec().joint_names])
+    cup = m.body("suction_cup").id
+    rng = np.random.default_rng(4)
+    L = base.limits
+    for _ in range(20):
+        d.qpos[qadr] = rng.uniform(L.q_min, L.q_max)
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        M = M[np.ix_(dofs, dofs)]
+        jac = np.zeros((3, m.nv))
+        point = d.xpos[cup] + rng.uniform(-0.03, 0.03, 3)
+        mujoco.mj_jac(m, d, jac, None, point, cup)
+        J = jac[:, dofs]
+        P = blow_projection(J[None], np.linalg.inv(M))[0]
+        v = rng.uniform(L.v_min, L.v_max)
+        after = P @ v
+        assert np.max(np.abs(J @ after)) < 1e-10 * (1 + np.max(np.abs(J @ v)))
+        N = np.linalg.svd(J)[2][3:].T  # (7, 4): the velocities that leave the point at rest
+        nearest = N @ np.linalg.solve(N.T @ M @ N, N.T @ M @ v)
+        assert np.allclose(after, nearest, atol=1e-9 * (1 + np.max(np.abs(v))))
+        assert after @ M @ after <= v @ M @ v + 1e-12
 
 
 def _brakes(*pairs):

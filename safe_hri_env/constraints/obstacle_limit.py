@@ -15,12 +15,33 @@ pair is within `d_contact`, a second row bounds the force the command presses wi
 contact must cancel the acceleration the torque asks along the normal, so it carries
 ``F = m_eq (J_n a + n^T J_dot v) <= F_max`` (m_eq along the normal, (3.21)). It is off by
 default: measured, it does more harm than good (`OBSTACLE_F_MAX`).
+
+Energy says little about what a blow does to the joints either. A link that strikes the table
+at a few centimetres per second is within the law, yet the blow stops the struck point within
+a physics step or two, and the light wrist takes up the change: at 100 Hz the hostile seeker's
+cup met the table with the law's energy and the wrist went from -1.5 to -3.1 rad/s, past its
+1.96 rad/s limit, in one period. With `impact_rows`, every pair close enough to touch within
+the period (`IMPACT_MARGIN` plus `IMPACT_SPEED` times the period) and not moving away bounds
+the joint velocities the arm would have just after such a blow. A plastic impact that sticks
+(the contact holds the point, friction included) takes the point's velocity to zero and the
+joints' to the nearest velocity, in the inertia's metric, that leaves the point at rest:
+
+    v+ = P v,   P = I - M^-1 J^T (J M^-1 J^T)^-1 J
+
+(J the point's 3 x n Jacobian; the impulse is the Lagrange multiplier of ``J v+ = 0`` in
+``min (v+ - v)^T M (v+ - v)``). The rows hold ``v_min <= P (v + T a) <= v_max`` for the
+velocity the period ends with: linear in the acceleration. A blow that only stops the normal
+velocity (a slipping contact) moves the joints less along every direction the stick does, so
+the sticking one bounds both (measured on ObstacleSeeker at 100 Hz: the normal-only rows left
+three times the position steps of these).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+
+import numpy as np
 
 from safe_hri_env.constraints.base import Constraint
 from safe_hri_env.constraints.context import StepContext
@@ -39,6 +60,12 @@ STATION_D_SAFE = 0.01
 #: *added* limit excesses under hostile torques (ObstacleSeeker, `free`: 0 -> 230 steps past a
 #: position limit in 3000; the arm may no longer let the held box's weight rest on the station)
 OBSTACLE_D_CONTACT, OBSTACLE_F_MAX = 0.005, math.inf
+#: [m], [m/s] impact rows for the pairs this close, plus this speed times the period, that are
+#: not moving apart faster than `IMPACT_LEAVING` [m/s] (the filter's own reach for simulating
+#: a period near an obstacle, `filter.core.NEAR_MARGIN`, `NEAR_SPEED`)
+IMPACT_MARGIN, IMPACT_SPEED, IMPACT_LEAVING = 5e-3, 2.0, 1e-3
+#: [m] closer than this a pair already touches: its contact is the contact model's, not a blow
+IMPACT_TOUCHING = 1e-6
 
 
 class ObstacleLimit(KineticEnergyLimit):
@@ -64,6 +91,9 @@ class ObstacleLimit(KineticEnergyLimit):
             bound, as in `KineticEnergyLimit`; off by default for objects: the closest point
             jumps between a box's faces and edges, and with it `ObstacleSeeker` met the wall
             with up to 0.18 J over four seeds at 1 kHz (0.10 J without).
+        impact_rows: bound the joint velocities just after a blow on each pair that may touch
+            within the period (module doc); off by default here, on in the filter's default
+            rows for the table, the stations and the wall.
     """
 
     name = "obstacles"
@@ -84,6 +114,7 @@ class ObstacleLimit(KineticEnergyLimit):
         viability_aware: bool = True,
         braking_rows: bool = False,
         geometry_drift: bool = False,
+        impact_rows: bool = False,
     ):
         kinds = tuple(kinds)
         if not kinds or not all(isinstance(k_, str) for k_ in kinds):
@@ -106,12 +137,17 @@ class ObstacleLimit(KineticEnergyLimit):
         )
         self.f_max, self.d_contact = float(f_max), float(d_contact)
         self.except_bodies = tuple(except_bodies)
+        self.impact_rows = bool(impact_rows)
 
     def pairs(self, hazards) -> list:
         return [hz for hz in super().pairs(hazards) if hz.body not in self.except_bodies]
 
     def compute(self, ctx: StepContext) -> Constraint:
         energy = super().compute(ctx)
+        if self.impact_rows and ctx.robot is not None:
+            impact = self._impact(ctx)
+            if impact is not None:
+                energy = Constraint.stack([energy, impact], ctx.n)
         if not math.isfinite(self.f_max) or ctx.robot is None:
             return energy
         rows, rhs = [], []
@@ -129,3 +165,38 @@ class ObstacleLimit(KineticEnergyLimit):
         if not rows:
             return energy
         return Constraint.stack([energy, Constraint.on_acceleration(rows, rhs, ctx.n)], ctx.n)
+
+    def _impact(self, ctx: StepContext) -> Constraint | None:
+        """The impact rows (module doc): ``v_min <= P (v + T a) <= v_max`` for every pair that
+        may touch within the period and is not moving apart, or None."""
+        L, state, T = ctx.limits, ctx.state, ctx.dt
+        if L is None:
+            return None
+        reach = IMPACT_MARGIN + IMPACT_SPEED * T
+        near = [hz for hz in self.pairs(state.hazards) if IMPACT_TOUCHING <= hz.distance < reach]
+        if not near:
+            return None
+        J, _ = ctx.kinematics.points([hz.body for hz in near], np.array([hz.point for hz in near]))
+        normals = np.array([hz.normal for hz in near])
+        closing = np.einsum("mk,mkj,j->m", normals, J, state.v)
+        J = J[closing > -IMPACT_LEAVING]
+        if not J.shape[0]:
+            return None
+        P = blow_projection(J, ctx.Minv_sym)  # (m, n, n)
+        n = ctx.n
+        Pv = P @ state.v  # (m, n)
+        rows = np.concatenate([T * P, -T * P], axis=1).reshape(-1, n)
+        rhs = np.concatenate([L.v_max - Pv, Pv - L.v_min], axis=1).reshape(-1)
+        G = np.zeros((rows.shape[0], 2 * n))
+        G[:, n:] = rows
+        return Constraint(G, rhs)
+
+
+def blow_projection(J: np.ndarray, Minv: np.ndarray) -> np.ndarray:
+    """``P = I - M^-1 J^T (J M^-1 J^T)^+ J`` for each of m point Jacobians `J` (m, 3, n): the
+    joint velocities just after a plastic, sticking blow at the point are ``P v`` (module doc).
+    (m, n, n)."""
+    MJt = Minv @ J.transpose(0, 2, 1)  # (m, n, 3)
+    A = J @ MJt  # (m, 3, 3): the point's inverse inertia
+    W = MJt @ np.linalg.pinv(A, hermitian=True)
+    return np.eye(J.shape[2])[None] - W @ J
