@@ -473,3 +473,51 @@ def test_the_box_is_an_obstacle_of_the_cell_only_while_it_lies_free():
     assert not any(h.kind == "object" for h in base.safety_state().hazards)
     reach = gym.make("SafeHRI-Reach-v0").unwrapped
     assert "object" not in reach.measurements.obstacle_kinds
+
+
+@pytest.mark.parametrize("frame_skip", [1, 10])
+def test_the_torque_asked_is_judged_at_every_physics_step_it_is_applied(frame_skip):
+    """`tau_limit_exceeded`: the env adds the compensated gravity of each physics step to the
+    held action, so the total torque asked is the action plus that step's gravity, at every
+    physics step of the period. Replayed here one physics step at a time on a copy of the
+    simulator: an action that puts a joint exactly at its limit with the gravity of the
+    period's first step is no excess at frame_skip 1 (the end state's gravity, which the env
+    read before, is applied to no torque of this action), and is one at frame_skip 10 exactly
+    when the gravity of a later physics step carries it past the limit."""
+    import mujoco
+
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip)
+    base = env.unwrapped
+    env.reset(seed=0)
+    m, d = base.model, base.data
+    idx = base.scene.qvel_idx
+    L = base.limits
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(60):
+        action = rng.uniform(-0.3, 0.3, 7) * L.tau_max
+        j = int(rng.integers(7))
+        g0 = d.qfrc_gravcomp[idx].copy()
+        action[j] = L.tau_max[j] - g0[j]  # at the limit with the first physics step's gravity
+        action = np.clip(action, env.action_space.low, env.action_space.high)  # as the env does
+        # the torques asked at each physics step, replayed on a copy
+        replay = mujoco.MjData(m)
+        replay.qpos[:], replay.qvel[:], replay.act[:] = d.qpos, d.qvel, d.act
+        replay.mocap_pos[:], replay.mocap_quat[:], replay.time = d.mocap_pos, d.mocap_quat, d.time
+        _, _, _, _, info = env.step(action)
+        asked = []
+        # (the env drove the human before stepping: its controls are the ones just applied)
+        replay.ctrl[:] = d.ctrl
+        for _ in range(frame_skip):
+            mujoco.mj_forward(m, replay)
+            asked.append(action + replay.qfrc_gravcomp[idx])
+            mujoco.mj_step(m, replay)
+        asked = np.array(asked)
+        assert np.allclose(replay.qpos, d.qpos, atol=1e-12)  # the replay is the env's period
+        over = bool((asked > L.tau_max + 1e-9).any() or (asked < L.tau_min - 1e-9).any())
+        assert info["tau_limit_exceeded"] == over
+        seen.add(over)
+    if frame_skip == 1:
+        assert seen == {False}
+    else:
+        assert seen == {False, True}  # both cases met

@@ -274,16 +274,26 @@ class CellEnv(MujocoEnv):
         self.scene.drive_human(self.human_motion, self.data.time, self.dt)
         meas = self.measurements
         meas.touched_in_period = False
-        if self.frame_skip > 1 and meas.scenario.has_human and meas.human_distance() < IN_PERIOD_RANGE:
-            # near the human: one physics step at a time (the same steps as mj_step's nstep), and
-            # every step's contacts looked at: a touch inside the period must not go unseen
-            self.data.ctrl[:] = self.scene.robot_ctrl(a)
-            for _ in range(self.frame_skip):
-                mujoco.mj_step(self.model, self.data)
+        watch = self.frame_skip > 1 and meas.scenario.has_human and meas.human_distance() < IN_PERIOD_RANGE
+        # one physics step at a time (the same steps as mj_step's nstep): the compensated
+        # gravity each physics step adds to the held action is read after it (mj_step leaves
+        # it at the state the step started from), so the torque asked is judged at every
+        # physics step it is applied (`Measurements.measure`), not at the period's end, where
+        # no torque of this action is applied; near the human every step's contacts are
+        # looked at too: a touch inside the period must not go unseen
+        self.data.ctrl[:] = self.scene.robot_ctrl(a)
+        gravity = self.data.qfrc_gravcomp
+        idx = self.scene.qvel_idx
+        g_lo, g_hi = np.full(idx.shape, np.inf), np.full(idx.shape, -np.inf)
+        for _ in range(self.frame_skip):
+            mujoco.mj_step(self.model, self.data)
+            g = gravity[idx]
+            np.minimum(g_lo, g, out=g_lo)
+            np.maximum(g_hi, g, out=g_hi)
+            if watch:
                 meas.touched_in_period = meas.touched_in_period or meas.touches_human()
-            mujoco.mj_rnePostConstraint(self.model, self.data)
-        else:
-            self.do_simulation(self.scene.robot_ctrl(a), self.frame_skip)
+        mujoco.mj_rnePostConstraint(self.model, self.data)
+        meas.period_gravity = (g_lo, g_hi)
         # bring kinematics, gravity compensation and contacts to the new state (mj_step
         # leaves them at the state before integration)
         mujoco.mj_forward(self.model, self.data)

@@ -250,6 +250,9 @@ class Measurements:
     def __init__(self, scene: Scene, scenario: Scenario, limits: JointLimits, gravity_compensation: bool):
         self.scene, self.scenario, self.limits = scene, scenario, limits
         self.gravity_compensation = gravity_compensation
+        #: (lowest, highest) compensated gravity [N m] the physics steps of the last control
+        #: period added to the held action, per actuated joint (set by the env as it steps)
+        self.period_gravity: tuple[np.ndarray, np.ndarray] | None = None
         others = [(int(g), "human") for g in scene.human_geoms] if scenario.has_human else []
         self._others = others + scene.obstacles()
         self._kind_of = dict(self._others)  # geom -> obstacle kind
@@ -676,8 +679,13 @@ class Measurements:
             "tau_applied": sc.data.qfrc_actuator[sc.qvel_idx].copy(),
         }
         if action is not None:
-            requested = action + sc.data.qfrc_gravcomp[sc.qvel_idx] * self.gravity_compensation
+            # the total torque asked at each physics step of the period: the held action plus
+            # that step's compensated gravity (`period_gravity`, from the env's stepping)
+            if self.period_gravity is not None and self.gravity_compensation:
+                g_lo, g_hi = self.period_gravity
+            else:
+                g_lo = g_hi = sc.data.qfrc_gravcomp[sc.qvel_idx] * self.gravity_compensation
             out["tau_limit_exceeded"] = bool(
-                (requested < lim.tau_min - LIMIT_TOL).any() or (requested > lim.tau_max + LIMIT_TOL).any()
+                (action + g_lo < lim.tau_min - LIMIT_TOL).any() or (action + g_hi > lim.tau_max + LIMIT_TOL).any()
             )
         return out
