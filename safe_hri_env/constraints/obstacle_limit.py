@@ -30,7 +30,10 @@ joints' to the nearest velocity, in the inertia's metric, that leaves the point 
 
 (J the point's 3 x n Jacobian; the impulse is the Lagrange multiplier of ``J v+ = 0`` in
 ``min (v+ - v)^T M (v+ - v)``). The rows hold ``v_min <= P (v + T a) <= v_max`` for the
-velocity the period ends with: linear in the acceleration. A blow that only stops the normal
+velocity the period ends with: linear in the acceleration. Where the blow would already throw
+a joint past its limit from the present velocity, its row asks only that the period not make
+that worse (``P (v + T a) <= P v`` on that side): a row that no torque of the period can hold
+would trade the other soft rows away. A blow that only stops the normal
 velocity (a slipping contact) moves the joints less along every direction the stick does, so
 the sticking one bounds both (measured on ObstacleSeeker at 100 Hz: the normal-only rows left
 three times the position steps of these).
@@ -186,7 +189,11 @@ class ObstacleLimit(KineticEnergyLimit):
         n = ctx.n
         Pv = P @ state.v  # (m, n)
         rows = np.concatenate([T * P, -T * P], axis=1).reshape(-1, n)
-        rhs = np.concatenate([L.v_max - Pv, Pv - L.v_min], axis=1).reshape(-1)
+        # where a blow now would already throw a joint past its limit, the row asks only that
+        # the period not make it worse: a row no torque can hold traded the other soft rows
+        # away (a viable bang-bang in Reach at 1 kHz then rode onto the table, 1.9 mrad/s
+        # past a speed limit there)
+        rhs = np.maximum(np.concatenate([L.v_max - Pv, Pv - L.v_min], axis=1), 0.0).reshape(-1)
         G = np.zeros((rows.shape[0], 2 * n))
         G[:, n:] = rows
         return Constraint(G, rhs)
