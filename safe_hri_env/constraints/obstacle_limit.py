@@ -35,8 +35,8 @@ a joint past its limit from the present velocity, its row asks only that the per
 that worse (``P (v + T a) <= P v`` on that side): a row that no torque of the period can hold
 would trade the other soft rows away. A blow that only stops the normal
 velocity (a slipping contact) moves the joints less along every direction the stick does, so
-the sticking one bounds both (measured on ObstacleSeeker at 100 Hz: the normal-only rows left
-three times the position steps of these).
+the sticking one bounds both (measured with ObstacleSeeker at 100 Hz in Reach, 16 seeds: 288
+steps past a position limit with the normal-only rows, 138-163 with these, 368 without).
 """
 
 from __future__ import annotations
