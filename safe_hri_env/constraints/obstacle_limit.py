@@ -33,10 +33,11 @@ joints' to the nearest velocity, in the inertia's metric, that leaves the point 
 velocity the period ends with: linear in the acceleration. Where the blow would already throw
 a joint past its limit from the present velocity, its row asks only that the period not make
 that worse (``P (v + T a) <= P v`` on that side): a row that no torque of the period can hold
-would trade the other soft rows away. A blow that only stops the normal
-velocity (a slipping contact) moves the joints less along every direction the stick does, so
-the sticking one bounds both (measured with ObstacleSeeker at 100 Hz in Reach, 16 seeds: 288
-steps past a position limit with the normal-only rows, 138-163 with these, 368 without).
+would trade the other soft rows away. A blow that only stops the normal velocity (a slipping
+contact) is the other model; the two jumps are not ordered joint by joint, so neither bounds
+the other, and the sticking one was kept on measurement (ObstacleSeeker at 100 Hz in Reach, 16
+seeds: 288 steps past a position limit with the normal-only rows, 138-163 with these, 368
+without).
 """
 
 from __future__ import annotations
