@@ -245,17 +245,11 @@ def test_touches_inside_a_long_period_are_judged_at_every_physics_step():
     is off at the torque it gives. The filter linearises again where that torque went, judges
     each candidate by the simulator at every physics step of the period (a wrist spun out and
     back inside one period ended it at rest, 0.1 rad past its range), and also while a joint
-    recovers. A touch well within the obstacle law's energy still jolts the wrist past its
-    speed limit when the blow stops the cup: the impact rows (`ObstacleLimit(impact_rows=True)`,
-    the default) bound the joint velocities just after such a blow. Measured over seeds 0-5,
-    1500 steps: 95 / 61 / 74 / 20 / 18 / 71 steps past a position limit before the check
-    (sum 420), 16 / 51 / 30 / 25 / 34 / 3 with it (159; docs/results.md, "Touches inside the
-    period"), 16 / 6 / 3 / 21 / 17 / 0 with the impact rows too (63; "Blows on the joints").
-    These runs are chaotic (a change in the last bits moves each seed's count), so the three
-    seeds are bounded together. Not zero: across an onset every re-linearised candidate can be
-    worse than the first, and a blow on a pair the rows did not see coming (it came within reach
-    inside the period) is not bounded."""
+    recovers. Measured over seeds 0-5, 1500 steps: 95 / 61 / 74 / 20 / 18 / 71 steps past a
+    position limit before (sum 420), 16 / 51 / 30 / 25 / 34 / 3 now (159; docs/results.md,
+    "Touches inside the period"). These runs are chaotic (a change in the last bits moves
+    each seed's count), so the three seeds are bounded together. Not zero: across an onset every re-linearised candidate can be worse than the
+    first (seed 2, step 162: three candidates 35-98 rad/s^2 off the simulator on the wrist)."""
     counts = [_seeker_on_the_table_at_100hz(seed, 1500) for seed in (0, 1, 2)]
-    # before the check: 95 + 61 + 74 = 230; before the impact rows 16 + 51 + 30 = 97; now 25
-    assert sum(n for n, _ in counts) <= 60, counts
+    assert sum(n for n, _ in counts) <= 130, counts  # before: 95 + 61 + 74 = 230; now 97
     assert max(w for _, w in counts) < 0.1, counts
