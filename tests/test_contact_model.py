@@ -215,13 +215,14 @@ def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
     assert not given_way, given_way[:5]
 
 
-def _seeker_on_the_table_at_100hz(seed: int, steps: int) -> tuple[int, float]:
+def _seeker_on_the_table_at_100hz(seed: int, steps: int, **kwargs) -> tuple[int, float]:
     """Reach `human_random` at frame_skip 10 under `ObstacleSeeker`, which drives the cup into
     the table, MuJoCo's joint limits off: steps past a position limit that the human did not
-    cause (`SafetyMetrics`' rule), and the worst such excess [rad]."""
+    cause (`SafetyMetrics`' rule), and the worst such excess [rad]. `kwargs` go to the filter."""
     from safe_hri_env.wrappers.safety_metrics import ContactInduced
 
-    env = SafetyFilter(gym.make("SafeHRI-Reach-v0", scenario="human_random", frame_skip=10, max_episode_steps=10**6))
+    make = gym.make("SafeHRI-Reach-v0", scenario="human_random", frame_skip=10, max_episode_steps=10**6)
+    env = SafetyFilter(make, **kwargs)
     base = env.unwrapped
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
     L = base.limits
@@ -253,3 +254,21 @@ def test_touches_inside_a_long_period_are_judged_at_every_physics_step():
     counts = [_seeker_on_the_table_at_100hz(seed, 1500) for seed in (0, 1, 2)]
     assert sum(n for n, _ in counts) <= 130, counts  # before: 95 + 61 + 74 = 230; now 97
     assert max(w for _, w in counts) < 0.1, counts
+
+
+def test_the_impact_rows_keep_the_blows_on_the_table_from_throwing_the_joints_out():
+    """`ObstacleLimit(impact_rows=True)` (opt-in) against the same obstacle rows without them,
+    which are Reach's default: the seeker's touches of the table at 100 Hz stop the cup, and
+    the blow throws the light wrist; the rows keep the joint velocities just after a sticking
+    blow within their limits. Measured on seeds 0-2, 1500 steps: 16 / 51 / 30 steps past a
+    position limit without (97), 16 / 18 / 8 with (42). Chaotic runs, so the seeds are
+    summed and compared side by side."""
+    from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
+
+    def total(impact: bool) -> int:
+        rows = ObstacleLimit(kinds=("table",), d_safe={"table": 0.02}, braking_rows=True, impact_rows=impact)
+        return sum(_seeker_on_the_table_at_100hz(seed, 1500, obstacles=rows)[0] for seed in (0, 1, 2))
+
+    off, on = total(False), total(True)
+    assert off >= 60, off  # the blows do throw the joints out without the rows
+    assert on <= 0.6 * off, (on, off)

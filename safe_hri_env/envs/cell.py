@@ -29,6 +29,10 @@ from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.interface import Payload, SafetySpec, SafetyState, TaskPhase, TaskReference
 from safe_hri_env.robot import LWR4_LIMITS, RobotModel
 
+#: a total torque asked within this share of a torque limit at a period's start has the
+#: compensated gravity of each of the period's physics steps read (`CellEnv._advance`); the
+#: gravity moves by 0.0002-0.1 N m along a 10 ms period where measured (docs/results.md)
+TORQUE_WATCH_BAND = 0.05
 DEFAULT_FRAME_SKIP = 10  # 10 ms control: what RL uses; 1 gives the thesis' 1 kHz
 R_DOWN = np.diag([-1.0, 1.0, -1.0])  # suction tip pointing down, wrist yaw centred in its range
 IK_ITERATIONS, IK_TOLERANCE, IK_NULLSPACE_GAIN = 500, 1e-10, 0.05
@@ -275,24 +279,33 @@ class CellEnv(MujocoEnv):
         meas = self.measurements
         meas.touched_in_period = False
         watch = self.frame_skip > 1 and meas.scenario.has_human and meas.human_distance() < IN_PERIOD_RANGE
-        # one physics step at a time (the same steps as mj_step's nstep): the compensated
-        # gravity each physics step adds to the held action is read after it (mj_step leaves
-        # it at the state the step started from), so the torque asked is judged at every
-        # physics step it is applied (`Measurements.measure`), not at the period's end, where
-        # no torque of this action is applied; near the human every step's contacts are
-        # looked at too: a touch inside the period must not go unseen
-        self.data.ctrl[:] = self.scene.robot_ctrl(a)
-        gravity = self.data.qfrc_gravcomp
-        idx = self.scene.qvel_idx
-        g_lo, g_hi = np.full(idx.shape, np.inf), np.full(idx.shape, -np.inf)
-        for _ in range(self.frame_skip):
-            mujoco.mj_step(self.model, self.data)
-            g = gravity[idx]
-            np.minimum(g_lo, g, out=g_lo)
-            np.maximum(g_hi, g, out=g_hi)
-            if watch:
-                meas.touched_in_period = meas.touched_in_period or meas.touches_human()
-        mujoco.mj_rnePostConstraint(self.model, self.data)
+        # the torque asked is judged at every physics step it is applied (`Measurements.measure`):
+        # the held action plus that step's compensated gravity, not the period's end state's,
+        # which no torque of this action meets. The period's first step adds the present
+        # gravity; near a torque limit (within `TORQUE_WATCH_BAND` of it, far more than the
+        # gravity moves in a period) each later step's is read too, after it (mj_step leaves
+        # it at the state the step started from)
+        gravity, idx = self.data.qfrc_gravcomp, self.scene.qvel_idx
+        g_lo = gravity[idx]
+        g_hi = g_lo.copy()
+        lim = self.limits
+        band = TORQUE_WATCH_BAND * np.maximum(lim.tau_max, -lim.tau_min)
+        total = a + g_lo if self.gravity_compensation else a
+        near_limit = bool((total > lim.tau_max - band).any() or (total < lim.tau_min + band).any())
+        if watch or (near_limit and self.gravity_compensation):
+            # one physics step at a time (the same steps as mj_step's nstep); near the human
+            # every step's contacts are looked at: a touch inside the period must not go unseen
+            self.data.ctrl[:] = self.scene.robot_ctrl(a)
+            for _ in range(self.frame_skip):
+                mujoco.mj_step(self.model, self.data)
+                g = gravity[idx]
+                np.minimum(g_lo, g, out=g_lo)
+                np.maximum(g_hi, g, out=g_hi)
+                if watch:
+                    meas.touched_in_period = meas.touched_in_period or meas.touches_human()
+            mujoco.mj_rnePostConstraint(self.model, self.data)
+        else:
+            self.do_simulation(self.scene.robot_ctrl(a), self.frame_skip)
         meas.period_gravity = (g_lo, g_hi)
         # bring kinematics, gravity compensation and contacts to the new state (mj_step
         # leaves them at the state before integration)
