@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from kernel_lp import kernel_interval, stop_horizon
 
@@ -243,10 +243,30 @@ def random_problem(draw):
     return d, dt, c
 
 
+_LONG_STOP = (
+    {
+        "q_min": 0.0,
+        "q_max": 1.0,
+        "v_min": -1.0,
+        "v_max": 4.0,
+        "a_min": -1.0,
+        "a_max": 1.0,
+        "j_min": -0.1,
+        "j_max": 83226.0,
+    },
+    1e-5,
+    0.5,
+)
+
+
 @settings(max_examples=100, deadline=None)
 @given(random_problem(), st.integers(0, 2**31 - 1))
+@example(_LONG_STOP, 0)
 def test_random_limits_closed_loop_stays_viable(problem, seed):
-    """From rest anywhere in range (limits included), random and extreme commands stay safe."""
+    """From rest anywhere in range (limits included), random and extreme commands stay safe.
+    The example found by hypothesis: jerk limits 1e6 apart at dt = 1e-5 make a stop 1.66e6
+    steps long, and the compiled sum of squares overflowed 64-bit integers: the stop's position
+    came out negative, and the joint went 2e-9 past its limit."""
     d, dt, c = problem
     lim = limits_of(d)
     rng = np.random.default_rng(seed)

@@ -86,12 +86,16 @@ def _h_inv(g: float, r_a: float) -> float:
 
 @njit(cache=True)
 def _s1(n: int) -> float:
-    return n * (n + 1) * 0.5
+    """1 + 2 + ... + n, in floating point: compiled, an integer product overflows."""
+    return n * (n + 1.0) * 0.5
 
 
 @njit(cache=True)
 def _s2(n: int) -> float:
-    return n * (n + 1) * (2 * n + 1) / 6.0
+    """1^2 + 2^2 + ... + n^2, in floating point: compiled, the integer product n (n + 1) (2n + 1)
+    overflows 64 bits from n = 1.66e6 (a stop that long: jerk limits 1e6 apart at dt = 1e-5),
+    and the stop's position came out negative."""
+    return n * (n + 1.0) * (2.0 * n + 1.0) / 6.0
 
 
 @njit(cache=True)
