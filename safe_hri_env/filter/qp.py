@@ -32,6 +32,10 @@ logger = logging.getLogger(__name__)
 
 #: upper bound of every slack variable: finite, since some solvers reject infinite bounds
 SLACK_BOUND = 1e6
+#: DAQP's primal feasibility tolerance (its default is 1e-6): with rows nearly active within
+#: 1e-6, whether the solver stops on them depends on which other rows the QP carries, and the
+#: solution moved by 3e-7 N m when rows that cannot bind were left out
+DAQP_PRIMAL_TOL = 1e-9
 
 
 @dataclass
@@ -203,7 +207,9 @@ def solve_daqp(qp: QP) -> np.ndarray | None:
         blower[: qp.lb.size] = qp.lb
         sense = np.zeros(qp.ub.size + m, dtype=ctypes.c_int)
         A = G if m else np.zeros((0, qp.q.size))
-        x, _, exitflag, _ = daqp.solve(qp.P, qp.q, A, bupper, blower, sense, primal_start=None)
+        x, _, exitflag, _ = daqp.solve(
+            qp.P, qp.q, A, bupper, blower, sense, primal_start=None, primal_tol=DAQP_PRIMAL_TOL
+        )
         if exitflag < 1 or x is None:
             return None
         x = np.asarray(x)
@@ -213,7 +219,7 @@ def solve_daqp(qp: QP) -> np.ndarray | None:
     bl = np.concatenate([qp.lb, lower])
     if not (np.isfinite(bu).all() and np.isfinite(bl).all()):
         return None
-    x, _, exitflag, _ = daqp.solve(qp.P, qp.q, np.ascontiguousarray(A), bu, bl)
+    x, _, exitflag, _ = daqp.solve(qp.P, qp.q, np.ascontiguousarray(A), bu, bl, primal_tol=DAQP_PRIMAL_TOL)
     if exitflag < 1:
         return None
     x = np.asarray(x)
@@ -232,7 +238,10 @@ def solve_qp(qp: QP, solvers: list[str], counts: dict | None = None) -> np.ndarr
             # user's business: the filter reports what it did with the failure (counts, status)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                sol = qpsolvers.solve_problem(problem, solver=solver)
+                if solver == "daqp":
+                    sol = qpsolvers.solve_problem(problem, solver=solver, primal_tol=DAQP_PRIMAL_TOL)
+                else:
+                    sol = qpsolvers.solve_problem(problem, solver=solver)
         except Exception as exc:  # noqa: BLE001 - a backend error is a failed solve, not a crash
             logger.debug("%s raised %s", solver, exc)
             continue
