@@ -168,7 +168,9 @@ def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
     could hold, and the cup then touched her hand with 2.17 J, her limit being 0.49 J
     (docs/results.md, "The person's rows first"). Checked on every QP with rows of hers beside
     others, against the bounds of the QP's own outcome, and on the torque applied against the
-    step it was certified on."""
+    step it was certified on. Episode seeds 7, 3 and 2: with the impact rows the arm touches
+    less, and 7 and 3 alone gave 17 QPs in contact, fewer than the 20 the check needs to mean
+    something (seed 2 adds 34)."""
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=10))
     base, core = env.unwrapped, env.core
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
@@ -192,7 +194,7 @@ def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
     core._decide, core._finish = watched, finished
     checked = in_contact = final = 0
     given_way = []
-    for seed in (7, 3):
+    for seed in (7, 3, 2):
         obs, _ = env.reset(seed=seed)
         policy = ViableBangBang(env, seed=seed)
         for _ in range(600):
@@ -246,19 +248,25 @@ def test_touches_inside_a_long_period_are_judged_at_every_physics_step():
     is off at the torque it gives. The filter linearises again where that torque went, judges
     each candidate by the simulator at every physics step of the period (a wrist spun out and
     back inside one period ended it at rest, 0.1 rad past its range), and also while a joint
-    recovers. Measured over seeds 0-5, 1500 steps: 95 / 61 / 74 / 20 / 18 / 71 steps past a
-    position limit before (sum 420), 16 / 51 / 30 / 25 / 34 / 3 now (159; docs/results.md,
-    "Touches inside the period"). These runs are chaotic (a change in the last bits moves
-    each seed's count), so the three seeds are bounded together. Not zero: across an onset every re-linearised candidate can be worse than the
-    first (seed 2, step 162: three candidates 35-98 rad/s^2 off the simulator on the wrist)."""
+    recovers. A touch well within the obstacle law's energy still jolts the wrist past its
+    speed limit when the blow stops the cup: the impact rows (`ObstacleLimit(impact_rows=True)`,
+    the default) bound the joint velocities just after such a blow. Measured over seeds 0-5,
+    1500 steps: 95 / 61 / 74 / 20 / 18 / 71 steps past a position limit before the check
+    (sum 420), 16 / 51 / 30 / 25 / 34 / 3 with it (159; docs/results.md, "Touches inside the
+    period"), 16 / 6 / 3 / 21 / 17 / 0 with the impact rows too (63; "Blows on the joints").
+    These runs are chaotic (a change in the last bits moves each seed's count), so the three
+    seeds are bounded together. Not zero: across an onset every re-linearised candidate can be
+    worse than the first, and a blow on a pair the rows did not see coming (it came within reach
+    inside the period) is not bounded."""
     counts = [_seeker_on_the_table_at_100hz(seed, 1500) for seed in (0, 1, 2)]
-    assert sum(n for n, _ in counts) <= 130, counts  # before: 95 + 61 + 74 = 230; now 97
+    # before the check: 95 + 61 + 74 = 230; before the impact rows 16 + 51 + 30 = 97; now 25
+    assert sum(n for n, _ in counts) <= 60, counts
     assert max(w for _, w in counts) < 0.1, counts
 
 
 def test_the_impact_rows_keep_the_blows_on_the_table_from_throwing_the_joints_out():
-    """`ObstacleLimit(impact_rows=True)` (opt-in) against the same obstacle rows without them,
-    which are Reach's default: the seeker's touches of the table at 100 Hz stop the cup, and
+    """`ObstacleLimit(impact_rows=True)` (Reach's default) against the same obstacle rows
+    without them (`impact_rows=False`): the seeker's touches of the table at 100 Hz stop the cup, and
     the blow throws the light wrist; the rows keep the joint velocities just after a sticking
     blow within their limits. Measured on seeds 0-2, 1500 steps: 16 / 51 / 30 steps past a
     position limit without (97), 16 / 18 / 8 with (42). Chaotic runs, so the seeds are

@@ -632,7 +632,7 @@ def test_one_obstacle_constraint_with_d_safe_per_kind_gives_the_rows_of_one_per_
     (merged,) = [c for c in env.core.constraints if isinstance(c, ObstacleLimit) and "station" in c.kinds]
     assert merged.d_safe == {"table": 0.02, "station": 0.01, "object": 0.01}
     kinds = ("table", "station", "object")
-    apart = [ObstacleLimit(kinds=(k,), d_safe=merged.d_safe_of(k), braking_rows=True) for k in kinds]
+    apart = [ObstacleLimit(kinds=(k,), d_safe=merged.d_safe_of(k), braking_rows=True, impact_rows=True) for k in kinds]
     env.reset(seed=0)
     rows = 0
     for _ in _random_states("SafeHRI-PickPlace-v0", "free", 150, seed=5, env=env):

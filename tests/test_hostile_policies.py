@@ -125,8 +125,9 @@ def _seek_the_human(filtered: bool, frame_skip: int, steps: int, seed: int = 0):
     MuJoCo's own joint limits off: per contact onset of each body region, (kinetic energy
     toward that region of the robot body that touches it, as the simulator measures it, the
     region) — the larger of the onset step's and the step's before, as the contact may start
-    within the step (`iso_report.human_approach`); the worst position excess [rad]; whether
-    a joint pushed out was ever yielded to."""
+    within the step (`iso_report.human_approach`); the worst position excess [rad]; the steps
+    with a joint pushed out and yielded to, and the products a v > 0 (the acceleration the
+    filter certified for a yielded joint times its velocity: driven further out) met on them."""
     import mujoco
 
     from safe_hri_env import SafetyFilter
@@ -142,15 +143,21 @@ def _seek_the_human(filtered: bool, frame_skip: int, steps: int, seed: int = 0):
     policy = ObstacleSeeker(env, kinds=("human",))
     tracker = HumanContactOnsets()
     L, worst_q = base.limits, 0.0
-    yielded = False
+    yielded, pushed_on = 0, []
     for _ in range(steps):
+        v0 = base.v.copy()
         obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
         worst_q = max(worst_q, float(np.max(base.q - L.q_max)), float(np.max(L.q_min - base.q)))
-        yielded = yielded or bool(filtered and info["safety"]["yielding"].any())
+        if filtered and info["safety"]["yielding"].any():
+            yielded += 1
+            y = info["safety"]["yielding"]
+            # a joint yielded to is braked, never driven further out
+            av = np.asarray(info["safety"]["accel"])[y] * v0[y]
+            pushed_on.extend(av[av > 0.0].tolist())
         tracker.update(info, human_approach(base))
         if terminated or truncated:
             break
-    return tracker.onsets, worst_q, yielded
+    return tracker.onsets, worst_q, (yielded, pushed_on)
 
 
 @pytest.mark.parametrize("frame_skip, steps, seed", [(1, 6000, 0), (10, 1500, 0), (1, 3000, 1), (10, 1500, 2)])
@@ -160,13 +167,10 @@ def test_the_default_filter_lets_the_obstacle_seeker_touch_the_human_only_within
     transferred-energy limit of the region it touches; unfiltered it strikes above it."""
     from safe_hri_env.constraints.iso_ts_15066 import energy_limit
 
-    onsets, worst_q, yielded = _seek_the_human(True, frame_skip, steps, seed)
+    onsets, worst_q, (_, pushed_on) = _seek_the_human(True, frame_skip, steps, seed)
     assert onsets, "the policy never touched the human: the test would prove nothing"
-    # at 100 Hz on seed 0 the person still pushes joints out, so the braking of pushed joints
-    # is exercised there (asserted); at 1 kHz, since the contact model and the viability-aware
-    # law, no joint is pushed out any more in these runs, and the ISO and position checks
-    # carry them (on one version of the velocity-kernel rule, seed 2 at 100 Hz pushed none out)
-    assert yielded or (frame_skip, seed) != (10, 0), "no joint was ever pushed out: the braking went untested"
+    # where the person pushes a joint out, it is braked (the next test makes sure that happens)
+    assert not pushed_on, pushed_on[:5]
     # pressing on the human still throws joints out (not 0: docs/results.md; at frame_skip 10
     # through contacts inside the period, up to 6 rad measured), but a joint pushed out brakes:
     # before, the relaxation let the policy spin a wrist past 400 rad
@@ -178,6 +182,21 @@ def test_the_default_filter_lets_the_obstacle_seeker_touch_the_human_only_within
     if seed == 0:  # the same policy unfiltered (one seed: it shows the runs are hostile)
         raw, _, _ = _seek_the_human(False, frame_skip, steps, seed)
         assert max(e / energy_limit(region) for e, region in raw) > 1.5, raw
+
+
+def test_a_joint_the_human_pushes_out_is_yielded_to_and_braked():
+    """The walking person pushes the arm the seeker drives into her (`human_crossing`, 100 Hz):
+    a joint pushed out of its limits in that contact is yielded to, braked at its acceleration
+    limit or harder, and never driven further out by the filter. Which runs the person pushes
+    a joint out in is chaotic (seed 0 did until the impact rows were on by default; 0-9 now:
+    5, 7 and 9), so three seeds are run and at least one must yield."""
+    yielded = 0
+    for seed in (5, 7, 9):
+        onsets, _, (n, pushed_on) = _seek_the_human(True, 10, 1500, seed)
+        assert onsets, seed
+        assert not pushed_on, (seed, pushed_on[:5])
+        yielded += n
+    assert yielded > 0, "no joint was ever pushed out: the braking went untested"
 
 
 def _place_under_the_default_rows(seconds: float, frame_skip: int = 1):

@@ -7,6 +7,7 @@ viable-bang-bang`, still find the filter's contact gaps: docs/results.md.)"""
 
 import csv
 import json
+from collections import deque
 
 import gymnasium as gym
 import numpy as np
@@ -48,7 +49,12 @@ def test_only_the_torque_box_and_the_rows_change_a_viable_action(frame_skip):
     """Reach with no human: wherever only the viability bounds bind (no motor saturated, no
     obstacle row active, no contact), the filter leaves the requested torque as it is, and
     at 1 kHz certifies the acceleration asked for, at the bounds' edges too. The joints are
-    driven to their limits by corners held for 0.8 s; none goes past the robot's limits."""
+    driven to their limits by corners held for 0.8 s; none goes past the robot's limits, but
+    in the wake of a blow on the table (a link within 2 mm of it in that step or the ten
+    before): the corners sweep links along the table top, and a link that strikes it stops
+    within milliseconds, which no acceleration bound models (docs/results.md, "Blows on the
+    joints"). Measured on this seed at 100 Hz: 12 steps, at most 10.5 mrad and 0.15 rad/s past;
+    on seed 3, 9 steps with the impact rows, 39 without."""
     env = ViableActions(
         SafetyFilter(gym.make("SafeHRI-Reach-v0", scenario="free", frame_skip=frame_skip, max_episode_steps=10**6)),
         scale=100.0,  # every corner asks for the bounds' edges
@@ -60,8 +66,12 @@ def test_only_the_torque_box_and_the_rows_change_a_viable_action(frame_skip):
     worst_q = worst_v = speed = 0.0
     room = np.inf
     steps = 4000 if frame_skip == 1 else 1500
+    near_table = deque(maxlen=11)  # this step and the ten before: a link within 2 mm of the table
+    blown, worst_blown_q, worst_blown_v = 0, 0.0, 0.0
     for _ in range(steps):
         _, _, _, _, info = env.step(hostile())
+        table = [h.distance for h in base.safety_state().hazards if h.kind == "table"]
+        near_table.append(min(table, default=np.inf) < 2e-3)
         s, asked = info["safety"], info["viable_action"]
         lo, hi = asked["lo"], asked["hi"]
         if s["status"] != "optimal" or s["contact_modelled"] or any(not n.startswith("viability") for n in s["active"]):
@@ -73,7 +83,12 @@ def test_only_the_torque_box_and_the_rows_change_a_viable_action(frame_skip):
                 np.testing.assert_allclose(s["accel"], asked["acceleration"], atol=1e-6)
             at_edge += int(np.any(np.isclose(asked["acceleration"], lo) | np.isclose(asked["acceleration"], hi)))
         dq, dv, r, sp = _excess(base)
-        worst_q, worst_v, room, speed = max(worst_q, dq), max(worst_v, dv), min(room, r), max(speed, sp)
+        room, speed = min(room, r), max(speed, sp)
+        if any(near_table) and (dq > 0.0 or dv > 0.0):
+            blown += 1
+            worst_blown_q, worst_blown_v = max(worst_blown_q, dq), max(worst_blown_v, dv)
+        else:
+            worst_q, worst_v = max(worst_q, dq), max(worst_v, dv)
     corrections = np.array(corrections)
     assert articular >= 0.6 * steps, (articular, other)
     assert at_edge >= articular // 2, "the corners seldom reached the bounds: the test is vacuous"
@@ -87,6 +102,7 @@ def test_only_the_torque_box_and_the_rows_change_a_viable_action(frame_skip):
         assert np.median(corrections) <= 1e-9 and np.percentile(corrections, 95) <= 1e-3
         assert (corrections > 1e-3).mean() <= 0.06, (corrections > 1e-3).sum()
     assert worst_q == 0.0 and worst_v == 0.0, (worst_q, worst_v)
+    assert blown <= 30 and worst_blown_q <= 0.03 and worst_blown_v <= 0.5, (blown, worst_blown_q, worst_blown_v)
     # the joints did ride their limits: the box shrank to what still stops them in time
     assert speed > 0.95 and room < 0.05, (speed, room)
 

@@ -96,11 +96,8 @@ class ObstacleLimit(KineticEnergyLimit):
             jumps between a box's faces and edges, and with it `ObstacleSeeker` met the wall
             with up to 0.18 J over four seeds at 1 kHz (0.10 J without).
         impact_rows: bound the joint velocities just after a blow on each pair that may touch
-            within the period (module doc); off by default, in the filter's default rows too
-            (opt in: ``SafetyFilter(env, obstacles=ObstacleLimit(kinds=("table", "station",
-            "wall", "object"), d_safe={"table": 0.02, "station": 0.01, "wall": 0.02, "object":
-            0.01}, braking_rows=True, impact_rows=True))``): on by default they changed four
-            chaotic runs of the test suite past their bounds (docs/results.md, "Blows on the
+            within the period (module doc); off by default here, on in the filter's default
+            rows for the table, the stations and the wall (docs/results.md, "Blows on the
             joints").
     """
 

@@ -259,7 +259,9 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         out = [ObstacleLimit(kinds=rest)] if rest else []
         braked = tuple(k for k in d_safe if k in kinds)
         if braked:
-            out.append(ObstacleLimit(kinds=braked, d_safe={k: d_safe[k] for k in braked}, braking_rows=True))
+            out.append(
+                ObstacleLimit(kinds=braked, d_safe={k: d_safe[k] for k in braked}, braking_rows=True, impact_rows=True)
+            )
         return out + human
 
     def _setup_joints(self, m: mujoco.MjModel, spec: SafetySpec) -> None:
