@@ -253,13 +253,13 @@ def test_touches_inside_a_long_period_are_judged_at_every_physics_step():
     the default) bound the joint velocities just after such a blow. Measured over seeds 0-5,
     1500 steps: 95 / 61 / 74 / 20 / 18 / 71 steps past a position limit before the check
     (sum 420), 16 / 51 / 30 / 25 / 34 / 3 with it (159; docs/results.md, "Touches inside the
-    period"), 16 / 6 / 3 / 21 / 17 / 0 with the impact rows too (63; "Blows on the joints").
+    period"), with the impact rows too 10 / 3 / 11 on seeds 0-2 ("Blows on the joints").
     These runs are chaotic (a change in the last bits moves each seed's count), so the three
     seeds are bounded together. Not zero: across an onset every re-linearised candidate can be
     worse than the first, and a blow on a pair the rows did not see coming (it came within reach
     inside the period) is not bounded."""
     counts = [_seeker_on_the_table_at_100hz(seed, 1500) for seed in (0, 1, 2)]
-    # before the check: 95 + 61 + 74 = 230; before the impact rows 16 + 51 + 30 = 97; now 25
+    # before the check: 95 + 61 + 74 = 230; before the impact rows 16 + 51 + 30 = 97; now 24
     assert sum(n for n, _ in counts) <= 60, counts
     assert max(w for _, w in counts) < 0.1, counts
 
@@ -268,8 +268,8 @@ def test_the_impact_rows_keep_the_blows_on_the_table_from_throwing_the_joints_ou
     """`ObstacleLimit(impact_rows=True)` (Reach's default) against the same obstacle rows
     without them (`impact_rows=False`): the seeker's touches of the table at 100 Hz stop the cup, and
     the blow throws the light wrist; the rows keep the joint velocities just after a sticking
-    blow within their limits. Measured on seeds 0-2, 1500 steps: 16 / 51 / 30 steps past a
-    position limit without (97), 16 / 18 / 8 with (42). Chaotic runs, so the seeds are
+    blow within their limits. Measured on seeds 0-2, 1500 steps: 29 / 45 / 18 steps past a
+    position limit without (92), 10 / 3 / 11 with (24). Chaotic runs, so the seeds are
     summed and compared side by side."""
     from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
 

@@ -620,6 +620,41 @@ def test_a_sticking_blow_stops_the_struck_point_with_the_least_change_of_kinetic
         assert after @ M @ after <= v @ M @ v + 1e-12
 
 
+def test_from_the_stoppable_speed_a_joint_stops_within_its_range():
+    """`stoppable_velocities` (the impact rows' speed bounds near a position limit): a joint
+    leaving the period at that speed and braked at a_max, its acceleration ramped down at j_max
+    from zero, stops at its limit, whether the stop reaches a_max or ends on the ramp; 1 %
+    faster, it goes past. Integrated in continuous time (2 us steps) for the LWR4's limits."""
+    from safe_hri_env.constraints.obstacle_limit import stoppable_velocities
+
+    L = gym.make("SafeHRI-Reach-v0").unwrapped.limits
+    T, dt = 0.01, 2e-6
+
+    def travel(u, a, j):
+        x, v, acc = 0.0, u, 0.0
+        while v > 0.0:
+            acc = max(acc - j * dt, -a)
+            x, v = x + v * dt + 0.5 * acc * dt * dt, v + acc * dt
+        return x, acc == -a
+
+    rng = np.random.default_rng(0)
+    checked = reached = 0
+    for room in np.concatenate([rng.uniform(1e-4, 0.4, 6), [1e-5, 2e-4, 2e-3]]):
+        v = rng.uniform(0.0, 1.0, 7) * L.v_max
+        q = L.q_max - room - T * v  # the period's travel first
+        u_hi, u_lo = stoppable_velocities(q, v, L, T)
+        assert np.all(u_lo == L.v_min)  # far from the lower limits
+        for i in range(7):
+            if u_hi[i] >= L.v_max[i]:
+                continue  # the speed limit binds first
+            x, at_a_max = travel(u_hi[i], -L.a_min[i], -L.j_min[i])
+            assert abs(x - room) <= 1e-6 + 1e-4 * room, (room, x)
+            assert travel(1.01 * u_hi[i], -L.a_min[i], -L.j_min[i])[0] > room
+            reached += at_a_max
+            checked += 1
+    assert checked > 25 and 0 < reached < checked, (checked, reached)  # both kinds of stop
+
+
 def _brakes(*pairs):
     """The braking rows' per-pair arrays: (pair, room [m], v_n [m/s], acceleration along n
     [m/s^2], deceleration [m/s^2], jerk [m/s^3], person's closing [m/s], contact speed [m/s],

@@ -29,8 +29,14 @@ joints' to the nearest velocity, in the inertia's metric, that leaves the point 
     v+ = P v,   P = I - M^-1 J^T (J M^-1 J^T)^-1 J
 
 (J the point's 3 x n Jacobian; the impulse is the Lagrange multiplier of ``J v+ = 0`` in
-``min (v+ - v)^T M (v+ - v)``). The rows hold ``v_min <= P (v + T a) <= v_max`` for the
-velocity the period ends with: linear in the acceleration. Where the blow would already throw
+``min (v+ - v)^T M (v+ - v)``). The rows hold ``u_min <= P (v + T a) <= u_max`` for the
+velocity the period ends with: linear in the acceleration. ``u_max`` is the speed limit, or
+less near the position limit: the speed from which the joint can still stop before it, braking
+at a_max with its acceleration ramped down at j_max from zero, after the period's travel
+(`stoppable_velocities`). With the speed limits alone, a blow on a link sweeping along the
+table threw a joint riding near its range's end past it (Reach, the viable-action corners at
+100 Hz: 10.5 mrad); the seeker's position steps at 100 Hz were 182 in Reach over 16 seeds and
+79 in PickPlace over 48, against 53 and 40 with the stoppable speeds. Where the blow would already throw
 a joint past its limit from the present velocity, its row asks only that the period not make
 that worse (``P (v + T a) <= P v`` on that side): a row that no torque of the period can hold
 would trade the other soft rows away. A blow that only stops the normal velocity (a slipping
@@ -195,10 +201,35 @@ class ObstacleLimit(KineticEnergyLimit):
         # the period not make it worse: a row no torque can hold traded the other soft rows
         # away (a viable bang-bang in Reach at 1 kHz then rode onto the table, 1.9 mrad/s
         # past a speed limit there)
-        rhs = np.maximum(np.concatenate([L.v_max - Pv, Pv - L.v_min], axis=1), 0.0).reshape(-1)
+        v_hi, v_lo = stoppable_velocities(state.q, state.v, L, T)
+        rhs = np.maximum(np.concatenate([v_hi - Pv, Pv - v_lo], axis=1), 0.0).reshape(-1)
         G = np.zeros((rows.shape[0], 2 * n))
         G[:, n:] = rows
         return Constraint(G, rhs)
+
+
+def stoppable_velocities(q, v, L, T):
+    """(u_hi, u_lo): the joint velocities, within the speed limits, from which each joint can
+    still stop inside its position range after the period's travel at its present speed,
+    braking at a_max with the acceleration ramped at j_max from zero (continuous time). With
+    tau = a / j, the stop from speed u covers ``u^2 / (2 a) + u tau / 2 - a tau^2 / 24`` where it
+    reaches a_max (u >= a tau / 2, room >= a tau^2 / 3), and ``(2 / 3) u sqrt(2 u / j)`` where it
+    ends on the ramp; each solved for u (tests/test_energy_constraints.py integrates both)."""
+    room_hi = np.maximum(L.q_max - q - T * np.maximum(v, 0.0), 0.0)
+    room_lo = np.maximum(q - L.q_min + T * np.minimum(v, 0.0), 0.0)
+
+    def stop_speed(room, a, j):
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            tau = a / j
+            held = a * (-0.5 * tau + np.sqrt(tau * tau / 3.0 + 2.0 * room / a))
+            ramp = np.cbrt((1.5 * room) ** 2 * (0.5 * j))
+            u = np.where(room >= a * tau * tau / 3.0, held, ramp)
+        # unbounded acceleration or jerk, or an infinite range: nothing beyond the speed limit
+        return np.where(np.isfinite(u), np.maximum(u, 0.0), np.inf)
+
+    up = stop_speed(room_hi, -L.a_min, -L.j_min)  # a joint moving up brakes on the negative side
+    down = stop_speed(room_lo, L.a_max, L.j_max)
+    return np.minimum(L.v_max, up), np.maximum(L.v_min, -down)
 
 
 def blow_projection(J: np.ndarray, Minv: np.ndarray) -> np.ndarray:
