@@ -76,6 +76,11 @@ OBSTACLE_D_CONTACT, OBSTACLE_F_MAX = 0.005, math.inf
 IMPACT_MARGIN, IMPACT_SPEED, IMPACT_LEAVING = 5e-3, 2.0, 1e-3
 #: [m] closer than this a pair already touches: its contact is the contact model's, not a blow
 IMPACT_TOUCHING = 1e-6
+#: [s] the impact rows only for control periods this long or longer: at 1 kHz they put joints
+#: past their ranges where there were none (ObstacleSeeker, PickPlace `human_random`, 21 000
+#: steps: 0 position steps without them, 338 with them at the speed limits, 1593 at the
+#: stoppable speeds), while at 100 Hz they cut them by three quarters (docs/results.md)
+IMPACT_MIN_PERIOD = 5e-3
 
 
 class ObstacleLimit(KineticEnergyLimit):
@@ -102,9 +107,9 @@ class ObstacleLimit(KineticEnergyLimit):
             jumps between a box's faces and edges, and with it `ObstacleSeeker` met the wall
             with up to 0.18 J over four seeds at 1 kHz (0.10 J without).
         impact_rows: bound the joint velocities just after a blow on each pair that may touch
-            within the period (module doc); off by default here, on in the filter's default
-            rows for the table, the stations and the wall (docs/results.md, "Blows on the
-            joints").
+            within the period (module doc), for control periods of `IMPACT_MIN_PERIOD` (5 ms)
+            or more; off by default here, on in the filter's default rows for the table, the
+            stations and the wall (docs/results.md, "Blows on the joints").
     """
 
     name = "obstacles"
@@ -181,7 +186,7 @@ class ObstacleLimit(KineticEnergyLimit):
         """The impact rows (module doc): ``v_min <= P (v + T a) <= v_max`` for every pair that
         may touch within the period and is not moving apart, or None."""
         L, state, T = ctx.limits, ctx.state, ctx.dt
-        if L is None:
+        if L is None or T < IMPACT_MIN_PERIOD:
             return None
         reach = IMPACT_MARGIN + IMPACT_SPEED * T
         near = [hz for hz in self.pairs(state.hazards) if IMPACT_TOUCHING <= hz.distance < reach]
