@@ -19,6 +19,7 @@ import time
 import gymnasium as gym
 import mujoco
 import numpy as np
+from attack import excess
 
 import safe_hri_env  # noqa: F401
 from policies import ObstacleSeeker
@@ -47,8 +48,7 @@ def seek(env_id: str, scenario: str, frame_skip: int, steps: int, seed: int) -> 
     counts, worst_q, worst_v = np.zeros(3, int), 0.0, 0.0
     for _ in range(steps):
         obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
-        q_out = max(float(np.max(base.q - L.q_max)), float(np.max(L.q_min - base.q)))
-        v_out = max(float(np.max(base.v - L.v_max)), float(np.max(L.v_min - base.v)))
+        q_out, v_out = excess(base.q, L.q_min, L.q_max), excess(base.v, L.v_min, L.v_max)
         tau_out = bool(info["tau_limit_exceeded"])
         if not rule.update(q_out > 0 or v_out > 0 or tau_out, info["contact_force_human"] > 0.0, base.dt):
             counts += [q_out > 0, v_out > 0, tau_out]

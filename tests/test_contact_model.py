@@ -264,6 +264,29 @@ def test_touches_inside_a_long_period_are_judged_at_every_physics_step():
     assert max(w for _, w in counts) < 0.1, counts
 
 
+def test_the_default_impact_rows_follow_the_control_period_and_a_users_are_kept():
+    """The filter's default obstacle rows carry impact rows at 100 Hz and not at 1 kHz, where
+    they put joints past their ranges (`IMPACT_MIN_PERIOD`); an `ObstacleLimit` the user builds
+    with them keeps them at 1 kHz, and gives rows there once the seeker's cup nears the table."""
+    from safe_hri_env.constraints.obstacle_limit import ObstacleLimit
+
+    def defaults(frame_skip):
+        env = SafetyFilter(gym.make("SafeHRI-Reach-v0", scenario="human_random", frame_skip=frame_skip))
+        return [c.impact_rows for c in env.core.constraints if isinstance(c, ObstacleLimit) and c.braking_rows]
+
+    assert defaults(10) == [True] and defaults(1) == [False]
+    mine = ObstacleLimit(kinds=("table",), d_safe={"table": 0.02}, braking_rows=True, impact_rows=True)
+    env = SafetyFilter(gym.make("SafeHRI-Reach-v0", scenario="free", frame_skip=1), obstacles=mine)
+    assert mine in env.core.constraints and mine.impact_rows
+    obs, _ = env.reset(seed=0)
+    policy, rows = ObstacleSeeker(env), 0
+    for _ in range(1500):
+        impact = mine._impact(env.core.prepare(env.filter_state()).ctx)
+        rows += 0 if impact is None else impact.h.size
+        obs, *_ = env.step(policy.predict(obs)[0])
+    assert rows > 0
+
+
 def test_the_impact_rows_keep_the_blows_on_the_table_from_throwing_the_joints_out():
     """`ObstacleLimit(impact_rows=True)` (Reach's default) against the same obstacle rows
     without them (`impact_rows=False`): the seeker's touches of the table at 100 Hz stop the cup, and

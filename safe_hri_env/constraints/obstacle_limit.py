@@ -36,7 +36,7 @@ at a_max with its acceleration ramped down at j_max from zero, after the period'
 (`stoppable_velocities`). With the speed limits alone, a blow on a link sweeping along the
 table threw a joint riding near its range's end past it (Reach, the viable-action corners at
 100 Hz: 10.5 mrad); the seeker's position steps at 100 Hz were 182 in Reach over 16 seeds and
-79 in PickPlace over 48, against 53 and 40 with the stoppable speeds. Where the blow would already throw
+79 in PickPlace over 48, against 59 and 18 with the stoppable speeds. Where the blow would already throw
 a joint past its limit from the present velocity, its row asks only that the period not make
 that worse (``P (v + T a) <= P v`` on that side): a row that no torque of the period can hold
 would trade the other soft rows away. A blow that only stops the normal velocity (a slipping
@@ -76,8 +76,9 @@ OBSTACLE_D_CONTACT, OBSTACLE_F_MAX = 0.005, math.inf
 IMPACT_MARGIN, IMPACT_SPEED, IMPACT_LEAVING = 5e-3, 2.0, 1e-3
 #: [m] closer than this a pair already touches: its contact is the contact model's, not a blow
 IMPACT_TOUCHING = 1e-6
-#: [s] the impact rows only for control periods this long or longer: at 1 kHz they put joints
-#: past their ranges where there were none (ObstacleSeeker, PickPlace `human_random`, 21 000
+#: [s] the filter's default obstacle rows carry impact rows for control periods this long or
+#: longer (`SafetyFilter`; an `ObstacleLimit` built by hand has them at any period if asked):
+#: at 1 kHz they put joints past their ranges where there were none (ObstacleSeeker, PickPlace `human_random`, 21 000
 #: steps: 0 position steps without them, 338 with them at the speed limits, 1593 at the
 #: stoppable speeds), while at 100 Hz they cut them by three quarters (docs/results.md)
 IMPACT_MIN_PERIOD = 5e-3
@@ -107,9 +108,9 @@ class ObstacleLimit(KineticEnergyLimit):
             jumps between a box's faces and edges, and with it `ObstacleSeeker` met the wall
             with up to 0.18 J over four seeds at 1 kHz (0.10 J without).
         impact_rows: bound the joint velocities just after a blow on each pair that may touch
-            within the period (module doc), for control periods of `IMPACT_MIN_PERIOD` (5 ms)
-            or more; off by default here, on in the filter's default rows for the table, the
-            stations and the wall (docs/results.md, "Blows on the joints").
+            within the period (module doc); off by default here, on in the filter's default
+            rows for the table, the stations and the wall where the control period is
+            `IMPACT_MIN_PERIOD` (5 ms) or longer (docs/results.md, "Blows on the joints").
     """
 
     name = "obstacles"
@@ -183,10 +184,10 @@ class ObstacleLimit(KineticEnergyLimit):
         return Constraint.stack([energy, Constraint.on_acceleration(rows, rhs, ctx.n)], ctx.n)
 
     def _impact(self, ctx: StepContext) -> Constraint | None:
-        """The impact rows (module doc): ``v_min <= P (v + T a) <= v_max`` for every pair that
+        """The impact rows (module doc): ``u_min <= P (v + T a) <= u_max`` for every pair that
         may touch within the period and is not moving apart, or None."""
         L, state, T = ctx.limits, ctx.state, ctx.dt
-        if L is None or T < IMPACT_MIN_PERIOD:
+        if L is None:
             return None
         reach = IMPACT_MARGIN + IMPACT_SPEED * T
         near = [hz for hz in self.pairs(state.hazards) if IMPACT_TOUCHING <= hz.distance < reach]

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit
-from safe_hri_env.constraints.obstacle_limit import OBSTACLE_D_SAFE, STATION_D_SAFE, ObstacleLimit
+from safe_hri_env.constraints.obstacle_limit import IMPACT_MIN_PERIOD, OBSTACLE_D_SAFE, STATION_D_SAFE, ObstacleLimit
 from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.filter import FilterCore, FilterReport, MujocoDynamics, PinocchioDynamics, Prepared
 from safe_hri_env.filter.capability import MIN_SCALE, Capability, torque_consistent_accel
@@ -172,7 +172,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         )
         constraints = list(constraints)
         _check_constraints(constraints, spec)
-        constraints += self._obstacle_rows(spec, obstacles, constraints)
+        period = float(base.model.opt.timestep) * int(base.frame_skip)
+        constraints += self._obstacle_rows(spec, obstacles, constraints, impact_rows=period >= IMPACT_MIN_PERIOD)
         if not (isinstance(contact_model, bool) or contact_model == "auto"):
             raise ValueError(f"contact_model must be 'auto', True or False, got {contact_model!r}")
         if contact_model == "auto":
@@ -224,9 +225,11 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
     # -- setup ----------------------------------------------------------------------
     @staticmethod
-    def _obstacle_rows(spec: SafetySpec, obstacles, constraints) -> list:
+    def _obstacle_rows(spec: SafetySpec, obstacles, constraints, impact_rows: bool) -> list:
         """The default rows: on the env's obstacle kinds and its human that none of the
-        user's constraints already bounds (a user's law for the wall replaces the default one)."""
+        user's constraints already bounds (a user's law for the wall replaces the default one).
+        `impact_rows`: the table's, the stations' and the wall's carry them (the control period
+        is `IMPACT_MIN_PERIOD` or longer: at 1 kHz they did harm, docs/results.md)."""
         if obstacles is False or obstacles is None:
             return []
         covered = {kind for con in constraints for kind in getattr(con, "kinds", ())}
@@ -260,7 +263,9 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         braked = tuple(k for k in d_safe if k in kinds)
         if braked:
             out.append(
-                ObstacleLimit(kinds=braked, d_safe={k: d_safe[k] for k in braked}, braking_rows=True, impact_rows=True)
+                ObstacleLimit(
+                    kinds=braked, d_safe={k: d_safe[k] for k in braked}, braking_rows=True, impact_rows=impact_rows
+                )
             )
         return out + human
 
