@@ -321,3 +321,86 @@ def test_the_obstacle_seeker_meets_the_table_and_the_stations_near_the_law_at_10
     assert np.median(ke) <= 1.5 * OBSTACLE_E_SAFE, ke  # measured 9.9-10.9 mJ (medians)
     assert np.median(wv) <= 2.5 and np.median(wq) <= 0.02, (wq, wv)
     assert ke.max() <= 0.25 and wv.max() <= 20.0 and wq.max() <= 0.48, (wq, wv, ke)
+
+
+def _replay_toward_a_station(filtered: bool, q, v, signs, steps: int = 60):
+    """From a state `LimitSeeker` reached at 100 Hz in PickPlace `free` (joints `q`, `v`, the box
+    held), full torques in the directions `signs(k)` at step k: (contact onsets' energy toward a
+    station, worst energy over the law toward any station within d_max at any step, the cup's
+    station pairs at the start). MuJoCo's joint limits off."""
+    import mujoco
+
+    from safe_hri_env import SafetyFilter
+    from safe_hri_env.constraints.obstacle_limit import OBSTACLE_D_MAX, OBSTACLE_E_SAFE, OBSTACLE_K, STATION_D_SAFE
+
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=10)
+    if filtered:
+        env = SafetyFilter(env)
+    base = env.unwrapped
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    env.reset(seed=0)
+    base.data.qpos[base.qpos_idx], base.data.qvel[base.qvel_idx] = q, v
+    mujoco.mj_forward(base.model, base.data)
+    meas, L = base.measurements, base.limits
+    cup = base.model.body("suction_cup").id
+    stations = {p.other_geom for p in meas.pairs() if p.kind == "station" and p.robot_body == cup}
+    onsets, touching, ke_prev, over = [], False, 0.0, -np.inf
+    for k in range(steps):
+        _, _, _, _, info = env.step(np.where(np.asarray(signs(k)) > 0, L.tau_max, L.tau_min))
+        for p in meas.pairs():
+            if p.kind == "station" and p.distance <= OBSTACLE_D_MAX:
+                d, ke = meas.energy_toward(p)
+                over = max(over, ke - (OBSTACLE_E_SAFE + OBSTACLE_K * max(d - STATION_D_SAFE, 0.0)))
+        ke = meas.energy_toward(meas.closest("station"))[1]
+        force = info["contact_force_by_obstacle"].get("station", 0.0)
+        if force > 0.0 and not touching:
+            onsets.append(max(ke, ke_prev))
+        touching, ke_prev = force > 0.0, ke
+    return onsets, over, stations
+
+
+#: seed 2, step 1130: the box moving away from the pick station toward the place station
+_SWING = (
+    [0.293878, -1.791012, 1.868032, -1.986604, 2.96607, 2.06818, -2.705677],
+    [1.810712, -1.58233, -1.955309, 0.560933, 0.026962, -0.496278, -0.415871],
+    lambda k: [1, -1, -1, 1, 1 if k < 10 else -1, -1, 1],
+)
+#: seed 9, step 1390: the box swung at 2.5 m/s, 0.6 m from a station
+_FAST = (
+    [-1.871919, -0.566288, -1.41491, -1.072233, -0.006196, -1.985163, -1.359721],
+    [1.930435, -1.959944, -1.92895, -1.959994, 3.129271, 1.032506, 1.961757],
+    lambda k: [1, -1, -1, -1, 1, 1, 1],
+)
+
+
+def test_a_box_swung_from_one_station_toward_the_other_is_braked_for_both():
+    """Every station is an obstacle of its own: each robot body has a pair with each, not only
+    with the closer one. With one pair per kind the place station was unseen while the box
+    swung away from the pick station toward it, until it became the closer at 19 cm with the box
+    coming at 1.4 m/s, inside its braking distance: the law was exceeded by up to 5.8 J and the
+    box struck at 1.2 J (1.6 J in `scripts/attack.py`'s run, the law 10 mJ). Now the energy toward
+    both stays within the law (measured: 9 mJ over it in one step at 100 Hz), and nothing
+    strikes; unfiltered, the box strikes a station with kJ."""
+    from safe_hri_env.constraints.obstacle_limit import OBSTACLE_E_SAFE
+
+    onsets, over, stations = _replay_toward_a_station(True, *_SWING)
+    assert len(stations) == 2, stations
+    assert all(ke <= OBSTACLE_E_SAFE for ke in onsets), onsets
+    assert over <= 0.02, over
+    raw, _, _ = _replay_toward_a_station(False, *_SWING)
+    assert max(raw, default=0.0) > 1.0, raw
+
+
+def test_a_box_swung_fast_toward_a_station_is_seen_in_time_to_brake():
+    """The table, the stations and the free box are reported within 0.5 m, and farther for a
+    robot geom moving fast: plus the distance it covers braking at 3 m/s^2
+    (`measurements.OBSTACLE_BRAKING`). With 0.5 m alone, the box swung at 2.5 m/s came into
+    view 0.49 m from a station with 15.8 J toward it, and the filter, braking from there, met it
+    at 0.92 J (the law 10 mJ; replayed here: 4.7 J over the law, a 1.09 J strike)."""
+    from safe_hri_env.constraints.obstacle_limit import OBSTACLE_E_SAFE
+
+    onsets, over, _ = _replay_toward_a_station(True, *_FAST)
+    assert all(ke <= OBSTACLE_E_SAFE for ke in onsets), onsets
+    assert over <= 0.02, over  # measured: 0.21 J under it at worst
+    _, raw_over, _ = _replay_toward_a_station(False, *_FAST)
+    assert raw_over > 1.0, raw_over  # unfiltered: 19 J over it
