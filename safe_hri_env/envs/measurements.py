@@ -26,9 +26,6 @@ from safe_hri_env.robot.limits import JointLimits
 DISTANCE_CAP = 10.0  # distances are reported up to this [m]; beyond, "far"
 INFO_KINDS = ("human", "wall")  # the kinds the step info reports distances and energies for
 OBSTACLE_RANGE = 0.5  # the other obstacles (table, stations, the free box) are reported within this distance [m]
-#: [m/s^2] ... and farther for a robot geom moving fast: within OBSTACLE_RANGE plus the distance
-#: its fastest point covers braking at this rate (`Measurements._reach`)
-OBSTACLE_BRAKING = 3.0
 #: within this distance [m] of the human a robot body gets a pair per body region (each region has
 #: its own ISO/TS 15066 limit: with the closest region only, the law jumped from the forearm's
 #: 1.3 J to the hand's 0.49 J when the hand became the closer, too late to brake for)
@@ -297,7 +294,7 @@ class Measurements:
 
     # -- distances ----------------------------------------------------------------------
     def pairs(self) -> list[Pair]:
-        """Closest pair per robot body and obstacle (`_closest_pairs`; within `DISTANCE_CAP`), and near the
+        """Closest pair per robot body and obstacle kind (within `DISTANCE_CAP`), and near the
         human per body region (`REGION_RANGE`), cached."""
         return self.current()._cached_pairs()
 
@@ -308,48 +305,23 @@ class Measurements:
         for i in groups:
             pairs = self._pairs[i]
             if pairs is None:
-                cap = DISTANCE_CAP if i == 0 else self._reach()
+                cap = DISTANCE_CAP if i == 0 else OBSTACLE_RANGE
                 group = self._held_group if i == 1 and self.scene.grasped else self._groups[i]
                 pairs = self._pairs[i] = self._closest_pairs(cap, group)
             out += pairs
         return out
 
-    def _reach(self) -> np.ndarray:
-        """Per robot-side geom (`Scene.robot_side_geoms`): the distance [m] within which the
-        table, the stations and the free box are reported, `OBSTACLE_RANGE` plus the distance
-        its fastest point covers braking at `OBSTACLE_BRAKING` (that speed bounded by the
-        geom centre's plus the angular speed times its bounding radius). The filter brakes for
-        what it is shown: with 0.5 m alone, a box swung at 2.5 m/s came into view at 0.49 m with
-        15.8 J toward a station, and met it at 0.92 J (`LimitSeeker`, 100 Hz; the law 10 mJ)."""
-        sc = self.scene
-        m, d = sc.model, sc.data
-        robot = sc.robot_side_geoms()
-        body = m.geom_bodyid[robot]
-        omega, lin = d.cvel[body, :3], d.cvel[body, 3:]
-        r = d.geom_xpos[robot] - d.subtree_com[m.body_rootid[body]]
-        centre = lin + np.cross(omega, r)
-        speed = np.sqrt(np.einsum("ij,ij->i", centre, centre))
-        speed += np.sqrt(np.einsum("ij,ij->i", omega, omega)) * m.geom_rbound[robot]
-        return OBSTACLE_RANGE + speed * speed / (2.0 * OBSTACLE_BRAKING)
-
-    def _closest_pairs(self, max_distance, others: list) -> list[Pair]:
-        """At most one pair per robot body and obstacle: per kind for the human (its body
-        regions are `_other_regions`'), per geom for the solid obstacles (each station has its
-        own); the held object counts as part of the cup. Exact distances (`mj_geomDistance`)
-        are computed only for pairs whose bounding spheres could still beat the closest pair
-        found so far for that body and obstacle. With one pair per kind, the place station
-        stayed unseen while the box swung away from the pick station toward it: it became the
-        closest at 19 cm, approached at 1.4 m/s with 0.3 m to brake in, and the box struck it
-        at 1.6 J (`LimitSeeker`, 100 Hz; the law 10 mJ; docs/results.md)."""
+    def _closest_pairs(self, max_distance: float, others: list) -> list[Pair]:
+        """At most one pair per (robot body, kind); the held object counts as part of the
+        cup. Exact distances (`mj_geomDistance`) are computed only for pairs whose bounding
+        spheres could still beat the closest pair found so far for that body and kind."""
         sc = self.scene
         m, d = sc.model, sc.data
         if not others:
             return []
         robot = sc.robot_side_geoms()
         other_ids = np.array([g for g, _ in others])
-        # the obstacle each pair is kept per: the human by kind, the others by geom
-        of = [kind if kind == "human" else g for g, kind in others]
-        n_keys = len(set(of))
+        kinds = {k for _, k in others}
         r_robot, r_other = m.geom_rbound[robot], m.geom_rbound[other_ids]
         gap = d.geom_xpos[robot][:, None, :] - d.geom_xpos[other_ids][None, :, :]
         lower = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) - r_robot[:, None] - r_other[None, :]
@@ -360,26 +332,25 @@ class Measurements:
         bodies = [sc.cup_body if g == sc.payload_geom else int(m.geom_bodyid[g]) for g in robot]
         best: dict = {}
         fromto = np.zeros(6)
-        caps = np.broadcast_to(np.asarray(max_distance, dtype=np.float64), (len(robot),)).tolist()
         for i, g1 in enumerate(robot.tolist()):
-            body, row, cap = bodies[i], lower[i], caps[i]
-            limits: dict = {}  # per obstacle: the distance to beat
+            body, row = bodies[i], lower[i]
+            limits: dict = {}  # per kind: the distance to beat
             for j in order[i]:
                 g2, kind = others[j]
-                key = (body, of[j])
-                limit = limits.get(of[j])
+                key = (body, kind)
+                limit = limits.get(kind)
                 if limit is None:
-                    limit = best[key][0] if key in best else cap
+                    limit = best[key][0] if key in best else max_distance
                 if row[j] >= limit:
-                    if len(limits) == n_keys and all(row[j] >= lim for lim in limits.values()):
-                        break  # sorted: no later pair can beat any obstacle's best
+                    if len(limits) == len(kinds) and all(row[j] >= lim for lim in limits.values()):
+                        break  # sorted: no later pair can beat any kind's best
                     continue
                 dist = mujoco.mj_geomDistance(m, d, g1, g2, limit, fromto)
                 if dist < limit:
                     best[key] = Pair(dist, g1, g2, fromto[:3].copy(), fromto[3:].copy(), kind, body)
                     limit = dist
-                limits[of[j]] = limit
-        if "human" in of:
+                limits[kind] = limit
+        if "human" in kinds:
             self._other_regions(robot, bodies, others, lower, order, best)
         return list(best.values())
 
