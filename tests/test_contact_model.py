@@ -275,16 +275,17 @@ def test_the_default_impact_rows_follow_the_control_period_and_a_users_are_kept(
         return [c.impact_rows for c in env.core.constraints if isinstance(c, ObstacleLimit) and c.braking_rows]
 
     assert defaults(10) == [True] and defaults(1) == [False]
-    mine = ObstacleLimit(kinds=("table",), d_safe={"table": 0.02}, braking_rows=True, impact_rows=True)
+    table = {"kinds": ("table",), "d_safe": {"table": 0.02}, "braking_rows": True}
+    mine, twin = ObstacleLimit(**table, impact_rows=True), ObstacleLimit(**table, impact_rows=False)
     env = SafetyFilter(gym.make("SafeHRI-Reach-v0", scenario="free", frame_skip=1), obstacles=mine)
     assert mine in env.core.constraints and mine.impact_rows
     obs, _ = env.reset(seed=0)
-    policy, rows = ObstacleSeeker(env), 0
+    policy, extra = ObstacleSeeker(env), 0
     for _ in range(1500):
-        impact = mine._impact(env.core.prepare(env.filter_state()).ctx)
-        rows += 0 if impact is None else impact.h.size
+        ctx = env.core.prepare(env.filter_state()).ctx
+        extra += mine.compute(ctx).h.size - twin.compute(ctx).h.size  # the impact rows
         obs, *_ = env.step(policy.predict(obs)[0])
-    assert rows > 0
+    assert extra > 0
 
 
 def test_the_impact_rows_keep_the_blows_on_the_table_from_throwing_the_joints_out():

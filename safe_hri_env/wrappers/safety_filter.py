@@ -172,8 +172,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         )
         constraints = list(constraints)
         _check_constraints(constraints, spec)
-        period = float(base.model.opt.timestep) * int(base.frame_skip)
-        constraints += self._obstacle_rows(spec, obstacles, constraints, impact_rows=period >= IMPACT_MIN_PERIOD)
+        constraints += self._obstacle_rows(spec, obstacles, constraints, impact_rows=base.dt >= IMPACT_MIN_PERIOD)
         if not (isinstance(contact_model, bool) or contact_model == "auto"):
             raise ValueError(f"contact_model must be 'auto', True or False, got {contact_model!r}")
         if contact_model == "auto":
