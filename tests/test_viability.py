@@ -259,14 +259,36 @@ _LONG_STOP = (
 )
 
 
+# found by hypothesis: a slow release (|j_min| = 66 against j_max = 518) at dt = 0.1. After a
+# hard brake toward q_min the admissible commands were those at or beyond the one whose pure
+# release ends at rest (21.1 rad/s^2); the solver returned 33.0, past the other side's 29.3
+_SLOW_RELEASE = (
+    {
+        "q_min": -1.75,
+        "q_max": 0.0,
+        "v_min": -8.0,
+        "v_max": 9.0,
+        "a_min": -21.5,
+        "a_max": 45.0,
+        "j_min": -66.0,
+        "j_max": 518.0,
+    },
+    0.1,
+    0.5,
+)
+
+
 @settings(max_examples=100, deadline=None)
 @given(random_problem(), st.integers(0, 2**31 - 1))
 @example(_LONG_STOP, 0)
+@example(_SLOW_RELEASE, 1291)
 def test_random_limits_closed_loop_stays_viable(problem, seed):
     """From rest anywhere in range (limits included), random and extreme commands stay safe.
-    The example found by hypothesis: jerk limits 1e6 apart at dt = 1e-5 make a stop 1.66e6
+    The examples found by hypothesis: jerk limits 1e6 apart at dt = 1e-5 make a stop 1.66e6
     steps long, and the compiled sum of squares overflowed 64-bit integers: the stop's position
-    came out negative, and the joint went 2e-9 past its limit."""
+    came out negative, and the joint went 2e-9 past its limit. And `_SLOW_RELEASE`: the bound
+    crossed (lo > hi) where the admissible commands run from the reversal boundary into the
+    reversing regime, and the solver stopped at its first Newton step inside that regime."""
     d, dt, c = problem
     lim = limits_of(d)
     rng = np.random.default_rng(seed)

@@ -277,13 +277,19 @@ def _position_upper_bound(
     if math.isnan(slope_a):
         # a lies where no stop without reversal exists: step to that region's boundaries
         # (no upward motion | must reverse | ordinary stop, in this order along x)
+        # Newton needs a at the start of the ordinary regime: the reversal boundary. If the
+        # no-motion boundary is admissible but the reversal boundary is not, the answer lies
+        # between them, in the reversing regime, and Newton from b would stop at its first
+        # step there (no slope), far below the answer
         at_edge = False
-        for xb in (_no_motion_boundary(v0, j_neg), _reversal_boundary(v0, j_pos)):
+        x_rev = _reversal_boundary(v0, j_pos)
+        for xb in (_no_motion_boundary(v0, j_neg), x_rev):
             if a < xb < b:
                 if excess(xb)[0] <= 0.0:
-                    a, at_edge = xb, True
+                    a, at_edge = xb, xb == x_rev
                 else:
-                    b = xb
+                    b, at_edge = xb, False
+                    break
         if not at_edge:
             # the answer lies inside the reversing regime: plain bisection (rare)
             for _ in range(200):
