@@ -53,7 +53,10 @@ class Hazard:
     unit vector from the robot point toward the obstacle (zero if unknown); distance [m];
     kind: obstacle kind ("human", "wall", ...); region: ISO/TS 15066 body region of a
     human pair, "obstacle" otherwise; closing: the speed [m/s] at which the obstacle's point
-    moves toward the robot's along the normal (positive: approaching; 0 for what stands still).
+    moves toward the robot's along the normal (positive: approaching; 0 for what stands still);
+    source: what tells this pair from the others of its body, kind and region, step after step
+    (the geoms it is between; "" where there is one): a constraint that remembers a pair's last
+    step keys it by (body, kind, region, source).
     """
 
     body: str
@@ -64,6 +67,7 @@ class Hazard:
     kind: str
     region: str = "obstacle"
     closing: float = 0.0
+    source: str = ""
 
 
 @dataclass(frozen=True)

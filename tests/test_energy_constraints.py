@@ -424,9 +424,11 @@ def test_the_law_holds_where_the_period_ends_and_counts_the_persons_approach():
         kin = PointKinematics(env.unwrapped.robot_model, state.q, state.v)
         for law, closing in ((ke, w), (still, 0.0)):
             law.compute(ctx)
-            by_pair = {(h.body, h.region): h for h in state.hazards if h.kind == "human"}
+            human = [h for h in state.hazards if h.kind == "human"]
             for row in law.last:
-                hz = by_pair[(row["body"], row["region"])]
+                (hz,) = [
+                    h for h in human if (h.body, h.region) == (row["body"], row["region"]) and h.point is row["point"]
+                ]
                 Jn = row["normal"] @ kin.jacobian(row["body"], row["point"])
                 vn = max(float(Jn @ state.v), 0.0)
                 want = hz.distance - ctx.dt * vn - closing * ctx.dt
@@ -437,14 +439,10 @@ def test_the_law_holds_where_the_period_ends_and_counts_the_persons_approach():
 
 
 def _one_point_per_pair(state):
-    """The state with one hazard per robot body, kind and region, the closest (the env reports
-    the held box's corners near the table and the stations as more of them, after it)."""
-    seen, keep = set(), []
-    for h in state.hazards:
-        if (h.body, h.kind, h.region) not in seen:
-            seen.add((h.body, h.kind, h.region))
-            keep.append(h)
-    return state.replace(hazards=tuple(keep))
+    """The state with one hazard per pair, its closest points: without the held box's corners
+    near the table and the stations, which the env reports as more hazards of its pair (their
+    source is the pair's, then '#')."""
+    return state.replace(hazards=tuple(h for h in state.hazards if "#" not in h.source))
 
 
 def _law_overruns(

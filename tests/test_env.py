@@ -343,36 +343,43 @@ def test_the_human_pushes_with_a_persons_strength_and_gives_way_to_a_stronger_ro
 
 def test_near_the_human_every_body_region_gets_its_own_pair():
     """Each ISO/TS 15066 region has its own limit, so a robot body near the human gets the
-    closest pair to every region within `REGION_RANGE`, not only to the closest region:
-    checked against brute-force `mj_geomDistance` over every robot-human geom pair, in states
-    of the crossing human reaching into the arm's space."""
+    closest pair to every region within `REGION_RANGE`, not only to the closest region; each
+    station and the table get one per robot body too (with one per kind the station the box
+    swung toward stayed unseen behind the other); and the held box has pairs of its own (with
+    one for the cup and the box, the box was unseen behind the cup's geom until it touched the
+    hand). Checked against brute-force `mj_geomDistance` over every robot-obstacle geom pair, in
+    states of the crossing human reaching into the arm's space, the box held."""
     import mujoco
 
-    from safe_hri_env.envs.measurements import REGION_RANGE
+    from safe_hri_env.envs.measurements import OBSTACLE_RANGE, REGION_RANGE
 
     env = gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=10)
     env.reset(seed=0)
     base = env.unwrapped
     sc, m, d = base.scene, base.model, base.data
-    checked = 0
+    assert sc.grasped
+    solid = [(int(g), k) for g, k in sc.obstacles() if k in ("table", "station")]
+    checked = held = 0
     for _ in range(400):
         env.step(np.zeros(7))
         want: dict = {}
         for g1 in sc.robot_side_geoms():
-            body = sc.cup_body if g1 == sc.payload_geom else int(m.geom_bodyid[g1])
-            for g2 in sc.human_geoms:
-                dist = mujoco.mj_geomDistance(m, d, int(g1), int(g2), REGION_RANGE, np.zeros(6))
-                key = (body, sc.geom_region[int(g2)])
-                if dist < REGION_RANGE and dist < want.get(key, np.inf):
+            holder = (sc.cup_body if g1 == sc.payload_geom else int(m.geom_bodyid[g1]), g1 == sc.payload_geom)
+            near = [(int(g2), sc.geom_region[int(g2)], REGION_RANGE) for g2 in sc.human_geoms]
+            for g2, region, reach in near + [(g, g, OBSTACLE_RANGE) for g, _ in solid]:
+                dist = mujoco.mj_geomDistance(m, d, int(g1), g2, reach, np.zeros(6))
+                key = (*holder, region)
+                if dist < reach and dist < want.get(key, np.inf):
                     want[key] = dist
         got = {
-            (p.robot_body, sc.geom_region[p.other_geom]): p.distance
+            (p.robot_body, p.robot_geom == sc.payload_geom, sc.geom_region.get(p.other_geom, p.other_geom)): p.distance
             for p in base.measurements.pairs()
-            if p.kind == "human"
+            if p.kind in ("human", "table", "station")
         }
         for key, dist in want.items():
             assert key in got and abs(got[key] - dist) < 1e-9, (key, dist, got.get(key))
         checked += len(want)
+        held += sum(1 for key in want if key[1] and isinstance(key[2], str))
         # each hazard's closing speed: the person's point velocity (mj_jac) toward the robot's
         hazards, _, _ = base.measurements.for_filter()
         human = [h for h in hazards if h.kind == "human"]  # (the held box's corners come as more table/station hazards)
@@ -381,6 +388,7 @@ def test_near_the_human_every_body_region_gets_its_own_pair():
             mujoco.mj_jac(m, d, jac, None, pair.other_point, int(m.geom_bodyid[pair.other_geom]))
             assert abs(hz.closing + float(hz.normal @ (jac @ d.qvel))) < 1e-9
     assert checked > 100, "the human never came within reach: the test would prove nothing"
+    assert held > 50, "the held box never came near the human: its own pairs went untested"
 
 
 def test_a_touch_inside_a_control_period_is_seen(monkeypatch):
@@ -439,7 +447,8 @@ def test_the_held_boxs_corners_near_a_table_or_station_are_hazards_of_their_own(
     base = env.unwrapped
     m, d = base.model, base.data
     assert base.grasped
-    table = [h for h in base.safety_state().hazards if h.kind == "table" and h.body == "suction_cup"]
+    # the held box's own (its pair's source names it), not the cup geom's pair
+    table = [h for h in base.safety_state().hazards if h.kind == "table" and h.source.startswith("payload|")]
     top = d.geom_xpos[m.geom("table_top").id][2] + m.geom_size[m.geom("table_top").id][2]
     g = m.geom("payload").id
     R, c, half = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g], m.geom_size[g]
@@ -452,7 +461,9 @@ def test_the_held_boxs_corners_near_a_table_or_station_are_hazards_of_their_own(
     assert max(h.distance for h in table) - min(h.distance for h in table) <= CORNER_BAND
     # released, the box is no longer the robot's: no corners
     env.reset(seed=0, options={"grasped": False})
-    assert len([h for h in base.safety_state().hazards if h.kind == "table" and h.body == "suction_cup"]) == 1
+    assert [h.source for h in base.safety_state().hazards if h.kind == "table" and h.body == "suction_cup"] == [
+        "lwr_geom_cup|table_top"
+    ]
 
 
 def test_the_box_is_an_obstacle_of_the_cell_only_while_it_lies_free():

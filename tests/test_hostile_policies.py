@@ -7,6 +7,9 @@ import pytest
 import safe_hri_env  # noqa: F401
 from policies import BangBang, ObstacleSeeker
 
+#: a yielded joint still speeding outward must be braked with at least this share of its torque limit
+BRAKING_SHARE = 0.95
+
 
 def test_bang_bang_saturates_every_joint_and_reverses_in_bursts():
     env = gym.make("SafeHRI-Reach-v0")
@@ -146,14 +149,20 @@ def _seek_the_human(filtered: bool, frame_skip: int, steps: int, seed: int = 0):
     yielded, pushed_on = 0, []
     for _ in range(steps):
         v0 = base.v.copy()
+        offset = base.safety_state().bias_offset if filtered else None  # the gravity the env adds
         obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
         worst_q = max(worst_q, float(np.max(base.q - L.q_max)), float(np.max(L.q_min - base.q)))
         if filtered and info["safety"]["yielding"].any():
             yielded += 1
             y = info["safety"]["yielding"]
-            # a joint yielded to is braked, never driven further out
+            # a joint yielded to is braked, never driven further out: where it still speeds
+            # outward (the certified acceleration, the contact model's, carries the person's
+            # push), its motor must be braking it with nearly its full torque (a person
+            # pushing harder than the motor holds: a wrist at -2.4 rad/s, 1 kHz, seed 0)
             av = np.asarray(info["safety"]["accel"])[y] * v0[y]
-            pushed_on.extend(av[av > 0.0].tolist())
+            tau = np.asarray(info["safety"]["action"])[y] + (0.0 if offset is None else offset[y])
+            full = np.where(v0[y] > 0.0, tau <= BRAKING_SHARE * L.tau_min[y], tau >= BRAKING_SHARE * L.tau_max[y])
+            pushed_on.extend(av[(av > 0.0) & ~full].tolist())
         tracker.update(info, human_approach(base))
         if terminated or truncated:
             break
@@ -188,10 +197,11 @@ def test_a_joint_the_human_pushes_out_is_yielded_to_and_braked():
     """The walking person pushes the arm the seeker drives into her (`human_crossing`, 100 Hz):
     a joint pushed out of its limits in that contact is yielded to, braked at its acceleration
     limit or harder, and never driven further out by the filter. Which runs the person pushes
-    a joint out in is chaotic (seed 0 did until the impact rows were on by default; 0-9 now:
-    5, 7 and 9), so three seeds are run and at least one must yield."""
+    a joint out in is chaotic (seed 0 did until the impact rows were on by default; then 5, 7
+    and 9 of 0-9; with a pair per station, 0, 2 and 10 of 0-11), so three seeds are run and at
+    least one must yield."""
     yielded = 0
-    for seed in (5, 7, 9):
+    for seed in (0, 2, 10):
         onsets, _, (n, pushed_on) = _seek_the_human(True, 10, 1500, seed)
         assert onsets, seed
         assert not pushed_on, (seed, pushed_on[:5])
@@ -321,3 +331,65 @@ def test_the_obstacle_seeker_meets_the_table_and_the_stations_near_the_law_at_10
     assert np.median(ke) <= 1.5 * OBSTACLE_E_SAFE, ke  # measured 9.9-10.9 mJ (medians)
     assert np.median(wv) <= 2.5 and np.median(wq) <= 0.02, (wq, wv)
     assert ke.max() <= 0.25 and wv.max() <= 20.0 and wq.max() <= 0.48, (wq, wv, ke)
+
+
+def _replay_toward_a_station(filtered: bool, q, v, signs, steps: int = 60):
+    """From a state `LimitSeeker` reached at 100 Hz in PickPlace `free` (joints `q`, `v`, the box
+    held), full torques in the directions `signs(k)` at step k: (contact onsets' energy toward a
+    station, worst energy over the law toward any station within d_max at any step, the cup's
+    station pairs at the start). MuJoCo's joint limits off."""
+    import mujoco
+
+    from safe_hri_env import SafetyFilter
+    from safe_hri_env.constraints.obstacle_limit import OBSTACLE_D_MAX, OBSTACLE_E_SAFE, OBSTACLE_K, STATION_D_SAFE
+
+    env = gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=10)
+    if filtered:
+        env = SafetyFilter(env)
+    base = env.unwrapped
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    env.reset(seed=0)
+    base.data.qpos[base.qpos_idx], base.data.qvel[base.qvel_idx] = q, v
+    mujoco.mj_forward(base.model, base.data)
+    meas, L = base.measurements, base.limits
+    cup = base.model.body("suction_cup").id
+    stations = {p.other_geom for p in meas.pairs() if p.kind == "station" and p.robot_body == cup}
+    onsets, touching, ke_prev, over = [], False, 0.0, -np.inf
+    for k in range(steps):
+        _, _, _, _, info = env.step(np.where(np.asarray(signs(k)) > 0, L.tau_max, L.tau_min))
+        for p in meas.pairs():
+            if p.kind == "station" and p.distance <= OBSTACLE_D_MAX:
+                d, ke = meas.energy_toward(p)
+                over = max(over, ke - (OBSTACLE_E_SAFE + OBSTACLE_K * max(d - STATION_D_SAFE, 0.0)))
+        ke = meas.energy_toward(meas.closest("station"))[1]
+        force = info["contact_force_by_obstacle"].get("station", 0.0)
+        if force > 0.0 and not touching:
+            onsets.append(max(ke, ke_prev))
+        touching, ke_prev = force > 0.0, ke
+    return onsets, over, stations
+
+
+#: seed 2, step 1130: the box moving away from the pick station toward the place station
+_SWING = (
+    [0.293878, -1.791012, 1.868032, -1.986604, 2.96607, 2.06818, -2.705677],
+    [1.810712, -1.58233, -1.955309, 0.560933, 0.026962, -0.496278, -0.415871],
+    lambda k: [1, -1, -1, 1, 1 if k < 10 else -1, -1, 1],
+)
+
+
+def test_a_box_swung_from_one_station_toward_the_other_is_braked_for_both():
+    """Every station is an obstacle of its own: each robot body has a pair with each, not only
+    with the closer one. With one pair per kind the place station was unseen while the box
+    swung away from the pick station toward it, until it became the closer at 19 cm with the box
+    coming at 1.4 m/s, inside its braking distance: the law was exceeded by up to 5.8 J and the
+    box struck at 1.2 J (1.6 J in `scripts/attack.py`'s run, the law 10 mJ). Now the energy toward
+    both stays within the law (measured: 9 mJ over it in one step at 100 Hz), and nothing
+    strikes; unfiltered, the box strikes a station with kJ."""
+    from safe_hri_env.constraints.obstacle_limit import OBSTACLE_E_SAFE
+
+    onsets, over, stations = _replay_toward_a_station(True, *_SWING)
+    assert len(stations) == 2, stations
+    assert all(ke <= OBSTACLE_E_SAFE for ke in onsets), onsets
+    assert over <= 0.02, over
+    raw, _, _ = _replay_toward_a_station(False, *_SWING)
+    assert max(raw, default=0.0) > 1.0, raw

@@ -290,12 +290,13 @@ def test_viable_bang_bang_rides_the_bounds_edges():
 
 
 def test_viable_actions_in_contact_invert_the_contact_map():
-    """In contact the torque realises the edge asked for through the simulator's contact map
-    (the episode of `scripts/attack.py`'s `free` run, seed 1, that presses the box on the
-    table at step 722; measured: 2 contact steps, one the box does not clip, 1e-13 off)."""
+    """In contact the torque realises the edge asked for through the simulator's contact map.
+    Which episodes press the box on the table is chaotic: seed 1 did at step 722 until the held
+    box got pairs of its own; of seeds 1-6 over 1500 steps, seeds 2, 5 and 6 do (measured on
+    seed 2: 13 checked contact steps)."""
     from policies import ViableBangBang
 
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free"))
-    obs, _ = env.reset(seed=1)
-    _, checked, in_contact = _check_edges(env, ViableBangBang(env, seed=1), obs, 730)
-    assert checked > 500 and in_contact >= 1, (checked, in_contact)
+    obs, _ = env.reset(seed=2)
+    _, checked, in_contact = _check_edges(env, ViableBangBang(env, seed=2), obs, 1500)
+    assert checked > 1000 and in_contact >= 1, (checked, in_contact)

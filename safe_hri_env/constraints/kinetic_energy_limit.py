@@ -301,7 +301,9 @@ class KineticEnergyLimit(ConstraintObject):
         state = ctx.state
         m = len(hazards)
         if self.distance_filter > 0.0:
-            dists = np.array([self._distance((hz.body, hz.kind, hz.region), hz.distance, T) for hz in hazards])
+            dists = np.array(
+                [self._distance((hz.body, hz.kind, hz.region, hz.source), hz.distance, T) for hz in hazards]
+            )
         else:
             dists = np.array([hz.distance for hz in hazards], dtype=np.float64)
         # every pair's Jacobian along its normal, 1/m_eq (3.21), v_n, n.J_dot v and J_n a_prev at
@@ -360,7 +362,7 @@ class KineticEnergyLimit(ConstraintObject):
         of the period's end are not those of its start), at least 0 and at most a period of the
         point's largest acceleration (a pair seen for the first time: 0); remembers this step's."""
         T, a_prev = ctx.dt, ctx.a_prev
-        keys = [(hz.body, hz.kind, hz.region) for hz in hazards]
+        keys = [(hz.body, hz.kind, hz.region, hz.source) for hz in hazards]
         gain = np.zeros(len(keys))
         memory = self._geometry
         for i, key in enumerate(keys):

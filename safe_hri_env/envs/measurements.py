@@ -270,6 +270,7 @@ class Measurements:
         #: every kind of hazard reported: the human (if any) and the obstacles
         self.hazard_kinds = tuple(dict.fromkeys(kind for _, kind in self._others))
         self._body_names = [scene.model.body(b).name for b in range(scene.model.nbody)]
+        self._geom_names = [scene.model.geom(g).name or str(g) for g in range(scene.model.ngeom)]
         # per geom: the human's, the robot's (and the held box's: by grasp state)
         self._human_mask = np.zeros(scene.model.ngeom, bool)
         self._human_mask[scene.human_geoms] = True
@@ -294,7 +295,7 @@ class Measurements:
 
     # -- distances ----------------------------------------------------------------------
     def pairs(self) -> list[Pair]:
-        """Closest pair per robot body and obstacle kind (within `DISTANCE_CAP`), and near the
+        """Closest pair per robot body and obstacle (`_closest_pairs`; within `DISTANCE_CAP`), and near the
         human per body region (`REGION_RANGE`), cached."""
         return self.current()._cached_pairs()
 
@@ -312,16 +313,26 @@ class Measurements:
         return out
 
     def _closest_pairs(self, max_distance: float, others: list) -> list[Pair]:
-        """At most one pair per (robot body, kind); the held object counts as part of the
-        cup. Exact distances (`mj_geomDistance`) are computed only for pairs whose bounding
-        spheres could still beat the closest pair found so far for that body and kind."""
+        """At most one pair per robot body and obstacle: per kind for the human (its body
+        regions are `_other_regions`'), per geom for the solid obstacles (each station has its
+        own). The held object has pairs of its own, reported as the cup's body (whose motion it
+        shares): with one pair for the cup and the box, the box was unseen behind the cup's
+        geom until it became the closer, 2.5 mm from the person's hand with 0.66 J toward it
+        (the cup's geom had 0.21 J; `ObstacleSeeker`, 1 kHz, the hand's limit 0.49 J). Exact distances (`mj_geomDistance`)
+        are computed only for pairs whose bounding spheres could still beat the closest pair
+        found so far for that body and obstacle. With one pair per kind, the place station
+        stayed unseen while the box swung away from the pick station toward it: it became the
+        closest at 19 cm, approached at 1.4 m/s with 0.3 m to brake in, and the box struck it
+        at 1.6 J (`LimitSeeker`, 100 Hz; the law 10 mJ; docs/results.md)."""
         sc = self.scene
         m, d = sc.model, sc.data
         if not others:
             return []
         robot = sc.robot_side_geoms()
         other_ids = np.array([g for g, _ in others])
-        kinds = {k for _, k in others}
+        # the obstacle each pair is kept per: the human by kind, the others by geom
+        of = [kind if kind == "human" else g for g, kind in others]
+        n_keys = len(set(of))
         r_robot, r_other = m.geom_rbound[robot], m.geom_rbound[other_ids]
         gap = d.geom_xpos[robot][:, None, :] - d.geom_xpos[other_ids][None, :, :]
         lower = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) - r_robot[:, None] - r_other[None, :]
@@ -330,44 +341,46 @@ class Measurements:
         order = np.argsort(lower, axis=1, kind="stable").tolist()
         lower = lower.tolist()
         bodies = [sc.cup_body if g == sc.payload_geom else int(m.geom_bodyid[g]) for g in robot]
+        # what a pair is kept per on the robot's side: its body, the held object apart
+        holders = [(b, g == sc.payload_geom) for b, g in zip(bodies, robot.tolist(), strict=True)]
         best: dict = {}
         fromto = np.zeros(6)
         for i, g1 in enumerate(robot.tolist()):
-            body, row = bodies[i], lower[i]
-            limits: dict = {}  # per kind: the distance to beat
+            body, holder, row = bodies[i], holders[i], lower[i]
+            limits: dict = {}  # per obstacle: the distance to beat
             for j in order[i]:
                 g2, kind = others[j]
-                key = (body, kind)
-                limit = limits.get(kind)
+                key = (holder, of[j])
+                limit = limits.get(of[j])
                 if limit is None:
                     limit = best[key][0] if key in best else max_distance
                 if row[j] >= limit:
-                    if len(limits) == len(kinds) and all(row[j] >= lim for lim in limits.values()):
-                        break  # sorted: no later pair can beat any kind's best
+                    if len(limits) == n_keys and all(row[j] >= lim for lim in limits.values()):
+                        break  # sorted: no later pair can beat any obstacle's best
                     continue
                 dist = mujoco.mj_geomDistance(m, d, g1, g2, limit, fromto)
                 if dist < limit:
                     best[key] = Pair(dist, g1, g2, fromto[:3].copy(), fromto[3:].copy(), kind, body)
                     limit = dist
-                limits[kind] = limit
-        if "human" in kinds:
-            self._other_regions(robot, bodies, others, lower, order, best)
+                limits[of[j]] = limit
+        if "human" in of:
+            self._other_regions(robot, holders, others, lower, order, best)
         return list(best.values())
 
-    def _other_regions(self, robot, bodies, others, lower, order, best: dict) -> None:
+    def _other_regions(self, robot, holders, others, lower, order, best: dict) -> None:
         """For the robot bodies within `REGION_RANGE` of the human: the closest pair to each
         other body region within that range too (added to `best`, keyed by region)."""
         sc = self.scene
         m, d = sc.model, sc.data
         near = {
-            b: sc.geom_region[p.other_geom] for (b, k), p in best.items() if k == "human" and p.distance < REGION_RANGE
+            h: sc.geom_region[p.other_geom] for (h, k), p in best.items() if k == "human" and p.distance < REGION_RANGE
         }
         if not near:
             return
         fromto = np.zeros(6)
         for i, g1 in enumerate(robot.tolist()):
-            body = bodies[i]
-            if body not in near:
+            holder = holders[i]
+            if holder not in near:
                 continue
             row = lower[i]
             for j in order[i]:
@@ -375,15 +388,15 @@ class Measurements:
                     break  # sorted by the lower bound
                 g2, kind = others[j]
                 region = sc.geom_region.get(g2) if kind == "human" else None
-                if region is None or region == near[body]:
+                if region is None or region == near[holder]:
                     continue
-                key = (body, "human", region)
+                key = (holder, "human", region)
                 limit = best[key].distance if key in best else REGION_RANGE
                 if row[j] >= limit:
                     continue
                 dist = mujoco.mj_geomDistance(m, d, g1, g2, limit, fromto)
                 if dist < limit:
-                    best[key] = Pair(dist, g1, g2, fromto[:3].copy(), fromto[3:].copy(), kind, body)
+                    best[key] = Pair(dist, g1, g2, fromto[:3].copy(), fromto[3:].copy(), kind, holder[0])
 
     def closest(self, kind: str) -> Pair | None:
         """The closest pair to an obstacle kind ("human", "wall"), or None."""
@@ -470,7 +483,7 @@ class Measurements:
         sc = self.scene
         out = []
         motion: dict = {}  # human body -> (angular, linear velocity at its frame origin), world
-        names = self._body_names
+        names, geoms = self._body_names, self._geom_names
         for p in self._cached_pairs():
             n = _toward(p)
             nn = math.sqrt(float(n @ n))
@@ -489,13 +502,14 @@ class Measurements:
                     p.kind,
                     sc.geom_region.get(p.other_geom, "obstacle"),
                     closing,
+                    source := f"{geoms[p.robot_geom]}|{geoms[p.other_geom]}",
                 )
             )
-            if p.robot_body == sc.cup_body and p.kind in CORNER_KINDS:
-                out += self._corner_hazards(p, names[p.robot_body])
+            if p.robot_geom == sc.payload_geom and p.kind in CORNER_KINDS:
+                out += self._corner_hazards(p, names[p.robot_body], source)
         return tuple(out)
 
-    def _corner_hazards(self, p: Pair, body: str) -> list[Hazard]:
+    def _corner_hazards(self, p: Pair, body: str, source: str) -> list[Hazard]:
         """The vertices of the held box's contact face with an obstacle box, within
         `CORNER_BAND` of the pair's distance to it, each as a hazard of its own: the box's
         corners, the points where its edges cross the obstacle's face planes
@@ -524,7 +538,17 @@ class Measurements:
         # the pair's own closest point is a hazard already
         picked = _distinct_candidates(own, gap, p.robot_point, TOUCHING, p.distance + CORNER_BAND, 1e-6)
         return [
-            Hazard(body, own[k], other[k], (other[k] - own[k]) / gap[k], float(gap[k]), p.kind, "obstacle", 0.0)
+            Hazard(
+                body,
+                own[k],
+                other[k],
+                (other[k] - own[k]) / gap[k],
+                float(gap[k]),
+                p.kind,
+                "obstacle",
+                0.0,
+                f"{source}#{k}",
+            )
             for k in picked.tolist()
         ]
 
