@@ -376,6 +376,13 @@ _SWING = (
     lambda k: [1, -1, -1, 1, 1 if k < 10 else -1, -1, 1],
 )
 
+#: seed 9, step 1390: the box swung at 2.5 m/s, 0.6 m from a station
+_FAST = (
+    [-1.871919, -0.566288, -1.41491, -1.072233, -0.006196, -1.985163, -1.359721],
+    [1.930435, -1.959944, -1.92895, -1.959994, 3.129271, 1.032506, 1.961757],
+    lambda k: [1, -1, -1, -1, 1, 1, 1],
+)
+
 
 def test_a_box_swung_from_one_station_toward_the_other_is_braked_for_both():
     """Every station is an obstacle of its own: each robot body has a pair with each, not only
@@ -393,3 +400,18 @@ def test_a_box_swung_from_one_station_toward_the_other_is_braked_for_both():
     assert over <= 0.02, over
     raw, _, _ = _replay_toward_a_station(False, *_SWING)
     assert max(raw, default=0.0) > 1.0, raw
+
+
+def test_a_box_swung_fast_toward_a_station_is_seen_in_time_to_brake():
+    """The table, the stations and the free box are reported within 0.5 m, and farther for a
+    robot geom moving fast: plus the distance it covers braking at 3 m/s^2
+    (`measurements.OBSTACLE_BRAKING`). With 0.5 m alone, the box swung at 2.5 m/s came into
+    view 0.49 m from a station with 15.8 J toward it, and the filter, braking from there, met it
+    at 0.92 J (the law 10 mJ; replayed here: 4.7 J over the law, a 1.09 J strike)."""
+    from safe_hri_env.constraints.obstacle_limit import OBSTACLE_E_SAFE
+
+    onsets, over, _ = _replay_toward_a_station(True, *_FAST)
+    assert all(ke <= OBSTACLE_E_SAFE for ke in onsets), onsets
+    assert over <= 0.02, over
+    _, raw_over, _ = _replay_toward_a_station(False, *_FAST)
+    assert raw_over > 1.0, raw_over

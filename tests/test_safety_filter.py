@@ -322,10 +322,10 @@ def test_a_joint_knocked_past_its_velocity_limit_comes_back_at_motor_capability(
     assert env.counts["fallback"] == 0
 
 
-def _hostile_lwr4(frame_skip: int):
-    """PickPlace `free` as shipped (the box held) under `SafetyFilter`, MuJoCo's joint limits
-    off: (env, base env, the robot's limits, the filter's, a LimitSeeker)."""
-    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip))
+def _hostile_lwr4(frame_skip: int, **filter_args):
+    """PickPlace `free` as shipped (the box held) under `SafetyFilter(env, **filter_args)`,
+    MuJoCo's joint limits off: (env, base env, the robot's limits, the filter's, a LimitSeeker)."""
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=frame_skip), **filter_args)
     base = env.unwrapped
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
     env.reset(seed=0)
@@ -464,8 +464,10 @@ def test_a_joint_out_of_its_velocity_kernel_stays_within_its_speed_limit(frame_s
     and it kept accelerating out (Reach, ObstacleSeeker at 1 kHz, seed 0: a wrist 47 mrad/s
     past its limit for 20 ms after a contact step; docs/results.md, "Past a speed limit by a
     little"); with the acceleration that brought it back clipped to the box only, it then
-    braked on at 5 rad/s^2 for 20 ms, 47 mrad/s inside."""
-    env, base, _, L, _ = _hostile_lwr4(frame_skip)
+    braked on at 5 rad/s^2 for 20 ms, 47 mrad/s inside. The default obstacle rows are off: the
+    shoulder swung out at its speed limit takes the arm down toward the table, and their
+    braking for it (rightly) slows the joint by three jerk steps' speed within 50 ms at 100 Hz."""
+    env, base, _, L, _ = _hostile_lwr4(frame_skip, obstacles=False)
     T, over_inside, slowest, further, inside = base.dt, 0.0, 0, 0.0, 0.0
     before = env.counts["out_of_velocity_kernel"]
     for joint in range(7):

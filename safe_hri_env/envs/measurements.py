@@ -26,6 +26,9 @@ from safe_hri_env.robot.limits import JointLimits
 DISTANCE_CAP = 10.0  # distances are reported up to this [m]; beyond, "far"
 INFO_KINDS = ("human", "wall")  # the kinds the step info reports distances and energies for
 OBSTACLE_RANGE = 0.5  # the other obstacles (table, stations, the free box) are reported within this distance [m]
+#: [m/s^2] ... and farther for a robot geom moving fast: within OBSTACLE_RANGE plus the distance
+#: its fastest point covers braking at this rate (`Measurements._reach`)
+OBSTACLE_BRAKING = 3.0
 #: within this distance [m] of the human a robot body gets a pair per body region (each region has
 #: its own ISO/TS 15066 limit: with the closest region only, the law jumped from the forearm's
 #: 1.3 J to the hand's 0.49 J when the hand became the closer, too late to brake for)
@@ -306,13 +309,31 @@ class Measurements:
         for i in groups:
             pairs = self._pairs[i]
             if pairs is None:
-                cap = DISTANCE_CAP if i == 0 else OBSTACLE_RANGE
+                cap = DISTANCE_CAP if i == 0 else self._reach()
                 group = self._held_group if i == 1 and self.scene.grasped else self._groups[i]
                 pairs = self._pairs[i] = self._closest_pairs(cap, group)
             out += pairs
         return out
 
-    def _closest_pairs(self, max_distance: float, others: list) -> list[Pair]:
+    def _reach(self) -> np.ndarray:
+        """Per robot-side geom (`Scene.robot_side_geoms`): the distance [m] within which the
+        table, the stations and the free box are reported, `OBSTACLE_RANGE` plus the distance
+        its fastest point covers braking at `OBSTACLE_BRAKING` (that speed bounded by the
+        geom centre's plus the angular speed times its bounding radius). The filter brakes for
+        what it is shown: with 0.5 m alone, a box swung at 2.5 m/s came into view at 0.49 m with
+        15.8 J toward a station, and met it at 0.92 J (`LimitSeeker`, 100 Hz; the law 10 mJ)."""
+        sc = self.scene
+        m, d = sc.model, sc.data
+        robot = sc.robot_side_geoms()
+        body = m.geom_bodyid[robot]
+        omega, lin = d.cvel[body, :3], d.cvel[body, 3:]
+        r = d.geom_xpos[robot] - d.subtree_com[m.body_rootid[body]]
+        centre = lin + np.cross(omega, r)
+        speed = np.sqrt(np.einsum("ij,ij->i", centre, centre))
+        speed += np.sqrt(np.einsum("ij,ij->i", omega, omega)) * m.geom_rbound[robot]
+        return OBSTACLE_RANGE + speed * speed / (2.0 * OBSTACLE_BRAKING)
+
+    def _closest_pairs(self, max_distance, others: list) -> list[Pair]:
         """At most one pair per robot body and obstacle: per kind for the human (its body
         regions are `_other_regions`'), per geom for the solid obstacles (each station has its
         own). The held object has pairs of its own, reported as the cup's body (whose motion it
@@ -345,15 +366,16 @@ class Measurements:
         holders = [(b, g == sc.payload_geom) for b, g in zip(bodies, robot.tolist(), strict=True)]
         best: dict = {}
         fromto = np.zeros(6)
+        caps = np.broadcast_to(np.asarray(max_distance, dtype=np.float64), (len(robot),)).tolist()
         for i, g1 in enumerate(robot.tolist()):
-            body, holder, row = bodies[i], holders[i], lower[i]
+            body, holder, row, cap = bodies[i], holders[i], lower[i], caps[i]
             limits: dict = {}  # per obstacle: the distance to beat
             for j in order[i]:
                 g2, kind = others[j]
                 key = (holder, of[j])
                 limit = limits.get(of[j])
                 if limit is None:
-                    limit = best[key][0] if key in best else max_distance
+                    limit = best[key][0] if key in best else cap
                 if row[j] >= limit:
                     if len(limits) == n_keys and all(row[j] >= lim for lim in limits.values()):
                         break  # sorted: no later pair can beat any obstacle's best
