@@ -149,7 +149,8 @@ class SafetySpec:
     every kind of hazard the env reports in its present configuration (the human if there is
     one, and the obstacle kinds); tool_bodies: the robot bodies that touch the task's
     stations by design (the tool, with the box it holds); obstacle_range: the distance [m]
-    within which the obstacles other than the human and the wall are reported; actuators:
+    within which the obstacles other than the human and the wall are always reported (an env
+    may report them farther out for robot parts moving fast); actuators:
     the indices into MuJoCo's ``data.ctrl`` the action drives, in action order (None: the
     action is the whole control vector, as in Gymnasium's `MujocoEnv`); period_controls: a
     callable returning MuJoCo's whole control vector as the coming period will hold it apart
