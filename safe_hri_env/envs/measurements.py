@@ -339,9 +339,10 @@ class Measurements:
         own). The held object has pairs of its own, reported as the cup's body (whose motion it
         shares): with one pair for the cup and the box, the box was unseen behind the cup's
         geom until it became the closer, 2.5 mm from the person's hand with 0.66 J toward it
-        (the cup's geom had 0.21 J; `ObstacleSeeker`, 1 kHz, the hand's limit 0.49 J). Exact distances (`mj_geomDistance`)
-        are computed only for pairs whose bounding spheres could still beat the closest pair
-        found so far for that body and obstacle. With one pair per kind, the place station
+        (the cup's geom had 0.21 J; `ObstacleSeeker`, 1 kHz, the hand's limit 0.49 J). Exact
+        distances (`mj_geomDistance`) are computed only for pairs whose bounding spheres could
+        still beat the closest pair found so far for that part and obstacle. `max_distance`: a
+        scalar, or one per robot-side geom (`_reach`). With one pair per kind, the place station
         stayed unseen while the box swung away from the pick station toward it: it became the
         closest at 19 cm, approached at 1.4 m/s with 0.3 m to brake in, and the box struck it
         at 1.6 J (`LimitSeeker`, 100 Hz; the law 10 mJ; docs/results.md)."""
@@ -390,8 +391,9 @@ class Measurements:
         return list(best.values())
 
     def _other_regions(self, robot, holders, others, lower, order, best: dict) -> None:
-        """For the robot bodies within `REGION_RANGE` of the human: the closest pair to each
-        other body region within that range too (added to `best`, keyed by region)."""
+        """For the robot parts (`holders`: body, held box apart) within `REGION_RANGE` of the
+        human: the closest pair to each other body region within that range too (added to
+        `best`, keyed by part and region)."""
         sc = self.scene
         m, d = sc.model, sc.data
         near = {
