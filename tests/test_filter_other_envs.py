@@ -224,3 +224,91 @@ def test_limits_the_torques_cannot_hold_are_said_and_kept():
         slow = SafetyFilter(gym.make("Swimmer-v5"), v_max=0.1 * v_max, a_max=a_max, j_max=j_max)
     assert slow.capability.unholdable == 0
     assert np.all(slow.limits.a_max < a_max)
+
+
+def swimmer_run(a_scale: float, steps: int = 1500):
+    """Worst excess over Swimmer-v5's joint ranges [rad] and over v_max [rad/s], and the
+    statuses, of `steps` random actions at the speeds a random policy reaches and `a_scale` of
+    its accelerations (torque_consistent=False: the limits as given), MuJoCo's joint-limit
+    constraint on, as shipped."""
+    from safe_hri_env.evaluation import random_reach_limits
+
+    v_max, a_max, j_max = random_reach_limits("Swimmer-v5")
+    env = SafetyFilter(gym.make("Swimmer-v5"), v_max=v_max, a_max=a_scale * a_max, j_max=j_max, torque_consistent=False)
+    m, d = env.unwrapped.model, env.unwrapped.data
+    lo, hi = m.jnt_range[[m.joint(j).id for j in env.joint_names]].T
+    env.reset(seed=1)
+    env.action_space.seed(1)
+    wq = wv = -np.inf
+    statuses: dict = {}
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        q, v = d.qpos[env.qpos_adr], d.qvel[env.dof_adr]
+        wq = max(wq, float(np.max(q - hi)), float(np.max(lo - q)))
+        wv = max(wv, float(np.max(np.abs(v) - v_max)))
+        statuses[info["safety"]["status"]] = statuses.get(info["safety"]["status"], 0) + 1
+        if terminated or truncated:
+            env.reset()
+    return wq, wv, statuses
+
+
+def test_the_period_model_never_counts_the_range_constraint_as_braking():
+    """MuJoCo's joint-limit constraint pushes a joint back once it is past its range. The
+    anchored period model rolls MuJoCo out with that constraint off for the actuated joints: in
+    a period the filter certifies it never acts, and a model that kept it would take its push
+    for braking (a joint driven into its range ends the period at the bound's mean acceleration,
+    mrad past the range). At a Swimmer-v5 state 7 mrad from its range at 0.36 rad/s toward it,
+    with a torque that drives it on, the model's acceleration is MuJoCo's without the
+    constraint to round-off, and the constraint's own push is rad/s^2; the env's model is left
+    as it was."""
+    import mujoco
+
+    v_max, a_max, j_max = (np.full(2, 2.5), np.full(2, 20.0), np.full(2, 5000.0))
+    env = SafetyFilter(gym.make("Swimmer-v5"), v_max=v_max, a_max=a_max, j_max=j_max, torque_consistent=False)
+    env.reset(seed=0)
+    m, d = env.unwrapped.model, env.unwrapped.data
+    j2 = m.joint(env.joint_names[1]).id
+    limited = m.jnt_limited.copy()
+    d.qpos[env.qpos_adr[1]] = m.jnt_range[j2, 1] - 0.007
+    d.qvel[env.dof_adr[1]] = 0.36
+    mujoco.mj_forward(m, d)
+    state = env.interface.safety_state()
+    tau_nom = np.array([-30.0, 75.0])
+    M, b = env.core.dynamics(state, tau_nom=tau_nom)
+    assert env.core.dynamics._anchor
+    np.testing.assert_array_equal(m.jnt_limited, limited)
+
+    def period(tau, limits_on: bool):
+        r = mujoco.MjData(m)
+        r.qpos[:], r.qvel[:] = d.qpos, d.qvel
+        r.ctrl[:] = tau / m.actuator_gear[:, 0]
+        flags = m.opt.disableflags
+        if not limits_on:
+            m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+        try:
+            for _ in range(env.unwrapped.frame_skip):
+                mujoco.mj_step(m, r)
+        finally:
+            m.opt.disableflags = flags
+        return (r.qvel[env.dof_adr] - d.qvel[env.dof_adr]) / env.unwrapped.dt, r.qpos[env.qpos_adr[1]]
+
+    predicted = np.linalg.solve(M, tau_nom - b)
+    free, q_free = period(tau_nom, limits_on=False)
+    pushed, _ = period(tau_nom, limits_on=True)
+    np.testing.assert_allclose(predicted, free, atol=1e-6)
+    assert q_free > m.jnt_range[j2, 1]  # the period crosses the range: its constraint acts ...
+    assert abs(pushed[1] - free[1]) > 1.0, (pushed, free)  # ... by rad/s^2
+
+
+def test_swimmer_keeps_its_ranges_and_speeds_at_accelerations_its_motors_brake_with():
+    """Zero excess on Swimmer-v5 (its dense fluid, its free body eliminated, 40 ms periods of 4
+    substeps) at the speeds a random policy reaches and half its accelerations: 1500 random
+    steps, MuJoCo's joint-limit constraint on as shipped, measured in the simulator against the
+    model's ranges and v_max. With the range constraint in the period model the same run went
+    13 mrad past a range (test above). At the accelerations as given the motors cannot brake
+    as the kernel assumes (the capability check says so): the run says how far off."""
+    wq, wv, statuses = swimmer_run(0.5)
+    assert wq <= 0.0 and wv <= 0.0, (wq, wv)
+    assert set(statuses) == {"optimal"}, statuses
+    wq_full, wv_full, _ = swimmer_run(1.0)
+    assert wq_full > 0.0 or wv_full > 0.0  # the kernel asks for more braking than 150 N m gives

@@ -980,8 +980,10 @@ class FilterCore:
         """Long periods: the period model was anchored on last step's torque. Near a viability
         bound, anchor it on `out`'s torque instead (`dynamics.reanchor`: the position drift,
         and for MuJoCo's model the bias too) and, if the bounds it gives exclude that torque,
-        solve again under them. What is left depends on the torque at second order, so one
-        correction suffices (docs/design.md)."""
+        solve again under them. What is left depends on the torque at second order, so for the
+        arm one correction suffices (docs/design.md); a model whose bias moves more with the
+        torque (`MujocoDynamics` in a viscous fluid) asks for more
+        (`dynamics.reanchor_iterations`), each anchored on the last one's torque."""
         reanchor = getattr(self.dynamics, "reanchor", None)
         ctx = step.ctx
         if reanchor is None or ctx.drift is None or self._recovering.any() or step.accel_map is not None:
@@ -990,30 +992,36 @@ class FilterCore:
         band = self._drift_band
         if not ((a >= step.hi - band).any() or (a <= step.lo + band).any()):
             return out
-        b, drift = reanchor(ctx.state, out.tau)
-        if drift is None:
-            return out
-        self.counts["reanchored"] += 1
-        q_end = ctx.state.q + drift
-        lo, hi = viable_bounds_unchecked(q_end, ctx.state.v, ctx.a_prev, self.limits, ctx.dt, ctx.c)
-        seen = getattr(self.dynamics, "excursion", None)  # of the rollout with `out`'s torque
-        if seen is not None and step.excursion is not None:
-            lo, hi = self._inside_the_period(ctx, lo, hi, self._remember(seen), q_end, self.limits)
-        lo, hi = self._overrides(ctx, lo, hi, q_end)
-        if b is not None:
-            step = dataclasses.replace(step, ctx=dataclasses.replace(ctx, b=b, drift=drift), lo=lo, hi=hi)
+        base = step
+        for _ in range(getattr(self.dynamics, "reanchor_iterations", 1)):
+            b, drift = reanchor(ctx.state, out.tau)
+            if drift is None:
+                return out
+            self.counts["reanchored"] += 1
+            q_end = ctx.state.q + drift
+            lo, hi = viable_bounds_unchecked(q_end, ctx.state.v, ctx.a_prev, self.limits, ctx.dt, ctx.c)
+            seen = getattr(self.dynamics, "excursion", None)  # of the rollout with `out`'s torque
+            if seen is not None and base.excursion is not None:
+                lo, hi = self._inside_the_period(ctx, lo, hi, self._remember(seen), q_end, self.limits)
+            lo, hi = self._overrides(ctx, lo, hi, q_end)
+            step = base
+            if b is not None:
+                step = dataclasses.replace(base, ctx=dataclasses.replace(ctx, b=b, drift=drift), lo=lo, hi=hi)
             a = step.Minv @ (out.tau - step.b)
-        tol = self.tol
-        if (lo > hi).any() or ((a >= lo - tol * (1 + np.abs(lo))).all() and (a <= hi + tol * (1 + np.abs(hi))).all()):
-            return out
-        try:
-            tau, slack = self._solve_rows(step, raw, lo, hi)
-        except NoSolutionFound:
-            return out
-        her = self._better_for_her(step, tau, out.tau)
-        if her is False or (her is None and slack > out.slack + SLACK_TOL):
-            return out
-        return Outcome(tau, lo, hi, slack=slack)
+            tol = self.tol
+            if (lo > hi).any() or (
+                (a >= lo - tol * (1 + np.abs(lo))).all() and (a <= hi + tol * (1 + np.abs(hi))).all()
+            ):
+                return out
+            try:
+                tau, slack = self._solve_rows(step, raw, lo, hi)
+            except NoSolutionFound:
+                return out
+            her = self._better_for_her(step, tau, out.tau)
+            if her is False or (her is None and slack > out.slack + SLACK_TOL):
+                return out
+            out = Outcome(tau, lo, hi, slack=slack)
+        return out
 
     def _relaxed(self, step: Prepared, raw) -> Outcome | None:
         """(a) the smallest violation of the viability bounds, energy rows left out; (b) the

@@ -110,6 +110,10 @@ class MujocoDynamics:
     #: anchored on a rollout of MuJoCo itself (contacts off) when the period is not one Euler step
     supports_anchor = True
     drift: np.ndarray | None = None
+    #: re-anchorings per step near a viability bound (`FilterCore._reanchored`): the bias moves
+    #: with the torque here at second order, which a viscous fluid makes large (Swimmer-v5:
+    #: one left 2 relaxed steps and 1 mrad/s past a speed limit in 1500, three none)
+    reanchor_iterations = 3
 
     def __init__(
         self,
@@ -148,6 +152,8 @@ class MujocoDynamics:
         # measured worse than the frozen model (Pusher-v5: 0.019 rad past the range against 0)
         self._anchor = (int(substeps) > 1 or not_euler) and not can_touch(model, moved)
         self.dofs, self.qpos_adr = np.asarray(dofs), np.asarray(qpos_adr)
+        #: the actuated joints: their ranges' constraint is off in the rollouts (`_rollout`)
+        self._joints = np.unique(model.dof_jntid[self.dofs])
         self._full = np.zeros((model.nv, model.nv))
         self._damping = model.dof_damping[self.dofs].copy()
         self._h, self._n, self._implicit = model.opt.timestep, int(substeps), implicit_damping(model)
@@ -221,7 +227,12 @@ class MujocoDynamics:
 
     def _rollout(self, state: SafetyState, tau) -> tuple[np.ndarray, np.ndarray]:
         """(mean acceleration, position drift) of the actuated dofs over one period of MuJoCo
-        steps with the controls giving `tau` held, contacts off."""
+        steps with the controls giving `tau` held, contacts off, and the actuated joints' range
+        constraint off: the filter keeps them inside their ranges, so in a period it certifies
+        that constraint never pushes. A model that kept it would count the range's own push as
+        braking: a joint driven at the range ends the period with the bound's mean acceleration,
+        mrad into the soft range (Swimmer-v5 at half the accelerations a random policy reaches:
+        13 mrad past its range in 1500 random steps, none without it)."""
         m, r = self.model, self._roll
         src = self.data  # holds the state (set in __call__)
         r.qpos[:], r.qvel[:], r.time = src.qpos, src.qvel, 0.0
@@ -233,11 +244,14 @@ class MujocoDynamics:
         r.ctrl[self.actuators] = own / self._gear
         flags = m.opt.disableflags
         m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        limited = m.jnt_limited[self._joints].copy()
+        m.jnt_limited[self._joints] = 0
         try:
             for _ in range(self._n):
                 mujoco.mj_step(m, r)
         finally:
             m.opt.disableflags = flags
+            m.jnt_limited[self._joints] = limited
         q0, v0 = state.q, state.v
         T = self._n * self._h
         a = (r.qvel[self.dofs] - v0) / T
