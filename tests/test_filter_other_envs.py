@@ -1,6 +1,7 @@
 """SafetyFilter on other MuJoCo envs, in vector envs, and pickled."""
 
 import pickle
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -210,8 +211,9 @@ def test_the_lowered_acceleration_box_is_torque_feasible_at_fresh_states():
 
 def test_limits_the_torques_cannot_hold_are_said_and_kept():
     """Swimmer-v5's joints at the speeds a random policy reaches, with its body at rest in
-    its dense fluid, need more than its 150 N m: the check cannot vouch for the limits, says
-    so, and keeps them (lowering a_max to ~0 would freeze the swimmer)."""
+    its dense fluid: one joint's motion drags the other through the fluid beyond what its
+    150 N m can brake. The check cannot vouch for the limits, says so, and keeps them
+    (lowering a_max to ~0 would freeze the swimmer)."""
     from safe_hri_env.evaluation import random_reach_limits
 
     v_max, a_max, j_max = random_reach_limits("Swimmer-v5")
@@ -312,3 +314,85 @@ def test_swimmer_keeps_its_ranges_and_speeds_at_accelerations_its_motors_brake_w
     assert set(statuses) == {"optimal"}, statuses
     wq_full, wv_full, _ = swimmer_run(1.0)
     assert wq_full > 0.0 or wv_full > 0.0  # the kernel asks for more braking than 150 N m gives
+
+
+_DAMPED_HINGE = """
+<mujoco>
+  <option timestep="0.01"/>
+  <worldbody>
+    <body>
+      <joint name="hinge" type="hinge" axis="0 0 1" range="-1 1" limited="true" damping="1"/>
+      <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" mass="1" contype="0" conaffinity="0"/>
+    </body>
+  </worldbody>
+  <actuator><motor joint="hinge" gear="1" ctrlrange="-2 2" ctrllimited="true"/></actuator>
+</mujoco>
+"""
+
+
+class _DampedHinge(gym.Env):
+    """One hinge with 1 N m s/rad of damping and a 2 N m motor, 50 ms periods of 5 substeps:
+    Pusher-v5's joints in miniature. At 2.7 rad/s the damping alone is 2.7 N m."""
+
+    def __init__(self):
+        import mujoco
+
+        self.model = mujoco.MjModel.from_xml_string(_DAMPED_HINGE)
+        self.data = mujoco.MjData(self.model)
+        self.action_space = gym.spaces.Box(-2.0, 2.0, (1,), np.float64)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float64)
+
+    def _obs(self):
+        return np.array([self.data.qpos[0], self.data.qvel[0]])
+
+    def reset(self, *, seed=None, options=None):
+        import mujoco
+
+        super().reset(seed=seed)
+        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_forward(self.model, self.data)
+        return self._obs(), {}
+
+    def step(self, action):
+        import mujoco
+
+        self.data.ctrl[:] = action
+        for _ in range(5):
+            mujoco.mj_step(self.model, self.data)
+        return self._obs(), 0.0, False, False, {}
+
+
+def test_damping_that_outruns_the_motor_still_brakes():
+    """A joint whose damping at its speed limit is beyond its motor's torque cannot hold that
+    speed, but it never has to: the viability kernel only asks it to brake there, and damping
+    brakes. Where the jerk limit crosses the whole acceleration box in one period (the kernel
+    then never holds a joint away from its braking side), the capability check counts the
+    torque on the braking side only: the limits pass as given, the filter keeps the hinge
+    inside its range and speed limit under random torques (MuJoCo's joint-limit constraint on),
+    and the two-sided check, which would hold the speed too, calls the same limits
+    unholdable."""
+    from safe_hri_env.filter.capability import torque_consistent_accel
+    from safe_hri_env.wrappers import Simulation
+
+    raw = _DampedHinge()
+    v_max, a_max, j_max = np.array([2.7]), np.array([20.0]), np.array([2000.0])  # j dt = 5 a_max
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nothing to warn about: the limits are consistent
+        env = SafetyFilter(raw, simulation=Simulation(raw.model, raw.data, 5), v_max=v_max, a_max=a_max, j_max=j_max)
+    assert env.capability is not None and env.capability.unholdable == 0
+    np.testing.assert_array_equal(env.limits.a_max, a_max)
+    two_sided = torque_consistent_accel(env.core.dynamics, env.limits, env.interface.safety_state())
+    assert two_sided.unholdable > 0
+    lo, hi = raw.model.jnt_range[0]
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    rng = np.random.default_rng(0)
+    wq = wv = -np.inf
+    for k in range(3000):
+        burst = k // 20  # 1 s bursts of full torque, then uniform noise
+        a = np.sign(np.sin(burst)) * 2.0 if burst % 2 else rng.uniform(-2.0, 2.0, 1)
+        _, _, _, _, info = env.step(np.atleast_1d(a))
+        q, v = raw.data.qpos[0], raw.data.qvel[0]
+        wq, wv = max(wq, q - hi, lo - q), max(wv, abs(v) - v_max[0])
+        assert info["safety"]["status"] == "optimal", (k, info["safety"]["status"])
+    assert wq <= 0.0 and wv <= 0.0, (wq, wv)

@@ -17,6 +17,16 @@ where the Coriolis torques peak, and its interior): the largest common scale fir
 joint raised as far as the others allow (a linear programme). From the worst samples a random
 climb looks for worse states near them. What the samples cannot show
 (states between them, the unactuated dofs' own motion, contacts) is covered by `COVER`.
+
+Where a joint's jerk limit crosses its whole acceleration box within one period
+(`braking_only`: other MuJoCo envs at limits a random policy reaches, jerk 5 a_max / dt),
+the kernel never holds that joint on the side of its box away from braking: at its edges it
+only asks it to brake, which for a joint moving up is the torque headroom downward. That
+joint's row then takes the headroom on its braking side only. It matters where passive
+forces oppose the motion: 1 N m s/rad of damping at 2.7 rad/s is more than a 2 N m motor
+could hold the speed against, yet it helps the braking (tests/test_filter_other_envs.py -k
+damping). Jerk-limited joints (the LWR4's: 0.25 rad/s^2 per 1 ms period against a 10 rad/s^2
+box) keep both sides: the kernel can pin them anywhere in the box.
 """
 
 from __future__ import annotations
@@ -94,6 +104,7 @@ def torque_consistent_accel(
     seed: int = 0,
     payload: bool = False,
     box=None,
+    dt: float | None = None,
 ) -> Capability:
     """Per-joint scales of the acceleration limits that the torque limits deliver at the
     sampled states inside `limits` (module doc).
@@ -102,12 +113,15 @@ def torque_consistent_accel(
     frozen period model (M, b) of a `SafetyState`; template: a state of the env, for what the
     samples do not set (the unactuated dofs, time); payload: sample with the held object too;
     box: the torque box [N m] at a state, (lo, hi) = box(state), where it moves with the state
-    (servos: their bias shifts the control range); default: the limits' torque range."""
+    (servos: their bias shifts the control range); default: the limits' torque range; dt: the
+    control period [s]: a joint whose jerk limit crosses its whole acceleration box within one
+    period needs its torque headroom on the braking side only (module doc); None: both sides."""
     rng = np.random.default_rng(seed)
     states = sample_states(limits, template, samples, rng)
     if payload:
         states += [grasped_state(s, template) for s in sample_states(limits, template, samples // 2, rng)]
     a = np.maximum(limits.a_max, -limits.a_min)  # the box's larger side, per joint
+    one_sided = braking_only(limits, dt)
     rows, rhs = [], []
     unholdable, worst_joint, worst_excess = 0, -1, 0.0
     scored: list[tuple[float, SafetyState]] = []
@@ -117,7 +131,12 @@ def torque_consistent_accel(
         nonlocal unholdable, worst_joint, worst_excess
         M, b = dynamics(st)
         lo, hi = (limits.tau_min, limits.tau_max) if box is None else box(st)
-        room = np.minimum(hi - b, b - lo)
+        up, down = hi - b, b - lo  # the torque left to accelerate each joint up, down
+        room = np.minimum(up, down)
+        if one_sided.any():
+            # braking a joint moving up takes it down, and the reverse (at rest: either side)
+            sign = np.sign(st.v)
+            room = np.where(one_sided, np.where(sign > 0, down, np.where(sign < 0, up, room)), room)
         if np.any(room < 0.0):
             unholdable += 1
             j = int(np.argmin(room))
@@ -168,6 +187,16 @@ def torque_consistent_accel(
             if np.any(over > 0.0):
                 scale = np.full(k, common)
     return Capability(scale, evaluated, unholdable, worst_joint, worst_excess)
+
+
+def braking_only(limits: JointLimits, dt: float | None) -> np.ndarray:
+    """Per joint: its jerk limit crosses the whole acceleration box within one period of
+    `dt` [s], so the kernel never holds it on the side of the box away from its braking (module
+    doc); all False without a period."""
+    if dt is None:
+        return np.zeros(np.shape(limits.a_max), bool)
+    width = np.asarray(limits.a_max, float) - np.asarray(limits.a_min, float)
+    return np.minimum(limits.j_max, -np.asarray(limits.j_min, float)) * float(dt) >= width
 
 
 def grasped_state(state: SafetyState, template: SafetyState) -> SafetyState:

@@ -361,7 +361,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
                 off = adapter.bias_torque(st.q, st.v)
                 return np.maximum(L.tau_min, c_lo + off), np.minimum(L.tau_max, c_hi + off)
 
-        cap = torque_consistent_accel(provider, L, template, payload=self.model_payload, box=box)
+        cap = torque_consistent_accel(provider, L, template, payload=self.model_payload, box=box, dt=self._base.dt)
         self.capability = cap
         if cap.unholdable or np.min(cap.scale) < MIN_SCALE:
             short = (
