@@ -304,3 +304,41 @@ def test_the_impact_rows_keep_the_blows_on_the_table_from_throwing_the_joints_ou
     off, on = total(False), total(True)
     assert off >= 60, off  # the blows do throw the joints out without the rows
     assert on <= 0.6 * off, (on, off)
+
+
+def test_the_contact_model_never_counts_a_ranges_push_as_braking():
+    """The contact model rolls the scene out with the actuated joints' range constraint off:
+    in a period the filter certifies that constraint never acts, and a model that kept it
+    would take the range's push for braking. From a state the arm reached touching something,
+    a wrist joint put 1 mrad inside its range end at 1 rad/s toward it: the model's period is
+    the simulator's with the range constraint off, to round-off, and the range's own push (the
+    simulator as shipped) is far from it; the env's model is left as it was."""
+    env, base = _touching_env(10)
+    m, d = base.model, base.data
+    spec = base.safety_spec()
+    dofs = np.array([m.joint(j).dofadr[0] for j in spec.joint_names])
+    qadr = np.array([m.joint(j).qposadr[0] for j in spec.joint_names])
+    model = ContactModel(m, d, spec.actuators, spec.gear, dofs, qadr, 10)
+    j = m.joint(spec.joint_names[5]).id
+    d.qpos[qadr[5]] = m.jnt_range[j, 1] - 1e-3
+    d.qvel[dofs[5]] = 1.0
+    mujoco.mj_forward(m, d)
+    state = base.safety_state()
+    limited = m.jnt_limited.copy()
+    a_model, q_path, _ = model.simulate_path(state, state.bias_offset, base.dt)
+    np.testing.assert_array_equal(m.jnt_limited, limited)
+    snapshot = mujoco.MjData(m)
+    mujoco.mj_copyData(snapshot, m, d)
+    flags = m.opt.disableflags
+    m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    try:
+        env.step(np.zeros(7))
+    finally:
+        m.opt.disableflags = flags
+    a_free = (base.v - state.v) / base.dt
+    assert np.max(np.abs(a_model - a_free)) < 1e-9 * (1 + np.max(np.abs(a_free)))
+    assert q_path[-1, 5] > m.jnt_range[j, 1]  # the period crosses the range end ...
+    mujoco.mj_copyData(d, m, snapshot)
+    env.step(np.zeros(7))
+    a_pushed = (base.v - state.v) / base.dt
+    assert abs(a_pushed[5] - a_free[5]) > 1.0, (a_pushed[5], a_free[5])  # ... and its push is rad/s^2
