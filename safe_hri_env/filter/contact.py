@@ -74,10 +74,6 @@ class ContactModel:
         self.actuators = np.asarray(actuators, dtype=int)
         self.gear = np.asarray(gear, dtype=np.float64)
         self.dofs, self.qpos_adr = np.asarray(dofs, dtype=int), np.asarray(qpos_adr, dtype=int)
-        #: the actuated joints, their range constraint off in the rollouts: the filter keeps
-        #: them inside their ranges, and a model with that constraint would count its push as
-        #: braking (as in `dynamics.MujocoDynamics._rollout`)
-        self._joints = np.unique(model.dof_jntid[self.dofs])
         self.nstep = int(nstep)
         self._spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
         self._state = np.empty(mujoco.mj_stateSize(model, self._spec))
@@ -189,20 +185,14 @@ class ContactModel:
         """Mean accelerations of the actuated joints over the period, of the rollouts
         first..count-1 of the batch (controls in `_ctrl`)."""
         sl = slice(first, count)
-        m = self.model
-        limited = m.jnt_limited[self._joints].copy()
-        m.jnt_limited[self._joints] = 0  # the ranges' own push is not braking (`__init__`)
-        try:
-            rollout.rollout(
-                self._models[sl],
-                self._work,
-                self._states[sl],
-                self._ctrl[sl],
-                nstep=self.nstep,
-                initial_warmstart=self._warm[sl],
-                state=self._out[sl],
-                skip_checks=True,
-            )
-        finally:
-            m.jnt_limited[self._joints] = limited
+        rollout.rollout(
+            self._models[sl],
+            self._work,
+            self._states[sl],
+            self._ctrl[sl],
+            nstep=self.nstep,
+            initial_warmstart=self._warm[sl],
+            state=self._out[sl],
+            skip_checks=True,
+        )
         return (self._out[sl, -1, self._qvel0 + self.dofs] - v) / dt
