@@ -552,8 +552,15 @@ def test_braking_capability_is_what_the_joints_can_deliver_and_is_reported():
             assert jerk[i] >= 0.0
             checked += 1
         env.core.certify_prepared(step, step.b)
-        for r in ke.last:
+        rows = ke.last
+        for r in rows:
             assert math.isfinite(r["k_eff"]) and 0.0 <= r["k_eff"] <= ke.k
+        # reported per body/kind/region, the smallest of the rows that share one
+        shown = ke.report()[f"{ke.name}_k_eff"]
+        keys = {f"{r['body']}/{r['kind']}/{r['region']}" for r in rows}
+        assert set(shown) == keys
+        for key in keys:
+            assert shown[key] == min(r["k_eff"] for r in rows if f"{r['body']}/{r['kind']}/{r['region']}" == key)
         env.core.reset()
     assert checked > 10
 

@@ -423,8 +423,13 @@ class KineticEnergyLimit(ConstraintObject):
 
     def report(self) -> dict:
         """``info["safety"]["<name>_k_eff"]``: the slope [N] each row enforced this step, per
-        "body/kind/region" (the requested K, or less where the arm cannot brake that hard)."""
-        return {f"{self.name}_k_eff": {f"{r['body']}/{r['kind']}/{r['region']}": r["k_eff"] for r in self.last}}
+        "body/kind/region" (the requested K, or less where the arm cannot brake that hard); where
+        several rows share one (a body's geoms, the held box's corners), the smallest."""
+        out: dict[str, float] = {}
+        for r in self.last:
+            key = f"{r['body']}/{r['kind']}/{r['region']}"
+            out[key] = min(out.get(key, np.inf), r["k_eff"])
+        return {f"{self.name}_k_eff": out}
 
 
 #: [m] the braking kernel along a pair's normal keeps this much more room than the energy row's
