@@ -365,8 +365,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.capability = cap
         if cap.unholdable or np.min(cap.scale) < MIN_SCALE:
             short = (
-                f"at {cap.unholdable} of them the torque cannot even hold the velocity (joint {cap.worst_joint} is "
-                f"{cap.worst_excess:.3g} N m short at the worst)"
+                f"at {cap.unholdable} of them the torque cannot even hold the velocity, let alone brake it (joint "
+                f"{cap.worst_joint} is {cap.worst_excess:.3g} N m short at the worst)"
                 if cap.unholdable
                 else f"braking every joint at once needs all but {np.min(cap.scale):.3g} of a_max"
             )
