@@ -159,6 +159,11 @@ def _her_rows_over(step, tau, rows) -> float:
     return float(np.max(np.where(over > 1e-6 * (1.0 + np.abs(h)), over, 0.0), initial=0.0))
 
 
+def _her_rows_excess(step, tau, rows) -> float:
+    """How far `tau` leaves `rows`, summed [row units] (the LP's measure)."""
+    return float(np.sum(np.maximum(step.G[rows] @ tau - step.h[rows], 0.0)))
+
+
 def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
     """The person's rows come first: where they can hold with the viability bounds (an LP says
     so), the filter's QP holds them, and the torque applied does too. With her rows weighted
@@ -170,7 +175,9 @@ def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
     others, against the bounds of the QP's own outcome, and on the torque applied against the
     step it was certified on. Episode seeds 7, 3 and 2: with the impact rows the arm touches
     less, and 7 and 3 alone gave 17 QPs in contact, fewer than the 20 the check needs to mean
-    something (seed 2 adds 34)."""
+    something (seed 2 adds 34). Where the LP says they cannot all hold, the QP's torque leaves
+    them no further over than the LP's least (`FilterCore._person_least`; the weighted QP alone
+    left them up to 0.67 m/s^2 beyond it here)."""
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=10))
     base, core = env.unwrapped, env.core
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
@@ -193,7 +200,7 @@ def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
 
     core._decide, core._finish = watched, finished
     checked = in_contact = final = 0
-    given_way = []
+    given_way, beyond_least, short = [], [], 0
     for seed in (7, 3, 2):
         obs, _ = env.reset(seed=seed)
         policy = ViableBangBang(env, seed=seed)
@@ -201,8 +208,15 @@ def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
             obs, _, terminated, truncated, _ = env.step(policy.predict(obs)[0])
             for label, outcomes in (("qp", seen), ("applied", applied)):
                 for step, out in outcomes:
-                    if _least_row_slack(step, step.person, out.lo, out.hi) > 1e-9:
-                        continue  # her rows cannot all hold: the least slack is the QP's to find
+                    least = _least_row_slack(step, step.person, out.lo, out.hi)
+                    if least > 1e-9:
+                        if label == "qp" and np.isfinite(least):  # her rows cannot all hold
+                            short += 1
+                            excess = _her_rows_excess(step, out.tau, step.person)
+                            allowed = least * (1.0 + 1e-6) + 1e-6 * np.sum(1.0 + np.abs(step.h[step.person]))
+                            if excess > allowed:
+                                beyond_least.append((seed, round(base.data.time, 3), least, excess))
+                        continue
                     checked += label == "qp"
                     final += label == "applied"
                     in_contact += label == "qp" and step.accel_map is not None
@@ -215,6 +229,10 @@ def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
                 break
     assert checked >= 100 and in_contact >= 20 and final >= 50, (checked, in_contact, final)
     assert not given_way, given_way[:5]
+    # where they cannot all hold, they get the least slack they need, not more: the weighted QP
+    # alone left them up to 0.67 m/s^2 further over than that least on these runs
+    assert short >= 5, short
+    assert not beyond_least, beyond_least[:5]
 
 
 def _seeker_on_the_table_at_100hz(seed: int, steps: int, **kwargs) -> tuple[int, float]:

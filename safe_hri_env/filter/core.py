@@ -23,7 +23,8 @@ directions: the filter prefers to change the motion of light links.
    rows can be incompatible), counted in ``counts["jerk_dropped"]``. Then the person's rows
    come first: where they still need slack, the QP is solved again with them hard, and that
    solution is taken where there is one (`_person_first`; the other soft rows, the objects'
-   and a contact step's hedge, give way instead);
+   and a contact step's hedge, give way instead); where there is none, her rows get the
+   least slack they need and the other rows are solved around that (`_person_least`);
 3. relaxed (the viability bounds cross: the state left the kernel by model error; or the
    strict QP is infeasible): a QP without the energy rows minimises the viability slacks
    first (the raw-torque term weighted `RELAXED_TRACKING_WEIGHT`); the bounds are widened
@@ -201,6 +202,7 @@ class FilterCore:
             "out_of_kernel": 0,
             "out_of_velocity_kernel": 0,
             "person_first": 0,
+            "person_least": 0,
         }
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
         self.a_prev = np.zeros(limits.n)
@@ -919,12 +921,12 @@ class FilterCore:
 
     def _person_first(self, step: Prepared, raw, lo, hi, tau: np.ndarray) -> tuple[np.ndarray, float] | None:
         """The person's rows needed slack at `tau`: the same QP with them hard, if it has a
-        solution (torque, slack of the rows still soft); else None (also when she has none).
-        A weight alone cannot rank them: the other rows' slack is in other units (a contact
+        solution (torque, slack of the rows still soft); where it has none, the least slack
+        her rows need first (`_person_least`); else None (also when she has none). A weight alone cannot rank them: the other rows' slack is in other units (a contact
         step's hedge is in rad/s^2 of a joint and often hundreds over, her braking rows in m/s^2
         of a point), and with equal weights the QP traded her rows for the hedge
         (docs/results.md, "The person's rows first"). One more QP wherever a QP of the step
-        left her rows over."""
+        left her rows over, two more where they cannot all hold."""
         mine = step.person
         if mine is None or self._her_excess(step, tau) <= 0.0:
             return None  # the slack is in other rows
@@ -939,13 +941,58 @@ class FilterCore:
             z = None
         finally:
             self.timing["solve"] += time.perf_counter() - t0
+        if z is not None:
+            out = np.clip(z[: qp.n], step.tau_lo, step.tau_hi)
+            if self._her_excess(step, out) <= 0.0:
+                self.counts["person_first"] += 1
+                return out, qp.slack(z)
+        return self._person_least(step, raw, lo, hi, tau)
+
+    def _person_least(self, step: Prepared, raw, lo, hi, tau: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """The person's rows cannot all hold (under the viability bounds (lo, hi), the hard
+        rows and the torque box): give them the least slack they need, then the rest. First
+        the least: a QP of those rows alone (soft, with their weight), the viability and the
+        hard rows, every other soft row left out, and the raw torque's term weighted
+        `RELAXED_TRACKING_WEIGHT`, so its slack is an LP's least to within round-off. Then the
+        step's QP with her rows hard at their bounds raised by what that solution needed (it
+        satisfies them, so the QP has a solution) and the other rows soft as always. Without
+        it the weighted QP left her rows 0.002-0.008 further over than the least on contact
+        steps (docs/results.md, "The person's rows first"). (torque, slack with her rows'
+        excess counted) where it leaves her rows less far than `tau` does; else None."""
+        mine = step.person
+        assert mine is not None
+        keep = mine | ~step.soft
+        first = self._qp(step, raw, step.blocks(lo, hi, keep=keep), weight=RELAXED_TRACKING_WEIGHT)
+        t0 = time.perf_counter()
+        try:
+            z = solve_daqp(first) if self.direct else solve_qp(first, self.solvers[:1], self.counts)
+        except NoSolutionFound:
+            z = None
+        finally:
+            self.timing["solve"] += time.perf_counter() - t0
+        if z is None:
+            return None
+        least = np.clip(z[: first.n], step.tau_lo, step.tau_hi)
+        h = step.h
+        over = np.where(mine, np.maximum(step.G @ least - h, 0.0), 0.0)
+        if not np.isfinite(over).all():
+            return None
+        allowance = over + np.where(over > 0.0, PERSON_TOL * (1.0 + np.abs(h)), 0.0)
+        qp = self._qp(step, raw, step.blocks(lo, hi, hard=mine, allowance=allowance))
+        t0 = time.perf_counter()
+        try:
+            z = solve_daqp(qp) if self.direct else solve_qp(qp, self.solvers[:1], self.counts)
+        except NoSolutionFound:
+            z = None
+        finally:
+            self.timing["solve"] += time.perf_counter() - t0
         if z is None:
             return None
         out = np.clip(z[: qp.n], step.tau_lo, step.tau_hi)
-        if self._her_excess(step, out) > 0.0:
-            return None  # the solver's answer does not hold them either
-        self.counts["person_first"] += 1
-        return out, qp.slack(z)
+        if self._better_for_her(step, out, tau) is not True:
+            return None
+        self.counts["person_least"] += 1
+        return out, qp.slack(z) + self._her_excess(step, out)
 
     def _slack_drops_jerk(self, step: Prepared, tau: np.ndarray) -> bool:
         """A row that needed slack at `tau` belongs to a constraint that may drop the jerk limit."""

@@ -143,23 +143,39 @@ class Prepared:
         Mb = self.Minv @ self.b
         return RowBlock(self.Minv, hi + Mb, lo + Mb)
 
-    def rows_block(self, margin: float = 0.0, hard=None) -> RowBlock | None:
+    def rows_block(self, margin: float = 0.0, hard=None, keep=None, allowance=None) -> RowBlock | None:
         """The constraint rows (None if there are none), tightened by `margin` (relative);
-        `hard`: a mask of soft rows made hard."""
+        `hard`: a mask of soft rows made hard; `keep`: a mask of the rows kept (None: all);
+        `allowance`: (rows,) added to their bounds (None: none)."""
         if not self.G.shape[0]:
             return None
         h = self.h - margin * (1 + np.abs(self.h)) if margin else self.h
+        if allowance is not None:
+            h = h + allowance
         soft = self.soft if hard is None else self.soft & ~hard
-        return RowBlock(self.G, h, soft=soft, weights=self.weights)
+        if keep is None:
+            return RowBlock(self.G, h, soft=soft, weights=self.weights)
+        if not keep.any():
+            return None
+        return RowBlock(self.G[keep], h[keep], soft=soft[keep], weights=self.weights[keep])
 
     def blocks(
-        self, lo=None, hi=None, margin: float = 0.0, viability: bool = True, prune: bool = True, hard=None
+        self,
+        lo=None,
+        hi=None,
+        margin: float = 0.0,
+        viability: bool = True,
+        prune: bool = True,
+        hard=None,
+        keep=None,
+        allowance=None,
     ) -> list[RowBlock]:
         """Viability rows (optional), then the constraint rows (`hard`: a mask of soft rows made
-        hard). With the viability rows and `prune`, a constraint row no acceleration within
-        them can violate is left out (`binding_rows`)."""
+        hard; `keep`: a mask of the rows sent, the others dropped; `allowance`: added to every
+        row's bound). With the viability rows and `prune`, a constraint row no acceleration
+        within them can violate is left out (`binding_rows`)."""
         out = [self.viability_block(lo, hi, margin)] if viability else []
-        rows = self.rows_block(margin, hard)
+        rows = self.rows_block(margin, hard, keep, allowance)
         if rows is not None and viability and prune:
             rows = self.binding_rows(rows, self.lo if lo is None else lo, self.hi if hi is None else hi)
         return out if rows is None else [*out, rows]
