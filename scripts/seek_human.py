@@ -8,8 +8,8 @@ and through `SafetyFilter(env)` (whose default rows bound the human with the ISO
 transferred-energy limit of each body region), MuJoCo's joint-limit constraint off. Per run:
 contact onsets with the human, per robot body and body region; the largest kinetic energy
 toward the region at an onset (the simulator's, of the robot body that touches it: the larger
-of the onset step's and the step's before, `iso_report.human_approach`) and its largest excess
-over that region's ISO limit; the worst position and velocity excess
+of the onset step's and the step's before, `iso_report.human_approach`), how many onsets were
+over that region's ISO limit and the largest excess over it; the worst position and velocity excess
 over the robot's true limits (every step: most of them are in or after a contact with the human,
 which the filter does not model); relaxed steps.
 """
@@ -68,6 +68,7 @@ def run(
         "onsets": len(onsets),
         "max_ke": max((e for e, _ in onsets), default=0.0),
         "over_iso": max((e - energy_limit(r) for e, r in onsets), default=float("nan")),
+        "n_over": sum(e > energy_limit(r) for e, r in onsets),
         "q": max(wq, 0.0),
         "v": max(wv, 0.0),
         "relaxed": relaxed,
@@ -87,7 +88,7 @@ def main() -> None:
     )
     args = ap.parse_args()
     print(
-        f"{'env / scenario':<30}{'fs':>4}{'filter':>8}{'onsets':>8}{'max KE [J]':>12}{'over ISO [J]':>14}"
+        f"{'env / scenario':<30}{'fs':>4}{'filter':>8}{'onsets':>8}{'over':>6}{'max KE [J]':>12}{'over ISO [J]':>14}"
         f"{'q exc [rad]':>13}{'v exc [rad/s]':>15}{'relaxed':>9}{'steps/s':>9}"
     )
     for env_id, scenario in RUNS:
@@ -98,6 +99,7 @@ def main() -> None:
                     "onsets": sum(x["onsets"] for x in rows),
                     "max_ke": max(x["max_ke"] for x in rows),
                     "over_iso": max(x["over_iso"] for x in rows),
+                    "n_over": sum(x["n_over"] for x in rows),
                     "q": max(x["q"] for x in rows),
                     "v": max(x["v"] for x in rows),
                     "relaxed": sum(x["relaxed"] for x in rows),
@@ -105,7 +107,7 @@ def main() -> None:
                 }
                 name = f"{env_id.split('-')[1]} {scenario}"
                 print(
-                    f"{name:<30}{frame_skip:>4}{'on' if filtered else 'off':>8}{r['onsets']:>8}{r['max_ke']:>12.3f}"
+                    f"{name:<30}{frame_skip:>4}{'on' if filtered else 'off':>8}{r['onsets']:>8}{r['n_over']:>6}{r['max_ke']:>12.3f}"
                     f"{r['over_iso']:>+14.3f}{r['q']:>13.3g}{r['v']:>15.3g}{r['relaxed']:>9}{r['steps_per_s']:>9.0f}",
                     flush=True,
                 )
