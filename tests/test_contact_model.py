@@ -177,7 +177,7 @@ def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
     less, and 7 and 3 alone gave 17 QPs in contact, fewer than the 20 the check needs to mean
     something (seed 2 adds 34). Where the LP says they cannot all hold, the QP's torque leaves
     them no further over than the LP's least (`FilterCore._person_least`; the weighted QP alone
-    left them up to 0.67 m/s^2 beyond it here)."""
+    left them up to 0.67 m/s^2 beyond it here; the next test has more such steps)."""
     env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=10))
     base, core = env.unwrapped, env.core
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
@@ -230,9 +230,56 @@ def test_the_persons_rows_hold_wherever_they_can_whatever_else_gives_way():
     assert checked >= 100 and in_contact >= 20 and final >= 50, (checked, in_contact, final)
     assert not given_way, given_way[:5]
     # where they cannot all hold, they get the least slack they need, not more: the weighted QP
-    # alone left them up to 0.67 m/s^2 further over than that least on these runs
-    assert short >= 5, short
-    assert not beyond_least, beyond_least[:5]
+    # alone left them up to 0.67 m/s^2 further over than that least on these runs (the next
+    # test is the one with enough such steps to mean something)
+    assert not beyond_least, (short, beyond_least[:5])
+
+
+def test_where_the_persons_rows_cannot_all_hold_they_get_the_least_slack_they_need():
+    """An adversary pressing the held box on the person (`ObstacleSeeker(kinds=("human",))`,
+    PickPlace `human_random` at 1 kHz, episode seed 2, 2500 steps, MuJoCo's joint limits off):
+    on many steps her rows cannot all hold under the viability bounds (the arm cannot slow the
+    box without a joint leaving its kernel; viability outranks her rows). Then her rows come
+    first lexicographically (`FilterCore._person_least`): on every QP of the step, their
+    total excess is the least an LP over the same bounds finds. The weighted QP alone left them
+    up to 3.9 m/s^2 beyond it (45 of 128 such QPs in 4000 steps of seeds 2 and 0), and that
+    left the box to touch the retreating hand with 0.59 J, its limit being 0.49
+    (docs/results.md, "The person's rows first")."""
+    from policies import ObstacleSeeker
+
+    make = gym.make("SafeHRI-PickPlace-v0", scenario="human_random", frame_skip=1, max_episode_steps=10**6)
+    env = SafetyFilter(make)
+    base, core = env.unwrapped, env.core
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    seen: list = []
+    decide = core._decide
+
+    def watched(step, raw):
+        out = decide(step, raw)
+        if step.person is not None and not step.person.all():
+            seen.append((step, out[1]))
+        return out
+
+    core._decide = watched
+    obs, _ = env.reset(seed=2)
+    policy = ObstacleSeeker(env, kinds=("human",))
+    short = in_contact = 0
+    beyond = []
+    for _ in range(2500):
+        obs, _, terminated, truncated, _ = env.step(policy.predict(obs)[0])
+        for step, out in seen:
+            least = _least_row_slack(step, step.person, out.lo, out.hi)
+            if not (least > 1e-9 and np.isfinite(least)):
+                continue
+            short += 1
+            in_contact += step.accel_map is not None
+            excess = _her_rows_excess(step, out.tau, step.person)
+            if excess > least * (1.0 + 1e-6) + 1e-6 * np.sum(1.0 + np.abs(step.h[step.person])):
+                beyond.append((round(base.data.time, 3), step.accel_map is not None, least, excess))
+        seen.clear()
+        assert not (terminated or truncated)
+    assert short >= 40 and in_contact >= 10, (short, in_contact)
+    assert not beyond, (len(beyond), beyond[:5])
 
 
 def _seeker_on_the_table_at_100hz(seed: int, steps: int, **kwargs) -> tuple[int, float]:

@@ -963,13 +963,7 @@ class FilterCore:
         assert mine is not None
         keep = mine | ~step.soft
         first = self._qp(step, raw, step.blocks(lo, hi, keep=keep), weight=RELAXED_TRACKING_WEIGHT)
-        t0 = time.perf_counter()
-        try:
-            z = solve_daqp(first) if self.direct else solve_qp(first, self.solvers[:1], self.counts)
-        except NoSolutionFound:
-            z = None
-        finally:
-            self.timing["solve"] += time.perf_counter() - t0
+        z = self._solve_feasible(first)
         if z is None:
             return None
         least = np.clip(z[: first.n], step.tau_lo, step.tau_hi)
@@ -979,13 +973,7 @@ class FilterCore:
             return None
         allowance = over + np.where(over > 0.0, PERSON_TOL * (1.0 + np.abs(h)), 0.0)
         qp = self._qp(step, raw, step.blocks(lo, hi, hard=mine, allowance=allowance))
-        t0 = time.perf_counter()
-        try:
-            z = solve_daqp(qp) if self.direct else solve_qp(qp, self.solvers[:1], self.counts)
-        except NoSolutionFound:
-            z = None
-        finally:
-            self.timing["solve"] += time.perf_counter() - t0
+        z = self._solve_feasible(qp)
         if z is None:
             return None
         out = np.clip(z[: qp.n], step.tau_lo, step.tau_hi)
@@ -993,6 +981,19 @@ class FilterCore:
             return None
         self.counts["person_least"] += 1
         return out, qp.slack(z) + self._her_excess(step, out)
+
+    def _solve_feasible(self, qp: QP) -> np.ndarray | None:
+        """z of a QP that has a solution by construction (`_person_least`'s two), through the
+        solvers and their backups as `_solve` (DAQP alone stalled on the first of them, whose
+        raw-torque term is weighted 1e-6, where Clarabel solved it); None if none does.
+        `last_qp` stays the step's own."""
+        kept = self.last_qp
+        try:
+            return self._solve(qp)
+        except NoSolutionFound:
+            return None
+        finally:
+            self.last_qp = kept
 
     def _slack_drops_jerk(self, step: Prepared, tau: np.ndarray) -> bool:
         """A row that needed slack at `tau` belongs to a constraint that may drop the jerk limit."""
