@@ -497,18 +497,23 @@ def test_viability_aware_law_is_never_overrun_where_the_fixed_k_law_is():
     assert over[True][0] == 0, over
 
 
-def test_the_law_holds_while_the_person_walks_in():
+def test_the_law_holds_while_the_person_walks_in(monkeypatch):
     """`human_random` seed 0 at 1 kHz, K = 10 N, the thesis controller (scripts/energy_law.py):
-    with only the period's approach of the person in the law it is overrun as she walks in
-    (measured 35 steps, up to 5.5 mJ, in 8 s); with her approach over the arm's braking, never —
-    measured against the requested law at the simulator's distance and the arm's energy. The
-    table has its energy rows alone (`table_kernel=False`), the trajectory where she walks in."""
-    over = {
-        motion: _law_overruns("human_random", 0, 1, 8.0, near=100, k=10.0, obstacle_motion=motion, table_kernel=False)[
-            0
-        ]
-        for motion in ("period", "braking")
-    }
+    with only the period's approach of the person in the law, and the pairs' effective mass
+    taken as constant over the period, it is overrun as she walks in (measured 26 steps, up to
+    2.7 mJ, in 8 s; 35 on an older tree); with her approach over the arm's braking, never —
+    measured against the requested law at the simulator's distance and the arm's energy. (Each
+    of the two alone keeps this run within the law: the mass growth, `MASS_GROWTH_CAP`, took the
+    period-only law's 26 steps to 0.) The table has its energy rows alone (`table_kernel=False`),
+    the trajectory where she walks in."""
+    import safe_hri_env.constraints.kinetic_energy_limit as kel
+
+    def overruns(motion: str) -> int:
+        return _law_overruns("human_random", 0, 1, 8.0, near=100, k=10.0, obstacle_motion=motion, table_kernel=False)[0]
+
+    assert overruns("braking") == 0
+    monkeypatch.setattr(kel, "MASS_GROWTH_CAP", 1.0)
+    over = {motion: overruns(motion) for motion in ("period", "braking")}
     assert over["period"] > 10, over  # hostile enough to fail
     assert over["braking"] == 0, over
 

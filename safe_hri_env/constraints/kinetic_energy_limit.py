@@ -52,7 +52,12 @@ remembers its speed and Jacobian row. The next step then reads what the last per
 ``v_n - (v_n,prev + T J_n,prev a_prev)``, the speed now less the last row's prediction, and
 takes it off this period's bound. It never adds to the bound, and it is capped at one period
 of the point's largest acceleration. Taking the gain from ``n^T J_dot v`` alone made things
-worse: that term is only one of the three parts.
+worse: that term is only one of the three parts. The effective mass moves with the geometry
+too: the simulator measures ``1/2 m_eq(q_1) v_n^2``, and as the held box closed on a hand at
+1 kHz its m_eq grew 1.05 % per period, so a row pinned at E_safe let the box touch with 1 %
+more. Each pair also remembers its m_eq, and the speed allowed at the period's end is the one
+that carries E_lim with m_eq grown by the last period's ratio (at least 1, at most
+`MASS_GROWTH_CAP`).
 
 The thesis bounds the end effector only; here every robot body within d_max of an obstacle
 gets one row per close pair (the env's hazards), each with its own m_eq along its normal.
@@ -234,7 +239,7 @@ class KineticEnergyLimit(ConstraintObject):
         self.viability_aware = bool(viability_aware)
         self.braking_rows = bool(braking_rows)
         self.geometry_drift = bool(geometry_drift)
-        self._geometry: dict = {}  # pair -> (v_n [m/s], J_n) at the last period's start
+        self._geometry: dict = {}  # pair -> (v_n [m/s], J_n, 1/m_eq [1/kg]) at the last period's start
         self._filtered: dict = {}
         self._last: list = []  # per row: body, region, distance, E_lim, energy now [J] (`last`)
         self._last_parts: tuple | None = None
@@ -333,12 +338,15 @@ class KineticEnergyLimit(ConstraintObject):
             force = point_jerk = reach = np.zeros(m)
             a_top = np.zeros(n)
         velocity = self.formulation == "velocity"
-        gain = self._drift(hazards, Jns, vns, ctx, L) if velocity and self.geometry_drift else np.zeros(m)
+        if velocity and self.geometry_drift:
+            gain, grow = self._drift(hazards, Jns, vns, inv, ctx, L)
+        else:
+            gain, grow = np.zeros(m), np.ones(m)
         iso = self.energy == "iso"
         masses = np.array([effective_mass(hz.region) for hz in hazards]) if iso else np.ones(m)
         braking = aware and self.braking_rows
         G, h, idx, d, e_lim, e_now, m_eq, k_eff, sel, room, x0dd, cruise, near = _energy_rows(
-            dists, w, e_safe, ds, Jns, inv, vns, jdvns, Ja_prev, force, reach, gain, masses,
+            dists, w, e_safe, ds, Jns, inv, vns, jdvns, Ja_prev, force, reach, gain, grow, masses,
             T, self.k, self.e_c_max, self.d_max, aware, braking, velocity, MOTIONS.index(self.obstacle_motion), iso,
         )  # fmt: skip
         if braking and sel.size and L is not None:
@@ -355,26 +363,30 @@ class KineticEnergyLimit(ConstraintObject):
         out[:, n:] = G
         return Constraint(out, h)
 
-    def _drift(self, hazards, Jns, vns, ctx: StepContext, L) -> np.ndarray:
+    def _drift(self, hazards, Jns, vns, inv, ctx: StepContext, L) -> tuple[np.ndarray, np.ndarray]:
         """Per pair: how much faster [m/s] it approaches along its normal now than the last
         period's model said it would, ``v_n - (v_n,prev + T J_n,prev a_prev)``, the gain from the
         pair's geometry moving within the period (the Jacobian, the closest point and the normal
         of the period's end are not those of its start), at least 0 and at most a period of the
-        point's largest acceleration (a pair seen for the first time: 0); remembers this step's."""
+        point's largest acceleration; and how much heavier its effective mass became over the
+        last period, ``m_eq / m_eq,prev``, at least 1 and at most `MASS_GROWTH_CAP` (a pair seen
+        for the first time: 0 and 1). Remembers this step's."""
         T, a_prev = ctx.dt, ctx.a_prev
         keys = [(hz.body, hz.kind, hz.region, hz.source) for hz in hazards]
-        gain = np.zeros(len(keys))
+        gain, grow = np.zeros(len(keys)), np.ones(len(keys))
         memory = self._geometry
         for i, key in enumerate(keys):
             seen = memory.get(key)
             if seen is not None:
                 gain[i] = vns[i] - (seen[0] + T * float(seen[1] @ a_prev))
-        self._geometry = {key: (float(vns[i]), Jns[i]) for i, key in enumerate(keys)}
+                if inv[i] > IMMOBILE:
+                    grow[i] = seen[2] / inv[i]
+        self._geometry = {key: (float(vns[i]), Jns[i], float(inv[i])) for i, key in enumerate(keys)}
         if L is None:
             cap = np.full(len(keys), np.inf)
         else:
             cap = T * (np.abs(Jns) @ np.minimum(np.maximum(L.a_max, -L.a_min), A_CAP))
-        return np.clip(gain, 0.0, cap)
+        return np.clip(gain, 0.0, cap), np.clip(grow, 1.0, MASS_GROWTH_CAP)
 
     @property
     def last(self) -> list:
@@ -441,6 +453,11 @@ class KineticEnergyLimit(ConstraintObject):
 #: ObstacleSeeker met the wall with 60 mJ with the whole 20 mm, 14 mJ with a quarter)
 BRAKING_MARGIN = 0.02
 BRAKING_MARGIN_SHARE = 0.25
+
+#: the largest growth of a pair's effective mass over one period that the law carries into the
+#: next (`KineticEnergyLimit._drift`): a closest point that jumps (a cylinder's rim to its face)
+#: is no trend, and a bound lowered by a jump could not be braked for
+MASS_GROWTH_CAP = 1.1
 
 #: [m/s] the braking rows' approach at the contact speed keeps this much below it (at most
 #: `CRUISE_MARGIN_SHARE` of it), so that the kernel binds before the energy row does
@@ -569,13 +586,15 @@ def _allowed_speed(e, inv, w, mass, motion, iso):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def _energy_rows(
-    dists, w, e_safe, ds, Jns, inv, vns, jdvns, Ja_prev, force, reach, gain, masses,
+    dists, w, e_safe, ds, Jns, inv, vns, jdvns, Ja_prev, force, reach, gain, grow, masses,
     T, k, e_c_max, d_max, aware, braking, velocity, motion, iso,
 ):  # pragma: no cover - compiled  # fmt: skip
     """`KineticEnergyLimit.compute`'s law for every pair in one compiled pass: the energy rows
     on the acceleration (G (r, n), h (r,)), the pairs they are for, per pair the distance
     where the period ends, E_lim, the energy now, m_eq and k_eff, and the braking rows'
-    selection and arrays (`_braking_rows`). `motion`: the index in MOTIONS."""
+    selection and arrays (`_braking_rows`). `motion`: the index in MOTIONS; `gain` and `grow`:
+    each pair's speed gain and effective-mass growth over a period (`KineticEnergyLimit._drift`):
+    the speed allowed at the period's end is the one that carries E_lim with m_eq grown."""
     m, n = Jns.shape
     d, e_lim, e_now = np.empty(m), np.empty(m), np.empty(m)
     m_eq, k_eff = np.empty(m), np.empty(m)
@@ -609,7 +628,7 @@ def _energy_rows(
     for r in range(idx.shape[0]):
         i = idx[r]
         if velocity:
-            u = _allowed_speed(e_lim[i], inv[i], w[i], masses[i], motion, iso)
+            u = _allowed_speed(e_lim[i], inv[i] / grow[i], w[i], masses[i], motion, iso)
             for c in range(n):
                 G[r, c] = T * Jns[i, c]
             h[r] = (u - vns[i]) - gain[i]
@@ -628,7 +647,7 @@ def _energy_rows(
         room[r] = x - min(BRAKING_MARGIN, BRAKING_MARGIN_SHARE * max(x, 0.0))
         x0dd[r] = Ja_prev[i] + jdvns[i]  # the point's acceleration along n now
         # the law's flat part below d_safe: the approach speed carrying E_safe
-        cruise[r] = _allowed_speed(e_safe[i], inv[i], w[i], masses[i], motion, iso)
+        cruise[r] = _allowed_speed(e_safe[i], inv[i] / grow[i], w[i], masses[i], motion, iso)
         near[r] = dists[i] <= ds[i] + BRAKING_MARGIN
     return G, h, idx, d, e_lim, e_now, m_eq, k_eff, sel, room, x0dd, cruise, near
 
