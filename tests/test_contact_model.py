@@ -242,9 +242,9 @@ def test_where_the_persons_rows_cannot_all_hold_they_get_the_least_slack_they_ne
     box without a joint leaving its kernel; viability outranks her rows). Then her rows come
     first lexicographically (`FilterCore._person_least`): on every QP of the step, their
     total excess is the least an LP over the same bounds finds. The weighted QP alone left them
-    up to 3.9 m/s^2 beyond it (45 of 128 such QPs in 4000 steps of seeds 2 and 0), and that
-    left the box to touch the retreating hand with 0.59 J, its limit being 0.49
-    (docs/results.md, "The person's rows first")."""
+    up to 8.5 m/s^2 beyond it (95 of 267 such QPs in 4000 steps of seeds 2 and 0), and that let
+    the box touch the retreating hand with 0.59 J, its limit being 0.49 (docs/results.md, "Her
+    rows first where they cannot hold"); with DAQP alone for the two QPs, 13 here were beyond."""
     from policies import ObstacleSeeker
 
     make = gym.make("SafeHRI-PickPlace-v0", scenario="human_random", frame_skip=1, max_episode_steps=10**6)
