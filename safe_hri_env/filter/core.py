@@ -922,11 +922,12 @@ class FilterCore:
     def _person_first(self, step: Prepared, raw, lo, hi, tau: np.ndarray) -> tuple[np.ndarray, float] | None:
         """The person's rows needed slack at `tau`: the same QP with them hard, if it has a
         solution (torque, slack of the rows still soft); where it has none, the least slack
-        her rows need first (`_person_least`); else None (also when she has none). A weight alone cannot rank them: the other rows' slack is in other units (a contact
-        step's hedge is in rad/s^2 of a joint and often hundreds over, her braking rows in m/s^2
-        of a point), and with equal weights the QP traded her rows for the hedge
-        (docs/results.md, "The person's rows first"). One more QP wherever a QP of the step
-        left her rows over, two more where they cannot all hold."""
+        her rows need first (`_person_least`); else None (also when she has none). A weight
+        alone cannot rank them: the other rows' slack is in other units (a contact step's
+        hedge is in rad/s^2 of a joint and often hundreds over, her braking rows in m/s^2 of a
+        point), and with equal weights the QP traded her rows for the hedge (docs/results.md,
+        "The person's rows first"). One more QP wherever a QP of the step left her rows over,
+        two more where they cannot all hold."""
         mine = step.person
         if mine is None or self._her_excess(step, tau) <= 0.0:
             return None  # the slack is in other rows
@@ -956,9 +957,9 @@ class FilterCore:
         `RELAXED_TRACKING_WEIGHT`, so its slack is an LP's least to within round-off. Then the
         step's QP with her rows hard at their bounds raised by what that solution needed (it
         satisfies them, so the QP has a solution) and the other rows soft as always. Without
-        it the weighted QP left her rows 0.002-0.008 further over than the least on contact
-        steps (docs/results.md, "The person's rows first"). (torque, slack with her rows'
-        excess counted) where it leaves her rows less far than `tau` does; else None."""
+        it the weighted QP left her rows up to 8.5 m/s^2 beyond the least under a hostile
+        seeker (docs/results.md, "Her rows first where they cannot hold"). (torque, slack with
+        her rows' excess counted) where it leaves her rows less far than `tau` does; else None."""
         mine = step.person
         assert mine is not None
         keep = mine | ~step.soft
