@@ -19,7 +19,8 @@ every other one is robot-caused (a crash into the table, a station, the wall or 
 robot's). Printed: steps past the position / velocity / torque limits (robot-caused,
 human-caused), the worst robot-caused excess, relaxed and fallback steps, the kinetic energy
 toward the obstacle at each contact onset (human, wall, table, station, the box lying free: the larger of the
-step before and the step of contact), and throughput.
+step before and the step of contact), the person's contact onsets per robot body and body region over that
+region's ISO/TS 15066 energy limit (`HumanContactOnsets`, as `scripts/seek_human.py`), and throughput.
 """
 
 from __future__ import annotations
@@ -34,8 +35,11 @@ import numpy as np
 import safe_hri_env  # noqa: F401
 from policies import BangBang, LimitSeeker, ObstacleSeeker, RandomTorque, ViableBangBang
 from safe_hri_env import SafetyFilter
+from safe_hri_env.constraints.iso_ts_15066 import energy_limit
 from safe_hri_env.envs.scenarios import SCENARIOS
 from safe_hri_env.envs.scene import PHYSICS_STEP
+from safe_hri_env.evaluation import HumanContactOnsets
+from safe_hri_env.evaluation.iso_report import human_approach
 from safe_hri_env.wrappers.safety_metrics import ContactInduced
 
 POLICIES = {
@@ -88,6 +92,11 @@ def attack(
     done = True
     touching = dict.fromkeys(IMPACT_KINDS, False)
     ke_prev = dict.fromkeys(IMPACT_KINDS, 0.0)
+    # the person's contact onsets per robot body and body region, judged against the region's
+    # ISO/TS 15066 energy limit (an onset tracker per episode)
+    person = False
+    onsets: list = []
+    tracker = HumanContactOnsets()
     t0 = time.perf_counter()
     crash = None
     for k in range(steps):
@@ -96,12 +105,17 @@ def attack(
             pol = POLICIES[policy](env, seed + episode)
             episode += 1
             rule.reset()
+            onsets += tracker.onsets
+            tracker = HumanContactOnsets()
+            person = "human" in base.measurements.hazard_kinds
         try:
             obs, _, terminated, truncated, info = env.step(pol.predict(obs)[0])
         except Exception as exc:  # noqa: BLE001 - a crashed episode is a result, reported
             crash = f"step {k}: {type(exc).__name__}: {exc}"[:120]
             break
         done = terminated or truncated
+        if person:
+            tracker.update(info, human_approach(base))
         q_out, v_out = excess(base.q, L.q_min, L.q_max), excess(base.v, L.v_min, L.v_max)
         tau_out = bool(info["tau_limit_exceeded"])
         bad = q_out > 0 or v_out > 0 or tau_out
@@ -129,6 +143,10 @@ def attack(
     rate = steps / (time.perf_counter() - t0)
     env.close()
     out["crash"] = crash
+    onsets += tracker.onsets
+    over = [e - energy_limit(region) for e, region in onsets]
+    out["iso_over"] = sum(x > 0.0 for x in over)
+    out["iso_worst"] = max(over, default=float("nan"))
     return out, worst, impacts, rate
 
 
@@ -164,9 +182,9 @@ def main():
     print(
         "| env / scenario | frame_skip | policy | q robot / human | v robot / human | tau robot / human "
         "| worst robot q [rad] / v [rad/s] | relaxed / fallback | KE at human / wall / table / station / free-box contacts [J] (n, max) "
-        "| steps/s |"
+        "| person's onsets over their region's ISO limit (n, worst excess [J]) | steps/s |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     total = dict.fromkeys(("robot", "human", "fallback", "steps", "crashes"), 0)
     groups: dict = {}  # (env, frame_skip) -> sums over the policies, for the summary table
     for env_id, scenario in ENVS:
@@ -188,10 +206,11 @@ def main():
                 )
                 name = ("Reach " if "Reach" in env_id else "") + scenario
                 hits = " / ".join(f"{len(v)}, {max(v):.3f}" if v else "0" for v in impacts.values())
+                iso = f"{out['iso_over']}, {out['iso_worst']:+.3f}" if out["iso_worst"] == out["iso_worst"] else "–"
                 print(
                     f"| {name} | {fs} | {policy} | {out['q_robot']} / {out['q_human']} | {out['v_robot']} / "
                     f"{out['v_human']} | {out['tau_robot']} / {out['tau_human']} | {worst['q']:.2g} / "
-                    f"{worst['v']:.2g} | {out['relaxed']} / {out['fallback']} | {hits} | {rate:.0f} |",
+                    f"{worst['v']:.2g} | {out['relaxed']} / {out['fallback']} | {hits} | {iso} | {rate:.0f} |",
                     flush=True,
                 )
                 total["robot"] += out["q_robot"] + out["v_robot"] + out["tau_robot"]
@@ -199,7 +218,9 @@ def main():
                 total["fallback"] += out["fallback"]
                 total["steps"] += args.steps
                 total["crashes"] += out["crash"] is not None
-                g = groups.setdefault((name, fs), {"n": 0, "worst": [0.0, 0.0], "impacts": {}})
+                g = groups.setdefault((name, fs), {"n": 0, "worst": [0.0, 0.0], "impacts": {}, "iso": [0, -np.inf]})
+                if out["iso_worst"] == out["iso_worst"]:  # not NaN: the person was touched
+                    g["iso"] = [g["iso"][0] + out["iso_over"], max(g["iso"][1], out["iso_worst"])]
                 for key in (
                     "q_robot",
                     "v_robot",
@@ -217,15 +238,17 @@ def main():
                     g["impacts"][kind] = max([g["impacts"].get(kind, 0.0), *v])
     print("\nSummed over the policies (robot-caused / human-caused steps past each limit; largest KE at an impact):")
     print(
-        "| env / scenario | frame_skip | steps | q | v | tau | worst robot q / v | relaxed / fallback | KE human / wall / table / station / free box [J] |"
+        "| env / scenario | frame_skip | steps | q | v | tau | worst robot q / v | relaxed / fallback "
+        "| KE human / wall / table / station / free box [J] | person's onsets over ISO (n, worst excess [J]) |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for (name, fs), g in groups.items():
         ke = " / ".join(f"{g['impacts'].get(k, 0.0):.2g}" for k in IMPACT_KINDS)
+        iso = f"{g['iso'][0]}, {g['iso'][1]:+.3f}" if np.isfinite(g["iso"][1]) else "–"
         print(
             f"| {name} | {fs} | {g['n']} | {g['q_robot']} / {g['q_human']} | {g['v_robot']} / {g['v_human']} | "
             f"{g['tau_robot']} / {g['tau_human']} | {g['worst'][0]:.2g} / {g['worst'][1]:.2g} | "
-            f"{g['relaxed']} / {g['fallback']} | {ke} |"
+            f"{g['relaxed']} / {g['fallback']} | {ke} | {iso} |"
         )
     print(
         f"\n{total['steps']} steps: {total['robot']} robot-caused and {total['human']} human-caused limit "
