@@ -814,3 +814,45 @@ def test_the_law_holds_at_100_hz_as_the_person_moves(scenario, seed):
     above, with and without the geometry drift)."""
     over, worst = _law_overruns(scenario, seed, 10, 20.0, near=50, k=10.0)
     assert over == 0, worst
+
+
+def _seeker_onsets_over(rules_from: int, steps: int = 3420) -> int:
+    """`ObstacleSeeker(kinds=("human",))` pressing the held box on the person (PickPlace
+    `human_random`, 1 kHz, episode seed 2, the default human row, MuJoCo's joint limits off):
+    the contact onsets over their region's ISO/TS 15066 limit, with the person's least slack
+    (`FilterCore._person_least`) and the effective-mass growth (`MASS_GROWTH_CAP`) on from step
+    `rules_from` and off before it (off, the run is the tree's before them)."""
+    import safe_hri_env.constraints.kinetic_energy_limit as kel
+    from policies import ObstacleSeeker
+    from safe_hri_env.evaluation import HumanContactOnsets
+    from safe_hri_env.evaluation.iso_report import human_approach
+
+    cap = kel.MASS_GROWTH_CAP
+    make = gym.make("SafeHRI-PickPlace-v0", scenario="human_random", frame_skip=1, max_episode_steps=steps)
+    env = SafetyFilter(make)
+    base, core = env.unwrapped, env.core
+    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    least, on = core._person_least, [False]
+    core._person_least = lambda *a: least(*a) if on[0] else None
+    obs, _ = env.reset(seed=2)
+    policy, tracker = ObstacleSeeker(env, kinds=("human",)), HumanContactOnsets()
+    try:
+        for i in range(steps):
+            on[0] = i >= rules_from
+            kel.MASS_GROWTH_CAP = cap if on[0] else 1.0
+            obs, _, _, _, info = env.step(policy.predict(obs)[0])
+            tracker.update(info, human_approach(base))
+    finally:
+        kel.MASS_GROWTH_CAP = cap
+    return sum(e > energy_limit(region) for e, region in tracker.onsets)
+
+
+def test_the_box_pressed_on_a_retreating_hand_stays_within_its_limit():
+    """The hostile seeker's traced case (docs/results.md, "Her rows first where they cannot
+    hold"): from step 3341 the person's rows cannot all hold (a wrist at its range's end), and
+    the box touched the hand three times over its 0.49 J: 0.495 J as the box's m_eq grew 1 %
+    a period under a row pinned at E_safe, then 0.59 and 0.57 J as the weighted QP gave her
+    rows more slack than the least they needed. With both rules on from step 3300 (the same
+    state), no onset is over (scripts/replay_onset.py)."""
+    assert _seeker_onsets_over(rules_from=10**9) >= 2  # the case: hostile enough to fail
+    assert _seeker_onsets_over(rules_from=3300) == 0

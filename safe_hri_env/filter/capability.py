@@ -62,8 +62,9 @@ class Capability:
     scale: per joint, the share of a_max the torques deliver at every sampled state (<= 1);
     unholdable: sampled states where the torque cannot even hold the velocity (the bias alone
     is beyond a torque limit; for a joint checked on its braking side only, beyond it on that
-    side: the bias drives the joint on faster than its motor can brake); worst_joint, worst_excess [N m]: the joint and the torque
-    beyond its limit at the worst of them (-1 and 0 when there is none)."""
+    side: the bias drives the joint on faster than its motor can brake); worst_joint,
+    worst_excess [N m]: the joint and the torque beyond its limit at the worst of them (-1 and
+    0 when there is none)."""
 
     scale: np.ndarray
     samples: int
