@@ -789,3 +789,73 @@ def test_the_compiled_pick_of_distinct_corner_candidates_is_the_python_loop():
         assert got == want
         picked_any += len(got)
     assert picked_any > 300
+
+
+def test_a_large_qp_solved_on_a_working_set_of_its_rows_is_the_whole_qps_solution(monkeypatch):
+    """`solve_on_working_set` solves a QP with a block of more than `WORKING_SET_ROWS` rows on
+    a working set of them. The QPs of a contact step carry every obstacle row, each with a
+    slack: every such QP the filter solves over 1000 steps of random torques in PickPlace
+    `free` at 100 Hz (the box dragged over the table and the stations) is solved whole too.
+    Where the whole QP has a solution (DAQP, else Clarabel), the working set's torque is it to
+    1e-9 N m, its slacks are the whole QP's optimal ones at that torque (the objective within
+    1e-9 of its terms' size), and it was found on fewer rows; where DAQP and Clarabel find none, neither
+    does the working set, on DAQP and on its backups."""
+    import qpsolvers
+
+    from safe_hri_env.filter import core
+    from safe_hri_env.filter.qp import WORKING_SET_ROWS, NoSolutionFound, solve_daqp, solve_on_working_set, solve_qp
+
+    recorded: list = []
+
+    def record(qp, solve):
+        if any(blk.upper.shape[0] > WORKING_SET_ROWS for blk in qp.blocks):
+            recorded.append(qp)
+        return solve_on_working_set(qp, solve)
+
+    monkeypatch.setattr(core, "solve_on_working_set", record)
+    env = SafetyFilter(gym.make("SafeHRI-PickPlace-v0", scenario="free", frame_skip=10))
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    lo, hi = env.action_space.low, env.action_space.high
+    for _ in range(1000):
+        _, _, terminated, truncated, _ = env.step(rng.uniform(lo, hi) * 0.3)
+        if terminated or truncated:
+            env.reset()
+    assert len(recorded) >= 50
+
+    sizes: list = []
+
+    def daqp_counted(qp):
+        sizes.append(sum(blk.upper.shape[0] for blk in qp.blocks))
+        return solve_daqp(qp)
+
+    def with_backups(qp):
+        z = solve_daqp(qp)
+        return solve_qp(qp, ["quadprog", "clarabel"]) if z is None else z
+
+    solved = infeasible = 0
+    for qp in recorded:
+        whole = solve_daqp(qp)
+        if whole is None:
+            sol = qpsolvers.solve_problem(qp.problem(), solver="clarabel")
+            whole = sol.x if sol.found else None
+        sizes.clear()
+        z = solve_on_working_set(qp, daqp_counted)
+        if whole is None:
+            with pytest.raises(NoSolutionFound):
+                solve_on_working_set(qp, with_backups)
+            infeasible += 1
+            continue
+        if z is None:  # DAQP alone found none on a working set: its backups do
+            z = solve_on_working_set(qp, with_backups)
+        assert z is not None and z.shape == whole.shape
+        assert np.abs(z[: qp.n] - whole[: qp.n]).max() <= 1e-9 * (1.0 + np.abs(whole[: qp.n]).max())
+
+        def cost(x, qp=qp):  # and its scale: the terms it is the difference of
+            quad, lin = 0.5 * x @ qp.P @ x, qp.q @ x
+            return quad + lin, abs(quad) + abs(lin)
+
+        assert cost(z)[0] <= cost(whole)[0] + 1e-9 * (1.0 + cost(whole)[1])
+        assert all(m < sum(blk.upper.shape[0] for blk in qp.blocks) for m in sizes)
+        solved += 1
+    assert solved >= 40

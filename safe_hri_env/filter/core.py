@@ -51,7 +51,7 @@ from safe_hri_env.constraints.joint_viability import JointViability
 from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit
 from safe_hri_env.constraints.viability import viable_bounds_unchecked
 from safe_hri_env.filter.contact import CONTACT_TOL
-from safe_hri_env.filter.qp import QP, NoSolutionFound, assemble, solve_daqp, solve_qp
+from safe_hri_env.filter.qp import QP, NoSolutionFound, assemble, solve_daqp, solve_on_working_set, solve_qp
 from safe_hri_env.filter.records import FilterReport, Outcome, Prepared
 from safe_hri_env.interface import SafetyState
 from safe_hri_env.robot.limits import J_CAP, JointLimits
@@ -882,13 +882,20 @@ class FilterCore:
         return qp
 
     def _solve(self, qp: QP) -> np.ndarray:
+        """z of `qp` (its large row blocks on a working set: `solve_on_working_set`), DAQP's
+        own interface first, then the solvers in order; raises NoSolutionFound."""
         self.last_qp = qp
         t0 = time.perf_counter()
         try:
-            z = solve_daqp(qp) if self.direct else None
-            return solve_qp(qp, self.solvers, self.counts) if z is None else z
+            z = solve_on_working_set(qp, self._solve_whole)
+            assert z is not None  # _solve_whole raises instead
+            return z
         finally:
             self.timing["solve"] += time.perf_counter() - t0
+
+    def _solve_whole(self, qp: QP) -> np.ndarray:
+        z = solve_daqp(qp) if self.direct else None
+        return solve_qp(qp, self.solvers, self.counts) if z is None else z
 
     def _strict(self, step: Prepared, raw) -> Outcome | None:
         if step.crossed:
@@ -935,9 +942,9 @@ class FilterCore:
         t0 = time.perf_counter()
         try:
             if self.direct:  # DAQP alone: an infeasible QP (her rows cannot hold) is common here
-                z = solve_daqp(qp)
+                z = solve_on_working_set(qp, solve_daqp)
             else:
-                z = solve_qp(qp, self.solvers[:1], self.counts)
+                z = solve_on_working_set(qp, lambda p: solve_qp(p, self.solvers[:1], self.counts))
         except NoSolutionFound:
             z = None
         finally:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import ctypes
 import logging
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -36,6 +37,10 @@ SLACK_BOUND = 1e6
 #: 1e-6, whether the solver stops on them depends on which other rows the QP carries, and the
 #: solution moved by 3e-7 N m when rows that cannot bind were left out
 DAQP_PRIMAL_TOL = 1e-9
+#: a block of more rows than this is solved on a working set of its rows (`solve_on_working_set`)
+WORKING_SET_ROWS = 64
+#: working-set rounds before the whole QP is solved instead
+WORKING_SET_ROUNDS = 8
 
 
 @dataclass
@@ -74,6 +79,9 @@ class QP:
     blocks: list
     sides: list | None = None  # (A, h, soft mask) per kept side of a block; None: not built yet
     two_sided: tuple | None = None  # (A, lower, upper) when that is all the rows are
+    #: (P0, q0, tau_lo, tau_hi, slack_curvature, slack_bound): the objective on tau (its
+    #: regularisation included) and the bounds, to assemble the same QP on other rows
+    terms: tuple | None = None
 
     @property
     def n_slack(self) -> int:
@@ -155,7 +163,85 @@ def assemble(
     if k == 0 and len(blocks) == 1 and blocks[0].lower is not None:
         blk = blocks[0]
         two = (blk.A, blk.lower, blk.upper)
-    return QP(P, q, lb, ub, n, blocks, sides, two)
+    P0_eps = P[:n, :n].copy() if eps else P0
+    return QP(P, q, lb, ub, n, blocks, sides, two, (P0_eps, q0, tau_lo, tau_hi, slack_curvature, slack_bound))
+
+
+def _subset(blk: RowBlock, keep: np.ndarray) -> RowBlock:
+    """The rows of `blk` where `keep`."""
+    return RowBlock(
+        blk.A[keep],
+        blk.upper[keep],
+        None if blk.lower is None else blk.lower[keep],
+        None if blk.soft is None else blk.soft[keep],
+        None if blk.weights is None else blk.weights[keep],
+    )
+
+
+def _outside(blk: RowBlock, tau: np.ndarray, tol: float = 0.0) -> np.ndarray:
+    """The rows of `blk` that `tau` does not satisfy (within `tol` relative), and every row
+    with a bound no solver may be spared (NaN, or infinite on the wrong side: it must fail)."""
+    r = blk.A @ tau
+    with np.errstate(invalid="ignore"):
+        out = ~(r <= blk.upper + tol * (1.0 + np.abs(blk.upper))) | (blk.upper == -np.inf)
+        if blk.lower is not None:
+            out |= ~(r >= blk.lower - tol * (1.0 + np.abs(blk.lower))) | (blk.lower == np.inf)
+    return out
+
+
+def full_solution(qp: QP, tau: np.ndarray) -> np.ndarray:
+    """z of `qp` at the torque `tau`: each slack at its optimum given tau, the row's violation
+    or 0 (its cost ``w s + c s^2`` rises on s >= 0), at most the slack bound."""
+    if not qp.n_slack:
+        return tau
+    sides = qp.sides if qp.sides is not None else _sides(qp.blocks)[0]
+    over = [np.maximum(A[s] @ tau - h[s], 0.0) for A, h, s in sides]
+    return np.concatenate([tau, np.minimum(np.concatenate(over), qp.ub[qp.n :])])
+
+
+def solve_on_working_set(qp: QP, solve: Callable[[QP], np.ndarray | None]) -> np.ndarray | None:
+    """z of `qp` through `solve` (None: no solution; `NoSolutionFound` passes through), with
+    every block of more than `WORKING_SET_ROWS` rows cut to a working set of them.
+
+    The set starts as the rows the unconstrained optimum of the objective violates; each round
+    solves the QP on the set and adds the rows its torque violates, until it violates none.
+    That torque is then the whole QP's optimum: the QP on fewer rows is a relaxation of the
+    whole one (a row left out, and its slack), so its optimum bounds the whole one's cost from
+    below, and it is feasible for the whole QP with the left-out rows' slacks at 0, at the
+    same cost. The slacks are returned at their optimum for that torque (`full_solution`).
+    A contact step's QP carries every obstacle row (no pruning: `Prepared.binding_rows`): up
+    to 150 rows, each with a slack, of which a handful bind; DAQP took ~10 ms on such a QP and
+    stalled on some, and the backups took another 15-40 ms (PickPlace `free` at 100 Hz).
+    Where the rounds do not settle within `WORKING_SET_ROUNDS` the whole QP is solved."""
+    big = [i for i, blk in enumerate(qp.blocks) if blk.upper.shape[0] > WORKING_SET_ROWS]
+    if not big or qp.terms is None:
+        return solve(qp)
+    P0, q0, tau_lo, tau_hi, curvature, bound = qp.terms
+    try:
+        start = np.clip(np.linalg.solve(P0, -q0), tau_lo, tau_hi)
+    except np.linalg.LinAlgError:
+        return solve(qp)
+    sets = {i: _outside(qp.blocks[i], start) for i in big}
+    for _ in range(WORKING_SET_ROUNDS):
+        blocks = []
+        for i, blk in enumerate(qp.blocks):
+            if i not in sets:
+                blocks.append(blk)
+            elif sets[i].any():
+                blocks.append(_subset(blk, sets[i]))
+        z = solve(assemble(P0, q0, blocks, tau_lo, tau_hi, slack_curvature=curvature, slack_bound=bound))
+        if z is None:
+            return None
+        tau = np.clip(z[: qp.n], tau_lo, tau_hi)
+        settled = True
+        for i in big:
+            new = _outside(qp.blocks[i], tau, DAQP_PRIMAL_TOL) & ~sets[i]
+            if new.any():
+                sets[i] |= new
+                settled = False
+        if settled:
+            return full_solution(qp, z[: qp.n])
+    return solve(qp)
 
 
 def _sides(blocks: list[RowBlock]) -> tuple[list, np.ndarray]:
