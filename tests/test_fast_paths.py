@@ -19,7 +19,8 @@ from safe_hri_env.robot.kinematics import IMMOBILE, PointKinematics
 def _random_states(env_id: str, scenario: str, n: int, seed: int = 0, env=None, human_every: int = 3):
     """Yield the env's base after putting the arm at random joint states (the human near the
     arm and moving every `human_every`-th state, the box held every other state in PickPlace);
-    in `env` if given (already reset), else in a new `gym.make(env_id, scenario=scenario)`."""
+    in `env` if given (already reset), else in a new `gym.make(env_id, scenario=scenario)`.
+    PickLift holds its box as PickPlace does."""
     if env is None:
         env = gym.make(env_id, scenario=scenario)
         env.reset(seed=seed)
@@ -34,7 +35,7 @@ def _random_states(env_id: str, scenario: str, n: int, seed: int = 0, env=None, 
                 rng.uniform(-1.4, -0.4), rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 0.3), rng.uniform(-1.5, 1.5, 3)
             ]
             d.qvel[sc.human_dof] = rng.uniform(-1.0, 1.0, len(sc.human_dof))  # the person moves: closing speeds
-        if "PickPlace" in env_id:
+        if "PickPlace" in env_id or "PickLift" in env_id:
             if k % 2 == 0 and not sc.grasped:
                 mujoco.mj_forward(m, d)
                 sc.set_object_pose(d.qpos, sc.ee_pos() + (0.0, 0.0, -0.05))
@@ -859,3 +860,55 @@ def test_a_large_qp_solved_on_a_working_set_of_its_rows_is_the_whole_qps_solutio
         assert all(m < sum(blk.upper.shape[0] for blk in qp.blocks) for m in sizes)
         solved += 1
     assert solved >= 40
+
+
+@pytest.mark.parametrize(
+    "env_id, scenario",
+    [("SafeHRI-Reach-v0", "human_random"), ("SafeHRI-PickPlace-v0", "human_crossing"), ("SafeHRI-PickLift-v0", "free")],
+)
+def test_the_compiled_period_rollout_is_pinocchios(env_id, scenario):
+    """The control period rolled out in one compiled call (`filter.chain`: Newton-Euler, the
+    composite-rigid-body inertia and forward-mode sensitivities) gives what Pinocchio's ABA
+    and its analytical derivatives give substep by substep, at frame_skip 10: the anchored
+    model's slope and bias, the period's position drift, its velocity excursion and the
+    compensated gravity's change, and the drift of another torque, to 1e-11 relative, at
+    random arm states with the person moving, the box held every other state (PickPlace:
+    the loaded arm, its gravity compensated unloaded; PickLift: loaded and compensated
+    loaded). Also the chain's forward dynamics and gravity against Pinocchio's own."""
+    from safe_hri_env.filter import chain
+
+    env = SafetyFilter(gym.make(env_id, scenario=scenario, frame_skip=10))
+    env.reset(seed=0)
+    dyn = env.core.dynamics
+    rng = np.random.default_rng(1)
+    held = compared = 0
+    for base in _random_states(env_id, scenario, 60, env=env):
+        state = base.safety_state()
+        tau = rng.uniform(-40.0, 40.0, 7)
+        out = {}
+        for compiled in (True, False):
+            dyn.compiled = compiled
+            M, b = dyn(state, tau_nom=tau)
+            out[compiled] = (
+                M,
+                b,
+                dyn.drift,
+                *dyn.excursion,
+                *(dyn.gravity_change or ()),
+                dyn.period_drift(state, -tau),
+            )
+        dyn.compiled = True
+        for x, y in zip(out[True], out[False], strict=True):
+            assert np.abs(x - y).max() <= 1e-11 * (1.0 + np.abs(y).max())
+        held += bool(state.grasped)
+        compared += 1
+    assert compared == 60 and (held >= 20 or "Reach" in env_id)
+    model, data = dyn._models[False]
+    params = chain.ChainParameters.from_pinocchio(model)
+    assert params is not None
+    for _ in range(50):
+        q, v, tau = rng.uniform(-3, 3, 7), rng.uniform(-3, 3, 7), rng.uniform(-100, 100, 7)
+        a = pin.aba(model, data, q, v, tau)
+        assert np.abs(chain.forward_dynamics(*params.arrays(), q, v, tau) - a).max() <= 1e-10 * (1 + np.abs(a).max())
+        g = pin.computeGeneralizedGravity(model, data, q)
+        assert np.abs(chain.gravity(*params.arrays(), q) - g).max() <= 1e-12 * (1 + np.abs(g).max())

@@ -245,6 +245,9 @@ class CellEnv(MujocoEnv):
         or a wall (the simulator's contacts), time."""
         gravcomp = self.data.qfrc_gravcomp[self.qvel_idx]
         offset = gravcomp.copy() if self.gravity_compensation else np.zeros_like(gravcomp)
+        # a filter reads the per-body pairs of every state: the step info takes its closest
+        # pairs from them from now on, instead of finding them alone first
+        self.measurements.filtered = True
         hazards, contact, touching = self.measurements.for_filter()
         return SafetyState(
             q=self.q,

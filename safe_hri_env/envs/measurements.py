@@ -288,6 +288,9 @@ class Measurements:
         #: the robot touched the human at a physics step inside the last control period (set by
         #: the env's step; the period's end state's own contacts are in `contacts`)
         self.touched_in_period = False
+        #: a filter reads this env's per-body pairs in every state (`for_filter`): the closest
+        #: pair of an info kind is then taken from them, not found alone (`_closest`)
+        self.filtered = False
 
     def current(self) -> Measurements:
         """Validate the cache against the simulator state (the public methods do)."""
@@ -428,9 +431,10 @@ class Measurements:
 
     def _closest(self, kind: str) -> Pair | None:
         group = 0 if kind in INFO_KINDS else 1
-        if self._pairs[group] is None and kind in INFO_KINDS:
+        if self._pairs[group] is None and kind in INFO_KINDS and not self.filtered:
             # the step info needs the closest pair only, not one per robot body (the filter's
             # hazards): found alone, nearest bounding spheres first, at a fraction of the cost
+            # (unfiltered; a filter asks for the per-body pairs of the same state next)
             if kind not in self._nearest:
                 self._nearest[kind] = self._nearest_pair(kind)
             return self._nearest[kind]

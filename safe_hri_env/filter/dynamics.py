@@ -38,6 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from safe_hri_env.constraints.braking import njit
+from safe_hri_env.filter import chain
 from safe_hri_env.interface import Payload, SafetyState
 from safe_hri_env.robot.model import cube_inertia
 
@@ -361,6 +362,10 @@ class PinocchioDynamics:
         self._implicit = implicit_damping(mj_model) if mj_model is not None else False
         self.gravity_compensation = bool(gravity_compensation)
         self.payload_compensation = bool(payload_compensation)
+        #: roll the period out in one compiled call (`filter.chain`) where the model is a
+        #: serial chain of revolute joints; False: Pinocchio's calls substep by substep
+        self.compiled = True
+        self._chains: dict[int, tuple | None] = {}  # id(model) -> its chain's arrays (None: not a chain)
 
     @classmethod
     def from_mjcf(cls, path: str, joint_names, **kwargs) -> PinocchioDynamics:
@@ -385,6 +390,17 @@ class PinocchioDynamics:
             mass, com, np.diag(cube_inertia(mass, side))
         )
         self._payload_com = com.copy()
+        if hasattr(self, "_chains"):  # the loaded chain's parameters are read again
+            self._chains.pop(id(loaded), None)
+
+    def _chain(self, model) -> tuple | None:
+        """The compiled rollout's parameters of `model` (`ChainParameters.arrays`), cached;
+        None where it is not a serial chain of revolute joints."""
+        key = id(model)
+        if key not in self._chains:
+            params = chain.ChainParameters.from_pinocchio(model)
+            self._chains[key] = None if params is None else params.arrays()
+        return self._chains[key]
 
     def __call__(self, state: SafetyState, tau_nom=None):
         q, v = state.q, state.v
@@ -398,13 +414,17 @@ class PinocchioDynamics:
             self._v[self.idx_v] = v
             qq, vv = self._q, self._v
         model, data = self._models[grasped]
-        M = pin.crba(model, data, qq).copy()
-        M[self._lower] = M.T[self._lower]  # crba fills the upper triangle
-        b = pin.rnea(model, data, qq, vv, self._a0)
-        if not self._identity:
-            M, b = M[np.ix_(self.idx_v, self.idx_v)], b[self.idx_v]
         self.drift = self.excursion = self.gravity_change = None
-        if tau_nom is None or self._n == 1 or not self._identity:
+        anchored = tau_nom is not None and self._n > 1 and self._identity
+        if anchored and not self._implicit and self._compiled_for(model, grasped):
+            M = None  # the rollout's own Jacobian gives the slope
+        else:
+            M = pin.crba(model, data, qq).copy()
+            M[self._lower] = M.T[self._lower]  # crba fills the upper triangle
+            b = pin.rnea(model, data, qq, vv, self._a0)
+            if not self._identity:
+                M, b = M[np.ix_(self.idx_v, self.idx_v)], b[self.idx_v]
+        if not anchored:
             return period_model(M, b, self._damping, v, self._h, self._n, self._implicit)
         q, v = np.asarray(q, float), np.asarray(v, float)
         a_nom, jac, q_end = self._rollout(model, data, q, v, tau_nom, M, grasped=grasped)
@@ -428,10 +448,48 @@ class PinocchioDynamics:
         grasped = bool(state.grasped) and self._payload is not None
         model, data = self._models[grasped]
         q, v = np.asarray(state.q, float), np.asarray(state.v, float)
-        M = pin.crba(model, data, q)
+        M = None if self._compiled_for(model, grasped) else pin.crba(model, data, q)
         a, _, q_end = self._rollout(model, data, q, v, np.asarray(tau, float), M, jacobian=False, grasped=grasped)
         T, c = self._n * self._h, (self._n + 1) / (2.0 * self._n)
         return q_end - q - T * v - c * T * T * a
+
+    def _compiled_for(self, model, grasped: bool) -> bool:
+        """The period is rolled out compiled (`compiled`, explicit damping, a serial chain of
+        revolute joints for the model and the compensated one)."""
+        if not self.compiled or self._implicit:
+            return False
+        arm = self._compensated[grasped and True in self._compensated][0]
+        return self._chain(model) is not None and self._chain(arm) is not None
+
+    def _compiled_rollout(self, model, arm, q, v, tau_nom, jacobian: bool):
+        """`_rollout` in one compiled call (`filter.chain.rollout`): the same substeps and
+        sensitivities, to round-off (tests/test_fast_paths.py)."""
+        path = np.empty((self._n + 1, q.shape[0]))
+        g_lo, g_hi = np.empty(q.shape[0]), np.empty(q.shape[0])
+        gc = self.gravity_compensation
+        dyn, comp = self._chain(model), self._chain(arm)
+        assert dyn is not None and comp is not None  # `_compiled_for`
+        v_end, q_end, Sv = chain.rollout(
+            dyn,
+            comp,
+            q,
+            v,
+            np.asarray(tau_nom, float),
+            self._damping,
+            self._h,
+            self._n,
+            gc,
+            jacobian,
+            arm is model,
+            path,
+            g_lo,
+            g_hi,
+        )
+        dev = path - (v + self._along * (v_end - v))
+        self.excursion = (np.minimum(dev.min(axis=0), 0.0), np.maximum(dev.max(axis=0), 0.0))
+        self.gravity_change = (g_lo, g_hi) if gc else None
+        T = self._n * self._h
+        return (v_end - v) / T, (Sv / T if jacobian else None), q_end
 
     def _rollout(self, model, data, q, v, tau_nom, M0, jacobian: bool = True, grasped: bool = False):
         """Mean acceleration [rad/s^2] of n substeps of MuJoCo's Euler with tau_nom held,
@@ -446,6 +504,8 @@ class PinocchioDynamics:
         h, D = self._h, self._damping
         arm, arm_data = self._compensated[grasped and True in self._compensated]
         gc = self.gravity_compensation
+        if not self._implicit and self._compiled_for(model, grasped):
+            return self._compiled_rollout(model, arm, q, v, tau_nom, jacobian)
         g0 = pin.computeGeneralizedGravity(arm, arm_data, q).copy() if gc else None
         qi, vi = q.copy(), v.copy()
         k = q.shape[0]
