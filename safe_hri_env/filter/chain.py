@@ -435,7 +435,8 @@ def rollout(
     compensate: bool,
     jacobian: bool,
     same: bool,
-    path,
+    exc_lo,
+    exc_hi,
     g_lo,
     g_hi,
 ):  # pragma: no cover - compiled
@@ -444,8 +445,9 @@ def rollout(
     `compensate`) the change of the gravity of `arm` (the compensated model) since the
     period's start. `dyn`, `arm`: `ChainParameters.arrays()`; `same`: they are the same chain,
     so that the compensation cancels the gravity in the derivative: the tangents are then of
-    the inverse dynamics without gravity, and the compensated gravity's are not needed. Fills `path` (the velocities at
-    the substeps' ends, (n_sub + 1, n)) and the gravity change's range (g_lo, g_hi: from 0).
+    the inverse dynamics without gravity, and the compensated gravity's are not needed. Fills how far the velocity at the substeps' ends strays
+    below and above the straight line between the period's ends (exc_lo <= 0 <= exc_hi, per
+    joint) and the gravity change's range (g_lo, g_hi: from 0).
     Returns (the end velocity, the end position, S_v: dv_end/dtau_nom, zeros without
     `jacobian`)."""
     R0, p, axis, mass, com, inertia, armature, g = dyn
@@ -467,6 +469,7 @@ def rollout(
     tbuf = np.empty((5, n, 3, n))
     zero3 = np.zeros(3)
     qi, vi = q.copy(), v.copy()
+    path = np.empty((n_sub + 1, n))  # the velocities at the substeps' ends
     for k in range(n):
         path[0, k] = v[k]
         g_lo[k] = 0.0
@@ -530,4 +533,11 @@ def rollout(
             d = gi[k] - g0[k]
             g_lo[k] = min(g_lo[k], d)
             g_hi[k] = max(g_hi[k], d)
+    step = 1.0 / n_sub
+    for k in range(n):
+        lo, hi = 0.0, 0.0
+        for i in range(n_sub + 1):
+            dev = path[i, k] - (v[k] + (i * step) * (vi[k] - v[k]))
+            lo, hi = min(lo, dev), max(hi, dev)
+        exc_lo[k], exc_hi[k] = lo, hi
     return vi, qi, Sv

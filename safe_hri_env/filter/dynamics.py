@@ -464,8 +464,8 @@ class PinocchioDynamics:
     def _compiled_rollout(self, model, arm, q, v, tau_nom, jacobian: bool):
         """`_rollout` in one compiled call (`filter.chain.rollout`): the same substeps and
         sensitivities, to round-off (tests/test_fast_paths.py)."""
-        path = np.empty((self._n + 1, q.shape[0]))
-        g_lo, g_hi = np.empty(q.shape[0]), np.empty(q.shape[0])
+        k = q.shape[0]
+        below, above, g_lo, g_hi = np.empty(k), np.empty(k), np.empty(k), np.empty(k)
         gc = self.gravity_compensation
         dyn, comp = self._chain(model), self._chain(arm)
         assert dyn is not None and comp is not None  # `_compiled_for`
@@ -481,12 +481,12 @@ class PinocchioDynamics:
             gc,
             jacobian,
             arm is model,
-            path,
+            below,
+            above,
             g_lo,
             g_hi,
         )
-        dev = path - (v + self._along * (v_end - v))
-        self.excursion = (np.minimum(dev.min(axis=0), 0.0), np.maximum(dev.max(axis=0), 0.0))
+        self.excursion = (below, above)
         self.gravity_change = (g_lo, g_hi) if gc else None
         T = self._n * self._h
         return (v_end - v) / T, (Sv / T if jacobian else None), q_end
