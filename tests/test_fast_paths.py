@@ -798,7 +798,7 @@ def test_a_large_qp_solved_on_a_working_set_of_its_rows_is_the_whole_qps_solutio
     slack: every such QP the filter solves over 1000 steps of random torques in PickPlace
     `free` at 100 Hz (the box dragged over the table and the stations) is solved whole too.
     Where the whole QP has a solution (DAQP, else Clarabel), the working set's torque is it to
-    1e-9 N m, its slacks are the whole QP's optimal ones at that torque (the objective within
+    1e-9 N m (1e-6 where DAQP found none on a working set and the backups solved it), its slacks are the whole QP's optimal ones at that torque (the objective within
     1e-9 of its terms' size), and it was found on fewer rows; where DAQP and Clarabel find none, neither
     does the working set, on DAQP and on its backups."""
     import qpsolvers
@@ -847,16 +847,17 @@ def test_a_large_qp_solved_on_a_working_set_of_its_rows_is_the_whole_qps_solutio
                 solve_on_working_set(qp, with_backups)
             infeasible += 1
             continue
-        if z is None:  # DAQP alone found none on a working set: its backups do
-            z = solve_on_working_set(qp, with_backups)
+        tol = 1e-9
+        if z is None:  # DAQP alone found none on a working set: its backups do, to their accuracy
+            z, tol = solve_on_working_set(qp, with_backups), 1e-6
         assert z is not None and z.shape == whole.shape
-        assert np.abs(z[: qp.n] - whole[: qp.n]).max() <= 1e-9 * (1.0 + np.abs(whole[: qp.n]).max())
+        assert np.abs(z[: qp.n] - whole[: qp.n]).max() <= tol * (1.0 + np.abs(whole[: qp.n]).max())
 
         def cost(x, qp=qp):  # and its scale: the terms it is the difference of
             quad, lin = 0.5 * x @ qp.P @ x, qp.q @ x
             return quad + lin, abs(quad) + abs(lin)
 
-        assert cost(z)[0] <= cost(whole)[0] + 1e-9 * (1.0 + cost(whole)[1])
+        assert cost(z)[0] <= cost(whole)[0] + tol * (1.0 + cost(whole)[1])
         assert all(m < sum(blk.upper.shape[0] for blk in qp.blocks) for m in sizes)
         solved += 1
     assert solved >= 40
@@ -912,3 +913,43 @@ def test_the_compiled_period_rollout_is_pinocchios(env_id, scenario):
         assert np.abs(chain.forward_dynamics(*params.arrays(), q, v, tau) - a).max() <= 1e-10 * (1 + np.abs(a).max())
         g = pin.computeGeneralizedGravity(model, data, q)
         assert np.abs(chain.gravity(*params.arrays(), q) - g).max() <= 1e-12 * (1 + np.abs(g).max())
+
+
+@pytest.mark.parametrize(
+    "env_id, scenario",
+    [
+        ("SafeHRI-Reach-v0", "human_random"),
+        ("SafeHRI-PickPlace-v0", "human_crossing"),
+        ("SafeHRI-PickPlace-v0", "wall"),
+    ],
+)
+def test_the_hull_gaps_bound_mujocos_distances_and_are_them_for_spheres_and_capsules(env_id, scenario):
+    """`_hull_gaps` gives every robot-obstacle geom pair a lower bound of its distance from the
+    geoms' hulls (a sphere's or capsule's own segment, a cylinder's capsule, any other geom's
+    bounding sphere), never above `mj_geomDistance`'s; where it says the bound is the distance
+    (two spheres or capsules apart, their segments not parallel) it is MuJoCo's distance and
+    closest points to 1e-12, and the pair search then does not ask MuJoCo. Random arm states,
+    the person moved next to the arm, the box held every other state."""
+    from safe_hri_env.envs.measurements import _hull_gaps, _hulls
+
+    n = exact_pairs = 0
+    for base in _random_states(env_id, scenario, 100):
+        sc, m, d = base.scene, base.model, base.data
+        robot = sc.robot_side_geoms()
+        others = np.array([g for g, _ in base.measurements._others])
+        gaps, p_robot, p_other, exact = _hull_gaps(*_hulls(m, d, robot), *_hulls(m, d, others))
+        fromto = np.zeros(6)
+        for i, g1 in enumerate(robot.tolist()):
+            for j, g2 in enumerate(others.tolist()):
+                dist = mujoco.mj_geomDistance(m, d, g1, g2, 50.0, fromto)
+                assert gaps[i, j] <= dist + 1e-12
+                if exact[i, j]:
+                    assert abs(gaps[i, j] - dist) <= 1e-12
+                    assert np.abs(p_robot[i, j] - fromto[:3]).max() <= 1e-12
+                    assert np.abs(p_other[i, j] - fromto[3:]).max() <= 1e-12
+                    exact_pairs += 1
+                n += 1
+    if "human" in scenario:  # the table, the stations and the wall are boxes: bounds only
+        assert exact_pairs > n // 4
+    else:
+        assert n > 1000 and exact_pairs == 0
