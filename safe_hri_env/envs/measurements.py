@@ -51,114 +51,6 @@ _EDGES = np.array(
 )
 
 
-#: geom types whose distance is the distance between two segments less their radii
-#: (`_hull_gaps`): spheres and capsules
-_SEGMENT_TYPES = (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE))
-
-
-def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of two (n, 3) arrays: `np.cross`'s formula, without its axis
-    handling (which cost more than the products)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
-
-
-def _hull_shapes(m: mujoco.MjModel, geoms: np.ndarray) -> tuple:
-    """Per geom the segment and radius that contain it (half-length, radius), whether they are
-    the geom itself and whether it is bounded: a sphere or capsule is its own; a cylinder lies
-    in the capsule of its radius and half-length; any other geom in its bounding sphere
-    (radius 0: a plane, unbounded). Model constants: `Measurements` caches them."""
-    kind = m.geom_type[geoms]
-    size = m.geom_size[geoms]
-    segment = (kind == _SEGMENT_TYPES[1]) | (kind == int(mujoco.mjtGeom.mjGEOM_CYLINDER))
-    half = np.where(segment, size[:, 1], 0.0)
-    radius = np.where(segment | (kind == _SEGMENT_TYPES[0]), size[:, 0], m.geom_rbound[geoms])
-    own = (kind == _SEGMENT_TYPES[0]) | (kind == _SEGMENT_TYPES[1])
-    bounded = own | segment | (m.geom_rbound[geoms] > 0.0)
-    return half, radius, own, bounded
-
-
-def _hulls(m: mujoco.MjModel, d: mujoco.MjData, geoms: np.ndarray, shapes: tuple | None = None) -> tuple:
-    """`_hull_gaps`' arguments for `geoms` in the current state: centre, axis, then
-    `_hull_shapes` (given, or computed)."""
-    half, radius, own, bounded = _hull_shapes(m, geoms) if shapes is None else shapes
-    return d.geom_xpos[geoms], np.ascontiguousarray(d.geom_xmat[geoms, 2::3]), half, radius, own, bounded
-
-
-@njit(cache=True)
-def _hull_gaps(x1, z1, h1, r1, own1, b1, x2, z2, h2, r2, own2, b2):  # pragma: no cover - compiled
-    """For every pair of two geom sets' hulls (`_hulls`): the gap between them (the distance
-    of their segments less their radii: a lower bound of the geoms' distance, -inf where one
-    is unbounded), the closest points on the geoms, and whether that gap is the geoms' own
-    distance (both spheres or capsules, segments not parallel, the closest points apart:
-    where they are not unique, or the gap is a penetration, MuJoCo's choice is kept). The
-    segments' closest points by clamping (Ericson, Real-Time Collision Detection, 5.1.9)."""
-    n1, n2 = x1.shape[0], x2.shape[0]
-    gap = np.empty((n1, n2))
-    p1 = np.empty((n1, n2, 3))
-    p2 = np.empty((n1, n2, 3))
-    exact = np.zeros((n1, n2), dtype=np.bool_)
-    for i in range(n1):
-        hi, ri = h1[i], r1[i]
-        # segment i: from P1 = x - h z, direction d1 = 2 h z
-        a0, a1, a2 = 2.0 * hi * z1[i, 0], 2.0 * hi * z1[i, 1], 2.0 * hi * z1[i, 2]
-        P0, P1, P2 = x1[i, 0] - hi * z1[i, 0], x1[i, 1] - hi * z1[i, 1], x1[i, 2] - hi * z1[i, 2]
-        a = a0 * a0 + a1 * a1 + a2 * a2
-        for j in range(n2):
-            if not (b1[i] and b2[j]):
-                gap[i, j] = -np.inf
-                continue
-            hj, rj = h2[j], r2[j]
-            e0, e1, e2 = 2.0 * hj * z2[j, 0], 2.0 * hj * z2[j, 1], 2.0 * hj * z2[j, 2]
-            Q0, Q1, Q2 = x2[j, 0] - hj * z2[j, 0], x2[j, 1] - hj * z2[j, 1], x2[j, 2] - hj * z2[j, 2]
-            e = e0 * e0 + e1 * e1 + e2 * e2
-            w0, w1, w2 = P0 - Q0, P1 - Q1, P2 - Q2
-            f = e0 * w0 + e1 * w1 + e2 * w2
-            unique = True
-            if a <= 1e-18 and e <= 1e-18:
-                s = t = 0.0
-            elif a <= 1e-18:
-                s = 0.0
-                t = min(max(f / e, 0.0), 1.0)
-            else:
-                c = a0 * w0 + a1 * w1 + a2 * w2
-                if e <= 1e-18:
-                    t = 0.0
-                    s = min(max(-c / a, 0.0), 1.0)
-                else:
-                    bb = a0 * e0 + a1 * e1 + a2 * e2
-                    denom = a * e - bb * bb
-                    if denom <= 1e-9 * a * e:
-                        unique = False
-                        s = 0.0
-                    else:
-                        s = min(max((bb * f - c * e) / denom, 0.0), 1.0)
-                    t = (bb * s + f) / e
-                    if t < 0.0:
-                        t = 0.0
-                        s = min(max(-c / a, 0.0), 1.0)
-                    elif t > 1.0:
-                        t = 1.0
-                        s = min(max((bb - c) / a, 0.0), 1.0)
-            c10, c11, c12 = P0 + a0 * s, P1 + a1 * s, P2 + a2 * s
-            c20, c21, c22 = Q0 + e0 * t, Q1 + e1 * t, Q2 + e2 * t
-            u0, u1, u2 = c20 - c10, c21 - c11, c22 - c12
-            dist = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
-            g = dist - ri - rj
-            gap[i, j] = g
-            if dist > 1e-9:
-                u0, u1, u2 = u0 / dist, u1 / dist, u2 / dist
-            else:
-                u0 = u1 = u2 = 0.0
-            p1[i, j, 0], p1[i, j, 1], p1[i, j, 2] = c10 + ri * u0, c11 + ri * u1, c12 + ri * u2
-            p2[i, j, 0], p2[i, j, 1], p2[i, j, 2] = c20 - rj * u0, c21 - rj * u1, c22 - rj * u2
-            exact[i, j] = own1[i] and own2[j] and unique and dist > 1e-9 and g > 0.0
-    return gap, p1, p2, exact
-
-
 @njit(cache=True)
 def _box_corners(half, xmat, xpos, other_xmat, other_xpos):
     """(corners (8, 3) [m] in the world, the same in another box's frame (8, 3)): the eight
@@ -399,15 +291,6 @@ class Measurements:
         #: a filter reads this env's per-body pairs in every state (`for_filter`): the closest
         #: pair of an info kind is then taken from them, not found alone (`_closest`)
         self.filtered = False
-        self._shapes: dict[bytes, tuple] = {}  # geom ids -> `_hull_shapes`
-
-    def _hull_args(self, geoms: np.ndarray) -> tuple:
-        """`_hulls` of `geoms`, their shapes cached."""
-        key = geoms.tobytes()
-        shapes = self._shapes.get(key)
-        if shapes is None:
-            shapes = self._shapes[key] = _hull_shapes(self.scene.model, geoms)
-        return _hulls(self.scene.model, self.scene.data, geoms, shapes)
 
     def current(self) -> Measurements:
         """Validate the cache against the simulator state (the public methods do)."""
@@ -448,7 +331,7 @@ class Measurements:
         body = m.geom_bodyid[robot]
         omega, lin = d.cvel[body, :3], d.cvel[body, 3:]
         r = d.geom_xpos[robot] - d.subtree_com[m.body_rootid[body]]
-        centre = lin + _cross_rows(omega, r)
+        centre = lin + np.cross(omega, r)
         speed = np.sqrt(np.einsum("ij,ij->i", centre, centre))
         speed += np.sqrt(np.einsum("ij,ij->i", omega, omega)) * m.geom_rbound[robot]
         return OBSTACLE_RANGE + speed * speed / (2.0 * OBSTACLE_BRAKING)
@@ -475,11 +358,13 @@ class Measurements:
         # the obstacle each pair is kept per: the human by kind, the others by geom
         of = [kind if kind == "human" else g for g, kind in others]
         n_keys = len(set(of))
-        # lower bounds of every pair's distance from the geoms' hulls, exact for two spheres
-        # or capsules (then MuJoCo is not asked: `_hull_gaps`)
-        gaps, near_r, near_o, exact = _hull_gaps(*self._hull_args(robot), *self._hull_args(other_ids))
-        order = np.argsort(gaps, axis=1, kind="stable").tolist()
-        lower, exact = gaps.tolist(), exact.tolist()
+        r_robot, r_other = m.geom_rbound[robot], m.geom_rbound[other_ids]
+        gap = d.geom_xpos[robot][:, None, :] - d.geom_xpos[other_ids][None, :, :]
+        lower = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) - r_robot[:, None] - r_other[None, :]
+        # a zero bounding radius means unbounded (planes): no pruning for those
+        lower[(r_robot <= 0.0)[:, None] | (r_other <= 0.0)[None, :]] = -np.inf
+        order = np.argsort(lower, axis=1, kind="stable").tolist()
+        lower = lower.tolist()
         bodies = [sc.cup_body if g == sc.payload_geom else int(m.geom_bodyid[g]) for g in robot]
         # what a pair is kept per on the robot's side: its body, the held object apart
         holders = [(b, g == sc.payload_geom) for b, g in zip(bodies, robot.tolist(), strict=True)]
@@ -499,26 +384,19 @@ class Measurements:
                     if len(limits) == n_keys and all(row[j] >= lim for lim in limits.values()):
                         break  # sorted: no later pair can beat any obstacle's best
                     continue
-                if exact[i][j]:
-                    dist = row[j]
-                    if dist < limit:
-                        best[key] = Pair(dist, g1, g2, near_r[i, j].copy(), near_o[i, j].copy(), kind, body)
-                        limit = dist
-                else:
-                    dist = mujoco.mj_geomDistance(m, d, g1, g2, limit, fromto)
-                    if dist < limit:
-                        best[key] = Pair(dist, g1, g2, fromto[:3].copy(), fromto[3:].copy(), kind, body)
-                        limit = dist
+                dist = mujoco.mj_geomDistance(m, d, g1, g2, limit, fromto)
+                if dist < limit:
+                    best[key] = Pair(dist, g1, g2, fromto[:3].copy(), fromto[3:].copy(), kind, body)
+                    limit = dist
                 limits[of[j]] = limit
         if "human" in of:
-            self._other_regions(robot, holders, others, lower, order, best, (exact, near_r, near_o))
+            self._other_regions(robot, holders, others, lower, order, best)
         return list(best.values())
 
-    def _other_regions(self, robot, holders, others, lower, order, best: dict, hulls) -> None:
+    def _other_regions(self, robot, holders, others, lower, order, best: dict) -> None:
         """For the robot parts (`holders`: body, held box apart) within `REGION_RANGE` of the
         human: the closest pair to each other body region within that range too (added to
-        `best`, keyed by part and region). `lower`, `order`, `hulls`: `_closest_pairs`'."""
-        exact, near_r, near_o = hulls
+        `best`, keyed by part and region)."""
         sc = self.scene
         m, d = sc.model, sc.data
         near = {
@@ -542,11 +420,6 @@ class Measurements:
                 key = (holder, "human", region)
                 limit = best[key].distance if key in best else REGION_RANGE
                 if row[j] >= limit:
-                    continue
-                if exact[i][j]:
-                    dist = row[j]
-                    if dist < limit:
-                        best[key] = Pair(dist, g1, g2, near_r[i, j].copy(), near_o[i, j].copy(), kind, holder[0])
                     continue
                 dist = mujoco.mj_geomDistance(m, d, g1, g2, limit, fromto)
                 if dist < limit:
@@ -578,28 +451,25 @@ class Measurements:
         if other_ids.size == 0:
             return None
         robot = sc.robot_side_geoms()
-        # lower bounds from the geoms' hulls, exact for two spheres or capsules (`_hull_gaps`)
-        gaps, near_r, near_o, exact = _hull_gaps(*self._hull_args(robot), *self._hull_args(other_ids))
-        flat = gaps.ravel()
+        gap = d.geom_xpos[robot][:, None, :] - d.geom_xpos[other_ids][None, :, :]
+        lower = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) - m.geom_rbound[robot][:, None]
+        lower -= m.geom_rbound[other_ids][None, :]
+        lower[(m.geom_rbound[robot] <= 0.0)[:, None] | (m.geom_rbound[other_ids] <= 0.0)[None, :]] = -np.inf
+        flat = lower.ravel()
         order = np.argsort(flat, kind="stable").tolist()
-        exact_flat = exact.ravel().tolist()
         n_other = len(other_ids)
         limit, found = DISTANCE_CAP, None
         fromto = np.zeros(6)
         for k, bound in zip(order, flat[order].tolist(), strict=True):
             if bound > limit:
                 break  # sorted: no later pair can be closer
-            i, j = divmod(k, n_other)
-            g1, g2 = int(robot[i]), int(other_ids[j])
+            i = k // n_other
+            g1, g2 = int(robot[i]), int(other_ids[k % n_other])
             # a tie (links overlap at their joints) goes to the first robot geom, as with the
             # per-body pairs: asked up to just past the best, so that a tie is returned
-            if exact_flat[k]:
-                dist, p1, p2 = bound, near_r[i, j], near_o[i, j]
-            else:
-                dist = mujoco.mj_geomDistance(m, d, g1, g2, limit + 1e-9, fromto)
-                p1, p2 = fromto[:3], fromto[3:]
+            dist = mujoco.mj_geomDistance(m, d, g1, g2, limit + 1e-9, fromto)
             if dist < limit or (dist == limit and found is not None and i < found[0]):
-                limit, found = dist, (i, g1, g2, p1.copy(), p2.copy())
+                limit, found = dist, (i, g1, g2, fromto[:3].copy(), fromto[3:].copy())
         if found is None:
             return None
         _, g1, g2, p1, p2 = found
