@@ -49,7 +49,8 @@ class ChainParameters:
     @classmethod
     def from_pinocchio(cls, model) -> ChainParameters | None:
         """The chain of a Pinocchio model, or None where it is not a fixed-base serial chain of
-        one-dof revolute joints (nq = nv, each joint's parent the one before)."""
+        one-dof revolute joints (nq = nv, each joint's parent the one before) without armature
+        (the Pinocchio path is used then)."""
         if pin is None:
             return None
         n = model.njoints - 1
@@ -72,6 +73,8 @@ class ChainParameters:
             body = model.inertias[i + 1]
             mass[i], com[i], inertia[i] = body.mass, body.lever, body.inertia
         armature = np.asarray(model.armature, float).copy()
+        if np.any(armature):  # checked against Pinocchio's ABA without armature only
+            return None
         return cls(R0, p, axis, mass, com, inertia, armature, np.asarray(model.gravity.linear, float).copy())
 
     def arrays(self) -> tuple:
