@@ -88,6 +88,13 @@ def _cross(a, b, out):  # pragma: no cover - compiled
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
+@njit(cache=True, inline="always")
+def _cross_k(a, b, k):  # pragma: no cover - compiled
+    """The k-th component of a x b."""
+    k1, k2 = (k + 1) % 3, (k + 2) % 3
+    return a[k1] * b[k2] - a[k2] * b[k1]
+
+
 @njit(cache=True)
 def _rotations(R0, axis, q, R):  # pragma: no cover - compiled
     """R[i] = R0[i] exp([axis_i] q_i) (Rodrigues)."""
@@ -230,51 +237,33 @@ def _rnea_tangents(R, p, axis, mass, com, inertia, v, W, A, LA, F, N, dQ, dV, ou
             dLA[i, 0, c] = ru0 - dq * sl0
             dLA[i, 1, c] = ru1 - dq * sl1
             dLA[i, 2, c] = ru2 - dq * sl2
+    work = np.empty((7, 3))
+    dd, db, y, f, idd, wc, iw = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
     for i in range(n):
-        cv, I, mi = com[i], inertia[i], mass[i]
-        c0, c1, c2 = cv[0], cv[1], cv[2]
-        W0, W1, W2 = W[i, 0], W[i, 1], W[i, 2]
-        wc0, wc1, wc2 = W1 * c2 - W2 * c1, W2 * c0 - W0 * c2, W0 * c1 - W1 * c0
-        iw0 = I[0, 0] * W0 + I[0, 1] * W1 + I[0, 2] * W2
-        iw1 = I[1, 0] * W0 + I[1, 1] * W1 + I[1, 2] * W2
-        iw2 = I[2, 0] * W0 + I[2, 1] * W1 + I[2, 2] * W2
+        cv, I, mi, Wi = com[i], inertia[i], mass[i], W[i]
+        for k in range(3):
+            wc[k] = _cross_k(Wi, cv, k)
+            iw[k] = I[k, 0] * Wi[0] + I[k, 1] * Wi[1] + I[k, 2] * Wi[2]
         for c in range(m):
-            d0, d1, d2 = dW[i, 0, c], dW[i, 1, c], dW[i, 2, c]
-            b0, b1, b2 = dA[i, 0, c], dA[i, 1, c], dA[i, 2, c]
-            # d(a_c) = dLA + dA x c + dW x (W x c) + W x (dW x c)
-            y0, y1, y2 = d1 * c2 - d2 * c1, d2 * c0 - d0 * c2, d0 * c1 - d1 * c0
-            f0 = mi * (dLA[i, 0, c] + (b1 * c2 - b2 * c1) + (d1 * wc2 - d2 * wc1) + (W1 * y2 - W2 * y1))
-            f1 = mi * (dLA[i, 1, c] + (b2 * c0 - b0 * c2) + (d2 * wc0 - d0 * wc2) + (W2 * y0 - W0 * y2))
-            f2 = mi * (dLA[i, 2, c] + (b0 * c1 - b1 * c0) + (d0 * wc1 - d1 * wc0) + (W0 * y1 - W1 * y0))
-            dF[i, 0, c], dF[i, 1, c], dF[i, 2, c] = f0, f1, f2
+            for k in range(3):
+                dd[k], db[k] = dW[i, k, c], dA[i, k, c]
+            for k in range(3):
+                y[k] = _cross_k(dd, cv, k)
+                idd[k] = I[k, 0] * dd[0] + I[k, 1] * dd[1] + I[k, 2] * dd[2]
+            # d(a_c) = dLA + dA x c + dW x (W x c) + W x (dW x c); dF = m d(a_c)
+            for k in range(3):
+                f[k] = mi * (dLA[i, k, c] + _cross_k(db, cv, k) + _cross_k(dd, wc, k) + _cross_k(Wi, y, k))
+                dF[i, k, c] = f[k]
             # dN = I dA + dW x (I W) + W x (I dW) + c x dF
-            id0 = I[0, 0] * d0 + I[0, 1] * d1 + I[0, 2] * d2
-            id1 = I[1, 0] * d0 + I[1, 1] * d1 + I[1, 2] * d2
-            id2 = I[2, 0] * d0 + I[2, 1] * d1 + I[2, 2] * d2
-            dN[i, 0, c] = (
-                I[0, 0] * b0
-                + I[0, 1] * b1
-                + I[0, 2] * b2
-                + (d1 * iw2 - d2 * iw1)
-                + (W1 * id2 - W2 * id1)
-                + (c1 * f2 - c2 * f1)
-            )
-            dN[i, 1, c] = (
-                I[1, 0] * b0
-                + I[1, 1] * b1
-                + I[1, 2] * b2
-                + (d2 * iw0 - d0 * iw2)
-                + (W2 * id0 - W0 * id2)
-                + (c2 * f0 - c0 * f2)
-            )
-            dN[i, 2, c] = (
-                I[2, 0] * b0
-                + I[2, 1] * b1
-                + I[2, 2] * b2
-                + (d0 * iw1 - d1 * iw0)
-                + (W0 * id1 - W1 * id0)
-                + (c0 * f1 - c1 * f0)
-            )
+            for k in range(3):
+                dN[i, k, c] = (
+                    I[k, 0] * db[0]
+                    + I[k, 1] * db[1]
+                    + I[k, 2] * db[2]
+                    + _cross_k(dd, iw, k)
+                    + _cross_k(Wi, idd, k)
+                    + _cross_k(cv, f, k)
+                )
     for i in range(n - 1, -1, -1):
         s = axis[i]
         if i + 1 < n:
@@ -383,7 +372,13 @@ def _cholesky_solve(M, b, L, x):  # pragma: no cover - compiled
                 L[i, i] = np.sqrt(acc)
             else:
                 L[i, j] = acc / L[j, j]
-    y = np.empty(n)
+    _cholesky_apply(L, b, np.empty(n), x)
+
+
+@njit(cache=True)
+def _cholesky_apply(L, b, y, x):  # pragma: no cover - compiled
+    """x = (L L^T)^-1 b by the two triangular solves (y: scratch)."""
+    n = L.shape[0]
     for i in range(n):
         acc = b[i]
         for k in range(i):
@@ -465,7 +460,7 @@ def rollout(
     g0 = np.zeros(n)
     gi = np.empty(n)
     b, rhs, a = np.empty(n), np.empty(n), np.empty(n)
-    da = np.empty(n)
+    da, da_col = np.empty(n), np.empty(n)
     dacc = np.empty((n, n))  # da/dtau_nom of the substep
     tmp, comp = np.empty((8, 3)), np.empty((n, 15))
     dIDs, dgs, zeros2 = np.empty((n, n)), np.zeros((n, n)), np.zeros((n, n))
@@ -511,16 +506,9 @@ def rollout(
                 for k in range(n):
                     rhs[k] = (1.0 if k == col else 0.0) + dgs[k, col] - D[k] * Sv[k, col] - dIDs[k, col]
                 # M's factor L from this substep's solve
+                _cholesky_apply(L, rhs, da, da_col)
                 for r in range(n):
-                    acc = rhs[r]
-                    for k in range(r):
-                        acc -= L[r, k] * da[k]
-                    da[r] = acc / L[r, r]
-                for r in range(n - 1, -1, -1):
-                    acc = da[r]
-                    for k in range(r + 1, n):
-                        acc -= L[k, r] * dacc[k, col]
-                    dacc[r, col] = acc / L[r, r]
+                    dacc[r, col] = da_col[r]
             for r in range(n):
                 for col in range(n):
                     Sv[r, col] += h * dacc[r, col]
