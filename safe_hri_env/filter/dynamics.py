@@ -317,6 +317,10 @@ class PinocchioDynamics:
         self.model = model
         self.data = self.model.createData()
         self._models = {False: (self.model, self.data)}
+        #: roll the period out in one compiled call (`filter.chain`) where the model is a
+        #: serial chain of revolute joints; False: Pinocchio's calls substep by substep
+        self.compiled = True
+        self._chains: dict[int, tuple | None] = {}  # id(model) -> its chain's arrays (None: not a chain)
         self._payload = None
         if payload is not None:
             self._payload = (float(payload.mass), float(payload.side))
@@ -362,10 +366,6 @@ class PinocchioDynamics:
         self._implicit = implicit_damping(mj_model) if mj_model is not None else False
         self.gravity_compensation = bool(gravity_compensation)
         self.payload_compensation = bool(payload_compensation)
-        #: roll the period out in one compiled call (`filter.chain`) where the model is a
-        #: serial chain of revolute joints; False: Pinocchio's calls substep by substep
-        self.compiled = True
-        self._chains: dict[int, tuple | None] = {}  # id(model) -> its chain's arrays (None: not a chain)
 
     @classmethod
     def from_mjcf(cls, path: str, joint_names, **kwargs) -> PinocchioDynamics:
@@ -390,8 +390,7 @@ class PinocchioDynamics:
             mass, com, np.diag(cube_inertia(mass, side))
         )
         self._payload_com = com.copy()
-        if hasattr(self, "_chains"):  # the loaded chain's parameters are read again
-            self._chains.pop(id(loaded), None)
+        self._chains.pop(id(loaded), None)  # its chain's parameters are read again
 
     def _chain(self, model) -> tuple | None:
         """The compiled rollout's parameters of `model` (`ChainParameters.arrays`), cached;
@@ -416,7 +415,7 @@ class PinocchioDynamics:
         model, data = self._models[grasped]
         self.drift = self.excursion = self.gravity_change = None
         anchored = tau_nom is not None and self._n > 1 and self._identity
-        if anchored and not self._implicit and self._compiled_for(model, grasped):
+        if anchored and self._compiled_for(model, grasped):
             M = None  # the rollout's own Jacobian gives the slope
         else:
             M = pin.crba(model, data, qq).copy()
@@ -504,7 +503,7 @@ class PinocchioDynamics:
         h, D = self._h, self._damping
         arm, arm_data = self._compensated[grasped and True in self._compensated]
         gc = self.gravity_compensation
-        if not self._implicit and self._compiled_for(model, grasped):
+        if self._compiled_for(model, grasped):
             return self._compiled_rollout(model, arm, q, v, tau_nom, jacobian)
         g0 = pin.computeGeneralizedGravity(arm, arm_data, q).copy() if gc else None
         qi, vi = q.copy(), v.copy()

@@ -58,6 +58,16 @@ class RowBlock:
         """The same rows, none of them with a slack."""
         return RowBlock(self.A, self.upper, self.lower)
 
+    def subset(self, keep: np.ndarray) -> RowBlock:
+        """The rows where `keep` (a mask or indices), with their bounds, soft marks and weights."""
+        return RowBlock(
+            self.A[keep],
+            self.upper[keep],
+            None if self.lower is None else self.lower[keep],
+            None if self.soft is None else self.soft[keep],
+            None if self.weights is None else self.weights[keep],
+        )
+
     def with_slacks(self, weight: float = 0.0) -> RowBlock:
         """The same rows, every one of them with a slack of L1 weight `weight`."""
         m = self.upper.shape[0]
@@ -167,17 +177,6 @@ def assemble(
     return QP(P, q, lb, ub, n, blocks, sides, two, (P0_eps, q0, tau_lo, tau_hi, slack_curvature, slack_bound))
 
 
-def _subset(blk: RowBlock, keep: np.ndarray) -> RowBlock:
-    """The rows of `blk` where `keep`."""
-    return RowBlock(
-        blk.A[keep],
-        blk.upper[keep],
-        None if blk.lower is None else blk.lower[keep],
-        None if blk.soft is None else blk.soft[keep],
-        None if blk.weights is None else blk.weights[keep],
-    )
-
-
 def _outside(blk: RowBlock, tau: np.ndarray, tol: float = 0.0) -> np.ndarray:
     """The rows of `blk` that `tau` does not satisfy (within `tol` relative), and every row
     with a bound no solver may be spared (NaN, or infinite on the wrong side: it must fail)."""
@@ -228,7 +227,7 @@ def solve_on_working_set(qp: QP, solve: Callable[[QP], np.ndarray | None]) -> np
             if i not in sets:
                 blocks.append(blk)
             elif sets[i].any():
-                blocks.append(_subset(blk, sets[i]))
+                blocks.append(blk.subset(sets[i]))
         z = solve(assemble(P0, q0, blocks, tau_lo, tau_hi, slack_curvature=curvature, slack_bound=bound))
         if z is None:
             return None

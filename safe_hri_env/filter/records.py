@@ -206,10 +206,7 @@ class Prepared:
             return rows
         if not keep.any():
             return None
-        soft = None if rows.soft is None else rows.soft[keep]
-        weights = None if rows.weights is None else rows.weights[keep]
-        lower = None if rows.lower is None else rows.lower[keep]
-        return RowBlock(rows.A[keep], rows.upper[keep], lower, soft, weights)
+        return rows.subset(keep)
 
 
 @dataclass
