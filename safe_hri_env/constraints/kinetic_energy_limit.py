@@ -58,6 +58,12 @@ too: the simulator measures ``1/2 m_eq(q_1) v_n^2``, and as the held box closed 
 more. Each pair also remembers its m_eq, and the speed allowed at the period's end is the one
 that carries E_lim with m_eq grown by the last period's ratio (at least 1, at most
 `MASS_GROWTH_CAP`).
+The braking kernel along the normal plans with the point's acceleration ``J_n a + n^T J_dot v``;
+what the geometry added over the last period beyond ``n^T J_dot v``, ``gain / T - n^T J_dot
+v_prev`` (at least 0, at most the point's largest acceleration), enters it as more approach:
+in the braking capability, the kernel's acceleration now and its bound (`drift_in_braking`).
+As the cup turned toward a hand at 100 Hz it was 4 to 5 m/s², nearly all of the 4.2 m/s² the
+kernel planned to brake at, and the law was overrun by 23 mJ without it.
 
 The thesis bounds the end effector only; here every robot body within d_max of an obstacle
 gets one row per close pair (the env's hazards), each with its own m_eq along its normal.
