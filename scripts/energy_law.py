@@ -65,6 +65,8 @@ def measure(
         "contact_ke": max(at, default=0.0),
         "contact_rel": max(at_rel, default=0.0),
         "relaxed": summary["filter_relaxed"],
+        # steps whose action left the person's rows over with the robot touching nothing
+        "person_free": int(np.sum((np.asarray(series["person_slack"]) > 0.0) & ~np.asarray(series["robot_contact"]))),
         "fallback": summary["filter_fallback"],
         "per_min": summary["placements"] * 60.0 / seconds,
         "k_min": k_min[0],
@@ -91,9 +93,10 @@ def main():
     args = ap.parse_args()
     print(
         "| scenario:seed | K [N] | frame_skip | law | steps over the requested law | worst excess [J] "
-        "| contacts: n, max robot KE / relative energy [J] | relaxed / fallback | placements/min | smallest K used [N] |"
+        "| contacts: n, max robot KE / relative energy [J] | relaxed / fallback | the person's rows relaxed in free motion "
+        "| placements/min | smallest K used [N] |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     names = {"fixed": "fixed K", "aware": "viability-aware", "aware-period": "viability-aware, period only"}
     for item in args.scenarios:
         scenario, seed = item.split(":")
@@ -105,7 +108,7 @@ def main():
                     print(
                         f"| {item} | {k:g} | {fs} | {names[law]} | {r['over']} | {r['worst']:.3g} "
                         f"| {r['contacts']}, {r['contact_ke']:.3g} / {r['contact_rel']:.3g} "
-                        f"| {r['relaxed']} / {r['fallback']} | {r['per_min']:.1f} | {r['k_min']:.3g} |",
+                        f"| {r['relaxed']} / {r['fallback']} | {r['person_free']} | {r['per_min']:.1f} | {r['k_min']:.3g} |",
                         flush=True,
                     )
 

@@ -866,3 +866,37 @@ def test_the_box_pressed_on_a_retreating_hand_stays_within_its_limit():
     assert _seeker_onsets_over(rules_from=10**9) >= 2  # the case: hostile enough to fail
     assert _seeker_onsets_over(rules_from=3300) == 0
     assert _seeker_onsets_over(rules_from=10**9, kernel=True) == 0
+
+
+def test_the_step_reports_how_far_its_action_leaves_the_persons_rows():
+    """`info["safety"]["person_slack"]`: the hostile seeker in Reach `human_random` at 100 Hz
+    (episode seed 0) meets states where the person's rows cannot all hold (measured 29 of 1000
+    steps, out of contact). On every step certified on the free model it is the excess of the
+    applied total torque over her rows of the step's own `constraint_rows()`, and 0 where they
+    hold; `filter.counts["person_relaxed"]` counts the steps over."""
+    from policies import ObstacleSeeker
+    from safe_hri_env.filter.core import PERSON_TOL
+
+    env = SafetyFilter(gym.make("SafeHRI-Reach-v0", scenario="human_random", frame_skip=10))
+    obs, _ = env.reset(seed=0)
+    policy = ObstacleSeeker(env, kinds=("human",))
+    over = held = counted = 0
+    for _ in range(1000):
+        step = env.constraint_rows()
+        action = env.action(policy.predict(obs)[0])
+        obs, _, terminated, truncated, info = env.env.step(action)
+        safety = env.report_info(info)["safety"]
+        if step.accel_map is None and not safety["contact_modelled"]:
+            mine = np.array([name == "kinetic_energy" for name in step.names], bool)
+            bias = step.ctx.state.bias_offset
+            tau = action * env.gear + (0.0 if bias is None else bias)
+            excess = step.G[mine] @ tau - step.h[mine]
+            want = float(np.sum(excess[excess > PERSON_TOL * (1.0 + np.abs(step.h[mine]))]))
+            assert safety["person_slack"] == pytest.approx(want, rel=1e-12, abs=1e-15)
+            over += want > 0.0
+            held += want == 0.0
+        if terminated or truncated:
+            counted += env.counts["person_relaxed"]  # a reset clears the counts
+            obs, _ = env.reset()
+    assert over >= 10 and held >= 500, (over, held)  # both cases met
+    assert counted + env.counts["person_relaxed"] >= over

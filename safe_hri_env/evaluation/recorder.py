@@ -44,6 +44,7 @@ SERIES = {
     "tau_violation": "the torque asked of the motors outside its limits",
     "robot_contact": "the robot or its held object touches anything (a station too)",
     "intervened": "the filter changed the action",
+    "person_slack": "how far the action left the person's rows, summed [row units] (0: her laws held)",
     "reward": "step reward",
     "is_success": "the env's success flag",
 }
@@ -125,6 +126,7 @@ def rollout(
             "tau_violation": bool(info.get("tau_limit_exceeded", False)),
             "robot_contact": bool(info["robot_in_contact"]),
             "intervened": bool(safety["intervened"]) if safety is not None else False,
+            "person_slack": float(safety.get("person_slack", 0.0)) if safety is not None else 0.0,
             "reward": float(reward),
             "is_success": bool(info.get("is_success", False)),
         }

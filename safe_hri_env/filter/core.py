@@ -203,6 +203,7 @@ class FilterCore:
             "out_of_velocity_kernel": 0,
             "person_first": 0,
             "person_least": 0,
+            "person_relaxed": 0,
         }
         self.timing = {"dynamics": 0.0, "bounds": 0.0, "build": 0.0, "solve": 0.0}
         self.a_prev = np.zeros(limits.n)
@@ -1193,6 +1194,9 @@ class FilterCore:
         self.a_prev, self.tau_prev = a_cmd, tau
         self._contact_last = step.accel_map is not None
         active = self._active(step, a_cmd, tau, out.lo, out.hi)
+        her = self._her_excess(step, tau)
+        if her > 0.0:
+            self.counts["person_relaxed"] += 1
         report = FilterReport(
             raw,
             tau,
@@ -1208,6 +1212,7 @@ class FilterCore:
             self._recovering.copy(),
             self._yielding.copy(),
             step.accel_map is not None,
+            her,
         )
         return tau, report
 

@@ -40,6 +40,9 @@ class FilterReport:
     #: the step started in contact and its viability bounds held on the simulator's
     #: contact model of the period (`filter.contact`)
     contact_modelled: bool = False
+    #: how far the action leaves the person's rows, summed over them [row units]: 0 where they
+    #: hold (the slack the QP gave her laws, beyond the solvers' tolerance)
+    person_slack: float = 0.0
 
     def as_dict(self) -> dict:
         return {
@@ -57,6 +60,7 @@ class FilterReport:
             "recovering": self.recovering,
             "yielding": self.yielding,
             "contact_modelled": self.contact_modelled,
+            "person_slack": self.person_slack,
         }
 
 
