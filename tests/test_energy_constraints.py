@@ -817,14 +817,12 @@ def test_the_law_holds_at_100_hz_as_the_person_moves(scenario, seed):
     assert over == 0, worst
 
 
-def _seeker_onsets_over(rules_from: int, kernel: bool = False, steps: int = 3420) -> int:
+def _seeker_onsets_over(rules_from: int, steps: int = 3420) -> int:
     """`ObstacleSeeker(kinds=("human",))` pressing the held box on the person (PickPlace
     `human_random`, 1 kHz, episode seed 2, the default human row, MuJoCo's joint limits off):
     the contact onsets over their region's ISO/TS 15066 limit, with the person's least slack
     (`FilterCore._person_least`) and the effective-mass growth (`MASS_GROWTH_CAP`) on from step
-    `rules_from` and off before it; the braking kernel's geometry term
-    (`KineticEnergyLimit.drift_in_braking`) on the whole run or not at all. All off, the run is
-    the tree's before them."""
+    `rules_from` and off before it (off, the run is the tree's before them)."""
     import safe_hri_env.constraints.kinetic_energy_limit as kel
     from policies import ObstacleSeeker
     from safe_hri_env.evaluation import HumanContactOnsets
@@ -835,8 +833,6 @@ def _seeker_onsets_over(rules_from: int, kernel: bool = False, steps: int = 3420
     env = SafetyFilter(make)
     base, core = env.unwrapped, env.core
     base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
-    (law,) = [c for c in core.constraints if type(c) is KineticEnergyLimit]
-    law.drift_in_braking = kernel
     least, on = core._person_least, [False]
     core._person_least = lambda *a: least(*a) if on[0] else None
     obs, _ = env.reset(seed=2)
@@ -858,14 +854,9 @@ def test_the_box_pressed_on_a_retreating_hand_stays_within_its_limit():
     the box touched the hand three times over its 0.49 J: 0.495 J as the box's m_eq grew 1 %
     a period under a row pinned at E_safe, then 0.59 and 0.57 J as the weighted QP gave her
     rows more slack than the least they needed. With both rules on from step 3300 (the same
-    state), no onset is over (scripts/replay_onset.py). Both runs leave out the braking kernel's
-    geometry term (`KineticEnergyLimit.drift_in_braking`, later); with it on over the whole run,
-    and the two rules off, the arm never rides into the case: none of its 21 onsets is over
-    (the default, all three on, none either; turned on at step 3300, mid-approach, it tightens
-    the kernel by what was never planned for: 4 over, docs/results.md)."""
+    state), no onset is over (scripts/replay_onset.py)."""
     assert _seeker_onsets_over(rules_from=10**9) >= 2  # the case: hostile enough to fail
     assert _seeker_onsets_over(rules_from=3300) == 0
-    assert _seeker_onsets_over(rules_from=10**9, kernel=True) == 0
 
 
 def test_the_step_reports_how_far_its_action_leaves_the_persons_rows():

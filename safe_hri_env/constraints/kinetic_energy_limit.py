@@ -58,12 +58,6 @@ too: the simulator measures ``1/2 m_eq(q_1) v_n^2``, and as the held box closed 
 more. Each pair also remembers its m_eq, and the speed allowed at the period's end is the one
 that carries E_lim with m_eq grown by the last period's ratio (at least 1, at most
 `MASS_GROWTH_CAP`).
-The braking kernel along the normal plans with the point's acceleration ``J_n a + n^T J_dot v``;
-what the geometry added over the last period beyond ``n^T J_dot v``, ``gain / T - n^T J_dot
-v_prev`` (at least 0, at most the point's largest acceleration), enters it as more approach:
-in the braking capability, the kernel's acceleration now and its bound (`drift_in_braking`).
-As the cup turned toward a hand at 100 Hz it was 4 to 5 m/s², nearly all of the 4.2 m/s² the
-kernel planned to brake at, and the law was overrun by 23 mJ without it.
 
 The thesis bounds the end effector only; here every robot body within d_max of an obstacle
 gets one row per close pair (the env's hazards), each with its own m_eq along its normal.
@@ -171,10 +165,6 @@ class KineticEnergyLimit(ConstraintObject):
     #: the person, whose rows keep the stop E_safe / K short of d_safe (the approach is measured
     #: at the table and the stations only: docs/results.md), on for `ObstacleLimit`
     approach_at_contact_speed = False
-    #: with `geometry_drift`, the braking kernel counts the approach acceleration the pair's
-    #: geometry added over the last period beyond ``n^T J_dot v`` (`_drift`); off, the kernel
-    #: of before, which brakes as if the point's acceleration were the model's alone
-    drift_in_braking = True
 
     def __init__(
         self,
@@ -341,34 +331,29 @@ class KineticEnergyLimit(ConstraintObject):
             ds = np.full(m, self.d_safe)
         L = ctx.limits
         aware = self.viability_aware and L is not None
-        velocity = self.formulation == "velocity"
-        if velocity and self.geometry_drift:
-            gain, grow, drift = self._drift(hazards, Jns, vns, jdvns, inv, ctx, L)
-            # the braking kernel's point accelerates toward the obstacle by what the geometry
-            # added beyond n^T J_dot v over the last period (the closest point sliding, the
-            # normal turning): it brakes that much less hard
-            jdv_k = jdvns + drift if self.drift_in_braking else jdvns
-        else:
-            gain, grow = np.zeros(m), np.ones(m)
-            jdv_k = jdvns
         if aware and L is not None:
-            force, point_jerk, reach = braking_capability(ctx, Jns, jdv_k, inv)
+            force, point_jerk, reach = braking_capability(ctx, Jns, jdvns, inv)
             a_top = np.maximum(L.a_max, -L.a_min)
         else:
             force = point_jerk = reach = np.zeros(m)
             a_top = np.zeros(n)
+        velocity = self.formulation == "velocity"
+        if velocity and self.geometry_drift:
+            gain, grow = self._drift(hazards, Jns, vns, inv, ctx, L)
+        else:
+            gain, grow = np.zeros(m), np.ones(m)
         iso = self.energy == "iso"
         masses = np.array([effective_mass(hz.region) for hz in hazards]) if iso else np.ones(m)
         braking = aware and self.braking_rows
         G, h, idx, d, e_lim, e_now, m_eq, k_eff, sel, room, x0dd, cruise, near = _energy_rows(
-            dists, w, e_safe, ds, Jns, inv, vns, jdv_k, Ja_prev, force, reach, gain, grow, masses,
+            dists, w, e_safe, ds, Jns, inv, vns, jdvns, Ja_prev, force, reach, gain, grow, masses,
             T, self.k, self.e_c_max, self.d_max, aware, braking, velocity, MOTIONS.index(self.obstacle_motion), iso,
         )  # fmt: skip
         if braking and sel.size and L is not None:
-            top = np.abs(Jns) @ a_top + np.abs(jdv_k)
+            top = np.abs(Jns) @ a_top + np.abs(jdvns)
             closes = w[sel] if self.obstacle_motion == "braking" else np.zeros(sel.size)
             brakes = (sel, room, vns[sel], x0dd, k_eff[sel] * inv[sel], point_jerk[sel], closes, cruise, near)
-            Gb, hb = self._braking_rows(ctx, brakes, Jns, jdv_k, top, self.braking_only, self.approach_at_contact_speed)
+            Gb, hb = self._braking_rows(ctx, brakes, Jns, jdvns, top, self.braking_only, self.approach_at_contact_speed)
             if hb.size:
                 G, h = np.vstack([G, Gb]), np.concatenate([h, hb])
         self._last_parts = (hazards, idx, d, e_lim, e_now, m_eq, k_eff)
@@ -378,33 +363,30 @@ class KineticEnergyLimit(ConstraintObject):
         out[:, n:] = G
         return Constraint(out, h)
 
-    def _drift(self, hazards, Jns, vns, jdvns, inv, ctx: StepContext, L) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _drift(self, hazards, Jns, vns, inv, ctx: StepContext, L) -> tuple[np.ndarray, np.ndarray]:
         """Per pair: how much faster [m/s] it approaches along its normal now than the last
         period's model said it would, ``v_n - (v_n,prev + T J_n,prev a_prev)``, the gain from the
         pair's geometry moving within the period (the Jacobian, the closest point and the normal
         of the period's end are not those of its start), at least 0 and at most a period of the
-        point's largest acceleration; how much heavier its effective mass became over the
+        point's largest acceleration; and how much heavier its effective mass became over the
         last period, ``m_eq / m_eq,prev``, at least 1 and at most `MASS_GROWTH_CAP` (a pair seen
-        for the first time: 0 and 1); and the approach acceleration [m/s^2] the geometry added
-        beyond the model's ``n^T J_dot v``, ``gain / T - n^T J_dot v_prev``, within the same
-        bounds (`compute` gives it to the braking kernel). Remembers this step's."""
+        for the first time: 0 and 1). Remembers this step's."""
         T, a_prev = ctx.dt, ctx.a_prev
         keys = [(hz.body, hz.kind, hz.region, hz.source) for hz in hazards]
-        gain, grow, beyond = np.zeros(len(keys)), np.ones(len(keys)), np.zeros(len(keys))
+        gain, grow = np.zeros(len(keys)), np.ones(len(keys))
         memory = self._geometry
         for i, key in enumerate(keys):
             seen = memory.get(key)
             if seen is not None:
                 gain[i] = vns[i] - (seen[0] + T * float(seen[1] @ a_prev))
-                beyond[i] = gain[i] / T - seen[3]
                 if inv[i] > IMMOBILE:
                     grow[i] = seen[2] / inv[i]
-        self._geometry = {key: (float(vns[i]), Jns[i], float(inv[i]), float(jdvns[i])) for i, key in enumerate(keys)}
+        self._geometry = {key: (float(vns[i]), Jns[i], float(inv[i])) for i, key in enumerate(keys)}
         if L is None:
             cap = np.full(len(keys), np.inf)
         else:
             cap = T * (np.abs(Jns) @ np.minimum(np.maximum(L.a_max, -L.a_min), A_CAP))
-        return np.clip(gain, 0.0, cap), np.clip(grow, 1.0, MASS_GROWTH_CAP), np.clip(beyond, 0.0, cap / T)
+        return np.clip(gain, 0.0, cap), np.clip(grow, 1.0, MASS_GROWTH_CAP)
 
     @property
     def last(self) -> list:
