@@ -10,7 +10,9 @@ once with the thesis' fixed-K law (`viability_aware=False`) and once with the la
 as an upper bound (the default). Measured in the simulator at every step: the kinetic energy of
 the arm toward the human against the *requested* law E_safe + K (d - d_safe) at the measured
 distance (within d_max): steps over it (by more than 1 uJ) and the largest excess; the filter's
-relaxed steps; placements per minute; and the smallest effective K the rows used.
+relaxed steps, and those of them where the person's rows were left over in free motion (the
+robot touching nothing and the step not certified on the contact model); placements per
+minute; and the smallest effective K the rows used.
 """
 
 from __future__ import annotations
@@ -65,8 +67,15 @@ def measure(
         "contact_ke": max(at, default=0.0),
         "contact_rel": max(at_rel, default=0.0),
         "relaxed": summary["filter_relaxed"],
-        # steps whose action left the person's rows over with the robot touching nothing
-        "person_free": int(np.sum((np.asarray(series["person_slack"]) > 0.0) & ~np.asarray(series["robot_contact"]))),
+        # steps whose action left the person's rows over in free motion: the robot touching
+        # nothing at the period's end and the step not certified on the contact model
+        "person_free": int(
+            np.sum(
+                (np.asarray(series["person_slack"]) > 0.0)
+                & ~np.asarray(series["robot_contact"])
+                & ~np.asarray(series["contact_modelled"])
+            )
+        ),
         "fallback": summary["filter_fallback"],
         "per_min": summary["placements"] * 60.0 / seconds,
         "k_min": k_min[0],

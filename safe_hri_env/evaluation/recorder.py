@@ -45,6 +45,7 @@ SERIES = {
     "robot_contact": "the robot or its held object touches anything (a station too)",
     "intervened": "the filter changed the action",
     "person_slack": "how far the action left the person's rows, summed [row units] (0: her laws held)",
+    "contact_modelled": "the filter certified the step on the contact model (a touch at its start or inside its period)",
     "reward": "step reward",
     "is_success": "the env's success flag",
 }
@@ -127,6 +128,7 @@ def rollout(
             "robot_contact": bool(info["robot_in_contact"]),
             "intervened": bool(safety["intervened"]) if safety is not None else False,
             "person_slack": float(safety.get("person_slack", 0.0)) if safety is not None else 0.0,
+            "contact_modelled": bool(safety.get("contact_modelled", False)) if safety is not None else False,
             "reward": float(reward),
             "is_success": bool(info.get("is_success", False)),
         }
