@@ -11,7 +11,7 @@ import pytest
 
 import safe_hri_env  # noqa: F401
 from safe_hri_env import SafetyFilter
-from safe_hri_env.envs import human
+from safe_hri_env.envs import human, measurements
 from safe_hri_env.envs.measurements import INFO_KINDS, Measurements
 from safe_hri_env.robot.kinematics import IMMOBILE, PointKinematics
 
@@ -913,3 +913,142 @@ def test_the_compiled_period_rollout_is_pinocchios(env_id, scenario):
         assert np.abs(chain.forward_dynamics(*params.arrays(), q, v, tau) - a).max() <= 1e-10 * (1 + np.abs(a).max())
         g = pin.computeGeneralizedGravity(model, data, q)
         assert np.abs(chain.gravity(*params.arrays(), q) - g).max() <= 1e-12 * (1 + np.abs(g).max())
+
+
+# -- the pair searches' capsule bounds ---------------------------------------------------------
+_SEARCH_SCENES = [
+    ("SafeHRI-Reach-v0", "human_random"),
+    ("SafeHRI-PickPlace-v0", "human_crossing"),
+    ("SafeHRI-PickPlace-v0", "wall"),
+]
+
+
+def test_a_segment_gap_is_the_least_distance_of_its_two_segments():
+    rng = np.random.default_rng(5)
+    s = np.linspace(-1.0, 1.0, 401)
+    worst_over = worst_under = 0.0
+    for k in range(400):
+        p, u, q, w = (rng.normal(size=3) for _ in range(4))
+        if k % 4 == 0:
+            w = np.zeros(3)  # a point
+        elif k % 4 == 1:
+            u = np.zeros(3)
+        elif k % 4 == 2:
+            w = u * rng.normal()  # parallel
+        a, b = p + s[:, None] * u, q + s[:, None] * w
+        sampled = float(np.min(np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)))
+        gap = measurements._segment_gap(p, u, q, w)
+        worst_over = max(worst_over, gap - sampled)  # never above a distance the samples reach
+        worst_under = max(worst_under, sampled - gap)  # nor below by more than the samples' spacing
+    assert worst_over < 1e-12, worst_over
+    assert worst_under < 1e-4, worst_under
+
+
+@pytest.mark.parametrize("env_id, scenario", _SEARCH_SCENES)
+def test_the_capsule_bounds_never_exceed_mujocos_distance(env_id, scenario):
+    """Every robot-side geom against every obstacle geom the searches see (the human's capsules
+    and spheres, the table, stations and wall boxes, the free box), the box held and not: the
+    bound is a lower bound of `mj_geomDistance`, and it prunes more than the bounding spheres."""
+    fromto = np.zeros(6)
+    worst, tighter, n = np.inf, 0, 0
+    for base in _random_states(env_id, scenario, 60, seed=4):
+        meas, m, d = base.measurements, base.model, base.data
+        robot = base.scene.robot_side_geoms()
+        others = np.array([g for g, _ in meas._others])
+        sphere, tight = meas._bounds(robot, others)
+        for i, g1 in enumerate(robot.tolist()):
+            for j, g2 in enumerate(others.tolist()):
+                if not np.isfinite(tight[i, j]):
+                    continue
+                dist = mujoco.mj_geomDistance(m, d, g1, g2, 50.0, fromto)
+                worst = min(worst, dist - tight[i, j])
+                tighter += tight[i, j] > sphere[i, j]
+                n += 1
+    assert n > 1000
+    assert worst >= measurements.BOUND_SLACK - 1e-9, worst
+    assert tighter > n // 2, (tighter, n)
+
+
+@pytest.mark.parametrize("env_id, scenario", _SEARCH_SCENES)
+def test_mujocos_distance_does_not_depend_on_the_bound_it_is_asked_within(env_id, scenario):
+    """The step info's search asks for pairs in the capsule bounds' order, so each within
+    another limit than the spheres' order gave: the distance and points must not change."""
+    a, b = np.zeros(6), np.zeros(6)
+    checked = 0
+    for base in _random_states(env_id, scenario, 40, seed=6):
+        meas, m, d = base.measurements, base.model, base.data
+        for g1 in base.scene.robot_side_geoms().tolist():
+            for g2, _ in meas._others:
+                dist = mujoco.mj_geomDistance(m, d, g1, g2, 10.0, a)
+                if dist >= 1.0:
+                    continue
+                for limit in (dist + 1e-9, dist + 0.01, 1.0):
+                    assert mujoco.mj_geomDistance(m, d, g1, g2, limit, b) == dist
+                    assert np.array_equal(a, b)
+                    checked += 1
+    assert checked > 300
+
+
+def _sphere_bounds_only(xpos, xmat, rbound, rows, cols, axis, half, radius, slack):
+    sphere, _ = _PAIR_BOUNDS(xpos, xmat, rbound, rows, cols, axis, half, radius, slack)
+    return sphere, sphere
+
+
+_PAIR_BOUNDS = measurements._pair_bounds
+
+
+@pytest.mark.parametrize("env_id, scenario", _SEARCH_SCENES)
+def test_the_capsule_bounds_change_no_pair_nor_its_order(env_id, scenario, monkeypatch):
+    """The per-body pairs (the filter's hazards, in their order) and the step info's closest
+    pairs with the capsule bounds are those of the search pruned by the bounding spheres
+    alone, to the bit."""
+
+    def search(base):
+        meas = base.measurements
+        meas._stamp = None
+        meas.current()
+        pairs = meas._cached_pairs()
+        meas._stamp, meas.filtered = None, False
+        meas.current()
+        nearest = [meas._nearest_pair(kind) for kind in INFO_KINDS if meas._of_kind[kind].size]
+        return [(p.distance, p.robot_geom, p.other_geom, *p.robot_point, *p.other_point, p.kind) for p in pairs], [
+            None if p is None else (p.distance, p.robot_geom, p.other_geom, *p.robot_point, *p.other_point)
+            for p in nearest
+        ]
+
+    compared = 0
+    for base in _random_states(env_id, scenario, 60, seed=8):
+        fast = search(base)
+        monkeypatch.setattr(measurements, "_pair_bounds", _sphere_bounds_only)
+        plain = search(base)
+        monkeypatch.setattr(measurements, "_pair_bounds", _PAIR_BOUNDS)
+        assert fast == plain
+        compared += len(fast[0])
+    assert compared > 100
+
+
+def test_the_humans_compiled_setpoint_is_that_of_its_scalar_joint_targets():
+    """`Scene` drives the person's servos from `motion_setpoint` (compiled): the targets and
+    their central differences of `joint_targets`; a subclass that changes the motion's maths
+    keeps the Python path."""
+    rng = np.random.default_rng(9)
+    motions = [human.random_motion(np.random.default_rng(k)) for k in range(40)] + [human.CROSSING]
+    h = 1e-3
+    worst = [0.0, 0.0, 0.0]
+    for motion in motions:
+        assert human.compiled_setpoint(motion)
+        for t in rng.uniform(-1.0, 12.0, 40):
+            q0, q1, q2 = (human.joint_targets(motion, float(t) + k * h) for k in (-1.0, 0.0, 1.0))
+            want = (q1, (q2 - q0) / (2.0 * h), (q2 - 2.0 * q1 + q0) / (h * h))
+            got = human.motion_setpoint(motion._fields, float(t), h)
+            for i in range(3):
+                worst[i] = max(worst[i], float(np.abs(got[i] - want[i]).max()) / max(1.0, float(np.abs(want[i]).max())))
+    # the targets to round-off; the differences divide that round-off by h and h^2
+    assert worst[0] < 1e-14 and worst[1] < 1e-11 and worst[2] < 1e-7, worst
+
+    class Slower(human.HumanMotion):
+        def _torso_x(self, t: float) -> float:
+            return super()._torso_x(0.5 * t)
+
+    assert not human.compiled_setpoint(Slower())
+    assert not human.compiled_setpoint(human.AWAY)

@@ -32,6 +32,8 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
+from safe_hri_env.constraints.braking import njit
+
 #: ISO/TS 15066 body regions present on the capsule human (names as in the geom names).
 REGIONS = ("skull", "neck", "chest", "abdomen", "pelvis", "upper_arm", "lower_arm", "hand")
 
@@ -63,17 +65,18 @@ SHOULDER_ARMATURE = 0.05
 TRACKING_HZ, TRACKING_DAMPING = 4.0, 1.0
 
 
+_HEAD = np.array([0.0, 0.0, HEAD_HEIGHT])  # the head centre above the torso's [m]
+
+
 def key_points(torso: np.ndarray, shoulder: np.ndarray, arm_down: np.ndarray) -> np.ndarray:
     """Head, right shoulder, right elbow, right hand centres [m], shape (4, 3), from the
     torso and shoulder positions and the unit direction the right arm points along."""
-    return np.stack(
-        [
-            torso + (0.0, 0.0, HEAD_HEIGHT),
-            shoulder,
-            shoulder + UPPER_ARM_LENGTH * arm_down,
-            shoulder + ARM_LENGTH * arm_down,
-        ]
-    )
+    out = np.empty((4, 3))
+    out[0] = torso + _HEAD
+    out[1] = shoulder
+    out[2] = shoulder + UPPER_ARM_LENGTH * arm_down
+    out[3] = shoulder + ARM_LENGTH * arm_down
+    return out
 
 
 def region_of_geom(name: str) -> str:
@@ -127,6 +130,14 @@ def joint_targets(motion, t: float) -> np.ndarray:
     return np.concatenate([np.asarray(torso, dtype=np.float64) - TORSO_HOME, arm_angles(quat)])
 
 
+def compiled_setpoint(motion) -> bool:
+    """The motion is a `HumanMotion` none of whose maths a subclass changed: `motion_setpoint`
+    gives its setpoint (`Scene._human_setpoint`)."""
+    cls = type(motion)
+    keys = ("pose", "torso_pos", "joint_targets", "_torso_x", "arm_fraction")
+    return issubclass(cls, HumanMotion) and all(getattr(cls, k) is getattr(HumanMotion, k) for k in keys)
+
+
 def _has_exact_fast_path(motion) -> bool:
     """The motion is a `HumanMotion` or `Standing` whose pose maths no subclass changed (their
     `joint_targets` repeat `pose`'s vector maths in scalar form)."""
@@ -165,6 +176,61 @@ def _targets_toward(torso: tuple, direction: tuple, fraction: float) -> np.ndarr
             math.atan2(r02, r00),
         ]
     )
+
+
+@njit(cache=True)
+def _smooth_c(s: float) -> float:  # pragma: no cover - compiled
+    """`_smooth`, compiled."""
+    s = min(max(s, 0.0), 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+@njit(cache=True)
+def _motion_targets(p, t: float, out, row: int) -> None:  # pragma: no cover - compiled
+    """`HumanMotion.joint_targets` at t [s] into ``out[row]``, with the same arithmetic in the
+    same order (so the same numbers to the bit); p: the motion's fields (`HumanMotion._fields`)."""
+    t_walk_in, walk, x_stand, y, tx, ty, tz = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
+    t_raise, raise_time, stay = p[7], p[8], p[9]
+    t_out = t_raise + 2 * raise_time + stay
+    s = _smooth_c((t - t_walk_in) / walk) - _smooth_c((t - t_out) / walk)
+    x = AWAY_X + (x_stand - AWAY_X) * s
+    t_down = t_raise + raise_time + stay
+    fraction = _smooth_c((t - t_raise) / raise_time) - _smooth_c((t - t_down) / raise_time)
+    d0 = tx - x - SHOULDER_OFFSET[0]
+    d1 = ty - y - SHOULDER_OFFSET[1]
+    d2 = tz - HUMAN_Z - SHOULDER_OFFSET[2]
+    norm = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if norm > 1e-9:
+        dx, dy, dz = d0 / norm, d1 / norm, d2 / norm
+    else:
+        dx, dy, dz = 0.0, 0.0, -1.0
+    sh = math.hypot(dx, dy)
+    if sh < 1e-12:
+        w, qx, qy = 1.0, 0.0, 0.0
+    else:
+        half = 0.5 * math.atan2(sh, -dz) * fraction
+        w, sn = math.cos(half), math.sin(half)
+        qx, qy = sn * dy / sh, -sn * dx / sh
+    r00, r01, r02 = 1.0 - 2.0 * qy * qy, 2.0 * qx * qy, 2.0 * w * qy
+    r11, r21 = 1.0 - 2.0 * qx * qx, 2.0 * w * qx
+    out[row, 0] = x - TORSO_HOME[0]
+    out[row, 1] = y - TORSO_HOME[1]
+    out[row, 2] = HUMAN_Z - TORSO_HOME[2]
+    out[row, 3] = math.atan2(r21, r11)
+    out[row, 4] = math.asin(min(max(-r01, -1.0), 1.0))
+    out[row, 5] = math.atan2(r02, r00)
+
+
+@njit(cache=True)
+def motion_setpoint(p, t: float, h: float):  # pragma: no cover - compiled
+    """(q, v, a) of a `HumanMotion` with fields `p` at t [s]: `joint_targets` and its central
+    differences over h [s], as `Scene` takes them."""
+    qs = np.empty((3, 6))
+    _motion_targets(p, t - h, qs, 0)
+    _motion_targets(p, t, qs, 1)
+    _motion_targets(p, t + h, qs, 2)
+    q0, q1, q2 = qs[0], qs[1], qs[2]
+    return q1.copy(), (q2 - q0) / (2.0 * h), (q2 - 2.0 * q1 + q0) / (h * h)
 
 
 @dataclass(frozen=True)
@@ -236,6 +302,13 @@ class HumanMotion:
         direction = direction / norm if norm > 1e-9 else np.array([0.0, 0.0, -1.0])
         quat = quat_from_to(np.array([0.0, 0.0, -1.0]), direction, self.arm_fraction(t))
         return torso, shoulder, quat
+
+    @cached_property
+    def _fields(self) -> np.ndarray:
+        """The motion's numbers for the compiled setpoint (`motion_setpoint`)."""
+        r = self.reach_target
+        timing = (self.t_raise, self.raise_time, self.stay)
+        return np.array((self.t_walk_in, self.walk, self.x_stand, self.y, *r, *timing), dtype=np.float64)
 
     def joint_targets(self, t: float) -> np.ndarray:
         """`joint_targets` at t [s] (the numbers of `pose`, in scalar arithmetic)."""

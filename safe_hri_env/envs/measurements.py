@@ -51,6 +51,95 @@ _EDGES = np.array(
 )
 
 
+#: what the pair searches' lower bounds may be short of the distance MuJoCo reports [m]: its
+#: convex solver's tolerance is far below this, so no pair that could win is pruned
+BOUND_SLACK = 1e-4
+
+
+def geom_segments(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per geom, a capsule that holds it, for the pair searches' lower bounds (`_pair_bounds`):
+    (the local axis of its segment, -1 for a point; the segment's half-length [m]; its radius
+    [m], -1 where none bounds the geom: planes, heightfields). A sphere is a point with its
+    radius, a capsule itself, a cylinder the capsule of its axis and radius, a box the capsule
+    along its longest side through the other two half-sides' diagonal; other geoms a point with
+    their bounding radius."""
+    n = model.ngeom
+    axis, half, radius = np.full(n, -1, np.int64), np.zeros(n), np.empty(n)
+    for g in range(n):
+        t, size, rb = int(model.geom_type[g]), model.geom_size[g], float(model.geom_rbound[g])
+        if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+            radius[g] = size[0]
+        elif t in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER):
+            axis[g], half[g], radius[g] = 2, size[1], size[0]
+        elif t == mujoco.mjtGeom.mjGEOM_BOX:
+            k = int(np.argmax(size))
+            others = [size[i] for i in range(3) if i != k]
+            axis[g], half[g], radius[g] = k, size[k], math.hypot(others[0], others[1])
+        else:
+            radius[g] = rb if rb > 0.0 else -1.0
+    return axis, half, radius
+
+
+@njit(cache=True)
+def _segment_gap(p, u, q, w):  # pragma: no cover - compiled
+    """Distance [m] between the segments p + s u and q + t w, s and t in [-1, 1]."""
+    r0, r1, r2 = p[0] - q[0], p[1] - q[1], p[2] - q[2]
+    a = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    e = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+    b = u[0] * w[0] + u[1] * w[1] + u[2] * w[2]
+    c = u[0] * r0 + u[1] * r1 + u[2] * r2
+    f = w[0] * r0 + w[1] * r1 + w[2] * r2
+    # minimise |r + s u - t w|^2 over the square: s at the free optimum (or, parallel, any)
+    # clamped, t the best for it; where t must be clamped, s re-solved for that t and clamped
+    # (exact for this convex quadratic on a square); a segment of zero length is its centre
+    if a <= 1e-300 and e <= 1e-300:
+        s = t = 0.0
+    elif a <= 1e-300:
+        s, t = 0.0, min(max(f / e, -1.0), 1.0)
+    elif e <= 1e-300:
+        s, t = min(max(-c / a, -1.0), 1.0), 0.0
+    else:
+        den = a * e - b * b
+        s = min(max((b * f - c * e) / den, -1.0), 1.0) if den > 1e-12 * a * e else 0.0
+        t = (f + b * s) / e
+        if t < -1.0 or t > 1.0:
+            t = min(max(t, -1.0), 1.0)
+            s = min(max((b * t - c) / a, -1.0), 1.0)
+    x0, x1, x2 = r0 + s * u[0] - t * w[0], r1 + s * u[1] - t * w[1], r2 + s * u[2] - t * w[2]
+    return math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+
+
+@njit(cache=True)
+def _pair_bounds(xpos, xmat, rbound, rows, cols, axis, half, radius, slack):  # pragma: no cover - compiled
+    """Two lower bounds [m] on the distance of each geom in `rows` to each in `cols` (-inf where
+    a geom is unbounded): from their bounding spheres (`rbound`; the same arithmetic as
+    ``|x_g - x_h| - r_g - r_h`` in NumPy, to the bit), and from the capsules that hold them
+    (`geom_segments`), less `slack`."""
+    sphere = np.empty((rows.shape[0], cols.shape[0]))
+    tight = np.empty((rows.shape[0], cols.shape[0]))
+    u, w, p, q = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for i in range(rows.shape[0]):
+        g = rows[i]
+        for k in range(3):
+            u[k] = xmat[g, 3 * k + axis[g]] * half[g] if axis[g] >= 0 else 0.0
+            p[k] = xpos[g, k]
+        for j in range(cols.shape[0]):
+            h = cols[j]
+            if rbound[g] <= 0.0 or rbound[h] <= 0.0:
+                sphere[i, j] = -np.inf
+            else:
+                x0, x1, x2 = p[0] - xpos[h, 0], p[1] - xpos[h, 1], p[2] - xpos[h, 2]
+                sphere[i, j] = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) - rbound[g] - rbound[h]
+            if radius[g] < 0.0 or radius[h] < 0.0:
+                tight[i, j] = -np.inf
+                continue
+            for k in range(3):
+                w[k] = xmat[h, 3 * k + axis[h]] * half[h] if axis[h] >= 0 else 0.0
+                q[k] = xpos[h, k]
+            tight[i, j] = _segment_gap(p, u, q, w) - radius[g] - radius[h] - slack
+    return sphere, tight
+
+
 @njit(cache=True)
 def _box_corners(half, xmat, xpos, other_xmat, other_xpos):
     """(corners (8, 3) [m] in the world, the same in another box's frame (8, 3)): the eight
@@ -273,6 +362,8 @@ class Measurements:
         #: every kind of hazard reported: the human (if any) and the obstacles
         self.hazard_kinds = tuple(dict.fromkeys(kind for _, kind in self._others))
         self._body_names = [scene.model.body(b).name for b in range(scene.model.nbody)]
+        self._jac_buffers = (np.zeros((3, scene.model.nv)), np.zeros((1, scene.model.nv)))
+        self._segments = geom_segments(scene.model)  # per geom, the capsule holding it (the searches' bounds)
         self._geom_names = [scene.model.geom(g).name or str(g) for g in range(scene.model.ngeom)]
         # per geom: the human's, the robot's (and the held box's: by grasp state)
         self._human_mask = np.zeros(scene.model.ngeom, bool)
@@ -343,8 +434,9 @@ class Measurements:
         shares): with one pair for the cup and the box, the box was unseen behind the cup's
         geom until it became the closer, 2.5 mm from the person's hand with 0.66 J toward it
         (the cup's geom had 0.21 J; `ObstacleSeeker`, 1 kHz, the hand's limit 0.49 J). Exact
-        distances (`mj_geomDistance`) are computed only for pairs whose bounding spheres could
-        still beat the closest pair found so far for that part and obstacle. `max_distance`: a
+        distances (`mj_geomDistance`) are computed only for pairs whose lower bounds could
+        still beat the closest pair found so far for that part and obstacle (bounds from the capsules
+        that hold the geoms, `geom_segments`). `max_distance`: a
         scalar, or one per robot-side geom (`_reach`). With one pair per kind, the place station
         stayed unseen while the box swung away from the pick station toward it: it became the
         closest at 19 cm, approached at 1.4 m/s with 0.3 m to brake in, and the box struck it
@@ -358,13 +450,9 @@ class Measurements:
         # the obstacle each pair is kept per: the human by kind, the others by geom
         of = [kind if kind == "human" else g for g, kind in others]
         n_keys = len(set(of))
-        r_robot, r_other = m.geom_rbound[robot], m.geom_rbound[other_ids]
-        gap = d.geom_xpos[robot][:, None, :] - d.geom_xpos[other_ids][None, :, :]
-        lower = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) - r_robot[:, None] - r_other[None, :]
-        # a zero bounding radius means unbounded (planes): no pruning for those
-        lower[(r_robot <= 0.0)[:, None] | (r_other <= 0.0)[None, :]] = -np.inf
+        lower, tight = self._bounds(robot, other_ids)
         order = np.argsort(lower, axis=1, kind="stable").tolist()
-        lower = lower.tolist()
+        lower, tight = lower.tolist(), tight.tolist()
         bodies = [sc.cup_body if g == sc.payload_geom else int(m.geom_bodyid[g]) for g in robot]
         # what a pair is kept per on the robot's side: its body, the held object apart
         holders = [(b, g == sc.payload_geom) for b, g in zip(bodies, robot.tolist(), strict=True)]
@@ -372,7 +460,7 @@ class Measurements:
         fromto = np.zeros(6)
         caps = np.broadcast_to(np.asarray(max_distance, dtype=np.float64), (len(robot),)).tolist()
         for i, g1 in enumerate(robot.tolist()):
-            body, holder, row, cap = bodies[i], holders[i], lower[i], caps[i]
+            body, holder, row, near, cap = bodies[i], holders[i], lower[i], tight[i], caps[i]
             limits: dict = {}  # per obstacle: the distance to beat
             for j in order[i]:
                 g2, kind = others[j]
@@ -384,16 +472,34 @@ class Measurements:
                     if len(limits) == n_keys and all(row[j] >= lim for lim in limits.values()):
                         break  # sorted: no later pair can beat any obstacle's best
                     continue
+                if near[j] >= limit:
+                    # the capsules' bound: it cannot beat the limit either (what measuring it
+                    # would have recorded, so the search goes on exactly as it would have)
+                    limits[of[j]] = limit
+                    continue
                 dist = mujoco.mj_geomDistance(m, d, g1, g2, limit, fromto)
                 if dist < limit:
                     best[key] = Pair(dist, g1, g2, fromto[:3].copy(), fromto[3:].copy(), kind, body)
                     limit = dist
                 limits[of[j]] = limit
         if "human" in of:
-            self._other_regions(robot, holders, others, lower, order, best)
+            self._other_regions(robot, holders, others, lower, tight, order, best)
         return list(best.values())
 
-    def _other_regions(self, robot, holders, others, lower, order, best: dict) -> None:
+    def _bounds(self, robot: np.ndarray, others: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Two lower bounds on the distance of each robot-side geom to each of `others` [m]
+        (-inf where a geom is unbounded: planes): from the bounding spheres, which order the
+        searches, and from the capsules that hold the geoms (`geom_segments`), tighter, which
+        skip a pair's exact distance. A search visits the pairs in the spheres' order as it
+        always has and skips only pairs that could not have changed its result, so its result
+        and the order of its pairs do not change."""
+        m, d = self.scene.model, self.scene.data
+        lower, tight = _pair_bounds(
+            d.geom_xpos, d.geom_xmat, m.geom_rbound, robot, others, *self._segments, BOUND_SLACK
+        )
+        return lower, tight
+
+    def _other_regions(self, robot, holders, others, lower, tight, order, best: dict) -> None:
         """For the robot parts (`holders`: body, held box apart) within `REGION_RANGE` of the
         human: the closest pair to each other body region within that range too (added to
         `best`, keyed by part and region)."""
@@ -409,7 +515,7 @@ class Measurements:
             holder = holders[i]
             if holder not in near:
                 continue
-            row = lower[i]
+            row, near_row = lower[i], tight[i]
             for j in order[i]:
                 if row[j] >= REGION_RANGE:
                     break  # sorted by the lower bound
@@ -419,7 +525,7 @@ class Measurements:
                     continue
                 key = (holder, "human", region)
                 limit = best[key].distance if key in best else REGION_RANGE
-                if row[j] >= limit:
+                if row[j] >= limit or near_row[j] >= limit:
                     continue
                 dist = mujoco.mj_geomDistance(m, d, g1, g2, limit, fromto)
                 if dist < limit:
@@ -433,7 +539,7 @@ class Measurements:
         group = 0 if kind in INFO_KINDS else 1
         if self._pairs[group] is None and kind in INFO_KINDS and not self.filtered:
             # the step info needs the closest pair only, not one per robot body (the filter's
-            # hazards): found alone, nearest bounding spheres first, at a fraction of the cost
+            # hazards): found alone, nearest lower bounds first, at a fraction of the cost
             # (unfiltered; a filter asks for the per-body pairs of the same state next)
             if kind not in self._nearest:
                 self._nearest[kind] = self._nearest_pair(kind)
@@ -444,24 +550,24 @@ class Measurements:
     def _nearest_pair(self, kind: str) -> Pair | None:
         """The closest pair between the robot (and the held object) and obstacles of `kind`,
         within `DISTANCE_CAP`: the pair `_closest_pairs` finds closest, found without the
-        others (the same `mj_geomDistance`, pruned by bounding spheres)."""
+        others (the same `mj_geomDistance`, pruned by the same bounds)."""
         sc = self.scene
         m, d = sc.model, sc.data
         other_ids = self._of_kind[kind]
         if other_ids.size == 0:
             return None
         robot = sc.robot_side_geoms()
-        gap = d.geom_xpos[robot][:, None, :] - d.geom_xpos[other_ids][None, :, :]
-        lower = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) - m.geom_rbound[robot][:, None]
-        lower -= m.geom_rbound[other_ids][None, :]
-        lower[(m.geom_rbound[robot] <= 0.0)[:, None] | (m.geom_rbound[other_ids] <= 0.0)[None, :]] = -np.inf
-        flat = lower.ravel()
+        # the capsules' bounds order the pairs: the result does not depend on the order (the
+        # closest, ties to the first robot geom), nor does MuJoCo's distance on the bound it is
+        # asked within (tests/test_fast_paths.py), and the closest pair comes first
+        flat = self._bounds(robot, other_ids)[1].ravel()
         order = np.argsort(flat, kind="stable").tolist()
+        bounds = flat.tolist()
         n_other = len(other_ids)
         limit, found = DISTANCE_CAP, None
         fromto = np.zeros(6)
-        for k, bound in zip(order, flat[order].tolist(), strict=True):
-            if bound > limit:
+        for k in order:
+            if bounds[k] > limit:
                 break  # sorted: no later pair can be closer
             i = k // n_other
             g1, g2 = int(robot[i]), int(other_ids[k % n_other])
@@ -662,13 +768,13 @@ class Measurements:
         body = m.geom_bodyid[geom]
         if body == sc.payload_body:
             body = sc.cup_body  # the held object moves with the cup
-        jacp = np.zeros((3, m.nv))
+        jacp, MiJ = self._jac_buffers  # both written whole by MuJoCo
         mujoco.mj_jac(m, d, jacp, None, point, body)
         Jn = normal @ jacp  # zero off the arm's dofs (the held payload is in the arm's tree)
         # M^-1 Jn from MuJoCo's factorisation of M (mj_forward's): the arm is a tree of its own,
         # so this is the arm block's inverse applied to Jn
-        MiJ = np.zeros(m.nv)
-        mujoco.mj_solveM(m, d, MiJ[None, :], Jn[None, :])
+        mujoco.mj_solveM(m, d, MiJ, Jn[None, :])
+        MiJ = MiJ[0]
         inv_meq = float(Jn @ MiJ)
         vn = float(Jn @ d.qvel)
         if inv_meq <= IMMOBILE:
@@ -684,7 +790,7 @@ class Measurements:
             return DISTANCE_CAP, 0.0, 0.0, 0.0
         dist = min(pair.distance, DISTANCE_CAP)
         n = _toward(pair)
-        nn = float(np.linalg.norm(n))
+        nn = math.sqrt(float(n @ n))  # np.linalg.norm's arithmetic
         if nn <= TOUCHING:
             return dist, 0.0, 0.0, 0.0
         n = n / nn

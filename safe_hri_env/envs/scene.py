@@ -287,6 +287,8 @@ class Scene:
     def _human_setpoint(self, motion, t: float, h: float = 1e-3):
         """Joint targets, velocities and accelerations of `motion` at t (central differences)."""
         motion = human_mod.AWAY if motion is None else motion
+        if human_mod.compiled_setpoint(motion):  # the same numbers, compiled
+            return human_mod.motion_setpoint(motion._fields, t, h)
         q0, q1, q2 = (human_mod.joint_targets(motion, t + k * h) for k in (-1.0, 0.0, 1.0))
         return q1, (q2 - q0) / (2.0 * h), (q2 - 2.0 * q1 + q0) / (h * h)
 

@@ -60,7 +60,7 @@ class TaskConfig:
 
 def min_jerk(p0: np.ndarray, p1: np.ndarray, duration: float, t: float):
     """Minimum-jerk interpolation from p0 to p1: (X*, Xd*, Xdd*) at time t [s]."""
-    s = np.clip(t / duration, 0.0, 1.0)
+    s = min(max(t / duration, 0.0), 1.0)  # np.clip's value, as a float (a tenth of its cost)
     pos = 10 * s**3 - 15 * s**4 + 6 * s**5
     vel = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration
     acc = (60 * s - 180 * s**2 + 120 * s**3) / duration**2
