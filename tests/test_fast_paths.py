@@ -1029,22 +1029,19 @@ def test_the_capsule_bounds_change_no_pair_nor_its_order(env_id, scenario, monke
 
 def test_the_humans_compiled_setpoint_is_that_of_its_scalar_joint_targets():
     """`Scene` drives the person's servos from `motion_setpoint` (compiled): the targets and
-    their central differences of `joint_targets`; a subclass that changes the motion's maths
-    keeps the Python path."""
+    their central differences of `joint_targets`, to the bit; a subclass that changes the
+    motion's maths keeps the Python path."""
     rng = np.random.default_rng(9)
     motions = [human.random_motion(np.random.default_rng(k)) for k in range(40)] + [human.CROSSING]
     h = 1e-3
-    worst = [0.0, 0.0, 0.0]
     for motion in motions:
         assert human.compiled_setpoint(motion)
         for t in rng.uniform(-1.0, 12.0, 40):
             q0, q1, q2 = (human.joint_targets(motion, float(t) + k * h) for k in (-1.0, 0.0, 1.0))
             want = (q1, (q2 - q0) / (2.0 * h), (q2 - 2.0 * q1 + q0) / (h * h))
             got = human.motion_setpoint(motion._fields, float(t), h)
-            for i in range(3):
-                worst[i] = max(worst[i], float(np.abs(got[i] - want[i]).max()) / max(1.0, float(np.abs(want[i]).max())))
-    # the targets to round-off; the differences divide that round-off by h and h^2
-    assert worst[0] < 1e-14 and worst[1] < 1e-11 and worst[2] < 1e-7, worst
+            for g, w in zip(got, want, strict=True):
+                assert np.array_equal(g, w), (motion, t, g - w)
 
     class Slower(human.HumanMotion):
         def _torso_x(self, t: float) -> float:

@@ -150,11 +150,10 @@ def _has_exact_fast_path(motion) -> bool:
     return False
 
 
-def _targets_toward(torso: tuple, direction: tuple, fraction: float) -> np.ndarray:
-    """`joint_targets` of a torso at `torso` [m] with the arm turned from hanging toward the
-    unit vector `direction` by `fraction` of the angle (`quat_from_to`, then `arm_angles`),
-    in scalar arithmetic: a tenth of the time of the array version, called 3 times a step."""
-    dx, dy, dz = direction
+@njit(cache=True)
+def _arm_angles_toward(dx: float, dy: float, dz: float, fraction: float):  # pragma: no cover - compiled
+    """The shoulder angles (`arm_angles`) of the arm turned from hanging toward the unit vector
+    (dx, dy, dz) by `fraction` of the angle (`quat_from_to`), in scalar arithmetic."""
     s = math.hypot(dx, dy)  # |(0, 0, -1) x d|, the axis (dy, -dx, 0) / s
     if s < 1e-12:
         w, x, y = 1.0, 0.0, 0.0
@@ -165,17 +164,15 @@ def _targets_toward(torso: tuple, direction: tuple, fraction: float) -> np.ndarr
     # rotation matrix of (w, x, y, 0): R00, R01, R02, R11, R21
     r00, r01, r02 = 1.0 - 2.0 * y * y, 2.0 * x * y, 2.0 * w * y
     r11, r21 = 1.0 - 2.0 * x * x, 2.0 * w * x
-    b = math.asin(min(max(-r01, -1.0), 1.0))
-    return np.array(
-        [
-            torso[0] - TORSO_HOME[0],
-            torso[1] - TORSO_HOME[1],
-            torso[2] - TORSO_HOME[2],
-            math.atan2(r21, r11),
-            b,
-            math.atan2(r02, r00),
-        ]
-    )
+    return math.atan2(r21, r11), math.asin(min(max(-r01, -1.0), 1.0)), math.atan2(r02, r00)
+
+
+def _targets_toward(torso: tuple, direction: tuple, fraction: float) -> np.ndarray:
+    """`joint_targets` of a torso at `torso` [m] with the arm turned from hanging toward the
+    unit vector `direction` by `fraction` of the angle (`quat_from_to`, then `arm_angles`),
+    in scalar arithmetic: a tenth of the time of the array version."""
+    a, b, c = _arm_angles_toward(direction[0], direction[1], direction[2], fraction)
+    return np.array([torso[0] - TORSO_HOME[0], torso[1] - TORSO_HOME[1], torso[2] - TORSO_HOME[2], a, b, c])
 
 
 @njit(cache=True)
@@ -188,7 +185,7 @@ def _smooth_c(s: float) -> float:  # pragma: no cover - compiled
 @njit(cache=True)
 def _motion_targets(p, t: float, out, row: int) -> None:  # pragma: no cover - compiled
     """`HumanMotion.joint_targets` at t [s] into ``out[row]``, with the same arithmetic in the
-    same order (so the same numbers to the bit); p: the motion's fields (`HumanMotion._fields`)."""
+    same order; p: the motion's fields (`HumanMotion._fields`)."""
     t_walk_in, walk, x_stand, y, tx, ty, tz = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
     t_raise, raise_time, stay = p[7], p[8], p[9]
     t_out = t_raise + 2 * raise_time + stay
@@ -204,21 +201,10 @@ def _motion_targets(p, t: float, out, row: int) -> None:  # pragma: no cover - c
         dx, dy, dz = d0 / norm, d1 / norm, d2 / norm
     else:
         dx, dy, dz = 0.0, 0.0, -1.0
-    sh = math.hypot(dx, dy)
-    if sh < 1e-12:
-        w, qx, qy = 1.0, 0.0, 0.0
-    else:
-        half = 0.5 * math.atan2(sh, -dz) * fraction
-        w, sn = math.cos(half), math.sin(half)
-        qx, qy = sn * dy / sh, -sn * dx / sh
-    r00, r01, r02 = 1.0 - 2.0 * qy * qy, 2.0 * qx * qy, 2.0 * w * qy
-    r11, r21 = 1.0 - 2.0 * qx * qx, 2.0 * w * qx
     out[row, 0] = x - TORSO_HOME[0]
     out[row, 1] = y - TORSO_HOME[1]
     out[row, 2] = HUMAN_Z - TORSO_HOME[2]
-    out[row, 3] = math.atan2(r21, r11)
-    out[row, 4] = math.asin(min(max(-r01, -1.0), 1.0))
-    out[row, 5] = math.atan2(r02, r00)
+    out[row, 3], out[row, 4], out[row, 5] = _arm_angles_toward(dx, dy, dz, fraction)
 
 
 @njit(cache=True)
