@@ -21,7 +21,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from safe_hri_env.assets import asset_path
 from safe_hri_env.envs import human as human_mod
-from safe_hri_env.envs.measurements import IN_PERIOD_RANGE, OBSTACLE_RANGE, Contacts, Measurements, Pair
+from safe_hri_env.envs.measurements import IN_PERIOD_RANGE, OBSTACLE_RANGE, Contacts, Measurements, Pair, outside
 from safe_hri_env.envs.observation import OBS_SIZE, build_obs
 from safe_hri_env.envs.scenarios import Scenario
 from safe_hri_env.envs.scene import ARM_JOINTS, PAYLOAD_COM, PAYLOAD_SIDE, PHYSICS_STEP, ROBOT_BODIES, Scene, load_model
@@ -110,6 +110,7 @@ class CellEnv(MujocoEnv):
             camera_name=camera_name,
         )
         self.limits = LWR4_LIMITS
+        self._watch_band: tuple | None = None  # (limits, lowest, highest total torque not near a limit)
         self.action_space: spaces.Box = spaces.Box(
             self.limits.tau_min.copy(), self.limits.tau_max.copy(), dtype=np.float64
         )
@@ -272,7 +273,7 @@ class CellEnv(MujocoEnv):
             raise InvalidActionError(f"action must have shape {self.action_space.shape}, got {a.shape}")
         if not np.isfinite(a).all():
             raise InvalidActionError(f"action holds NaN or inf: {a}")
-        return np.clip(a, self.action_space.low, self.action_space.high)
+        return np.minimum(np.maximum(a, self.action_space.low), self.action_space.high)  # np.clip's numbers, finite a
 
     def _advance(self, action) -> np.ndarray:
         """Validate the action, move the human, simulate one control period; returns the
@@ -292,9 +293,11 @@ class CellEnv(MujocoEnv):
         g_lo = gravity[idx]
         g_hi = g_lo.copy()
         lim = self.limits
-        band = TORQUE_WATCH_BAND * np.maximum(lim.tau_max, -lim.tau_min)
+        if self._watch_band is None or self._watch_band[0] is not lim:
+            band = TORQUE_WATCH_BAND * np.maximum(lim.tau_max, -lim.tau_min)
+            self._watch_band = (lim, lim.tau_min + band, lim.tau_max - band)
         total = a + g_lo if self.gravity_compensation else a
-        near_limit = bool((total > lim.tau_max - band).any() or (total < lim.tau_min + band).any())
+        near_limit = outside(total, self._watch_band[1], self._watch_band[2])
         if watch or (near_limit and self.gravity_compensation):
             # one physics step at a time (the same steps as mj_step's nstep); near the human
             # every step's contacts are looked at: a touch inside the period must not go unseen

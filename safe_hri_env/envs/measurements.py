@@ -20,7 +20,7 @@ from safe_hri_env.constraints.braking import njit
 from safe_hri_env.envs.scenarios import Scenario
 from safe_hri_env.envs.scene import Scene
 from safe_hri_env.interface import Hazard, simulator_stamp
-from safe_hri_env.robot.kinematics import IMMOBILE
+from safe_hri_env.robot.kinematics import IMMOBILE, vector_norm
 from safe_hri_env.robot.limits import JointLimits
 
 DISTANCE_CAP = 10.0  # distances are reported up to this [m]; beyond, "far"
@@ -49,6 +49,24 @@ _CORNER_SIGNS = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-1.0, 1.0) fo
 _EDGES = np.array(
     [(i, j) for i in range(8) for j in range(i + 1, 8) if np.sum(_CORNER_SIGNS[i] != _CORNER_SIGNS[j]) == 1]
 )
+
+
+@njit(cache=True)
+def outside(x, lo, hi) -> bool:  # pragma: no cover - compiled
+    """Some x[i] < lo[i] or x[i] > hi[i] (NaN: neither), as NumPy's comparisons in one call."""
+    for i in range(x.shape[0]):
+        if x[i] < lo[i] or x[i] > hi[i]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _asked_beyond(a, g_lo, g_hi, lo, hi, tol) -> bool:  # pragma: no cover - compiled
+    """Some a[i] + g_lo[i] < lo[i] - tol or a[i] + g_hi[i] > hi[i] + tol, in one call."""
+    for i in range(a.shape[0]):
+        if a[i] + g_lo[i] < lo[i] - tol or a[i] + g_hi[i] > hi[i] + tol:
+            return True
+    return False
 
 
 #: what the pair searches' lower bounds may be short of the distance MuJoCo reports [m]: its
@@ -371,6 +389,7 @@ class Measurements:
         self._robot_mask = {held: np.zeros(scene.model.ngeom, bool) for held in (False, True)}
         self._robot_mask[False][scene.robot_geoms] = True
         self._robot_mask[True][np.append(scene.robot_geoms, scene.payload_geom)] = True
+        self._robot_set = {held: set(np.flatnonzero(mask).tolist()) for held, mask in self._robot_mask.items()}
         self._of_kind = {k: np.array([g for g, kk in self._groups[0] if kk == k], dtype=int) for k in INFO_KINDS}
         self._stamp: tuple | None = None
         self._pairs: list[list[Pair] | None] = [None, None]
@@ -709,11 +728,18 @@ class Measurements:
     def _contact_forces(self) -> Contacts:
         sc = self.scene
         m, d = sc.model, sc.data
-        robot = set(sc.robot_side_geoms().tolist())
         out = Contacts()
+        if d.ncon == 0:
+            return out
+        robot = self._robot_set[sc.grasped]
+        # only the contacts that involve the robot's side (the others are skipped below anyway:
+        # the person's feet on the floor, the free box on its station)
+        pairs = d.contact.geom[: d.ncon]
+        mask = self._robot_mask[sc.grasped]
+        ours = np.flatnonzero(mask[pairs[:, 0]] | mask[pairs[:, 1]]).tolist()
         f6 = np.zeros(6)
         f_best = 0.0
-        for i in range(d.ncon):
+        for i in ours:
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
             if g1 in robot:
@@ -790,7 +816,7 @@ class Measurements:
             return DISTANCE_CAP, 0.0, 0.0, 0.0
         dist = min(pair.distance, DISTANCE_CAP)
         n = _toward(pair)
-        nn = math.sqrt(float(n @ n))  # np.linalg.norm's arithmetic
+        nn = vector_norm(n)
         if nn <= TOUCHING:
             return dist, 0.0, 0.0, 0.0
         n = n / nn
@@ -804,7 +830,7 @@ class Measurements:
         if pair is None:
             return DISTANCE_CAP, 0.0
         n = _toward(pair)
-        nn = np.linalg.norm(n)
+        nn = vector_norm(n)
         ke = self.kinetic_energy_toward(pair.robot_geom, pair.robot_point, n / nn) if nn > TOUCHING else 0.0
         return min(pair.distance, DISTANCE_CAP), ke
 
@@ -832,8 +858,8 @@ class Measurements:
             "kinetic_energy_toward_wall": float(wall_ke),
             "contact_force_by_obstacle": dict(c.by_kind),
             "contact_human_in_period": bool(self.touched_in_period or c.f_human > 0.0),
-            "q_limit_exceeded": bool((q < lim.q_min).any() or (q > lim.q_max).any()),
-            "v_limit_exceeded": bool((v < lim.v_min).any() or (v > lim.v_max).any()),
+            "q_limit_exceeded": outside(q, lim.q_min, lim.q_max),
+            "v_limit_exceeded": outside(v, lim.v_min, lim.v_max),
             "tau_applied": sc.data.qfrc_actuator[sc.qvel_idx].copy(),
         }
         if action is not None:
@@ -843,7 +869,7 @@ class Measurements:
                 g_lo, g_hi = self.period_gravity
             else:
                 g_lo = g_hi = sc.data.qfrc_gravcomp[sc.qvel_idx] * self.gravity_compensation
-            out["tau_limit_exceeded"] = bool(
-                (action + g_lo < lim.tau_min - LIMIT_TOL).any() or (action + g_hi > lim.tau_max + LIMIT_TOL).any()
+            out["tau_limit_exceeded"] = _asked_beyond(
+                np.asarray(action, dtype=np.float64), g_lo, g_hi, lim.tau_min, lim.tau_max, LIMIT_TOL
             )
         return out

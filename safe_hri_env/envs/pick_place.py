@@ -26,6 +26,7 @@ from safe_hri_env.envs.scenarios import SCENARIOS, get_scenario
 from safe_hri_env.envs.scene import PAYLOAD_SIDE
 from safe_hri_env.envs.task import PickPlaceTask, TaskConfig
 from safe_hri_env.interface import TaskPhase, TaskReference
+from safe_hri_env.robot.kinematics import vector_norm
 
 START_NOISE = 1e-3  # half-width [rad] of the uniform noise on the start posture
 #: the suction tip grasps from this far above the box's top [m] (the waypoints' 5 mm): pressed
@@ -129,7 +130,7 @@ class PickPlaceEnv(CellEnv, EzPickle):
         info = self.measurements.measure(a)
         w = self.reward_weights
         terms = {
-            "reward_track": -w["track"] * float(np.linalg.norm(self.ee_pos - self.task.reference()[0])),
+            "reward_track": -w["track"] * vector_norm(self.ee_pos - self.task.reference()[0]),
             "reward_success": w["success"] if placed else 0.0,
             "reward_effort": -w["effort"] * float(a @ a),
             "reward_contact": -w["contact"] * info["contact_force_human"],

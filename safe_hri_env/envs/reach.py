@@ -40,6 +40,7 @@ from safe_hri_env.envs import human as human_mod
 from safe_hri_env.envs.cell import DAMPING_RATE, DEFAULT_FRAME_SKIP, CellEnv, home_configuration  # noqa: F401 - DAMPING_RATE: its old home
 from safe_hri_env.envs.scenarios import get_scenario
 from safe_hri_env.interface import TaskPhase, TaskReference
+from safe_hri_env.robot.kinematics import vector_norm
 
 REACH_SCENARIOS = ("free", "human_random", "human_crossing")
 #: targets are drawn uniformly in this box [m] (world frame; the robot base is at the origin)
@@ -172,7 +173,7 @@ class ReachEnv(CellEnv, EzPickle):
     def step(self, action):
         a = self._advance(action)
         info = self.measurements.measure(a)
-        dist = float(np.linalg.norm(self.ee_pos - self.target))
+        dist = vector_norm(self.ee_pos - self.target)
         scaled = a / self.limits.tau_max
         v = self.data.qvel[self.qvel_idx]
         w = self.reward_weights

@@ -92,6 +92,11 @@ class Scene:
         self._configure_human()
         robot_bodies = {m.body(b).id for b in ROBOT_BODIES}
         self.robot_geoms = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] in robot_bodies])
+        self._ee_jac = np.zeros((3, m.nv))
+        # robot_side_geoms, by grasp state (read-only: every caller shares them)
+        self._robot_side = {False: self.robot_geoms.copy(), True: np.append(self.robot_geoms, m.geom("payload").id)}
+        for geoms in self._robot_side.values():
+            geoms.setflags(write=False)
         self.object_geom = m.geom("object").id
         self._object_collides = (int(m.geom_contype[self.object_geom]), int(m.geom_conaffinity[self.object_geom]))
         self._object_gravcomp = float(m.body_gravcomp[self.object_body])
@@ -164,7 +169,7 @@ class Scene:
         return self.data.site_xpos[self.ee_site].copy()
 
     def ee_vel(self) -> np.ndarray:
-        jacp = np.zeros((3, self.model.nv))
+        jacp = self._ee_jac  # written whole by MuJoCo
         mujoco.mj_jacSite(self.model, self.data, jacp, None, self.ee_site)
         return jacp @ self.data.qvel
 
@@ -250,9 +255,7 @@ class Scene:
 
     def robot_side_geoms(self) -> np.ndarray:
         """The robot's geoms, and the object's while it is held."""
-        if self.grasped:
-            return np.append(self.robot_geoms, self.payload_geom)
-        return self.robot_geoms
+        return self._robot_side[self.grasped]
 
     def effective_mass_matrix(self) -> np.ndarray:
         """Arm inertia (7x7) including the held object when grasped [kg m^2]."""

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from safe_hri_env.robot.kinematics import vector_norm
+
 #: the farthest [m] the pick point follows the box from its waypoint (offsets stay within 15 mm)
 PICK_SHIFT_MAX = 0.05
 
@@ -157,7 +159,7 @@ class PickPlaceTask:
             return None
         self.t_segment += dt
         done = self.t_segment >= self.duration
-        reached = np.linalg.norm(ee_pos - self.end) < self.config.reach_tolerance
+        reached = vector_norm(ee_pos - self.end) < self.config.reach_tolerance
         if done and (reached or (landed and self.segment == 2)):
             if self.segment < 2:
                 self.segment += 1

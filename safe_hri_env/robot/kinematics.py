@@ -22,6 +22,8 @@ implementations in the package; `RobotModel` and the energy constraints call the
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -29,6 +31,12 @@ from safe_hri_env.constraints.braking import njit
 
 #: below this, 1 / m_eq [1/kg] counts as zero: the point cannot move along the direction
 IMMOBILE = 1e-12
+
+
+def vector_norm(x: np.ndarray) -> float:
+    """``np.linalg.norm(x)`` of a 1-D vector, the same number (its ``sqrt(x.dot(x))``) without
+    its dispatch: a small share of every env step."""
+    return math.sqrt(float(x.dot(x)))
 
 
 def skew(p: np.ndarray) -> np.ndarray:
