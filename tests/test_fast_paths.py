@@ -1049,3 +1049,50 @@ def test_the_humans_compiled_setpoint_is_that_of_its_scalar_joint_targets():
 
     assert not human.compiled_setpoint(Slower())
     assert not human.compiled_setpoint(human.AWAY)
+
+
+def test_the_compiled_limit_checks_are_numpys_comparisons():
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        n = int(rng.integers(1, 9))
+        x, lo, hi = rng.normal(size=n), rng.normal(-1.0, 0.5, n), rng.normal(1.0, 0.5, n)
+        if rng.random() < 0.2:
+            x[rng.integers(n)] = np.nan
+        if rng.random() < 0.2:
+            x[rng.integers(n)] = lo[0] if n == 1 else hi[rng.integers(n)]  # exactly at a bound
+        assert measurements.outside(x, lo, hi) == bool((x < lo).any() or (x > hi).any())
+        g_lo, g_hi, tol = rng.normal(0.0, 0.3, n), rng.normal(0.0, 0.3, n), float(rng.choice([0.0, 1e-9, 0.1]))
+        want = bool((x + g_lo < lo - tol).any() or (x + g_hi > hi + tol).any())
+        assert measurements._asked_beyond(x, g_lo, g_hi, lo, hi, tol) == want
+
+
+@pytest.mark.parametrize("scenario", ["wall", "human_crossing"])
+def test_the_contact_forces_from_the_robots_contacts_alone_are_those_of_all_contacts(scenario, monkeypatch):
+    """The step info's contact forces visit only the contacts that involve the robot's side:
+    the same forces as visiting every contact (the others were skipped one by one), on
+    states where the arm strikes the table, the stations, the wall."""
+    env = gym.make("SafeHRI-PickPlace-v0", scenario=scenario)
+    env.reset(seed=2)
+    base = env.unwrapped
+    meas = base.measurements
+    rng = np.random.default_rng(2)
+    every = {held: np.ones_like(mask) for held, mask in meas._robot_mask.items()}
+    touching = 0
+    for _ in range(400):
+        env.step(rng.uniform(env.action_space.low, env.action_space.high))
+        fast = meas._contact_forces()
+        monkeypatch.setattr(meas, "_robot_mask", every)
+        plain = meas._contact_forces()
+        monkeypatch.undo()
+        assert fast.by_kind == plain.by_kind and fast.by_region == plain.by_region
+        assert fast.by_body_region == plain.by_body_region and fast.region == plain.region
+        assert (fast.f_human, fast.f_wall, fast.robot_in_contact) == (
+            plain.f_human,
+            plain.f_wall,
+            plain.robot_in_contact,
+        )
+        assert all(np.array_equal(fast.vectors[k], plain.vectors[k]) for k in plain.vectors)
+        pairs, mask = base.data.contact.geom[: base.data.ncon], meas._robot_mask[base.scene.grasped]
+        ours = int(np.sum(mask[pairs[:, 0]] | mask[pairs[:, 1]]))
+        touching += bool(fast.robot_in_contact and ours > 0)
+    assert touching > 10, touching  # the robot touched the table, a station or the wall
