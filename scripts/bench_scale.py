@@ -3,8 +3,9 @@
     python scripts/bench_scale.py [--steps 1500] [--rounds 3] [--parts step]
 
 Part ``step``, for each workload (env, scenario, frame_skip), in one process with the
-workloads' three runs interleaved over ``--rounds`` rounds (medians; these machines are
-noisy, so only the ratios taken side by side mean anything):
+workloads' three runs interleaved over ``--rounds`` rounds (medians; the two ratios are taken
+round by round and their median printed: these machines are noisy, so only the ratios taken
+side by side mean anything):
 
 * MuJoCo's own stepping of the same model: ``mujoco.mj_step(model, data, nstep=frame_skip)``
   on the env's model and a copy of its data after reset, the same random torques written to
@@ -119,6 +120,11 @@ def part_step(steps: int, rounds: int) -> None:
             rates["filtered"].append(r)
             own.append(t)
         med = {k: float(np.median(v)) for k, v in rates.items()}
+        # the ratios round by round (each round's three runs back to back), then their median:
+        # the machine's speed drifts between rounds, less within one
+        ph, en, fi = (np.array(rates[k]) for k in ("physics", "env", "filtered"))
+        med["env_vs_physics"] = float(np.median(ph / en))
+        med["filtered_vs_env"] = float(np.median(fi / en))
         t_own = np.concatenate(own) * 1e6
         rows.append((env_id, scenario, fs, med, t_own))
         print(f"  done {env_id} {scenario} fs{fs}", file=sys.stderr)
@@ -131,7 +137,7 @@ def part_step(steps: int, rounds: int) -> None:
         name = env_id.removeprefix("SafeHRI-").removesuffix("-v0")
         print(
             f"| {name} `{scenario}`, {fs} | {med['physics']:,.0f} | {med['env']:,.0f} | {med['filtered']:,.0f}"
-            f" | {med['physics'] / med['env']:.1f}× slower | {med['filtered'] / med['env']:.2f}"
+            f" | {med['env_vs_physics']:.1f}× slower | {med['filtered_vs_env']:.2f}"
             f" | {t_own.mean():.0f} | {np.percentile(t_own, 99):.0f} | {np.percentile(t_own, 99.9):.0f} |"
         )
 
