@@ -7,10 +7,11 @@ workloads' three runs interleaved over ``--rounds`` rounds (medians; the two rat
 round by round and their median printed: these machines are noisy, so only the ratios taken
 side by side mean anything):
 
+* the unfiltered env (``gym.make``), random actions;
 * MuJoCo's own stepping of the same model: ``mujoco.mj_step(model, data, nstep=frame_skip)``
-  on the env's model and a copy of its data after reset, the same random torques written to
-  the arm's actuators (periods per second, one period = one env step);
-* the unfiltered env (``gym.make``), the same actions;
+  on a fresh ``MjData`` from the state the env's run started in, replaying the control vector
+  of each of its periods (the arm's torques, the person's servo targets), so the same
+  trajectory and contacts (periods per second, one period = one env step);
 * ``SafetyFilter(env)`` with its defaults, the same actions, and the filter's own time per
   step (its state read, dynamics, bounds, rows and QP: ``SafetyFilter.action``), whose mean,
   p99 and p99.9 are printed.
@@ -64,27 +65,46 @@ def actions_for(env, n: int) -> list[np.ndarray]:
     return [rng.uniform(low, high) * 0.3 for _ in range(n)]
 
 
-def physics_rate(env, actions, frame_skip: int) -> float:
-    """Periods per second of mj_step alone on the env's model from its reset state."""
-    u = env.unwrapped
-    m = u.model
+def physics_rate(env, start, controls, frame_skip: int) -> float:
+    """Periods per second of mj_step alone on the env's model, replaying the control vectors
+    (the arm's torques and the person's servo targets) the env's own run applied, from the
+    state that run started in: the same physics, trajectory and contacts, without the env."""
+    m = env.unwrapped.model
     d = mujoco.MjData(m)
-    d.qpos[:], d.qvel[:], d.ctrl[:] = u.data.qpos, u.data.qvel, u.data.ctrl
-    robot = u.scene.robot_actuators
+    d.time, d.qpos[:], d.qvel[:], d.act[:], d.mocap_pos[:], d.mocap_quat[:], d.eq_active[:] = start
     t0 = time.perf_counter()
-    for a in actions:
-        d.ctrl[robot] = a
+    for ctrl in controls:
+        d.ctrl[:] = ctrl
         mujoco.mj_step(m, d, nstep=frame_skip)
-    return len(actions) / (time.perf_counter() - t0)
+    return len(controls) / (time.perf_counter() - t0)
 
 
-def env_rate(env, actions) -> float:
+def env_rate(env, actions) -> tuple[float, tuple, list[np.ndarray]]:
+    """(steps/s, the state the run started in, the control vector of each of its periods)."""
+    d = env.unwrapped.data
+    start = (
+        d.time,
+        d.qpos.copy(),
+        d.qvel.copy(),
+        d.act.copy(),
+        d.mocap_pos.copy(),
+        d.mocap_quat.copy(),
+        d.eq_active.copy(),
+    )
+    controls = []
     t0 = time.perf_counter()
     for a in actions:
         _, _, terminated, truncated, _ = env.step(a)
+        controls.append(d.ctrl.copy())
         if terminated or truncated:
             env.reset()
-    return len(actions) / (time.perf_counter() - t0)
+    rate = len(actions) / (time.perf_counter() - t0)
+    # the copies' cost out of the env's time: timed alone on as many vectors
+    t1 = time.perf_counter()
+    for _ in actions:
+        d.ctrl.copy()
+    copies = time.perf_counter() - t1
+    return len(actions) / (len(actions) / rate - copies), start, controls
 
 
 def filtered_rate(env, actions) -> tuple[float, np.ndarray]:
@@ -109,13 +129,14 @@ def part_step(steps: int, rounds: int) -> None:
         raw.reset(seed=0)
         filt.reset(seed=0)
         acts = actions_for(raw, steps)
-        env_rate(raw, acts[:50])  # warm-up (the bounds' compiled code, caches)
+        env_rate(raw, acts[:50])  # warm-up (the compiled code, caches)
         filtered_rate(filt, acts[:50])
         rates: dict[str, list[float]] = {"physics": [], "env": [], "filtered": []}
         own: list[np.ndarray] = []
         for _ in range(rounds):
-            rates["physics"].append(physics_rate(raw, acts, fs))
-            rates["env"].append(env_rate(raw, acts))
+            rate, start, controls = env_rate(raw, acts)
+            rates["env"].append(rate)
+            rates["physics"].append(physics_rate(raw, start, controls, fs))
             r, t = filtered_rate(filt, acts)
             rates["filtered"].append(r)
             own.append(t)

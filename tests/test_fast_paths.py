@@ -994,7 +994,18 @@ def _sphere_bounds_only(xpos, xmat, rbound, rows, cols, axis, half, radius, slac
     return sphere, sphere
 
 
+def _sphere_order(xpos, xmat, rows, cols, axis, half, radius, slack):
+    """The step info's search order by the bounding spheres, as before the capsules."""
+    rbound = _MODEL_RBOUND[0]
+    sphere, _ = _PAIR_BOUNDS(xpos, xmat, rbound, rows, cols, axis, half, radius, slack)
+    flat = sphere.ravel()
+    order = np.argsort(flat, kind="stable")
+    return order, flat[order]
+
+
 _PAIR_BOUNDS = measurements._pair_bounds
+_CAPSULE_ORDER = measurements._capsule_order
+_MODEL_RBOUND: list = [None]
 
 
 @pytest.mark.parametrize("env_id, scenario", _SEARCH_SCENES)
@@ -1018,10 +1029,13 @@ def test_the_capsule_bounds_change_no_pair_nor_its_order(env_id, scenario, monke
 
     compared = 0
     for base in _random_states(env_id, scenario, 60, seed=8):
+        _MODEL_RBOUND[0] = base.model.geom_rbound
         fast = search(base)
         monkeypatch.setattr(measurements, "_pair_bounds", _sphere_bounds_only)
+        monkeypatch.setattr(measurements, "_capsule_order", _sphere_order)
         plain = search(base)
         monkeypatch.setattr(measurements, "_pair_bounds", _PAIR_BOUNDS)
+        monkeypatch.setattr(measurements, "_capsule_order", _CAPSULE_ORDER)
         assert fast == plain
         compared += len(fast[0])
     assert compared > 100
@@ -1042,6 +1056,9 @@ def test_the_humans_compiled_setpoint_is_that_of_its_scalar_joint_targets():
             got = human.motion_setpoint(motion._fields, float(t), h)
             for g, w in zip(got, want, strict=True):
                 assert np.array_equal(g, w), (motion, t, g - w)
+            kp, kv, inertia = rng.uniform(1.0, 50.0, (3, 6))
+            servo = human.motion_servo_targets(motion._fields, float(t), h, kp, kv, inertia)
+            assert np.array_equal(servo, want[0] + (kv * want[1] + inertia * want[2]) / kp)
 
     class Slower(human.HumanMotion):
         def _torso_x(self, t: float) -> float:

@@ -132,10 +132,18 @@ def joint_targets(motion, t: float) -> np.ndarray:
 
 def compiled_setpoint(motion) -> bool:
     """The motion is a `HumanMotion` none of whose maths a subclass changed: `motion_setpoint`
-    gives its setpoint (`Scene._human_setpoint`)."""
+    gives its setpoint (`Scene._human_setpoint`). Answered once per class."""
     cls = type(motion)
-    keys = ("pose", "torso_pos", "joint_targets", "_torso_x", "arm_fraction")
-    return issubclass(cls, HumanMotion) and all(getattr(cls, k) is getattr(HumanMotion, k) for k in keys)
+    known = _COMPILED.get(cls)
+    if known is None:
+        keys = ("pose", "torso_pos", "joint_targets", "_torso_x", "arm_fraction")
+        known = _COMPILED[cls] = issubclass(cls, HumanMotion) and all(
+            getattr(cls, k) is getattr(HumanMotion, k) for k in keys
+        )
+    return known
+
+
+_COMPILED: dict[type, bool] = {}  # compiled_setpoint's answer per class
 
 
 def _has_exact_fast_path(motion) -> bool:
@@ -217,6 +225,14 @@ def motion_setpoint(p, t: float, h: float):  # pragma: no cover - compiled
     _motion_targets(p, t + h, qs, 2)
     q0, q1, q2 = qs[0], qs[1], qs[2]
     return q1.copy(), (q2 - q0) / (2.0 * h), (q2 - 2.0 * q1 + q0) / (h * h)
+
+
+@njit(cache=True)
+def motion_servo_targets(p, t: float, h: float, kp, kv, inertia):  # pragma: no cover - compiled
+    """The servo targets ``q + (kv v + inertia a) / kp`` of the setpoint (q, v, a) of
+    `motion_setpoint`: what `Scene.drive_human` writes, in one call."""
+    q, v, a = motion_setpoint(p, t, h)
+    return q + (kv * v + inertia * a) / kp
 
 
 @dataclass(frozen=True)

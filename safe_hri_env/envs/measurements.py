@@ -159,6 +159,16 @@ def _pair_bounds(xpos, xmat, rbound, rows, cols, axis, half, radius, slack):  # 
 
 
 @njit(cache=True)
+def _capsule_order(xpos, xmat, rows, cols, axis, half, radius, slack):  # pragma: no cover - compiled
+    """The pairs (row-major flat indices over `rows` x `cols`) sorted by their capsule bound
+    (`_pair_bounds`'s second), stably, and those bounds in that order."""
+    _, tight = _pair_bounds(xpos, xmat, np.ones(xpos.shape[0]), rows, cols, axis, half, radius, slack)
+    flat = tight.ravel()
+    order = np.argsort(flat, kind="mergesort")
+    return order, flat[order]
+
+
+@njit(cache=True)
 def _box_corners(half, xmat, xpos, other_xmat, other_xpos):
     """(corners (8, 3) [m] in the world, the same in another box's frame (8, 3)): the eight
     corners of a box geom (half sizes, world rotation as MuJoCo's row-major 9-vector, centre);
@@ -579,14 +589,12 @@ class Measurements:
         # the capsules' bounds order the pairs: the result does not depend on the order (the
         # closest, ties to the first robot geom), nor does MuJoCo's distance on the bound it is
         # asked within (tests/test_fast_paths.py), and the closest pair comes first
-        flat = self._bounds(robot, other_ids)[1].ravel()
-        order = np.argsort(flat, kind="stable").tolist()
-        bounds = flat.tolist()
+        order, sorted_bounds = _capsule_order(d.geom_xpos, d.geom_xmat, robot, other_ids, *self._segments, BOUND_SLACK)
         n_other = len(other_ids)
         limit, found = DISTANCE_CAP, None
         fromto = np.zeros(6)
-        for k in order:
-            if bounds[k] > limit:
+        for k, bound in zip(order.tolist(), sorted_bounds.tolist(), strict=True):
+            if bound > limit:
                 break  # sorted: no later pair can be closer
             i = k // n_other
             g1, g2 = int(robot[i]), int(other_ids[k % n_other])

@@ -230,7 +230,7 @@ class PickLiftEnv(CellEnv, EzPickle):
             "reward_grasp": w["grasp"] if held else 0.0,
             "reward_success": w["success"] if success else 0.0,
             "reward_velocity": -w["velocity"] * float(v @ v),
-            "reward_effort": -w["effort"] * float(np.mean(scaled * scaled)),
+            "reward_effort": -w["effort"] * float((scaled * scaled).sum() / scaled.shape[0]),  # np.mean's numbers
             "reward_contact": -w["contact"] * info["contact_force_human"],
         }
         info.update(terms)

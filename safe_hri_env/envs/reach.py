@@ -181,7 +181,7 @@ class ReachEnv(CellEnv, EzPickle):
             "reward_distance": -w["distance"] * dist,
             "reward_success": w["success"] if dist < self.success_tolerance else 0.0,
             "reward_velocity": -w["velocity"] * float(v @ v),
-            "reward_effort": -w["effort"] * float(np.mean(scaled * scaled)),
+            "reward_effort": -w["effort"] * float((scaled * scaled).sum() / scaled.shape[0]),  # np.mean's numbers
             "reward_contact": -w["contact"] * info["contact_force_human"],
         }
         info.update(terms)

@@ -33,6 +33,9 @@ PAYLOAD_COM.setflags(write=False)
 PAYLOAD_SIDE = 0.08  # object edge [m] (scene.xml)
 GRASP_RADIUS = 0.08  # the suction cup grasps the object within this distance of its centre [m]
 WALL_AWAY = (0.0, 0.0, -5.0)  # where the wall is put in scenarios without one [m]
+#: the time step [s] of the central differences that give the person's servo setpoint its velocity and
+#: acceleration (`Scene._human_setpoint`)
+SETPOINT_STEP = 1e-3
 
 
 def load_model(path: str) -> mujoco.MjModel:
@@ -287,7 +290,7 @@ class Scene:
         m.dof_armature[self.human_dof[3:]] = human_mod.SHOULDER_ARMATURE
         m.body_gravcomp[[self.human_body, self.arm_body]] = 1.0  # it stands: the servos only move it
 
-    def _human_setpoint(self, motion, t: float, h: float = 1e-3):
+    def _human_setpoint(self, motion, t: float, h: float = SETPOINT_STEP):
         """Joint targets, velocities and accelerations of `motion` at t (central differences)."""
         motion = human_mod.AWAY if motion is None else motion
         if human_mod.compiled_setpoint(motion):  # the same numbers, compiled
@@ -306,8 +309,15 @@ class Scene:
     def drive_human(self, motion, t: float, period: float) -> None:
         """Servo targets for the control period starting at t [s] (taken at its middle): the
         motion's position, with its velocity and acceleration fed forward."""
-        q, v, a = self._human_setpoint(motion, t + 0.5 * period)
-        self.data.ctrl[self.human_actuators] = q + (self._human_kv * v + self._human_inertia * a) / self._human_kp
+        t_mid = t + 0.5 * period
+        if motion is not None and human_mod.compiled_setpoint(motion):  # the same numbers, one call
+            targets = human_mod.motion_servo_targets(
+                motion._fields, t_mid, SETPOINT_STEP, self._human_kp, self._human_kv, self._human_inertia
+            )
+        else:
+            q, v, a = self._human_setpoint(motion, t_mid)
+            targets = q + (self._human_kv * v + self._human_inertia * a) / self._human_kp
+        self.data.ctrl[self.human_actuators] = targets
 
     def robot_ctrl(self, action: np.ndarray) -> np.ndarray:
         """The whole control vector: `action` on the arm's motors, the human's servo targets."""
