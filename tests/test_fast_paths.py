@@ -1081,6 +1081,27 @@ def test_the_compiled_limit_checks_are_numpys_comparisons():
         g_lo, g_hi, tol = rng.normal(0.0, 0.3, n), rng.normal(0.0, 0.3, n), float(rng.choice([0.0, 1e-9, 0.1]))
         want = bool((x + g_lo < lo - tol).any() or (x + g_hi > hi + tol).any())
         assert measurements._asked_beyond(x, g_lo, g_hi, lo, hi, tol) == want
+        out = np.empty(n)
+        finite = measurements.finite_clip(x, lo, np.maximum(lo, hi), out)
+        assert finite == bool(np.isfinite(x).all())
+        if finite:
+            assert np.array_equal(out, np.clip(x, lo, np.maximum(lo, hi)))
+
+
+def test_the_compiled_key_points_are_the_array_sums():
+    rng = np.random.default_rng(12)
+    for _ in range(500):
+        torso, shoulder, down = rng.normal(size=(3, 3))
+        down /= np.linalg.norm(down)
+        want = np.stack(
+            [
+                torso + (0.0, 0.0, human.HEAD_HEIGHT),
+                shoulder,
+                shoulder + human.UPPER_ARM_LENGTH * down,
+                shoulder + human.ARM_LENGTH * down,
+            ]
+        )
+        assert np.array_equal(human.key_points(torso, shoulder, down), want)
 
 
 @pytest.mark.parametrize("scenario", ["wall", "human_crossing"])

@@ -21,7 +21,15 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from safe_hri_env.assets import asset_path
 from safe_hri_env.envs import human as human_mod
-from safe_hri_env.envs.measurements import IN_PERIOD_RANGE, OBSTACLE_RANGE, Contacts, Measurements, Pair, outside
+from safe_hri_env.envs.measurements import (
+    IN_PERIOD_RANGE,
+    OBSTACLE_RANGE,
+    Contacts,
+    Measurements,
+    Pair,
+    finite_clip,
+    outside,
+)
 from safe_hri_env.envs.observation import OBS_SIZE, build_obs
 from safe_hri_env.envs.scenarios import Scenario
 from safe_hri_env.envs.scene import ARM_JOINTS, PAYLOAD_COM, PAYLOAD_SIDE, PHYSICS_STEP, ROBOT_BODIES, Scene, load_model
@@ -271,9 +279,10 @@ class CellEnv(MujocoEnv):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise InvalidActionError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        if not np.isfinite(a).all():
+        out = np.empty_like(a)
+        if not finite_clip(a, self.action_space.low, self.action_space.high, out):
             raise InvalidActionError(f"action holds NaN or inf: {a}")
-        return np.minimum(np.maximum(a, self.action_space.low), self.action_space.high)  # np.clip's numbers, finite a
+        return out
 
     def _advance(self, action) -> np.ndarray:
         """Validate the action, move the human, simulate one control period; returns the

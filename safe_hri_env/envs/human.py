@@ -71,11 +71,18 @@ _HEAD = np.array([0.0, 0.0, HEAD_HEIGHT])  # the head centre above the torso's [
 def key_points(torso: np.ndarray, shoulder: np.ndarray, arm_down: np.ndarray) -> np.ndarray:
     """Head, right shoulder, right elbow, right hand centres [m], shape (4, 3), from the
     torso and shoulder positions and the unit direction the right arm points along."""
+    return _key_points(torso, shoulder, arm_down)
+
+
+@njit(cache=True)
+def _key_points(torso, shoulder, arm_down):  # pragma: no cover - compiled
+    """`key_points` in one call (the same sums and products, element by element)."""
     out = np.empty((4, 3))
-    out[0] = torso + _HEAD
-    out[1] = shoulder
-    out[2] = shoulder + UPPER_ARM_LENGTH * arm_down
-    out[3] = shoulder + ARM_LENGTH * arm_down
+    for i in range(3):
+        out[0, i] = torso[i] + _HEAD[i]
+        out[1, i] = shoulder[i]
+        out[2, i] = shoulder[i] + UPPER_ARM_LENGTH * arm_down[i]
+        out[3, i] = shoulder[i] + ARM_LENGTH * arm_down[i]
     return out
 
 

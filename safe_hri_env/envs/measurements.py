@@ -61,6 +61,17 @@ def outside(x, lo, hi) -> bool:  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def finite_clip(a, lo, hi, out) -> bool:  # pragma: no cover - compiled
+    """``out = np.clip(a, lo, hi)`` if every entry of `a` is finite; False (out unset) if not."""
+    for i in range(a.shape[0]):
+        if not math.isfinite(a[i]):
+            return False
+    for i in range(a.shape[0]):
+        out[i] = min(max(a[i], lo[i]), hi[i])
+    return True
+
+
+@njit(cache=True)
 def _asked_beyond(a, g_lo, g_hi, lo, hi, tol) -> bool:  # pragma: no cover - compiled
     """Some a[i] + g_lo[i] < lo[i] - tol or a[i] + g_hi[i] > hi[i] + tol, in one call."""
     for i in range(a.shape[0]):
