@@ -989,22 +989,26 @@ def test_mujocos_distance_does_not_depend_on_the_bound_it_is_asked_within(env_id
     assert checked > 300
 
 
-def _sphere_bounds_only(xpos, xmat, rbound, rows, cols, axis, half, radius, slack):
-    sphere, _ = _PAIR_BOUNDS(xpos, xmat, rbound, rows, cols, axis, half, radius, slack)
-    return sphere, sphere
+def _sphere_bounds(xpos, rows, cols):
+    """The bounding spheres' bounds, as the searches computed them before the capsules."""
+    rbound = _MODEL_RBOUND[0]
+    gap = xpos[rows][:, None, :] - xpos[cols][None, :, :]
+    lower = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) - rbound[rows][:, None] - rbound[cols][None, :]
+    lower[(rbound[rows] <= 0.0)[:, None] | (rbound[cols] <= 0.0)[None, :]] = -np.inf
+    return lower
+
+
+def _spheres_as_capsules(xpos, xmat, rows, cols, axis, half, radius, slack):
+    return _sphere_bounds(xpos, rows, cols)
 
 
 def _sphere_order(xpos, xmat, rows, cols, axis, half, radius, slack):
     """The step info's search order by the bounding spheres, as before the capsules."""
-    rbound = _MODEL_RBOUND[0]
-    sphere, _ = _PAIR_BOUNDS(xpos, xmat, rbound, rows, cols, axis, half, radius, slack)
-    flat = sphere.ravel()
+    flat = _sphere_bounds(xpos, rows, cols).ravel()
     order = np.argsort(flat, kind="stable")
     return order, flat[order]
 
 
-_PAIR_BOUNDS = measurements._pair_bounds
-_CAPSULE_ORDER = measurements._capsule_order
 _MODEL_RBOUND: list = [None]
 
 
@@ -1031,11 +1035,10 @@ def test_the_capsule_bounds_change_no_pair_nor_its_order(env_id, scenario, monke
     for base in _random_states(env_id, scenario, 60, seed=8):
         _MODEL_RBOUND[0] = base.model.geom_rbound
         fast = search(base)
-        monkeypatch.setattr(measurements, "_pair_bounds", _sphere_bounds_only)
+        monkeypatch.setattr(measurements, "_capsule_bounds", _spheres_as_capsules)
         monkeypatch.setattr(measurements, "_capsule_order", _sphere_order)
         plain = search(base)
-        monkeypatch.setattr(measurements, "_pair_bounds", _PAIR_BOUNDS)
-        monkeypatch.setattr(measurements, "_capsule_order", _CAPSULE_ORDER)
+        monkeypatch.undo()
         assert fast == plain
         compared += len(fast[0])
     assert compared > 100
@@ -1066,6 +1069,10 @@ def test_the_humans_compiled_setpoint_is_that_of_its_scalar_joint_targets():
 
     assert not human.compiled_setpoint(Slower())
     assert not human.compiled_setpoint(human.AWAY)
+    slower, plain = Slower(), human.HumanMotion()  # its torso honours the change (through `pose`)
+    for t in (1.2, 1.5, 3.0):
+        assert slower.joint_targets(t)[0] == pytest.approx(plain._torso_x(0.5 * t) - human.TORSO_HOME[0], abs=1e-12)
+        assert slower.joint_targets(t)[0] != pytest.approx(plain.joint_targets(t)[0], abs=1e-6)
 
 
 def test_the_compiled_limit_checks_are_numpys_comparisons():

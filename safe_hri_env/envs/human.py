@@ -97,7 +97,9 @@ def region_of_geom(name: str) -> str:
     raise ValueError(f"geom {name!r} has no known region")
 
 
-def _smooth(s: float) -> float:
+@njit(cache=True)
+def _smooth(s: float) -> float:  # pragma: no cover - compiled
+    """Smoothstep of s clipped to [0, 1]."""
     s = min(max(s, 0.0), 1.0)
     return s * s * (3.0 - 2.0 * s)
 
@@ -182,21 +184,6 @@ def _arm_angles_toward(dx: float, dy: float, dz: float, fraction: float):  # pra
     return math.atan2(r21, r11), math.asin(min(max(-r01, -1.0), 1.0)), math.atan2(r02, r00)
 
 
-def _targets_toward(torso: tuple, direction: tuple, fraction: float) -> np.ndarray:
-    """`joint_targets` of a torso at `torso` [m] with the arm turned from hanging toward the
-    unit vector `direction` by `fraction` of the angle (`quat_from_to`, then `arm_angles`),
-    in scalar arithmetic: a tenth of the time of the array version."""
-    a, b, c = _arm_angles_toward(direction[0], direction[1], direction[2], fraction)
-    return np.array([torso[0] - TORSO_HOME[0], torso[1] - TORSO_HOME[1], torso[2] - TORSO_HOME[2], a, b, c])
-
-
-@njit(cache=True)
-def _smooth_c(s: float) -> float:  # pragma: no cover - compiled
-    """`_smooth`, compiled."""
-    s = min(max(s, 0.0), 1.0)
-    return s * s * (3.0 - 2.0 * s)
-
-
 @njit(cache=True)
 def _motion_targets(p, t: float, out, row: int) -> None:  # pragma: no cover - compiled
     """`HumanMotion.joint_targets` at t [s] into ``out[row]``, with the same arithmetic in the
@@ -204,10 +191,10 @@ def _motion_targets(p, t: float, out, row: int) -> None:  # pragma: no cover - c
     t_walk_in, walk, x_stand, y, tx, ty, tz = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
     t_raise, raise_time, stay = p[7], p[8], p[9]
     t_out = t_raise + 2 * raise_time + stay
-    s = _smooth_c((t - t_walk_in) / walk) - _smooth_c((t - t_out) / walk)
+    s = _smooth((t - t_walk_in) / walk) - _smooth((t - t_out) / walk)
     x = AWAY_X + (x_stand - AWAY_X) * s
     t_down = t_raise + raise_time + stay
-    fraction = _smooth_c((t - t_raise) / raise_time) - _smooth_c((t - t_down) / raise_time)
+    fraction = _smooth((t - t_raise) / raise_time) - _smooth((t - t_down) / raise_time)
     d0 = tx - x - SHOULDER_OFFSET[0]
     d1 = ty - y - SHOULDER_OFFSET[1]
     d2 = tz - HUMAN_Z - SHOULDER_OFFSET[2]
@@ -320,13 +307,14 @@ class HumanMotion:
         return np.array((self.t_walk_in, self.walk, self.x_stand, self.y, *r, *timing), dtype=np.float64)
 
     def joint_targets(self, t: float) -> np.ndarray:
-        """`joint_targets` at t [s] (the numbers of `pose`, in scalar arithmetic)."""
-        torso = (self._torso_x(t), self.y, HUMAN_Z)
-        target = self.reach_target
-        d = [target[i] - torso[i] - SHOULDER_OFFSET[i] for i in range(3)]
-        norm = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-        direction = (d[0] / norm, d[1] / norm, d[2] / norm) if norm > 1e-9 else (0.0, 0.0, -1.0)
-        return _targets_toward(torso, direction, self.arm_fraction(t))
+        """`joint_targets` at t [s]: the numbers of `pose` in compiled scalar arithmetic
+        (`_motion_targets`), or through `pose` where a subclass changed the motion's maths."""
+        if compiled_setpoint(self):
+            out = np.empty((1, 6))
+            _motion_targets(self._fields, t, out, 0)
+            return out[0]
+        torso, _shoulder, quat = self.pose(t)
+        return np.concatenate([torso - TORSO_HOME, arm_angles(quat)])
 
 
 #: Thesis Chapter 4: the human walks in, the arm crosses segment 2–3, stays ~2 s, retreats.

@@ -86,7 +86,7 @@ BOUND_SLACK = 1e-4
 
 
 def geom_segments(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per geom, a capsule that holds it, for the pair searches' lower bounds (`_pair_bounds`):
+    """Per geom, a capsule that holds it, for the pair searches' lower bounds (`_capsule_bounds`):
     (the local axis of its segment, -1 for a point; the segment's half-length [m]; its radius
     [m], -1 where none bounds the geom: planes, heightfields). A sphere is a point with its
     radius, a capsule itself, a cylinder the capsule of its axis and radius, a box the capsule
@@ -139,13 +139,10 @@ def _segment_gap(p, u, q, w):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _pair_bounds(xpos, xmat, rbound, rows, cols, axis, half, radius, slack):  # pragma: no cover - compiled
-    """Two lower bounds [m] on the distance of each geom in `rows` to each in `cols` (-inf where
-    a geom is unbounded): from their bounding spheres (`rbound`; the same arithmetic as
-    ``|x_g - x_h| - r_g - r_h`` in NumPy, to the bit), and from the capsules that hold them
-    (`geom_segments`), less `slack`."""
-    sphere = np.empty((rows.shape[0], cols.shape[0]))
-    tight = np.empty((rows.shape[0], cols.shape[0]))
+def _capsule_bounds(xpos, xmat, rows, cols, axis, half, radius, slack):  # pragma: no cover - compiled
+    """Lower bounds [m] on the distance of each geom in `rows` to each in `cols`, from the
+    capsules that hold them (`geom_segments`), less `slack`; -inf where a geom has none."""
+    out = np.empty((rows.shape[0], cols.shape[0]))
     u, w, p, q = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     for i in range(rows.shape[0]):
         g = rows[i]
@@ -154,27 +151,21 @@ def _pair_bounds(xpos, xmat, rbound, rows, cols, axis, half, radius, slack):  # 
             p[k] = xpos[g, k]
         for j in range(cols.shape[0]):
             h = cols[j]
-            if rbound[g] <= 0.0 or rbound[h] <= 0.0:
-                sphere[i, j] = -np.inf
-            else:
-                x0, x1, x2 = p[0] - xpos[h, 0], p[1] - xpos[h, 1], p[2] - xpos[h, 2]
-                sphere[i, j] = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) - rbound[g] - rbound[h]
             if radius[g] < 0.0 or radius[h] < 0.0:
-                tight[i, j] = -np.inf
+                out[i, j] = -np.inf
                 continue
             for k in range(3):
                 w[k] = xmat[h, 3 * k + axis[h]] * half[h] if axis[h] >= 0 else 0.0
                 q[k] = xpos[h, k]
-            tight[i, j] = _segment_gap(p, u, q, w) - radius[g] - radius[h] - slack
-    return sphere, tight
+            out[i, j] = _segment_gap(p, u, q, w) - radius[g] - radius[h] - slack
+    return out
 
 
 @njit(cache=True)
 def _capsule_order(xpos, xmat, rows, cols, axis, half, radius, slack):  # pragma: no cover - compiled
     """The pairs (row-major flat indices over `rows` x `cols`) sorted by their capsule bound
-    (`_pair_bounds`'s second), stably, and those bounds in that order."""
-    _, tight = _pair_bounds(xpos, xmat, np.ones(xpos.shape[0]), rows, cols, axis, half, radius, slack)
-    flat = tight.ravel()
+    (`_capsule_bounds`), stably, and those bounds in that order."""
+    flat = _capsule_bounds(xpos, xmat, rows, cols, axis, half, radius, slack).ravel()
     order = np.argsort(flat, kind="mergesort")
     return order, flat[order]
 
@@ -528,15 +519,17 @@ class Measurements:
 
     def _bounds(self, robot: np.ndarray, others: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Two lower bounds on the distance of each robot-side geom to each of `others` [m]
-        (-inf where a geom is unbounded: planes): from the bounding spheres, which order the
-        searches, and from the capsules that hold the geoms (`geom_segments`), tighter, which
+        (-inf where a geom is unbounded: planes): from the bounding spheres (the arithmetic
+        of before), which order the per-body search, and from the capsules that hold the geoms (`geom_segments`), tighter, which
         skip a pair's exact distance. A search visits the pairs in the spheres' order as it
         always has and skips only pairs that could not have changed its result, so its result
         and the order of its pairs do not change."""
         m, d = self.scene.model, self.scene.data
-        lower, tight = _pair_bounds(
-            d.geom_xpos, d.geom_xmat, m.geom_rbound, robot, others, *self._segments, BOUND_SLACK
-        )
+        r_robot, r_other = m.geom_rbound[robot], m.geom_rbound[others]
+        gap = d.geom_xpos[robot][:, None, :] - d.geom_xpos[others][None, :, :]
+        lower = np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)) - r_robot[:, None] - r_other[None, :]
+        lower[(r_robot <= 0.0)[:, None] | (r_other <= 0.0)[None, :]] = -np.inf
+        tight = _capsule_bounds(d.geom_xpos, d.geom_xmat, robot, others, *self._segments, BOUND_SLACK)
         return lower, tight
 
     def _other_regions(self, robot, holders, others, lower, tight, order, best: dict) -> None:
