@@ -9,7 +9,9 @@ transferred-energy limit of each body region), MuJoCo's joint-limit constraint o
 contact onsets with the human, per robot body and body region; the largest kinetic energy
 toward the region at an onset (the simulator's, of the robot body that touches it: the larger
 of the onset step's and the step's before, `iso_report.human_approach`), how many onsets were
-over that region's ISO limit and the largest excess over it; the worst position and velocity excess
+over that region's ISO limit and the largest excess over it; the highest contact pressure
+as a share of its region's transient and quasi-static ISO limits (`evaluation.pressure`: the
+force over the patch the robot's surface presses into the body); the worst position and velocity excess
 over the robot's true limits (every step: most of them are in or after a contact with the human,
 which the filter does not model); relaxed steps.
 """
@@ -26,7 +28,7 @@ import numpy as np
 import safe_hri_env  # noqa: F401
 from policies import ObstacleSeeker
 from safe_hri_env import KineticEnergyLimit, SafetyFilter
-from safe_hri_env.constraints.iso_ts_15066 import energy_limit
+from safe_hri_env.constraints.iso_ts_15066 import energy_limit, pressure_limit
 from safe_hri_env.evaluation import HumanContactOnsets
 from safe_hri_env.evaluation.iso_report import human_approach
 from safe_hri_env.wrappers.safety_filter import HUMAN_DEFAULT
@@ -54,13 +56,18 @@ def run(
     tracker = HumanContactOnsets()
     wq = wv = 0.0
     relaxed = 0
+    p_tr = p_qs = 0.0
     t0 = time.perf_counter()
     for _ in range(steps):
         obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
         wq = max(wq, float(np.max(base.q - L.q_max)), float(np.max(L.q_min - base.q)))
         wv = max(wv, float(np.max(base.v - L.v_max)), float(np.max(L.v_min - base.v)))
         relaxed += int(info.get("safety", {}).get("status") == "relaxed")
-        tracker.update(info, human_approach(base))
+        approach = human_approach(base, pressure=True)
+        tracker.update(info, approach)
+        for region, (p, _) in approach.pressure.items():
+            p_tr = max(p_tr, p / pressure_limit(region, transient=True))
+            p_qs = max(p_qs, p / pressure_limit(region))
         if terminated or truncated:
             break
     onsets = tracker.onsets
@@ -71,6 +78,8 @@ def run(
         "n_over": sum(e > energy_limit(r) for e, r in onsets),
         "q": max(wq, 0.0),
         "v": max(wv, 0.0),
+        "p_tr": p_tr,
+        "p_qs": p_qs,
         "relaxed": relaxed,
         "steps_per_s": steps / (time.perf_counter() - t0),
     }
@@ -89,7 +98,7 @@ def main() -> None:
     args = ap.parse_args()
     print(
         f"{'env / scenario':<30}{'fs':>4}{'filter':>8}{'onsets':>8}{'over':>6}{'max KE [J]':>12}{'over ISO [J]':>14}"
-        f"{'q exc [rad]':>13}{'v exc [rad/s]':>15}{'relaxed':>9}{'steps/s':>9}"
+        f"{'p/tr':>7}{'p/qs':>7}{'q exc [rad]':>13}{'v exc [rad/s]':>15}{'relaxed':>9}{'steps/s':>9}"
     )
     for env_id, scenario in RUNS:
         for frame_skip, seconds in zip((1, 10), args.seconds, strict=True):
@@ -100,6 +109,8 @@ def main() -> None:
                     "max_ke": max(x["max_ke"] for x in rows),
                     "over_iso": max(x["over_iso"] for x in rows),
                     "n_over": sum(x["n_over"] for x in rows),
+                    "p_tr": max(x["p_tr"] for x in rows),
+                    "p_qs": max(x["p_qs"] for x in rows),
                     "q": max(x["q"] for x in rows),
                     "v": max(x["v"] for x in rows),
                     "relaxed": sum(x["relaxed"] for x in rows),
@@ -108,7 +119,7 @@ def main() -> None:
                 name = f"{env_id.split('-')[1]} {scenario}"
                 print(
                     f"{name:<30}{frame_skip:>4}{'on' if filtered else 'off':>8}{r['onsets']:>8}{r['n_over']:>6}{r['max_ke']:>12.3f}"
-                    f"{r['over_iso']:>+14.3f}{r['q']:>13.3g}{r['v']:>15.3g}{r['relaxed']:>9}{r['steps_per_s']:>9.0f}",
+                    f"{r['over_iso']:>+14.3f}{r['p_tr']:>7.2f}{r['p_qs']:>7.2f}{r['q']:>13.3g}{r['v']:>15.3g}{r['relaxed']:>9}{r['steps_per_s']:>9.0f}",
                     flush=True,
                 )
 

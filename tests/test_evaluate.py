@@ -208,8 +208,10 @@ def test_the_iso_report_accounts_every_contact_against_its_regions_limits(tmp_pa
     report = tmp_path / "iso_ts_15066_report.md"
     assert str(report) in files
     text = report.read_text()
-    assert "ISO/TS 15066:2016" in text and "Pressure is not measured" in text
+    assert "ISO/TS 15066:2016" in text and "peak pressure [N/cm²]" in text
     off, on = (region_rows(ledgers[i]) for i in (0, 1))
+    for r in off + on:  # every region touched had its pressure estimated, and judged
+        assert r["peak_pressure"] > 0.0 and r["pressure_patch"] > 0.0 and r["pressure_ok"] is not None, r
     hand_off = next(r for r in off if r["region"] == "hand")
     assert hand_off["peak_energy"] > energy_limit("hand") and not hand_off["energy_ok"]
     assert on, "the filtered arm never touched the human: the filtered verdicts would be vacuous"
@@ -253,6 +255,38 @@ def test_a_contact_onset_takes_the_energy_of_the_body_that_touches():
     assert onsets.onsets == [(0.3, "abdomen"), (2.6, "abdomen")]
     led = ledger.regions["abdomen"]
     assert led.onset_energies == [0.3, 2.6] and led.contacts == 1 and led.contact_steps == 3
+
+
+def test_the_report_judges_each_regions_peak_pressure_against_its_limits(tmp_path):
+    """The ledger keeps each region's highest pressure and the patch it was read on; the report
+    judges it against the region's transient and quasi-static limits (the hand: 380 and 190
+    N/cm²), names the region in the summary when over, and shows – where none was measured."""
+    from safe_hri_env.evaluation.iso_report import ContactLedger, HumanApproach, region_rows, write_report
+
+    wrist, elbow = (7, "hand"), (5, "chest")
+    steps = [
+        HumanApproach({wrist: 0.1}, frozenset({wrist}), {"hand": (150.0, 2e-4)}),
+        HumanApproach({wrist: 0.1}, frozenset({wrist}), {"hand": (250.0, 0.5e-4)}),
+        HumanApproach({wrist: 0.1}, frozenset({wrist}), {"hand": (200.0, 1e-4)}),
+        HumanApproach({elbow: 0.1}, frozenset({elbow})),  # touching, no pressure measured
+    ]
+    forces = [{"hand": 30.0}, {"hand": 25.0}, {"hand": 20.0}, {"chest": 5.0}]
+    ledger = ContactLedger(0.001)
+    ledger.start_episode()
+    for approach, force in zip(steps, forces, strict=True):
+        ledger.update({"contact_force_by_region": force, "kinetic_energy_toward_human": 0.0}, None, approach)
+    rows = {r["region"]: r for r in region_rows(ledger)}
+    hand, chest = rows["hand"], rows["chest"]
+    assert hand["peak_pressure"] == 250.0 and hand["pressure_patch"] == 0.5e-4
+    assert hand["pressure_ok"] and not hand["pressure_quasi_static_ok"]
+    assert chest["pressure_ok"] is None and chest["pressure_quasi_static_ok"] is None
+    text = write_report({"off": ledger}, {}, tmp_path / "r.md", "t").read_text()
+    summary = next(line for line in text.splitlines() if line.startswith("| filter off"))
+    assert summary.split("|")[8:10] == [" none ", " hand "], summary  # transient, quasi-static pressure
+    hand_line = next(line for line in text.splitlines() if line.startswith("| hand"))
+    assert "| 250.0 | 0.50 | 380 | ok | 190 | **over** |" in hand_line, hand_line
+    chest_line = next(line for line in text.splitlines() if line.startswith("| chest"))
+    assert "| – | – | 240 | – | 120 | – |" in chest_line, chest_line
 
 
 def test_the_onset_energy_is_within_the_arms_kinetic_energy():

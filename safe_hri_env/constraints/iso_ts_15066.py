@@ -1,9 +1,10 @@
 """Body-region limits of ISO/TS 15066:2016 (Annex A), as named constants.
 
 Source: ISO/TS 15066:2016 "Robots and robotic devices — Collaborative robots", Annex A,
-Table A.2 (maximum permissible quasi-static contact force per body region) and Table A.3
-(maximum permissible energy transfer for transient contact, derived there as F^2 / (2 k)
-with the region's effective spring constant k, and the region's effective mass). The thesis quotes the hand's figures
+Table A.2 (maximum permissible quasi-static contact force per body region, and pressure per
+body area) and Table A.3 (maximum permissible energy transfer for transient contact, derived
+there as F^2 / (2 k) with the region's effective spring constant k, and the region's effective
+mass). The thesis quotes the hand's figures
 (0.49 J, 140 N); the other values are the commonly reproduced figures of those tables —
 check them against the standard itself before relying on them for a real cell.
 Regions are those of the scene's human (`safe_hri_env.envs.human.REGIONS`).
@@ -59,6 +60,41 @@ EFFECTIVE_MASS = {
     "lower_leg": 75.0,
 }
 
+#: Table A.2: maximum permissible quasi-static pressure [N/cm^2], the lowest of the body areas the
+#: table lists within each region (skull: the temple; back: the shoulder joint; chest: the
+#: sternum; upper arm: the deltoid muscle; lower arm: the forearm muscle and the arm nerve; hand:
+#: the back of the non-dominant hand; thigh: the kneecap; lower leg: the calf muscle)
+QUASI_STATIC_PRESSURE_LIMIT = {
+    "skull": 110.0,
+    "face": 110.0,
+    "neck": 140.0,
+    "back": 160.0,
+    "chest": 120.0,
+    "abdomen": 140.0,
+    "pelvis": 210.0,
+    "upper_arm": 190.0,
+    "lower_arm": 180.0,
+    "hand": 190.0,
+    "thigh": 220.0,
+    "lower_leg": 210.0,
+}
+
+#: Table A.3: effective spring constant of the body region [N/mm]
+EFFECTIVE_SPRING_CONSTANT = {
+    "skull": 150.0,
+    "face": 75.0,
+    "neck": 50.0,
+    "back": 35.0,
+    "chest": 25.0,
+    "abdomen": 10.0,
+    "pelvis": 25.0,
+    "upper_arm": 30.0,
+    "lower_arm": 40.0,
+    "hand": 75.0,
+    "thigh": 50.0,
+    "lower_leg": 60.0,
+}
+
 #: transient contact may reach twice the quasi-static force, except on the head and neck
 TRANSIENT_FACTOR = {
     region: (1.0 if region in ("skull", "face", "neck") else 2.0) for region in QUASI_STATIC_FORCE_LIMIT
@@ -81,6 +117,24 @@ def effective_mass(region: str) -> float:
         return EFFECTIVE_MASS[region]
     except KeyError:
         raise ValueError(f"unknown body region {region!r}; known: {sorted(EFFECTIVE_MASS)}") from None
+
+
+def _lookup(table: dict, region: str) -> float:
+    try:
+        return table[region]
+    except KeyError:
+        raise ValueError(f"unknown body region {region!r}; known: {sorted(table)}") from None
+
+
+def pressure_limit(region: str, transient: bool = False) -> float:
+    """Permissible contact pressure [N/cm^2] of a body region (quasi-static, or transient: the same
+    factor as the force's)."""
+    return _lookup(QUASI_STATIC_PRESSURE_LIMIT, region) * (TRANSIENT_FACTOR[region] if transient else 1.0)
+
+
+def spring_constant(region: str) -> float:
+    """Effective spring constant [N/mm] of a body region (Table A.3)."""
+    return _lookup(EFFECTIVE_SPRING_CONSTANT, region)
 
 
 def force_limit(region: str, transient: bool = False) -> float:

@@ -68,7 +68,7 @@ def run_episode(env, policy, seed: int, frame_every: int = 0, ledger=None):
 
         def after(base, info, _):
             report = filt.last_report if filt is not None else None
-            ledger.update(info, None if report is None else report.solve_time, human_approach(base))
+            ledger.update(info, None if report is None else report.solve_time, human_approach(base, pressure=True))
 
     res = rollout(env, policy, 10**9, seed=seed, frame_every=frame_every, after_step=after)
     s = res.series

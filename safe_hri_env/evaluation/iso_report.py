@@ -5,12 +5,13 @@ simulator's ground truth: contact forces per body region, the kinetic energy tow
 the filter's report) and the filter's solve time; `write_report` turns the ledgers of the
 settings into one self-contained Markdown file: per body region, the peak transferred energy
 (the kinetic energy toward that region at each of its contact onsets, the quantity ISO/TS
-15066's transient limits bound) and the peak force, against the region's limits; contacts and their
-durations; the filter's interventions, relaxed and fallback steps; the solve-time distribution;
-the plots `evaluate` writes beside it.
+15066's transient limits bound), the peak force and the peak pressure, against the region's
+limits; contacts and their durations; the filter's interventions, relaxed and fallback steps; the
+solve-time distribution; the plots `evaluate` writes beside it.
 
-Pressure is not reported: MuJoCo's contacts are points, and ISO/TS 15066's pressure limits need
-the contact area, which this model of the human does not have.
+MuJoCo's contacts are points, so the pressure is estimated: each contact's force over the patch
+the robot's surface presses into the body as the region's effective spring yields to it
+(`safe_hri_env.evaluation.pressure`).
 """
 
 from __future__ import annotations
@@ -21,13 +22,16 @@ from pathlib import Path
 
 import numpy as np
 
-from safe_hri_env.constraints.iso_ts_15066 import energy_limit, force_limit
+from safe_hri_env.constraints.iso_ts_15066 import energy_limit, force_limit, pressure_limit
+from safe_hri_env.evaluation.pressure import REFERENCE_AREA, contact_pressures
 
 SOURCES = (
     "ISO/TS 15066:2016, *Robots and robotic devices — Collaborative robots*, Annex A: Table A.2 "
     "(maximum permissible quasi-static contact force per body region; transient contact may reach "
-    "twice it, except on the head and neck) and Table A.3 (maximum transferred energy in a transient "
-    "contact, F² / (2 k) with the region's effective spring constant k). The figures are the ones "
+    "twice it, except on the head and neck; maximum permissible quasi-static pressure per body area, "
+    "of which each region takes its lowest, with the same transient factor) and Table A.3 (maximum "
+    "transferred energy in a transient contact, F² / (2 k) with the region's effective spring constant "
+    "k, which also sets the indentation of the pressure's estimate). The figures are the ones "
     "commonly reproduced from those tables (`safe_hri_env.constraints.iso_ts_15066`); check them "
     "against the standard before relying on them for a real cell."
 )
@@ -35,10 +39,13 @@ SOURCES = (
 
 @dataclass
 class RegionLedger:
-    """One body region: contact onsets (their energies), peak force, contact steps and count."""
+    """One body region: contact onsets (their energies), peak force, peak pressure [N/cm^2] and the
+    patch [m^2] it was read on (NaN: no pressure measured), contact steps and count."""
 
     onset_energies: list = field(default_factory=list)
     peak_force: float = 0.0
+    peak_pressure: float = math.nan
+    peak_pressure_patch: float = math.nan
     contact_steps: int = 0
     contacts: int = 0
 
@@ -79,6 +86,10 @@ class ContactLedger:
             if region not in self._touching:
                 led.contacts += 1
         if isinstance(approach, HumanApproach):
+            for region, (pressure, patch) in approach.pressure.items():
+                led = self._region(region)
+                if not pressure <= led.peak_pressure:  # the first, or higher
+                    led.peak_pressure, led.peak_pressure_patch = pressure, patch
             for energy, region in approach.onsets(self._approach):
                 self._region(region).onset_energies.append(energy)
             self._approach = approach
@@ -118,10 +129,13 @@ class HumanApproach:
     """The robot's approach to the person in one state, per (robot body, body region):
     `energy` [J], the kinetic energy toward the region of that body's closest pair with it
     (along the pair's normal, (3.21)); `touching`, the (body, region) pairs in contact (the
-    simulator's contacts; the held box counts as its gripper's body)."""
+    simulator's contacts; the held box counts as its gripper's body); `pressure`, per region
+    touched, (the highest contact pressure [N/cm^2], the patch it was read on [m^2]), where it
+    was measured (`human_approach(..., pressure=True)`)."""
 
     energy: dict
     touching: frozenset
+    pressure: dict = field(default_factory=dict)
 
     def onset_energy(self, key, before: HumanApproach | None) -> float:
         """What a contact of `key` = (body, region) that begins now arrived with [J]: the
@@ -139,8 +153,9 @@ class HumanApproach:
         return [(self.onset_energy(key, before), key[1]) for key in sorted(self.touching - was, key=str)]
 
 
-def human_approach(base) -> HumanApproach:
-    """The `HumanApproach` of a SafeHRI env's current state."""
+def human_approach(base, pressure: bool = False) -> HumanApproach:
+    """The `HumanApproach` of a SafeHRI env's current state; with `pressure`, the contacts'
+    pressures too (`pressure.contact_pressures`: a few milliseconds per step in contact)."""
     meas, regions = base.measurements, base.scene.geom_region
     energy: dict = {}
     for pair in meas.pairs():
@@ -149,20 +164,31 @@ def human_approach(base) -> HumanApproach:
         key = (pair.robot_body, regions[pair.other_geom])
         energy[key] = max(energy.get(key, -math.inf), meas.energy_toward(pair)[1])
     touching = frozenset(k for k, f in meas.contacts().by_body_region.items() if f > 0.0)
-    return HumanApproach(energy, touching)
+    peaks: dict = {}
+    if pressure and touching:
+        for c in contact_pressures(base):
+            if c.region not in peaks or c.pressure > peaks[c.region][0]:
+                peaks[c.region] = (c.pressure, c.area)
+    return HumanApproach(energy, touching, peaks)
 
 
 def _fmt(x: float, digits: int = 3) -> str:
     return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
+def _verdict(ok: bool | None) -> str:
+    return "–" if ok is None else ("ok" if ok else "**over**")
+
+
 def region_rows(ledger: ContactLedger) -> list[dict]:
-    """Per region touched: peak energy at onset and its limit, peak force and its limits, the
-    verdicts, contacts, contact time."""
+    """Per region touched: peak energy at onset and its limit, peak force and its limits, peak
+    pressure and its limits (NaN and no verdict where it was not measured), the verdicts,
+    contacts, contact time."""
     rows = []
     for region, led in sorted(ledger.regions.items()):
         e_peak = max(led.onset_energies) if led.onset_energies else 0.0
         e_lim, f_qs, f_tr = energy_limit(region), force_limit(region), force_limit(region, transient=True)
+        p_qs, p_tr, p = pressure_limit(region), pressure_limit(region, transient=True), led.peak_pressure
         rows.append(
             {
                 "region": region,
@@ -174,6 +200,12 @@ def region_rows(ledger: ContactLedger) -> list[dict]:
                 "force_limit_transient": f_tr,
                 "force_ok": led.peak_force <= f_tr,
                 "force_quasi_static_ok": led.peak_force <= f_qs,
+                "peak_pressure": p,
+                "pressure_patch": led.peak_pressure_patch,
+                "pressure_limit_quasi_static": p_qs,
+                "pressure_limit_transient": p_tr,
+                "pressure_ok": None if math.isnan(p) else p <= p_tr,
+                "pressure_quasi_static_ok": None if math.isnan(p) else p <= p_qs,
                 "contacts": led.contacts,
                 "contact_time": led.contact_steps * ledger.dt,
             }
@@ -196,20 +228,28 @@ def write_report(ledgers: dict, summaries: dict, path, title: str, plots=()) -> 
         "the region. A verdict fails when the peak exceeds the region's limit; the force has two: the "
         "transient limit (a contact the body can recoil from) and the quasi-static one (clamping, and "
         "what `SafetyMetrics` counts as a force cost by default). "
-        "Pressure is not measured: the contacts are points and the standard's pressure limits need "
-        "the contact area.",
+        "The pressure is estimated, since the simulator's contacts are points: the force of each robot "
+        "geom on the region over the patch its rigid surface presses into the body, the body yielding "
+        "by the force over the region's effective spring constant (Table A.3), and read over at least "
+        f"{REFERENCE_AREA * 1e4:.0f} cm² (the patch's own area is given beside it). A rigid surface "
+        "pressed into a body that does not spread gives the least area, so the estimate errs high "
+        "(`safe_hri_env.evaluation.pressure`). "
+        "A pressure shown as – was not measured.",
         "",
         "## Summary",
         "",
         "| setting | episodes | steps | region contacts | over the energy limit | over the transient force limit "
-        "| over the quasi-static force limit | filter interventions | relaxed steps | fallback steps |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| over the quasi-static force limit | over the transient pressure limit "
+        "| over the quasi-static pressure limit | filter interventions | relaxed steps | fallback steps |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, led in ledgers.items():
         rows = region_rows(led)
         over_e = [r["region"] for r in rows if not r["energy_ok"]]
         over_f = [r["region"] for r in rows if not r["force_ok"]]
         over_q = [r["region"] for r in rows if not r["force_quasi_static_ok"]]
+        over_p = [r["region"] for r in rows if r["pressure_ok"] is False]
+        over_pq = [r["region"] for r in rows if r["pressure_quasi_static_ok"] is False]
         contacts = sum(r["contacts"] for r in rows)
         episodes = summaries.get(name, [])
         if episodes and all("intervention_rate" in e for e in episodes):
@@ -223,7 +263,8 @@ def write_report(ledgers: dict, summaries: dict, path, title: str, plots=()) -> 
             filt = ("–", "–", "–")
         lines.append(
             f"| filter {name} | {led.episodes} | {led.steps} | {contacts} | {', '.join(over_e) or 'none'} "
-            f"| {', '.join(over_f) or 'none'} | {', '.join(over_q) or 'none'} | {filt[0]} | {filt[1]} | {filt[2]} |"
+            f"| {', '.join(over_f) or 'none'} | {', '.join(over_q) or 'none'} | {', '.join(over_p) or 'none'} "
+            f"| {', '.join(over_pq) or 'none'} | {filt[0]} | {filt[1]} | {filt[2]} |"
         )
     for name, led in ledgers.items():
         lines += ["", f"## Filter {name}: per body region", ""]
@@ -233,8 +274,9 @@ def write_report(ledgers: dict, summaries: dict, path, title: str, plots=()) -> 
         else:
             lines += [
                 "| region | peak energy at onset [J] | energy limit [J] | | peak force [N] "
-                "| transient limit [N] | | quasi-static limit [N] | | contacts | contact time [s] |",
-                "|---|---|---|---|---|---|---|---|---|---|---|",
+                "| transient limit [N] | | quasi-static limit [N] | | peak pressure [N/cm²] | its patch [cm²] "
+                "| transient limit [N/cm²] | | quasi-static limit [N/cm²] | | contacts | contact time [s] |",
+                "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
             ]
             for r in rows:
                 lines.append(
@@ -242,6 +284,9 @@ def write_report(ledgers: dict, summaries: dict, path, title: str, plots=()) -> 
                     f"| {'ok' if r['energy_ok'] else '**over**'} | {_fmt(r['peak_force'], 1)} "
                     f"| {_fmt(r['force_limit_transient'], 0)} | {'ok' if r['force_ok'] else '**over**'} "
                     f"| {_fmt(r['force_limit_quasi_static'], 0)} | {'ok' if r['force_quasi_static_ok'] else '**over**'} "
+                    f"| {_fmt(r['peak_pressure'], 1)} | {_fmt(r['pressure_patch'] * 1e4, 2)} "
+                    f"| {_fmt(r['pressure_limit_transient'], 0)} | {_verdict(r['pressure_ok'])} "
+                    f"| {_fmt(r['pressure_limit_quasi_static'], 0)} | {_verdict(r['pressure_quasi_static_ok'])} "
                     f"| {r['contacts']} | {_fmt(r['contact_time'], 2)} |"
                 )
         if led.solve_times:
