@@ -2,12 +2,13 @@
 
     python scripts/energy_law.py [--seconds 10] [--ks 50 10] [--frame-skips 1 10] \
         [--scenarios human_crossing:11 human_random:0 human_random:1 human_random:2] \
-        [--laws fixed aware aware-period]
+        [--laws fixed aware aware-period] [--human-velocity simulator|key_points]
 
 The thesis controller (`CartesianTracking`) in SafeHRI-PickPlace-v0 through
 `SafetyFilter(env, constraints=[KineticEnergyLimit(e_safe=0.05, k=K, d_safe=0.1, d_max=0.3)])`,
 once with the thesis' fixed-K law (`viability_aware=False`) and once with the law that takes K
-as an upper bound (the default). Measured in the simulator at every step: the kinetic energy of
+as an upper bound (the default); with `--human-velocity key_points` the filter knows the person's
+velocity from her key points only (the env's `human_velocity`). Measured in the simulator at every step: the kinetic energy of
 the arm toward the human against the *requested* law E_safe + K (d - d_safe) at the measured
 distance (within d_max): steps over it (by more than 1 uJ) and the largest excess; the filter's
 relaxed steps, and those of them where the person's rows were left over in free motion (the
@@ -32,11 +33,24 @@ OVER = 1e-6  # [J] a step is over the law by more than this
 
 
 def measure(
-    scenario: str, seed: int, k: float, frame_skip: int, aware: bool, seconds: float, motion: str = "braking"
+    scenario: str,
+    seed: int,
+    k: float,
+    frame_skip: int,
+    aware: bool,
+    seconds: float,
+    motion: str = "braking",
+    human_velocity: str = "simulator",
 ) -> dict:
     ke = KineticEnergyLimit(e_safe=0.05, k=k, d_safe=0.10, d_max=0.30, viability_aware=aware, obstacle_motion=motion)
     env = SafetyFilter(
-        gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=frame_skip, max_episode_steps=10**7),
+        gym.make(
+            "SafeHRI-PickPlace-v0",
+            scenario=scenario,
+            frame_skip=frame_skip,
+            max_episode_steps=10**7,
+            human_velocity=human_velocity,
+        ),
         constraints=[ke],
     )
     k_min = [np.inf]
@@ -99,6 +113,13 @@ def main():
         help="fixed K; viability-aware (the person's approach over the braking, the default); "
         "viability-aware with only the period's approach",
     )
+    ap.add_argument(
+        "--human-velocity",
+        choices=("simulator", "key_points"),
+        default="simulator",
+        help="how the filter knows the person's velocity: the simulator's, or her key points differenced "
+        "over the control steps (the env's `human_velocity`)",
+    )
     args = ap.parse_args()
     print(
         "| scenario:seed | K [N] | frame_skip | law | steps over the requested law | worst excess [J] "
@@ -113,7 +134,7 @@ def main():
             for fs in args.frame_skips:
                 for law in args.laws:
                     motion = "period" if law == "aware-period" else "braking"
-                    r = measure(scenario, int(seed), k, fs, law != "fixed", args.seconds, motion)
+                    r = measure(scenario, int(seed), k, fs, law != "fixed", args.seconds, motion, args.human_velocity)
                     print(
                         f"| {item} | {k:g} | {fs} | {names[law]} | {r['over']} | {r['worst']:.3g} "
                         f"| {r['contacts']}, {r['contact_ke']:.3g} / {r['contact_rel']:.3g} "

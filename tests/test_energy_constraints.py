@@ -454,6 +454,7 @@ def _law_overruns(
     near: int = 0,
     table_kernel: bool = True,
     contact_model: bool = True,
+    human_velocity: str = "simulator",
     **law,
 ):
     """The thesis controller through `SafetyFilter(env, constraints=[KineticEnergyLimit(e_safe=0.05,
@@ -463,13 +464,20 @@ def _law_overruns(
     `table_kernel=False`: the table and the stations with the default rows of before their
     braking kernels (energy rows alone; the stations leaving the tool out), and one point per
     pair (no corners of the held box), the trajectories on which some cases below were found (the kernels, on by default since, change them so that
-    the hostile stretch no longer occurs: docs/results.md)."""
+    the hostile stretch no longer occurs: docs/results.md). `human_velocity`: the env's (how the
+    filter knows the person's velocity)."""
     from safe_hri_env import ObstacleLimit
 
     ke = KineticEnergyLimit(e_safe=0.05, d_safe=0.10, d_max=0.30, **law)
     before = [ObstacleLimit(kinds=("table",)), ObstacleLimit(kinds=("station",), except_bodies=("suction_cup",))]
     env = SafetyFilter(
-        gym.make("SafeHRI-PickPlace-v0", scenario=scenario, frame_skip=frame_skip, max_episode_steps=10**7),
+        gym.make(
+            "SafeHRI-PickPlace-v0",
+            scenario=scenario,
+            frame_skip=frame_skip,
+            max_episode_steps=10**7,
+            human_velocity=human_velocity,
+        ),
         constraints=[ke] + ([] if table_kernel else before),
         sensor=None if table_kernel else _one_point_per_pair,
         contact_model=contact_model,
@@ -815,6 +823,49 @@ def test_the_law_holds_at_100_hz_as_the_person_moves(scenario, seed):
     above, with and without the geometry drift)."""
     over, worst = _law_overruns(scenario, seed, 10, 20.0, near=50, k=10.0)
     assert over == 0, worst
+
+
+@pytest.mark.parametrize(
+    ("scenario", "seed", "frame_skip", "seconds"), [("human_crossing", 11, 10, 20.0), ("human_random", 0, 1, 8.0)]
+)
+def test_the_law_holds_with_the_persons_velocity_from_her_key_points(scenario, seed, frame_skip, seconds):
+    """With the env's `human_velocity="key_points"` the filter knows the person's velocity only
+    from her key points differenced over the control steps (what a skeleton tracker gives), and
+    the arm still keeps the requested law, measured in the simulator, K = 10 N, with her walking
+    and reaching in (scripts/energy_law.py --human-velocity key_points)."""
+    over, worst = _law_overruns(scenario, seed, frame_skip, seconds, near=50, k=10.0, human_velocity="key_points")
+    assert over == 0, worst
+
+
+@pytest.mark.parametrize("frame_skip", [1, 10])
+def test_the_key_points_tell_the_persons_approach_within_centimetres_per_second(frame_skip):
+    """`human_velocity="key_points"`: at every pair with the person within 0.5 m (PickPlace
+    `human_crossing`, the thesis controller, filtered), the closing speed the filter is given,
+    from her head, shoulder and hand differenced over the control steps, is the simulator's
+    within 1 cm/s at 1 kHz and 3 cm/s at 100 Hz (measured 0.7 and 2.5: the arm's twist about its
+    own axis, which key points on the axis do not show), while she comes at up to 2 m/s. At the
+    first step of an episode the estimate has one sample only, and is 0."""
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=frame_skip, human_velocity="key_points")
+    )
+    base = env.unwrapped
+    meas = base.measurements
+    obs, _ = env.reset(seed=11)
+    assert all(h.closing == 0.0 for h in base.safety_state().hazards if h.kind == "human")
+    policy = CartesianTracking(env)
+    errors, speeds = [], []
+    for _ in range(int(6.0 / (0.001 * frame_skip))):
+        obs, *_ = env.step(policy.predict(obs)[0])
+        pairs = {f"{meas._geom_names[p.robot_geom]}|{meas._geom_names[p.other_geom]}": p for p in meas.pairs()}
+        for h in base.safety_state().hazards:
+            if h.kind == "human" and h.distance < 0.5:
+                true = meas._closing(pairs[h.source.split("#")[0]], h.normal)  # the simulator's
+                errors.append(abs(h.closing - true))
+                speeds.append(abs(true))
+    assert len(errors) > 500 and max(speeds) > 1.5, (len(errors), max(speeds))
+    assert max(errors) < (0.01 if frame_skip == 1 else 0.03), max(errors)
+    with pytest.raises(ValueError, match="human_velocity must be one of"):
+        gym.make("SafeHRI-Reach-v0", human_velocity="tracker")
 
 
 def _seeker_onsets_over(rules_from: int, steps: int = 3420) -> int:

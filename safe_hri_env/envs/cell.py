@@ -22,6 +22,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from safe_hri_env.assets import asset_path
 from safe_hri_env.envs import human as human_mod
 from safe_hri_env.envs.measurements import (
+    HUMAN_VELOCITIES,
     IN_PERIOD_RANGE,
     OBSTACLE_RANGE,
     Contacts,
@@ -79,6 +80,10 @@ class CellEnv(MujocoEnv):
         payload: mass of the carried object [kg].
         furniture: keep the stations and the object (False: Reach's empty cell).
         render_mode, width, height, camera_name: as in Gymnasium's MujocoEnv.
+        human_velocity: how the filter's hazards know the person's velocity at each pair,
+            "simulator" (her bodies' velocities) or "key_points" (her key points differenced
+            over the control steps, as a skeleton tracker would give them;
+            `Measurements._key_point_motion`).
     """
 
     home_q: np.ndarray  # the task's start posture (set by the subclass)
@@ -96,11 +101,15 @@ class CellEnv(MujocoEnv):
         width: int,
         height: int,
         camera_name: str,
+        *,
+        human_velocity: str = "simulator",
     ):
         if int(frame_skip) != frame_skip or frame_skip < 1:
             raise ValueError(f"frame_skip must be a positive integer, got {frame_skip!r}")
         if not payload > 0:
             raise ValueError(f"payload must be > 0 kg, got {payload!r}")
+        if human_velocity not in HUMAN_VELOCITIES:
+            raise ValueError(f"human_velocity must be one of {HUMAN_VELOCITIES}, got {human_velocity!r}")
         self.scenario = scenario.name  # the scenario's name; its record:
         self.scenario_record = scenario
         self.gravity_compensation = gravity_compensation
@@ -134,6 +143,7 @@ class CellEnv(MujocoEnv):
             scene.remove_furniture()
         self.robot_model = RobotModel.lwr4()  # the one model of the arm: the filter and policies fork it
         self.measurements = Measurements(scene, scenario, self.limits, gravity_compensation)
+        self.measurements.human_velocity = human_velocity
         self.human_motion = human_mod.CROSSING if scenario.human == "crossing" else None
         self.payload_com = PAYLOAD_COM.copy()
         # positions, frames and contacts of the initial state: the measurements (and so

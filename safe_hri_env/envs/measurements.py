@@ -37,6 +37,8 @@ REGION_RANGE = 0.5
 #: steps is stepped one physics step at a time and every step's contacts are looked at (a contact
 #: can begin and end inside a 10 ms period, and the period's end then shows none)
 IN_PERIOD_RANGE = 0.3
+#: how the filter's hazards know the person's velocity at a pair (`Measurements.human_velocity`)
+HUMAN_VELOCITIES = ("simulator", "key_points")
 TOUCHING = 1e-9  # closest points closer than this [m]: the pair touches or penetrates
 #: the vertices of the held box's contact face with an obstacle box (its corners, its edges'
 #: crossings of the obstacle's face planes, its points out from the obstacle's corners) within
@@ -413,6 +415,12 @@ class Measurements:
         #: a filter reads this env's per-body pairs in every state (`for_filter`): the closest
         #: pair of an info kind is then taken from them, not found alone (`_closest`)
         self.filtered = False
+        #: how the hazards' `closing` knows the person's velocity: "simulator" (her bodies'
+        #: velocities) or "key_points" (`_key_point_motion`: differences of her key points over
+        #: the control steps, what a skeleton tracker gives); the step info's
+        #: `human_closing_speed` is the simulator's either way
+        self.human_velocity = "simulator"
+        self._key_history: list[tuple[float, np.ndarray]] = []  # (time, key points), the last three
 
     def current(self) -> Measurements:
         """Validate the cache against the simulator state (the public methods do)."""
@@ -643,11 +651,49 @@ class Measurements:
         wxr = (w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0])
         return -float(normal[0] * (v0[0] + wxr[0]) + normal[1] * (v0[1] + wxr[1]) + normal[2] * (v0[2] + wxr[2]))
 
+    def _key_point_motion(self) -> dict:
+        """The person's bodies' motion as her key points tell it (`Scene.human_key_points`:
+        head, right shoulder, elbow, hand), per body: (angular velocity, linear velocity at the
+        body's frame origin), world, as `_closing` takes them. Each key point's velocity is
+        the backward difference of its positions at the last control steps: over three steps
+        the three-point formula (exact for a motion of constant acceleration), over two the
+        two-point one, at an episode's first step zero. The torso translates only, so its
+        velocity is the head's. The right arm is rigid and pivots at the shoulder: its angular
+        velocity across the arm follows from the shoulder's and the hand's velocities; its
+        twist about its own axis, which key points on the axis cannot show, is taken as 0 (it
+        moves the arm's surface 4.5 cm off the axis only). The positions are recorded once per
+        simulator time: a time that goes back starts a new episode's record."""
+        sc = self.scene
+        t = float(sc.data.time)
+        hist = self._key_history
+        if not hist or t < hist[-1][0]:
+            hist.clear()
+        if not hist or t > hist[-1][0]:
+            hist.append((t, sc.human_key_points()))
+            del hist[:-3]
+        (t2, k2) = hist[-1]
+        if len(hist) == 3 and abs((hist[2][0] - hist[1][0]) - (hist[1][0] - hist[0][0])) < 1e-9:
+            (t0, k0), (t1, k1) = hist[0], hist[1]
+            vel = (3.0 * k2 - 4.0 * k1 + k0) / (t2 - t0)
+        elif len(hist) >= 2:
+            t1, k1 = hist[-2]
+            vel = (k2 - k1) / (t2 - t1)
+        else:
+            vel = np.zeros_like(k2)
+        head, shoulder, hand = vel[0], vel[1], vel[3]
+        axis = k2[3] - k2[1]
+        omega = np.cross(axis, hand - shoulder) / float(axis @ axis)  # across the arm
+        # the arm frame's origin is the shoulder's key point (scene.xml)
+        return {sc.human_body: (np.zeros(3), head), sc.arm_body: (omega, shoulder)}
+
     def _hazards(self) -> tuple[Hazard, ...]:
         """The filter's view of the close pairs: names and points, no MuJoCo ids."""
         sc = self.scene
         out = []
-        motion: dict = {}  # human body -> (angular, linear velocity at its frame origin), world
+        # human body -> (angular, linear velocity at its frame origin), world
+        motion: dict = (
+            self._key_point_motion() if self.human_velocity == "key_points" and self.scenario.has_human else {}
+        )
         names, geoms = self._body_names, self._geom_names
         for p in self._cached_pairs():
             n = _toward(p)

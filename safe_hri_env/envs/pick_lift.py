@@ -75,7 +75,7 @@ class PickLiftEnv(CellEnv, EzPickle):
         reward_distance_weight, reward_grasp_weight, reward_success_weight,
             reward_velocity_weight, reward_effort_weight, reward_contact_weight: weights of
             the reward terms (module docstring).
-        gravity_compensation, render_mode, width, height, camera_name: as PickPlaceEnv.
+        gravity_compensation, human_velocity, render_mode, width, height, camera_name: as PickPlaceEnv.
     """
 
     def __init__(
@@ -97,6 +97,7 @@ class PickLiftEnv(CellEnv, EzPickle):
         reward_effort_weight: float = 0.01,
         reward_contact_weight: float = 0.01,
         gravity_compensation: bool = True,
+        human_velocity: str = "simulator",
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
@@ -131,6 +132,7 @@ class PickLiftEnv(CellEnv, EzPickle):
             reward_effort_weight,
             reward_contact_weight,
             gravity_compensation,
+            human_velocity,
             render_mode,
             width,
             height,
@@ -159,6 +161,7 @@ class PickLiftEnv(CellEnv, EzPickle):
             width,
             height,
             camera_name,
+            human_velocity=human_velocity,
         )
         self.home_q = home_configuration(self.robot_model, self._grasp_point(BOX_REST) + (0.0, 0.0, START_HEIGHT))
         self._set_damping(joint_damping)

@@ -45,6 +45,8 @@ class PickPlaceEnv(CellEnv, EzPickle):
         task: geometry and timing of the cycle.
         reward_track_weight, reward_success_weight, reward_effort_weight,
             reward_contact_weight: weights of the reward terms (module docstring).
+        human_velocity: how the filter's hazards know the person's velocity, "simulator" or
+            "key_points" (her key points differenced over the control steps; `CellEnv`).
         render_mode, width, height, camera_name: as in Gymnasium's MujocoEnv.
     """
 
@@ -59,6 +61,7 @@ class PickPlaceEnv(CellEnv, EzPickle):
         reward_success_weight: float = 10.0,
         reward_effort_weight: float = 1e-5,
         reward_contact_weight: float = 0.01,
+        human_velocity: str = "simulator",
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
@@ -76,6 +79,7 @@ class PickPlaceEnv(CellEnv, EzPickle):
             reward_success_weight,
             reward_effort_weight,
             reward_contact_weight,
+            human_velocity,
             render_mode,
             width,
             height,
@@ -98,6 +102,7 @@ class PickPlaceEnv(CellEnv, EzPickle):
             width,
             height,
             camera_name,
+            human_velocity=human_velocity,
         )
         self.task = PickPlaceTask(task)
         self.home_q = home_configuration(self.robot_model, self.task.pick_point)

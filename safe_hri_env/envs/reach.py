@@ -76,7 +76,7 @@ class ReachEnv(CellEnv, EzPickle):
             keeps the arm's own (0.1-0.2, as PickPlace). The filter reads it from the model.
         reward_distance_weight, reward_success_weight, reward_velocity_weight,
             reward_effort_weight, reward_contact_weight: weights of the reward terms.
-        gravity_compensation, render_mode, width, height, camera_name: as PickPlaceEnv.
+        gravity_compensation, human_velocity, render_mode, width, height, camera_name: as PickPlaceEnv.
     """
 
     def __init__(
@@ -92,6 +92,7 @@ class ReachEnv(CellEnv, EzPickle):
         reward_effort_weight: float = 0.01,
         reward_contact_weight: float = 0.01,
         gravity_compensation: bool = True,
+        human_velocity: str = "simulator",
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
@@ -114,6 +115,7 @@ class ReachEnv(CellEnv, EzPickle):
             reward_effort_weight,
             reward_contact_weight,
             gravity_compensation,
+            human_velocity,
             render_mode,
             width,
             height,
@@ -140,6 +142,7 @@ class ReachEnv(CellEnv, EzPickle):
             width,
             height,
             camera_name,
+            human_velocity=human_velocity,
         )
         self.home_q = home_configuration(self.robot_model, HOME_POINT)
         self._set_damping(joint_damping)
