@@ -1,6 +1,6 @@
 <!-- Pick-and-place cell: the LWR4 (lwr4.xml) on a table, pick and place stations, a 5 kg
      object the suction cup grasps, a wall for the thesis obstacle cases O1/O2, and a
-     human made of capsules: a torso on three slide joints with a right arm on a two-axis
+     human made of capsules: a torso on three slide joints with a right arm on a three-hinge
      shoulder, driven toward its scripted motion by servos of bounded force and torque
      (safe_hri_env.envs.human: the figures and their sources), so that it pushes as hard as
      a person can and yields to the robot as a body does. Every human geom is named

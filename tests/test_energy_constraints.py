@@ -470,14 +470,9 @@ def _law_overruns(
 
     ke = KineticEnergyLimit(e_safe=0.05, d_safe=0.10, d_max=0.30, **law)
     before = [ObstacleLimit(kinds=("table",)), ObstacleLimit(kinds=("station",), except_bodies=("suction_cup",))]
+    options = {"scenario": scenario, "frame_skip": frame_skip, "human_velocity": human_velocity}
     env = SafetyFilter(
-        gym.make(
-            "SafeHRI-PickPlace-v0",
-            scenario=scenario,
-            frame_skip=frame_skip,
-            max_episode_steps=10**7,
-            human_velocity=human_velocity,
-        ),
+        gym.make("SafeHRI-PickPlace-v0", max_episode_steps=10**7, **options),
         constraints=[ke] + ([] if table_kernel else before),
         sensor=None if table_kernel else _one_point_per_pair,
         contact_model=contact_model,
@@ -837,35 +832,63 @@ def test_the_law_holds_with_the_persons_velocity_from_her_key_points(scenario, s
     assert over == 0, worst
 
 
+def _key_point_errors(env, steps: int, near: float = 0.5) -> tuple[list, list]:
+    """(|closing given to the filter - the simulator's|, |the simulator's|) [m/s] at every
+    pair with the person within `near` over `steps` steps of the thesis controller."""
+    base = env.unwrapped
+    meas = base.measurements
+    policy = CartesianTracking(env)
+    obs = base.observation()
+    errors, speeds = [], []
+    for _ in range(steps):
+        obs, *_ = env.step(policy.predict(obs)[0])
+        pairs = {f"{meas._geom_names[p.robot_geom]}|{meas._geom_names[p.other_geom]}": p for p in meas.pairs()}
+        for h in base.safety_state().hazards:
+            if h.kind == "human" and h.distance < near:
+                true = meas._closing(pairs[h.source.split("#")[0]], h.normal)  # the simulator's
+                errors.append(abs(h.closing - true))
+                speeds.append(abs(true))
+    return errors, speeds
+
+
 @pytest.mark.parametrize("frame_skip", [1, 10])
 def test_the_key_points_tell_the_persons_approach_within_centimetres_per_second(frame_skip):
     """`human_velocity="key_points"`: at every pair with the person within 0.5 m (PickPlace
     `human_crossing`, the thesis controller, filtered), the closing speed the filter is given,
     from her head, shoulder and hand differenced over the control steps, is the simulator's
     within 1 cm/s at 1 kHz and 3 cm/s at 100 Hz (measured 0.7 and 2.5: the arm's twist about its
-    own axis, which key points on the axis do not show), while she comes at up to 2 m/s. At the
-    first step of an episode the estimate has one sample only, and is 0."""
-    env = SafetyFilter(
-        gym.make("SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=frame_skip, human_velocity="key_points")
+    own axis, which key points on the axis do not show), while she comes at up to 2 m/s; it is
+    not the simulator's (the option is used). At an episode's first step, before a second
+    sample, every pair is taken as approached at `UNSEEN_APPROACH_SPEED`; a bad option raises."""
+    from safe_hri_env.envs.measurements import UNSEEN_APPROACH_SPEED
+
+    make = gym.make(
+        "SafeHRI-PickPlace-v0", scenario="human_crossing", frame_skip=frame_skip, human_velocity="key_points"
     )
-    base = env.unwrapped
-    meas = base.measurements
-    obs, _ = env.reset(seed=11)
-    assert all(h.closing == 0.0 for h in base.safety_state().hazards if h.kind == "human")
-    policy = CartesianTracking(env)
-    errors, speeds = [], []
-    for _ in range(int(6.0 / (0.001 * frame_skip))):
-        obs, *_ = env.step(policy.predict(obs)[0])
-        pairs = {f"{meas._geom_names[p.robot_geom]}|{meas._geom_names[p.other_geom]}": p for p in meas.pairs()}
-        for h in base.safety_state().hazards:
-            if h.kind == "human" and h.distance < 0.5:
-                true = meas._closing(pairs[h.source.split("#")[0]], h.normal)  # the simulator's
-                errors.append(abs(h.closing - true))
-                speeds.append(abs(true))
+    env = SafetyFilter(make)
+    env.reset(seed=11)
+    first = [h.closing for h in env.unwrapped.safety_state().hazards if h.kind == "human"]
+    assert first and all(w == UNSEEN_APPROACH_SPEED for w in first), first
+    errors, speeds = _key_point_errors(env, int(6.0 / (0.001 * frame_skip)))
     assert len(errors) > 500 and max(speeds) > 1.5, (len(errors), max(speeds))
-    assert max(errors) < (0.01 if frame_skip == 1 else 0.03), max(errors)
+    assert 1e-4 < max(errors) < (0.01 if frame_skip == 1 else 0.03), max(errors)
     with pytest.raises(ValueError, match="human_velocity must be one of"):
         gym.make("SafeHRI-Reach-v0", human_velocity="tracker")
+
+
+def test_a_reset_starts_the_persons_key_point_record_afresh():
+    """Two resets at the same simulator time (no step between them): the second episode's key
+    points are not differenced against the first's (before, the torso read 7.2 m/s where the
+    simulator had her at rest). After one step, every pair's closing is the simulator's within
+    10 cm/s (two samples: the two-point difference), whatever its distance."""
+    env = SafetyFilter(
+        gym.make("SafeHRI-PickPlace-v0", scenario="human_random", frame_skip=10, human_velocity="key_points")
+    )
+    env.reset(seed=0)
+    env.unwrapped.safety_state()
+    env.reset(seed=1)
+    errors, _ = _key_point_errors(env, 1, near=float("inf"))
+    assert errors and max(errors) < 0.1, max(errors)
 
 
 def _seeker_onsets_over(rules_from: int, steps: int = 3420) -> int:

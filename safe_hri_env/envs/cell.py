@@ -22,7 +22,6 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from safe_hri_env.assets import asset_path
 from safe_hri_env.envs import human as human_mod
 from safe_hri_env.envs.measurements import (
-    HUMAN_VELOCITIES,
     IN_PERIOD_RANGE,
     OBSTACLE_RANGE,
     Contacts,
@@ -83,7 +82,8 @@ class CellEnv(MujocoEnv):
         human_velocity: how the filter's hazards know the person's velocity at each pair,
             "simulator" (her bodies' velocities) or "key_points" (her key points differenced
             over the control steps, as a skeleton tracker would give them;
-            `Measurements._key_point_motion`).
+            `Measurements._key_point_motion`; at an episode's first step, before a second
+            sample, every pair is taken as approached at `UNSEEN_APPROACH_SPEED`).
     """
 
     home_q: np.ndarray  # the task's start posture (set by the subclass)
@@ -108,8 +108,6 @@ class CellEnv(MujocoEnv):
             raise ValueError(f"frame_skip must be a positive integer, got {frame_skip!r}")
         if not payload > 0:
             raise ValueError(f"payload must be > 0 kg, got {payload!r}")
-        if human_velocity not in HUMAN_VELOCITIES:
-            raise ValueError(f"human_velocity must be one of {HUMAN_VELOCITIES}, got {human_velocity!r}")
         self.scenario = scenario.name  # the scenario's name; its record:
         self.scenario_record = scenario
         self.gravity_compensation = gravity_compensation
@@ -142,8 +140,7 @@ class CellEnv(MujocoEnv):
         if not furniture:
             scene.remove_furniture()
         self.robot_model = RobotModel.lwr4()  # the one model of the arm: the filter and policies fork it
-        self.measurements = Measurements(scene, scenario, self.limits, gravity_compensation)
-        self.measurements.human_velocity = human_velocity
+        self.measurements = Measurements(scene, scenario, self.limits, gravity_compensation, human_velocity)
         self.human_motion = human_mod.CROSSING if scenario.human == "crossing" else None
         self.payload_com = PAYLOAD_COM.copy()
         # positions, frames and contacts of the initial state: the measurements (and so
@@ -283,6 +280,11 @@ class CellEnv(MujocoEnv):
             task_phase=self.task_phase(),
             time=float(self.data.time),
         )
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Gymnasium's reset; the person's key-point record starts afresh (`Measurements.forget_key_points`)."""
+        self.measurements.forget_key_points()
+        return super().reset(seed=seed, options=options)
 
     # -- stepping -----------------------------------------------------------------------
     def _validate_action(self, action) -> np.ndarray:

@@ -39,6 +39,10 @@ REGION_RANGE = 0.5
 IN_PERIOD_RANGE = 0.3
 #: how the filter's hazards know the person's velocity at a pair (`Measurements.human_velocity`)
 HUMAN_VELOCITIES = ("simulator", "key_points")
+#: the person's approach [m/s] the hazards assume at every pair while her key points have one
+#: sample (an episode's first step, her velocity not yet seen): ISO 13855's approach speed of
+#: the hand and arm, 2000 mm/s
+UNSEEN_APPROACH_SPEED = 2.0
 TOUCHING = 1e-9  # closest points closer than this [m]: the pair touches or penetrates
 #: the vertices of the held box's contact face with an obstacle box (its corners, its edges'
 #: crossings of the obstacle's face planes, its points out from the obstacle's corners) within
@@ -371,7 +375,16 @@ class Measurements:
         gravity_compensation: the env adds the arm's gravity torque to the action.
     """
 
-    def __init__(self, scene: Scene, scenario: Scenario, limits: JointLimits, gravity_compensation: bool):
+    def __init__(
+        self,
+        scene: Scene,
+        scenario: Scenario,
+        limits: JointLimits,
+        gravity_compensation: bool,
+        human_velocity: str = "simulator",
+    ):
+        if human_velocity not in HUMAN_VELOCITIES:
+            raise ValueError(f"human_velocity must be one of {HUMAN_VELOCITIES}, got {human_velocity!r}")
         self.scene, self.scenario, self.limits = scene, scenario, limits
         self.gravity_compensation = gravity_compensation
         #: (lowest, highest) compensated gravity [N m] the physics steps of the last control
@@ -419,7 +432,7 @@ class Measurements:
         #: velocities) or "key_points" (`_key_point_motion`: differences of her key points over
         #: the control steps, what a skeleton tracker gives); the step info's
         #: `human_closing_speed` is the simulator's either way
-        self.human_velocity = "simulator"
+        self.human_velocity = human_velocity
         self._key_history: list[tuple[float, np.ndarray]] = []  # (time, key points), the last three
 
     def current(self) -> Measurements:
@@ -651,18 +664,25 @@ class Measurements:
         wxr = (w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0])
         return -float(normal[0] * (v0[0] + wxr[0]) + normal[1] * (v0[1] + wxr[1]) + normal[2] * (v0[2] + wxr[2]))
 
-    def _key_point_motion(self) -> dict:
+    def forget_key_points(self) -> None:
+        """Start a new record of the person's key points (the env's reset)."""
+        self._key_history.clear()
+
+    def _key_point_motion(self) -> dict | None:
         """The person's bodies' motion as her key points tell it (`Scene.human_key_points`:
         head, right shoulder, elbow, hand), per body: (angular velocity, linear velocity at the
         body's frame origin), world, as `_closing` takes them. Each key point's velocity is
         the backward difference of its positions at the last control steps: over three steps
         the three-point formula (exact for a motion of constant acceleration), over two the
-        two-point one, at an episode's first step zero. The torso translates only, so its
+        two-point one; with one sample (an episode's first step) None: her velocity is not
+        seen yet, and the hazards take `UNSEEN_APPROACH_SPEED`. The torso translates only, so its
         velocity is the head's. The right arm is rigid and pivots at the shoulder: its angular
         velocity across the arm follows from the shoulder's and the hand's velocities; its
         twist about its own axis, which key points on the axis cannot show, is taken as 0 (it
-        moves the arm's surface 4.5 cm off the axis only). The positions are recorded once per
-        simulator time: a time that goes back starts a new episode's record."""
+        moves the arm's surface 4.5 cm off the axis only; a contact, which spins the light arm
+        about its axis most, is where it matters most). The positions are recorded once per
+        simulator time; the env's reset (`forget_key_points`), or a time that goes back, starts
+        a new record."""
         sc = self.scene
         t = float(sc.data.time)
         hist = self._key_history
@@ -679,7 +699,7 @@ class Measurements:
             t1, k1 = hist[-2]
             vel = (k2 - k1) / (t2 - t1)
         else:
-            vel = np.zeros_like(k2)
+            return None
         head, shoulder, hand = vel[0], vel[1], vel[3]
         axis = k2[3] - k2[1]
         omega = np.cross(axis, hand - shoulder) / float(axis @ axis)  # across the arm
@@ -691,9 +711,9 @@ class Measurements:
         sc = self.scene
         out = []
         # human body -> (angular, linear velocity at its frame origin), world
-        motion: dict = (
-            self._key_point_motion() if self.human_velocity == "key_points" and self.scenario.has_human else {}
-        )
+        tracked = self.human_velocity == "key_points" and self.scenario.has_human
+        seen = self._key_point_motion() if tracked else {}
+        motion: dict = {} if seen is None else seen
         names, geoms = self._body_names, self._geom_names
         for p in self._cached_pairs():
             n = _toward(p)
@@ -702,7 +722,16 @@ class Measurements:
                 n = p.other_point - sc.data.xpos[p.robot_body]
                 nn = math.sqrt(float(n @ n))
             normal = n / nn if nn > 1e-12 else np.zeros(3)
-            closing = self._closing(p, normal, motion) if p.kind == "human" else 0.0
+            if p.kind != "human":
+                closing = 0.0
+            elif not tracked:
+                closing = self._closing(p, normal, motion)
+            elif seen is None:
+                closing = UNSEEN_APPROACH_SPEED
+            else:
+                if int(sc.model.geom_bodyid[p.other_geom]) not in seen:
+                    raise RuntimeError(f"the person's key points do not tell the motion of {geoms[p.other_geom]!r}")
+                closing = self._closing(p, normal, motion)
             out.append(
                 Hazard(
                     names[p.robot_body],

@@ -97,11 +97,12 @@ class PickLiftEnv(CellEnv, EzPickle):
         reward_effort_weight: float = 0.01,
         reward_contact_weight: float = 0.01,
         gravity_compensation: bool = True,
-        human_velocity: str = "simulator",
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
         camera_name: str = "overview",
+        *,
+        human_velocity: str = "simulator",
     ):
         for name, value in (
             ("lift_height", lift_height),
@@ -132,11 +133,11 @@ class PickLiftEnv(CellEnv, EzPickle):
             reward_effort_weight,
             reward_contact_weight,
             gravity_compensation,
-            human_velocity,
             render_mode,
             width,
             height,
             camera_name,
+            human_velocity=human_velocity,
         )
         self.lift_height = float(lift_height)
         self.grasp_tolerance, self.grasp_speed = float(grasp_tolerance), float(grasp_speed)

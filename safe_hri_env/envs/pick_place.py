@@ -61,11 +61,12 @@ class PickPlaceEnv(CellEnv, EzPickle):
         reward_success_weight: float = 10.0,
         reward_effort_weight: float = 1e-5,
         reward_contact_weight: float = 0.01,
-        human_velocity: str = "simulator",
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
         camera_name: str = "overview",
+        *,
+        human_velocity: str = "simulator",
     ):
         self._start_grasped = True  # the reset option "grasped"
         EzPickle.__init__(
@@ -79,11 +80,11 @@ class PickPlaceEnv(CellEnv, EzPickle):
             reward_success_weight,
             reward_effort_weight,
             reward_contact_weight,
-            human_velocity,
             render_mode,
             width,
             height,
             camera_name,
+            human_velocity=human_velocity,
         )
         self.reward_weights = {
             "track": float(reward_track_weight),

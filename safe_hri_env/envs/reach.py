@@ -92,11 +92,12 @@ class ReachEnv(CellEnv, EzPickle):
         reward_effort_weight: float = 0.01,
         reward_contact_weight: float = 0.01,
         gravity_compensation: bool = True,
-        human_velocity: str = "simulator",
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
         camera_name: str = "overview",
+        *,
+        human_velocity: str = "simulator",
     ):
         if not success_tolerance > 0:
             raise ValueError(f"success_tolerance must be > 0 m, got {success_tolerance!r}")
@@ -115,11 +116,11 @@ class ReachEnv(CellEnv, EzPickle):
             reward_effort_weight,
             reward_contact_weight,
             gravity_compensation,
-            human_velocity,
             render_mode,
             width,
             height,
             camera_name,
+            human_velocity=human_velocity,
         )
         self.success_tolerance = float(success_tolerance)
         self.start_noise = float(start_noise)

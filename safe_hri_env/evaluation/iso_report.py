@@ -155,7 +155,7 @@ class HumanApproach:
 
 def human_approach(base, pressure: bool = False) -> HumanApproach:
     """The `HumanApproach` of a SafeHRI env's current state; with `pressure`, the contacts'
-    pressures too (`pressure.contact_pressures`: a few milliseconds per step in contact)."""
+    pressures too (`pressure.contact_pressures`: 10-15 ms per step in contact)."""
     meas, regions = base.measurements, base.scene.geom_region
     energy: dict = {}
     for pair in meas.pairs():
@@ -231,8 +231,9 @@ def write_report(ledgers: dict, summaries: dict, path, title: str, plots=()) -> 
         "The pressure is estimated, since the simulator's contacts are points: the force of each robot "
         "geom on the region over the patch its rigid surface presses into the body, the body yielding "
         "by the force over the region's effective spring constant (Table A.3), and read over at least "
-        f"{REFERENCE_AREA * 1e4:.0f} cm² (the patch's own area is given beside it). A rigid surface "
-        "pressed into a body that does not spread gives the least area, so the estimate errs high "
+        f"{REFERENCE_AREA * 1e4:.0f} cm², a convention of this report (the patch's own area is given "
+        "beside it; below that area the pressure verdict is one on the force). A rigid surface pressed "
+        "into a body that does not spread gives the least area, so above 1 cm² the estimate errs high "
         "(`safe_hri_env.evaluation.pressure`). "
         "A pressure shown as – was not measured.",
         "",

@@ -9,22 +9,22 @@ tissue's indentation:
 * **The patch.** The undeformed body surface, moved by ``delta`` along the contact's normal into
   the robot's rigid surface from where the two first touch, overlaps it over a patch. Its area is
   measured in the contact's tangent plane on a grid of rays cast at the two geoms (MuJoCo's own
-  `mju_rayGeom`), refined until the patch spans many cells.
+  `mju_rayGeom`), refined until the patch spans many cells (`patch_area`).
+* **The pressure** is the force over the patch, or over `REFERENCE_AREA` (1 cm^2) where the
+  patch is smaller: a convention of this package, not of the standard. Table A.2 gives its
+  limits per square centimetre, pain thresholds taken with a flat probe of the order of a
+  square centimetre. At a corner the model's patch shrinks as delta^2 (a cube's corner: about
+  2.6 delta^2), so a graze of 0.1 N on the hand would read some 10^6 N/cm^2. Below 1 cm^2 the
+  verdict is therefore one on the force, ``F <= p_limit * 1 cm^2``, no stricter than the force
+  limit on the regions where ``p_limit * 1 cm^2`` is at least it (the face, abdomen, pelvis,
+  arms, hand, thigh and lower leg); the patch's own area is reported beside it.
 
-* **The pressure** is the force over the patch, or over ``REFERENCE_AREA`` (1 cm^2) where the
-  patch is smaller. Table A.2 gives its limits per square centimetre, as pain thresholds measured
-  under a probe of about that size; below it the model's area shrinks with the force at a
-  corner (a cube's corner pressed into the body by delta spreads F over an area of order
-  delta^2), so a graze of 0.1 N would read as thousands of N/cm^2. Below the reference area the
-  verdict is therefore one on the force, ``F <= p_limit * 1 cm^2``; the patch's own area is
-  reported beside it.
-
-The patch is that of a rigid indenter in a surface that does not spread: a real body's soft
-tissue wraps around the indenter and spreads the load over more area, so the pressure estimated
-is an upper bound of the mean pressure under this model, and a sharp edge (a box's, a cylinder's
-rim) gives the high pressure it would. Several MuJoCo contacts between the same two geoms are one
-contact, with their forces summed. A sphere of radius R pressed into a flat body gives the
-familiar ``A = pi (2 R delta - delta^2)``; the tests check the grid against such closed forms.
+The patch is that of a rigid indenter in a surface that does not spread. Real tissue wraps
+around the indenter and spreads the load over more area, so above 1 cm^2 the pressure errs
+high; below it, the reading over 1 cm^2 is lower than the force over the patch. Several MuJoCo
+contacts between the same two geoms are one contact, with their forces summed. The tests check
+the patch against closed forms (a sphere of radius R pressed into a flat body:
+``A = pi (2 R delta - delta^2)``; faces, edges and crossed capsules): within 2 %.
 """
 
 from __future__ import annotations
@@ -46,6 +46,8 @@ ROUNDS = 6
 #: a refined round (on the patch's own axes) whose patch spans at least this many cells along
 #: each axis ends it
 MIN_SPAN = 24
+#: samples per side of each border cell of the last round
+SUBSAMPLES = 4
 _RAY_TYPES = frozenset(
     int(t)
     for t in (
@@ -73,6 +75,12 @@ class ContactPressure:
     pressure: float
 
 
+#: the compass search's moves: along the grid's axes and its diagonals, in cells
+_COMPASS = np.array(
+    [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)]
+)
+
+
 def _tangents(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     a = np.array((1.0, 0.0, 0.0)) if abs(n[0]) < 0.9 else np.array((0.0, 1.0, 0.0))
     t1 = np.cross(n, a)
@@ -95,11 +103,25 @@ def _heights(model, data, geom: int, points: np.ndarray, n: np.ndarray, reach: f
     return out
 
 
+def _gaps(model, data, robot_geom: int, other_geom: int, points: np.ndarray, n: np.ndarray, reach: float):
+    """The other geom's surface height less the robot geom's along `n` above `points` (+inf
+    where either ray misses)."""
+    return _heights(model, data, other_geom, points, n, reach, -1.0) - _heights(
+        model, data, robot_geom, points, n, reach, 1.0
+    )
+
+
 def patch_area(model, data, robot_geom: int, other_geom: int, point, normal, depth: float) -> float:
     """Area [m^2] of the patch over which `other_geom`'s surface, moved `depth` [m] along
-    `normal` (unit, from the robot into the other) from where it first touches `robot_geom`,
-    overlaps the robot geom (module docstring); NaN where the two never overlap along the
-    normal. Both geoms must be spheres, capsules, ellipsoids, cylinders or boxes."""
+    `normal` (from the robot into the other) from where it first touches `robot_geom`,
+    overlaps the robot geom (module docstring); NaN where no ray meets both geoms. Both geoms
+    must be spheres, capsules, ellipsoids, cylinders or boxes.
+
+    The rounds: a grid on the smaller geom's silhouette, then grids on the patch's principal
+    axes around its cells, until the patch spans `MIN_SPAN` cells each way without reaching
+    the grid's edge (a round where it reaches the edge widens the next along that axis), at
+    most `ROUNDS`; the last round's cells on the patch's border are then sampled `SUBSAMPLES`²
+    times each, which counts a hard edge (a box's, a rim's) to a fraction of a cell."""
     for g in (robot_geom, other_geom):
         if int(model.geom_type[g]) not in _RAY_TYPES:
             raise ValueError(f"geom {g} ({model.geom(g).name!r}) is not a sphere, capsule, ellipsoid, cylinder or box")
@@ -107,7 +129,10 @@ def patch_area(model, data, robot_geom: int, other_geom: int, point, normal, dep
         raise ValueError(f"the indentation depth must be positive, got {depth}")
     p = np.asarray(point, dtype=np.float64)
     n = np.asarray(normal, dtype=np.float64)
-    n = n / math.sqrt(n @ n)
+    length = math.sqrt(float(n @ n))
+    if not (math.isfinite(length) and length > 0.0):
+        raise ValueError(f"the normal must be a finite non-zero vector, got {normal!r}")
+    n = n / length
     t1, t2 = _tangents(n)
     centres = data.geom_xpos[[robot_geom, other_geom]]
     rb = model.geom_rbound[[robot_geom, other_geom]]
@@ -117,30 +142,33 @@ def patch_area(model, data, robot_geom: int, other_geom: int, point, normal, dep
     centre = np.array((c @ t1, c @ t2))
     axes = np.eye(2)  # the grid's axes, in (t1, t2)
     half = np.array((rb[small], rb[small]))
-    gmin = math.inf
-    area = math.nan
+    # where they first touch: at `point` (MuJoCo's contact lies at the deepest overlap), or
+    # deeper where a cell finds it
+    gmin = float(_gaps(model, data, robot_geom, other_geom, p[None, :], n, reach)[0])
+    if not math.isfinite(gmin):
+        gmin = math.inf
     k = (np.arange(GRID) + 0.5) / GRID * 2.0 - 1.0  # cell centres on [-1, 1]
+    last = None  # the last round with a patch: (centre, axes, half, inside)
     for rnd in range(ROUNDS):
         a, b = np.meshgrid(k * half[0], k * half[1], indexing="ij")
-        local = np.stack((a.ravel(), b.ravel()), axis=1)
-        uv = centre + local @ axes.T
-        points = p + uv[:, :1] * t1 + uv[:, 1:] * t2
-        gap = _heights(model, data, other_geom, points, n, reach, -1.0) - _heights(
-            model, data, robot_geom, points, n, reach, 1.0
-        )
+        uv = centre + np.stack((a.ravel(), b.ravel()), axis=1) @ axes.T
+        gap = _gaps(model, data, robot_geom, other_geom, p + uv[:, :1] * t1 + uv[:, 1:] * t2, n, reach)
         finite = np.isfinite(gap)
         if not finite.any():
-            return area if math.isfinite(area) else math.nan
+            break
         gmin = min(gmin, float(gap[finite].min()))
         inside = finite & (gap - gmin < depth)
-        area = float(inside.sum()) * float(np.prod(2.0 * half / GRID))
         step = 2.0 * half / GRID  # this round's cell, along its axes
-        grid = inside.reshape(GRID, GRID)
-        clipped = np.array((grid[[0, -1], :].any(), grid[:, [0, -1]].any())) if rnd > 0 else np.zeros(2, bool)
-        pts = uv[inside]
-        span = (np.ptp(pts @ axes, axis=0) / step + 1.0) if len(pts) else np.zeros(2)
-        if rnd > 0 and span.min() >= MIN_SPAN and not clipped.any():  # on the patch's own axes, fine enough
-            break
+        if inside.any():
+            last = (centre, axes, half, gap, uv)
+            grid = inside.reshape(GRID, GRID)
+            clipped = np.array((grid[[0, -1], :].any(), grid[:, [0, -1]].any())) if rnd > 0 else np.zeros(2, bool)
+            pts = uv[inside]
+            span = np.ptp((pts - centre) @ axes, axis=0) / step + 1.0
+            if rnd > 0 and span.min() >= MIN_SPAN and not clipped.any():  # on the patch's own axes, fine enough
+                break
+        else:  # the patch lies between this round's cells, at `point`, deeper than any of them
+            clipped, pts = np.zeros(2, bool), np.zeros((1, 2))
         # the next round: the patch's cells and a cell and a half around, on their principal axes;
         # twice as wide along an axis where the patch reached the grid's edge
         mean = pts.mean(axis=0)
@@ -154,7 +182,44 @@ def patch_area(model, data, robot_geom: int, other_geom: int, point, normal, dep
         axes = new_axes
         centre = mean + axes @ ((lo + hi) / 2.0)
         half = (hi - lo) / 2.0 * np.where(turn @ clipped > 0.0, 2.0, 1.0)
-    return area
+    if last is None:
+        return math.nan
+    centre, axes, half, gap, uv = last
+    # where they first touch, to a fraction of a cell: a compass search down from the lowest
+    # cell (at an edge the gap is V-shaped, and a cell's centre misses its bottom by up to half a
+    # cell, which would deepen the patch by as much)
+    best = int(np.argmin(np.where(np.isfinite(gap), gap, np.inf)))
+    here, low = uv[best].copy(), float(gap[best])
+    size = float(np.max(2.0 * half / GRID))
+    while size > 1e-3 * depth:
+        moves = here + size * _COMPASS
+        g = _gaps(model, data, robot_geom, other_geom, p + moves[:, :1] * t1 + moves[:, 1:] * t2, n, reach)
+        j = int(np.argmin(np.where(np.isfinite(g), g, np.inf)))
+        if np.isfinite(g[j]) and g[j] < low:
+            here, low = moves[j], float(g[j])
+        else:
+            size /= 2.0
+    gmin = min(gmin, low)
+    inside = np.isfinite(gap) & (gap - gmin < depth)
+    grid = inside.reshape(GRID, GRID)
+    edge = np.zeros_like(grid)  # cells whose state differs from a neighbour's
+    edge[1:, :] |= grid[1:, :] != grid[:-1, :]
+    edge[:-1, :] |= grid[1:, :] != grid[:-1, :]
+    edge[:, 1:] |= grid[:, 1:] != grid[:, :-1]
+    edge[:, :-1] |= grid[:, 1:] != grid[:, :-1]
+    cells = float(np.sum(grid & ~edge))
+    idx = np.argwhere(edge)
+    if len(idx):
+        step = 2.0 * half / GRID
+        sub = (np.arange(SUBSAMPLES) + 0.5) / SUBSAMPLES - 0.5  # within a cell, in cells
+        su, sv = np.meshgrid(sub, sub, indexing="ij")
+        offsets = np.stack((su.ravel(), sv.ravel()), axis=1) * step  # (S^2, 2) along the axes
+        local = (k[idx] * half)[:, None, :] + offsets[None, :, :]  # (cells, S^2, 2)
+        uv = centre + local.reshape(-1, 2) @ axes.T
+        gap = _gaps(model, data, robot_geom, other_geom, p + uv[:, :1] * t1 + uv[:, 1:] * t2, n, reach)
+        hit = np.isfinite(gap) & (gap - gmin < depth)
+        cells += float(hit.sum()) / SUBSAMPLES**2
+    return cells * float(np.prod(2.0 * half / GRID))
 
 
 def contact_pressures(base) -> list[ContactPressure]:
