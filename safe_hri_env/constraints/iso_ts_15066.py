@@ -101,29 +101,24 @@ TRANSIENT_FACTOR = {
 }
 
 
+def _lookup(table: dict, region: str) -> float:
+    """`table`'s value for `region`; ValueError names an unknown region."""
+    try:
+        return table[region]
+    except KeyError:
+        raise ValueError(f"unknown body region {region!r}; known: {sorted(table)}") from None
+
+
 def energy_limit(region: str) -> float:
     """Transferred-energy limit [J] of a body region; ValueError names unknown regions."""
-    try:
-        return TRANSFERRED_ENERGY_LIMIT[region]
-    except KeyError:
-        raise ValueError(f"unknown body region {region!r}; known: {sorted(TRANSFERRED_ENERGY_LIMIT)}") from None
+    return _lookup(TRANSFERRED_ENERGY_LIMIT, region)
 
 
 def effective_mass(region: str) -> float:
     """Effective mass [kg] of a body region in ISO/TS 15066's transient contact (Annex A):
     the energy of an approach at relative speed v with the robot's effective mass m_R is
     ``1/2 mu v^2``, ``mu = (1/m_H + 1/m_R)^-1``; ValueError names unknown regions."""
-    try:
-        return EFFECTIVE_MASS[region]
-    except KeyError:
-        raise ValueError(f"unknown body region {region!r}; known: {sorted(EFFECTIVE_MASS)}") from None
-
-
-def _lookup(table: dict, region: str) -> float:
-    try:
-        return table[region]
-    except KeyError:
-        raise ValueError(f"unknown body region {region!r}; known: {sorted(table)}") from None
+    return _lookup(EFFECTIVE_MASS, region)
 
 
 def pressure_limit(region: str, transient: bool = False) -> float:
@@ -139,8 +134,4 @@ def spring_constant(region: str) -> float:
 
 def force_limit(region: str, transient: bool = False) -> float:
     """Permissible contact force [N] of a body region (quasi-static, or transient)."""
-    try:
-        f = QUASI_STATIC_FORCE_LIMIT[region]
-    except KeyError:
-        raise ValueError(f"unknown body region {region!r}; known: {sorted(QUASI_STATIC_FORCE_LIMIT)}") from None
-    return f * (TRANSIENT_FACTOR[region] if transient else 1.0)
+    return _lookup(QUASI_STATIC_FORCE_LIMIT, region) * (TRANSIENT_FACTOR[region] if transient else 1.0)

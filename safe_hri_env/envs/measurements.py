@@ -710,10 +710,10 @@ class Measurements:
         """The filter's view of the close pairs: names and points, no MuJoCo ids."""
         sc = self.scene
         out = []
-        # human body -> (angular, linear velocity at its frame origin), world
+        # human body -> (angular, linear velocity at its frame origin), world: from her key
+        # points (None: not seen yet), or the simulator's, filled in as `_closing` reads them
         tracked = self.human_velocity == "key_points" and self.scenario.has_human
-        seen = self._key_point_motion() if tracked else {}
-        motion: dict = {} if seen is None else seen
+        motion: dict | None = self._key_point_motion() if tracked else {}
         names, geoms = self._body_names, self._geom_names
         for p in self._cached_pairs():
             n = _toward(p)
@@ -724,12 +724,10 @@ class Measurements:
             normal = n / nn if nn > 1e-12 else np.zeros(3)
             if p.kind != "human":
                 closing = 0.0
-            elif not tracked:
-                closing = self._closing(p, normal, motion)
-            elif seen is None:
+            elif motion is None:
                 closing = UNSEEN_APPROACH_SPEED
             else:
-                if int(sc.model.geom_bodyid[p.other_geom]) not in seen:
+                if tracked and int(sc.model.geom_bodyid[p.other_geom]) not in motion:
                     raise RuntimeError(f"the person's key points do not tell the motion of {geoms[p.other_geom]!r}")
                 closing = self._closing(p, normal, motion)
             out.append(

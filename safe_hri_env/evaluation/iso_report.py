@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from safe_hri_env.constraints.iso_ts_15066 import energy_limit, force_limit, pressure_limit
-from safe_hri_env.evaluation.pressure import REFERENCE_AREA, contact_pressures
+from safe_hri_env.evaluation.pressure import REFERENCE_AREA, region_pressures
 
 SOURCES = (
     "ISO/TS 15066:2016, *Robots and robotic devices — Collaborative robots*, Annex A: Table A.2 "
@@ -155,7 +155,7 @@ class HumanApproach:
 
 def human_approach(base, pressure: bool = False) -> HumanApproach:
     """The `HumanApproach` of a SafeHRI env's current state; with `pressure`, the contacts'
-    pressures too (`pressure.contact_pressures`: 10-15 ms per step in contact)."""
+    pressures too (`pressure.region_pressures`: 10-15 ms per step in contact)."""
     meas, regions = base.measurements, base.scene.geom_region
     energy: dict = {}
     for pair in meas.pairs():
@@ -164,12 +164,8 @@ def human_approach(base, pressure: bool = False) -> HumanApproach:
         key = (pair.robot_body, regions[pair.other_geom])
         energy[key] = max(energy.get(key, -math.inf), meas.energy_toward(pair)[1])
     touching = frozenset(k for k, f in meas.contacts().by_body_region.items() if f > 0.0)
-    peaks: dict = {}
-    if pressure and touching:
-        for c in contact_pressures(base):
-            if c.region not in peaks or c.pressure > peaks[c.region][0]:
-                peaks[c.region] = (c.pressure, c.area)
-    return HumanApproach(energy, touching, peaks)
+    peaks = region_pressures(base) if pressure and touching else {}
+    return HumanApproach(energy, touching, {r: (c.pressure, c.area) for r, c in peaks.items()})
 
 
 def _fmt(x: float, digits: int = 3) -> str:

@@ -144,11 +144,9 @@ def patch_area(model, data, robot_geom: int, other_geom: int, point, normal, dep
     half = np.array((rb[small], rb[small]))
     # where they first touch: at `point` (MuJoCo's contact lies at the deepest overlap), or
     # deeper where a cell finds it
-    gmin = float(_gaps(model, data, robot_geom, other_geom, p[None, :], n, reach)[0])
-    if not math.isfinite(gmin):
-        gmin = math.inf
+    gmin = float(_gaps(model, data, robot_geom, other_geom, p[None, :], n, reach)[0])  # +inf: a ray missed
     k = (np.arange(GRID) + 0.5) / GRID * 2.0 - 1.0  # cell centres on [-1, 1]
-    last = None  # the last round with a patch: (centre, axes, half, inside)
+    last = None  # the last round with a patch: (centre, axes, half, gap, uv)
     for rnd in range(ROUNDS):
         a, b = np.meshgrid(k * half[0], k * half[1], indexing="ij")
         uv = centre + np.stack((a.ravel(), b.ravel()), axis=1) @ axes.T
@@ -188,14 +186,15 @@ def patch_area(model, data, robot_geom: int, other_geom: int, point, normal, dep
     # where they first touch, to a fraction of a cell: a compass search down from the lowest
     # cell (at an edge the gap is V-shaped, and a cell's centre misses its bottom by up to half a
     # cell, which would deepen the patch by as much)
-    best = int(np.argmin(np.where(np.isfinite(gap), gap, np.inf)))
+    cell = 2.0 * half / GRID  # the last round's cell, along its axes
+    best = int(np.argmin(gap))  # a missed ray's gap is +inf
     here, low = uv[best].copy(), float(gap[best])
-    size = float(np.max(2.0 * half / GRID))
+    size = float(np.max(cell))
     while size > 1e-3 * depth:
         moves = here + size * _COMPASS
         g = _gaps(model, data, robot_geom, other_geom, p + moves[:, :1] * t1 + moves[:, 1:] * t2, n, reach)
-        j = int(np.argmin(np.where(np.isfinite(g), g, np.inf)))
-        if np.isfinite(g[j]) and g[j] < low:
+        j = int(np.argmin(g))
+        if g[j] < low:
             here, low = moves[j], float(g[j])
         else:
             size /= 2.0
@@ -210,16 +209,15 @@ def patch_area(model, data, robot_geom: int, other_geom: int, point, normal, dep
     cells = float(np.sum(grid & ~edge))
     idx = np.argwhere(edge)
     if len(idx):
-        step = 2.0 * half / GRID
         sub = (np.arange(SUBSAMPLES) + 0.5) / SUBSAMPLES - 0.5  # within a cell, in cells
         su, sv = np.meshgrid(sub, sub, indexing="ij")
-        offsets = np.stack((su.ravel(), sv.ravel()), axis=1) * step  # (S^2, 2) along the axes
+        offsets = np.stack((su.ravel(), sv.ravel()), axis=1) * cell  # (S^2, 2) along the axes
         local = (k[idx] * half)[:, None, :] + offsets[None, :, :]  # (cells, S^2, 2)
         uv = centre + local.reshape(-1, 2) @ axes.T
         gap = _gaps(model, data, robot_geom, other_geom, p + uv[:, :1] * t1 + uv[:, 1:] * t2, n, reach)
         hit = np.isfinite(gap) & (gap - gmin < depth)
         cells += float(hit.sum()) / SUBSAMPLES**2
-    return cells * float(np.prod(2.0 * half / GRID))
+    return cells * float(np.prod(cell))
 
 
 def contact_pressures(base) -> list[ContactPressure]:
@@ -259,8 +257,10 @@ def contact_pressures(base) -> list[ContactPressure]:
 
 
 def region_pressures(base) -> dict:
-    """The highest contact pressure [N/cm^2] on each body region touched, `contact_pressures`."""
+    """Per body region touched, its contact of the highest pressure (`ContactPressure`,
+    `contact_pressures`)."""
     out: dict = {}
     for c in contact_pressures(base):
-        out[c.region] = max(out.get(c.region, 0.0), c.pressure)
+        if c.region not in out or c.pressure > out[c.region].pressure:
+            out[c.region] = c
     return out
