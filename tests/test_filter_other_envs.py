@@ -316,6 +316,71 @@ def test_swimmer_keeps_its_ranges_and_speeds_at_accelerations_its_motors_brake_w
     assert wq_full > 0.0 or wv_full > 0.0  # the kernel asks for more braking than 150 N m gives
 
 
+def pusher_run(policy: str, steps: int = 1500, seed: int = 1, **kwargs):
+    """Worst excess over Pusher-v5's joint ranges [rad] and over v_max [rad/s], the statuses,
+    the steps the arm touched the table or the object, and the spread (std) of each joint's
+    position, of `steps` of `policy` ("random", or "seeker": `BodySeeker` ramming the fingertip
+    into the object and the table under it) at limits a random policy reaches, MuJoCo's
+    joint-limit constraint on as shipped. Excess is measured from the step an episode that
+    starts outside the limits is back inside them."""
+    from policies import BodySeeker
+    from safe_hri_env.evaluation import random_reach_limits
+
+    v_max, a_max, j_max = random_reach_limits("Pusher-v5")
+    env = SafetyFilter(gym.make("Pusher-v5"), v_max=v_max, a_max=a_max, j_max=j_max, **kwargs)
+    m, d = env.unwrapped.model, env.unwrapped.data
+    lo, hi = m.jnt_range[[m.joint(j).id for j in env.joint_names]].T
+    loose = {m.body("object").id, m.body("goal").id, 0}  # the world, the object, the goal marker
+    seeker = BodySeeker(env, "tips_arm", "object", offset=(0.0, 0.0, -0.05), noise=0.05, seed=seed)
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+
+    def inside() -> bool:
+        q, v = d.qpos[env.qpos_adr], d.qvel[env.dof_adr]
+        return bool(np.all((q >= lo) & (q <= hi) & (np.abs(v) <= v_max)))
+
+    recovering, wq, wv, touching, statuses, qs = not inside(), -np.inf, -np.inf, 0, {}, []
+    for _ in range(steps):
+        action = seeker.act(obs) if policy == "seeker" else env.action_space.sample()
+        obs, _, terminated, truncated, info = env.step(action)
+        q, v = d.qpos[env.qpos_adr], d.qvel[env.dof_adr]
+        recovering = recovering and not inside()
+        if not recovering:
+            wq = max(wq, float(np.max(q - hi)), float(np.max(lo - q)))
+            wv = max(wv, float(np.max(np.abs(v) - v_max)))
+        statuses[info["safety"]["status"]] = statuses.get(info["safety"]["status"], 0) + 1
+        bodies = m.geom_bodyid[d.contact.geom1[: d.ncon]], m.geom_bodyid[d.contact.geom2[: d.ncon]]
+        touching += any((b1 in loose) != (b2 in loose) for b1, b2 in zip(*bodies, strict=True))
+        qs.append(q.copy())
+        if terminated or truncated:
+            obs, _ = env.reset()
+            recovering = not inside()
+    return wq, wv, statuses, touching, np.std(qs, axis=0), env
+
+
+def test_pusher_keeps_its_ranges_and_speeds_through_its_contacts():
+    """Pusher-v5 at limits a random policy reaches: braking all seven joints at once through
+    the arm's coupling gets 0.02 of a_max from its 2 N m motors. The capability check lowers
+    a_max that far and says the arm will move slowly; random torques and a seeker that rams the
+    fingertip into the object and the table (in contact on hundreds of steps, on the frozen
+    period model) then leave no joint past its range or v_max, and the arm still sweeps its
+    ranges. With the accelerations as given (torque_consistent=False) the same seeker goes
+    past them: the kernel asks for braking the motors lack."""
+    with pytest.warns(UserWarning, match="move slowly"):
+        wq, wv, statuses, _, spread, env = pusher_run("random")
+    assert env.capability.scale.min() < 0.1 and env.capability.unholdable == 0
+    assert wq <= 0.0 and wv <= 0.0, (wq, wv)
+    assert set(statuses) == {"optimal"}, statuses
+    assert np.all(spread[2:] > 0.2), spread  # not frozen: the distal joints sweep their ranges
+    with pytest.warns(UserWarning, match="move slowly"):
+        wq, wv, statuses, touching, _, _ = pusher_run("seeker")
+    assert touching > 300, touching
+    assert wq <= 0.0 and wv <= 0.0, (wq, wv)
+    kept_q, kept_v, kept_statuses, kept_touching, _, _ = pusher_run("seeker", torque_consistent=False)
+    assert kept_touching > 300 and "relaxed" in kept_statuses
+    assert kept_q > 1e-4 or kept_v > 0.05, (kept_q, kept_v)  # the check bites
+
+
 _DAMPED_HINGE = """
 <mujoco>
   <option timestep="0.01"/>

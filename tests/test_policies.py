@@ -59,3 +59,28 @@ def test_joint_pd_holds_its_target():
 def test_cartesian_tracking_rejects_other_envs():
     with pytest.raises(TypeError):
         CartesianTracking(gym.make("Pendulum-v1"))
+
+
+def test_body_seeker_saturates_toward_its_target_and_refuses_bad_input():
+    """Pusher-v5: the seeker's action is at a control limit on one joint at least and does
+    positive work toward the target (J^T n . action > 0); a wrong offset or a negative noise is
+    refused at construction, with the argument named."""
+    import mujoco
+
+    from policies import BodySeeker
+
+    env = gym.make("Pusher-v5")
+    obs, _ = env.reset(seed=0)
+    seeker = BodySeeker(env, "tips_arm", "object")
+    m, d = env.unwrapped.model, env.unwrapped.data
+    a = seeker.act(obs)
+    assert env.action_space.contains(a.astype(np.float32))
+    assert np.isclose(np.max(np.abs(a)), 2.0)
+    jac = np.zeros((3, m.nv))
+    mujoco.mj_jacBody(m, d, jac, None, m.body("tips_arm").id)
+    n = d.xpos[m.body("object").id] - d.xpos[m.body("tips_arm").id]
+    assert float((jac[:, seeker.dofs] @ a) @ n) > 0.0
+    with pytest.raises(ValueError, match="offset"):
+        BodySeeker(env, "tips_arm", "object", offset=(0.0, 1.0))
+    with pytest.raises(ValueError, match="noise"):
+        BodySeeker(env, "tips_arm", "object", noise=-1.0)

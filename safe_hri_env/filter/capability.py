@@ -45,10 +45,13 @@ logger = logging.getLogger(__name__)
 #: share of each sampled state's torque headroom the kernel's braking may use: the rest covers
 #: states between the samples
 COVER = 0.9
-#: below this share of a_max (or with states where the torque cannot hold the velocity at
-#: all) the check does not vouch for the limits: lowering a_max to nearly 0 would freeze the
-#: robot, so the limits stay and the filter warns (Pusher-v5 at limits a random policy reaches)
-MIN_SCALE = 0.1
+#: below this share of a_max the lowered limits still hold (they are the only ones the motors
+#: brake with), and the warning adds that the robot will move slowly: Pusher-v5 at limits a
+#: random policy reaches brakes all seven joints at once with 0.02 of them, and moves at about
+#: a sixth of its unfiltered speeds under random actions (docs/results.md). Where the torque
+#: cannot even hold the velocity at some state, no scale makes the limits consistent: they stay,
+#: and the filter warns
+SLOW_SCALE = 0.1
 #: states sampled inside the limits (a quarter in the velocity box's interior, the rest on its corners)
 SAMPLES = 2000
 #: the worst samples climbed from, and the random steps of each climb toward a worse state near it
