@@ -1016,10 +1016,12 @@ _MODEL_RBOUND: list = [None]
 def test_the_capsule_bounds_change_no_pair_nor_its_order(env_id, scenario, monkeypatch):
     """The per-body pairs (the filter's hazards, in their order) and the step info's closest
     pairs with the capsule bounds are those of the search pruned by the bounding spheres
-    alone, to the bit."""
+    alone, to the bit. On the Python loop, where the bounds can be swapped (the compiled
+    search is that loop to the bit: `-k compiled_pair_search`)."""
 
     def search(base):
         meas = base.measurements
+        meas.compiled_search = False
         meas._stamp = None
         meas.current()
         pairs = meas._cached_pairs()
@@ -1042,6 +1044,50 @@ def test_the_capsule_bounds_change_no_pair_nor_its_order(env_id, scenario, monke
         assert fast == plain
         compared += len(fast[0])
     assert compared > 100
+
+
+def _pair_record(pairs):
+    return [
+        (p.distance, p.robot_geom, p.other_geom, *p.robot_point, *p.other_point, p.kind, p.robot_body) for p in pairs
+    ]
+
+
+@pytest.mark.parametrize("env_id, scenario", [*_SEARCH_SCENES, ("SafeHRI-PickLift-v0", "human_random")])
+def test_the_compiled_pair_search_is_the_python_loop(env_id, scenario):
+    """`pair_search.closest_pairs` (MuJoCo's distance called from compiled code through
+    ctypes) gives the per-body pairs of the Python loop, both groups (the person and the wall;
+    the table, stations and free box within each geom's reach), in the same order, to the bit:
+    at random states with the box held and not and the person near the arm and moving. Its
+    bounds, order and reach are NumPy's to the bit; the step info's nearest pair
+    (`pair_search.nearest_pair`) is the Python loop's too."""
+    from safe_hri_env.envs import pair_search
+
+    assert pair_search.GEOM_DISTANCE is not None  # the compiled path is the one tested
+    compared, pairs, regions = 0, 0, 0
+    for base in _random_states(env_id, scenario, 120, seed=12):
+        meas, m, d = base.measurements, base.model, base.data
+        robot = np.asarray(base.scene.robot_side_geoms(), np.int64)
+        others = np.array([g for g, _ in meas._others], np.int64)
+        sphere, tight = meas._bounds(robot, others)
+        got = measurements._search_bounds(d.geom_xpos, d.geom_xmat, m.geom_rbound, robot, others, *meas._segments, 1e-4)
+        assert np.array_equal(got[0], sphere) and np.array_equal(got[1], tight)
+        assert np.array_equal(got[2], np.argsort(sphere, axis=1, kind="stable"))
+        found = []
+        for compiled in (True, False):
+            meas.compiled_search = compiled
+            meas._stamp = None
+            meas.current()
+            nearest = [meas._nearest_pair(kind) for kind in INFO_KINDS if meas._of_kind[kind].size]
+            found.append((meas._reach(), _pair_record(meas._cached_pairs()), _pair_record(p for p in nearest if p)))
+        assert np.array_equal(found[0][0], found[1][0])
+        assert found[0][1:] == found[1][1:]
+        compared += 1
+        pairs += len(found[0][1])
+        bodies = [p[-1] for p in found[0][1] if p[-2] == "human"]
+        regions += len(bodies) > len(set(bodies))  # a part with pairs to several of her regions
+    assert compared == 120 and pairs > 20 * compared
+    if "human" in scenario:
+        assert regions > 10, regions
 
 
 def test_the_humans_compiled_setpoint_is_that_of_its_scalar_joint_targets():

@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from safe_hri_env.constraints.braking import njit
+from safe_hri_env.envs import pair_search
 from safe_hri_env.envs.scenarios import Scenario
 from safe_hri_env.envs.scene import Scene
 from safe_hri_env.interface import Hazard, simulator_stamp
@@ -164,6 +165,59 @@ def _capsule_bounds(xpos, xmat, rows, cols, axis, half, radius, slack):  # pragm
                 w[k] = xmat[h, 3 * k + axis[h]] * half[h] if axis[h] >= 0 else 0.0
                 q[k] = xpos[h, k]
             out[i, j] = _segment_gap(p, u, q, w) - radius[g] - radius[h] - slack
+    return out
+
+
+@njit(cache=True)
+def _einsum3(x, y, z):  # pragma: no cover - compiled
+    """x^2 + y^2 + z^2 summed as NumPy's einsum sums a 3-vector's squares (its first and third
+    terms first), so that a compiled bound is NumPy's to the bit."""
+    return (x * x + z * z) + y * y
+
+
+@njit(cache=True)
+def _search_bounds(xpos, xmat, rbound, rows, cols, axis, half, radius, slack):  # pragma: no cover - compiled
+    """`Measurements._bounds` and the per-body search's order in one call: the bounding
+    spheres' bounds (the same arithmetic as NumPy's: the squared gap summed as its einsum does
+    (`_einsum3`), its root less the two radii; -inf where a geom has no bounding radius), the capsules' bounds
+    (`_capsule_bounds`), and each row's stable argsort of the spheres' bounds."""
+    n, k = rows.shape[0], cols.shape[0]
+    lower = np.empty((n, k))
+    order = np.empty((n, k), np.int64)
+    for i in range(n):
+        g = rows[i]
+        for j in range(k):
+            h = cols[j]
+            if rbound[g] <= 0.0 or rbound[h] <= 0.0:
+                lower[i, j] = -np.inf
+                continue
+            d0, d1, d2 = xpos[g, 0] - xpos[h, 0], xpos[g, 1] - xpos[h, 1], xpos[g, 2] - xpos[h, 2]
+            lower[i, j] = np.sqrt(_einsum3(d0, d1, d2)) - rbound[g] - rbound[h]
+        order[i] = np.argsort(lower[i], kind="mergesort")
+    return lower, _capsule_bounds(xpos, xmat, rows, cols, axis, half, radius, slack), order
+
+
+@njit(cache=True)
+def _reach(cvel, geom_xpos, subtree_com, geom_bodyid, body_rootid, rbound, robot, reach, braking):  # pragma: no cover
+    """`Measurements._reach` in one call, with NumPy's arithmetic (its cross product's terms, its
+    einsum's sums: `_einsum3`)."""
+    out = np.empty(robot.shape[0])
+    for n in range(robot.shape[0]):
+        g = robot[n]
+        b = geom_bodyid[g]
+        root = body_rootid[b]
+        w0, w1, w2 = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+        r0, r1, r2 = (
+            geom_xpos[g, 0] - subtree_com[root, 0],
+            geom_xpos[g, 1] - subtree_com[root, 1],
+            geom_xpos[g, 2] - subtree_com[root, 2],
+        )
+        c0 = cvel[b, 3] + (w1 * r2 - w2 * r1)
+        c1 = cvel[b, 4] + (w2 * r0 - w0 * r2)
+        c2 = cvel[b, 5] + (w0 * r1 - w1 * r0)
+        speed = np.sqrt(_einsum3(c0, c1, c2))
+        speed += np.sqrt(_einsum3(w0, w1, w2)) * rbound[g]
+        out[n] = reach + speed * speed / (2.0 * braking)
     return out
 
 
@@ -434,6 +488,10 @@ class Measurements:
         #: `human_closing_speed` is the simulator's either way
         self.human_velocity = human_velocity
         self._key_history: list[tuple[float, np.ndarray]] = []  # (time, key points), the last three
+        #: the per-body pair search runs compiled (`pair_search`) where MuJoCo's library is
+        #: found; False: the Python loop (the reference the compiled search is tested against)
+        self.compiled_search = True
+        self._layouts: dict = {}  # per group and grasp state: the compiled search's layout
 
     def current(self) -> Measurements:
         """Validate the cache against the simulator state (the public methods do)."""
@@ -471,6 +529,9 @@ class Measurements:
         sc = self.scene
         m, d = sc.model, sc.data
         robot = sc.robot_side_geoms()
+        if self.compiled_search:
+            args = (d.cvel, d.geom_xpos, d.subtree_com, m.geom_bodyid, m.body_rootid, m.geom_rbound, robot)
+            return _reach(*args, OBSTACLE_RANGE, OBSTACLE_BRAKING)
         body = m.geom_bodyid[robot]
         omega, lin = d.cvel[body, :3], d.cvel[body, 3:]
         r = d.geom_xpos[robot] - d.subtree_com[m.body_rootid[body]]
@@ -493,10 +554,12 @@ class Measurements:
         stayed unseen while the box swung away from the pick station toward it: it became the
         closest at 19 cm, approached at 1.4 m/s with 0.3 m to brake in, and the box struck it
         at 1.6 J (`LimitSeeker`, 100 Hz; the law 10 mJ; docs/results.md)."""
-        sc = self.scene
-        m, d = sc.model, sc.data
         if not others:
             return []
+        if pair_search.GEOM_DISTANCE is not None and self.compiled_search:
+            return self._compiled_pairs(max_distance, others)
+        sc = self.scene
+        m, d = sc.model, sc.data
         robot = sc.robot_side_geoms()
         other_ids = np.array([g for g, _ in others])
         # the obstacle each pair is kept per: the human by kind, the others by geom
@@ -537,6 +600,76 @@ class Measurements:
         if "human" in of:
             self._other_regions(robot, holders, others, lower, tight, order, best)
         return list(best.values())
+
+    def _search_layout(self, others: list) -> tuple:
+        """What the compiled search needs to know of `others` and the robot's side in this
+        grasp state, built once per state and group: the geom ids, the obstacle key of each
+        other geom (the human by kind, the rest by geom, numbered in order of first appearance),
+        the part each robot geom is kept per, the body regions, and the bodies and kinds the
+        pairs report."""
+        sc = self.scene
+        key = (id(others), sc.grasped)
+        layout = self._layouts.get(key)
+        if layout is not None and layout[0] is others:
+            return layout[1]
+        m = sc.model
+        robot = np.ascontiguousarray(sc.robot_side_geoms(), dtype=np.int64)
+        other_ids = np.array([g for g, _ in others], dtype=np.int64)
+        of = [kind if kind == "human" else g for g, kind in others]
+        keys = list(dict.fromkeys(of))
+        key_of = np.array([keys.index(k) for k in of], dtype=np.int64)
+        bodies = [sc.cup_body if g == sc.payload_geom else int(m.geom_bodyid[g]) for g in robot.tolist()]
+        holders = [(b, g == sc.payload_geom) for b, g in zip(bodies, robot.tolist(), strict=True)]
+        parts = list(dict.fromkeys(holders))
+        holder_of = np.array([parts.index(h) for h in holders], dtype=np.int64)
+        regions = [sc.geom_region.get(g) if kind == "human" else None for g, kind in others]
+        names = [r for r in dict.fromkeys(regions) if r is not None]
+        region_of = np.array([-1 if r is None else names.index(r) for r in regions], dtype=np.int64)
+        human_key = keys.index("human") if "human" in keys else -1
+        kinds = [kind for _, kind in others]
+        layout = (robot, other_ids, key_of, len(keys), holder_of, len(parts), region_of, len(names), human_key)
+        value = (layout, bodies, kinds, [int(g) for g in other_ids.tolist()])
+        self._layouts[key] = (others, value)
+        return value
+
+    def _compiled_pairs(self, max_distance, others: list) -> list[Pair]:
+        """`_closest_pairs` through the compiled search (`pair_search.closest_pairs`): the same
+        pairs in the same order, to the bit."""
+        sc = self.scene
+        (robot, other_ids, key_of, n_keys, holder_of, n_holders, region_of, n_regions, human_key), bodies, kinds, gs = (
+            self._search_layout(others)
+        )
+        m, d = sc.model, sc.data
+        lower, tight, order = _search_bounds(
+            d.geom_xpos, d.geom_xmat, m.geom_rbound, robot, other_ids, *self._segments, BOUND_SLACK
+        )
+        caps = np.full(len(robot), max_distance) if np.ndim(max_distance) == 0 else np.asarray(max_distance, float)
+        count, dist, e_i, e_j, ft = pair_search.closest_pairs(
+            pair_search.GEOM_DISTANCE,
+            sc.model._address,
+            sc.data._address,
+            robot,
+            other_ids,
+            key_of,
+            n_keys,
+            holder_of,
+            n_holders,
+            caps,
+            lower,
+            tight,
+            order,
+            region_of,
+            n_regions,
+            human_key,
+            REGION_RANGE,
+        )
+        g1s = robot.tolist()
+        # each pair's points are rows of this call's own array, as the loop's were copies
+        p1, p2 = list(ft[:count, :3]), list(ft[:count, 3:])
+        return [
+            Pair(d, g1s[i], gs[j], a, b, kinds[j], bodies[i])
+            for d, i, j, a, b in zip(dist[:count].tolist(), e_i[:count].tolist(), e_j[:count].tolist(), p1, p2)
+        ]
 
     def _bounds(self, robot: np.ndarray, others: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Two lower bounds on the distance of each robot-side geom to each of `others` [m]
@@ -615,6 +748,22 @@ class Measurements:
         # closest, ties to the first robot geom), nor does MuJoCo's distance on the bound it is
         # asked within (tests/test_fast_paths.py), and the closest pair comes first
         order, sorted_bounds = _capsule_order(d.geom_xpos, d.geom_xmat, robot, other_ids, *self._segments, BOUND_SLACK)
+        if pair_search.GEOM_DISTANCE is not None and self.compiled_search:
+            hit, dist, i, j, ft = pair_search.nearest_pair(
+                pair_search.GEOM_DISTANCE,
+                m._address,
+                d._address,
+                robot,
+                other_ids,
+                order,
+                sorted_bounds,
+                DISTANCE_CAP,
+            )
+            if not hit:
+                return None
+            g1 = int(robot[i])
+            body = sc.cup_body if g1 == sc.payload_geom else int(m.geom_bodyid[g1])
+            return Pair(float(dist), g1, int(other_ids[j]), ft[:3], ft[3:], kind, body)
         n_other = len(other_ids)
         limit, found = DISTANCE_CAP, None
         fromto = np.zeros(6)
