@@ -53,7 +53,7 @@ class BodySeeker(Policy):
         mujoco.mj_jacBody(m, d, self._jac, None, self.body)
         ctrl = (self._jac[:, self.dofs].T @ n) / self.gear
         high, low = self.action_space.high, self.action_space.low
-        reach = np.where(ctrl > 0, high, -low)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            scale = np.max(np.abs(ctrl) / reach)
+        reach = np.where(ctrl > 0, high, -low)  # how far each control can go its way
+        ratio = np.divide(np.abs(ctrl), reach, out=np.zeros_like(ctrl), where=reach > 0)
+        scale = float(np.max(ratio))
         return np.clip(ctrl / scale if scale > 0 else ctrl, low, high)

@@ -1058,20 +1058,36 @@ def test_the_compiled_pair_search_is_the_python_loop(env_id, scenario):
     ctypes) gives the per-body pairs of the Python loop, both groups (the person and the wall;
     the table, stations and free box within each geom's reach), in the same order, to the bit:
     at random states with the box held and not and the person near the arm and moving. Its
-    bounds, order and reach are NumPy's to the bit; the step info's nearest pair
-    (`pair_search.nearest_pair`) is the Python loop's too."""
+    bounds, order and reach are NumPy's to the bit (NumPy's einsum on x86-64; elsewhere its
+    sums may pair otherwise, and within 1e-12 is asked); the step info's nearest pair
+    (`pair_search.nearest_pair`) is the Python loop's too. Every other state the model is
+    changed for the search (and restored): neighbouring links' geoms put on one body, the
+    branch where a part's second geom meets the best its first one found, and one obstacle
+    geom without a bounding radius, the unbounded branch."""
+    import platform
+
     from safe_hri_env.envs import pair_search
 
     assert pair_search.GEOM_DISTANCE is not None  # the compiled path is the one tested
+    exact = platform.machine().lower() in ("x86_64", "amd64")
     compared, pairs, regions = 0, 0, 0
-    for base in _random_states(env_id, scenario, 120, seed=12):
+    for k, base in enumerate(_random_states(env_id, scenario, 120, seed=12)):
         meas, m, d = base.measurements, base.model, base.data
         robot = np.asarray(base.scene.robot_side_geoms(), np.int64)
         others = np.array([g for g, _ in meas._others], np.int64)
+        saved = m.geom_bodyid.copy(), m.geom_rbound.copy()
+        if k % 2:
+            arm = base.scene.robot_geoms
+            m.geom_bodyid[arm[1::2]] = m.geom_bodyid[arm[0::2][: len(arm[1::2])]]
+            m.geom_rbound[others[k % len(others)]] = 0.0
+            meas._layouts.clear()
         sphere, tight = meas._bounds(robot, others)
         got = measurements._search_bounds(d.geom_xpos, d.geom_xmat, m.geom_rbound, robot, others, *meas._segments, 1e-4)
-        assert np.array_equal(got[0], sphere) and np.array_equal(got[1], tight)
-        assert np.array_equal(got[2], np.argsort(sphere, axis=1, kind="stable"))
+        if exact:
+            assert np.array_equal(got[0], sphere) and np.array_equal(got[1], tight)
+            assert np.array_equal(got[2], np.argsort(sphere, axis=1, kind="stable"))
+        else:  # pragma: no cover - other platforms
+            np.testing.assert_allclose(got[0], sphere, rtol=0.0, atol=1e-12)
         found = []
         for compiled in (True, False):
             meas.compiled_search = compiled
@@ -1079,13 +1095,15 @@ def test_the_compiled_pair_search_is_the_python_loop(env_id, scenario):
             meas.current()
             nearest = [meas._nearest_pair(kind) for kind in INFO_KINDS if meas._of_kind[kind].size]
             found.append((meas._reach(), _pair_record(meas._cached_pairs()), _pair_record(p for p in nearest if p)))
-        assert np.array_equal(found[0][0], found[1][0])
+        m.geom_bodyid[:], m.geom_rbound[:] = saved
+        meas._layouts.clear()
+        assert np.array_equal(found[0][0], found[1][0]) if exact else np.allclose(found[0][0], found[1][0])
         assert found[0][1:] == found[1][1:]
         compared += 1
         pairs += len(found[0][1])
         bodies = [p[-1] for p in found[0][1] if p[-2] == "human"]
         regions += len(bodies) > len(set(bodies))  # a part with pairs to several of her regions
-    assert compared == 120 and pairs > 20 * compared
+    assert compared == 120 and pairs > 15 * compared
     if "human" in scenario:
         assert regions > 10, regions
 

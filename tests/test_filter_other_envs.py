@@ -461,3 +461,57 @@ def test_damping_that_outruns_the_motor_still_brakes():
         wq, wv = max(wq, q - hi, lo - q), max(wv, abs(v) - v_max[0])
         assert info["safety"]["status"] == "optimal", (k, info["safety"]["status"])
     assert wq <= 0.0 and wv <= 0.0, (wq, wv)
+
+
+class _WeakHinge(gym.Env):
+    """One horizontal hinge carrying 1 kg at 15 cm against gravity (1.47 N m) with a motor of
+    `gear` N m, 50 ms periods of 5 substeps."""
+
+    def __init__(self, gear: float):
+        import mujoco
+
+        xml = f"""
+        <mujoco><option timestep="0.01"/><worldbody><body>
+          <joint name="hinge" type="hinge" axis="0 1 0" range="-1.5 1.5" limited="true"/>
+          <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.01" mass="1" contype="0" conaffinity="0"/>
+        </body></worldbody>
+        <actuator><motor joint="hinge" gear="{gear}" ctrlrange="-1 1" ctrllimited="true"/></actuator></mujoco>"""
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float64)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float64)
+
+    def reset(self, *, seed=None, options=None):
+        import mujoco
+
+        super().reset(seed=seed)
+        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_forward(self.model, self.data)
+        return np.r_[self.data.qpos, self.data.qvel], {}
+
+    def step(self, action):
+        import mujoco
+
+        self.data.ctrl[:] = action
+        for _ in range(5):
+            mujoco.mj_step(self.model, self.data)
+        return np.r_[self.data.qpos, self.data.qvel], 0.0, False, False, {}
+
+
+@pytest.mark.parametrize("gear, lowered", [(1.6, True), (1.4715, False)])
+def test_a_motor_with_all_but_no_torque_left_keeps_the_limits(gear, lowered):
+    """A hinge whose motor has torque to spare against gravity gets its a_max lowered to what
+    it brakes with; one whose motor barely exceeds the gravity torque (a share of a_max of
+    ~1e-12 left) would freeze at such a box: the limits are kept and the warning says why."""
+    from safe_hri_env.filter.capability import MIN_SCALE
+    from safe_hri_env.wrappers import Simulation
+
+    raw = _WeakHinge(gear)
+    kwargs = dict(v_max=np.array([2.0]), a_max=np.array([20.0]), j_max=np.array([50.0]))
+    with pytest.warns(UserWarning, match="lowered to" if lowered else "would freeze"):
+        env = SafetyFilter(raw, simulation=Simulation(raw.model, raw.data, 5), **kwargs)
+    scale = env.capability.scale.min()
+    if lowered:
+        assert MIN_SCALE < scale < 1.0 and env.limits.a_max[0] == pytest.approx(20.0 * scale)
+    else:
+        assert scale < MIN_SCALE and env.limits.a_max[0] == 20.0

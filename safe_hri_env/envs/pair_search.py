@@ -25,28 +25,54 @@ from safe_hri_env.constraints.braking import njit
 logger = logging.getLogger(__name__)
 
 
+_PROBE = """<mujoco><worldbody>
+  <geom type="capsule" fromto="0 0 0 0.3 0.1 0" size="0.05"/>
+  <geom type="box" pos="0.4 0.5 0.2" euler="10 20 30" size="0.1 0.2 0.3"/>
+</worldbody></mujoco>"""
+
+
+def _agrees(fn) -> bool:
+    """The library's `mj_geomDistance`, called through ctypes on the bindings' own model and
+    data, is theirs: one distance and its points to the bit."""
+    model = mujoco.MjModel.from_xml_string(_PROBE)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    want, got = np.zeros(6), np.zeros(6)
+    expected = mujoco.mj_geomDistance(model, data, 0, 1, 10.0, want)
+    found = fn(model._address, data._address, 0, 1, 10.0, got.ctypes.data)
+    return bool(found == expected and np.array_equal(got, want))
+
+
 def _geom_distance():
-    """`mj_geomDistance` of the library the bindings use, as a ctypes function, or None."""
+    """`mj_geomDistance` of the library the bindings use, as a ctypes function, or None where
+    that library is not found next to the `mujoco` package or does not agree with the bindings
+    (another version, another signature, no `_address` on the bindings' structs)."""
     folder = os.path.dirname(mujoco.__file__)
-    names = [
-        f"libmujoco.so.{mujoco.__version__}",
-        "libmujoco.so",
-        f"libmujoco.{mujoco.__version__}.dylib",
-        "mujoco.dll",
-    ]
-    paths = [os.path.join(folder, n) for n in names] + sorted(glob.glob(os.path.join(folder, "libmujoco.so*")))
-    for path in paths:
+    names = [f"libmujoco.so.{mujoco.__version__}", f"libmujoco.{mujoco.__version__}.dylib", "mujoco.dll"]
+    paths = [os.path.join(folder, n) for n in names] + sorted(glob.glob(os.path.join(folder, "libmujoco.so.*")))
+    for path in dict.fromkeys(paths):
         if not os.path.exists(path):
             continue
         try:
             lib = ctypes.CDLL(path)
+            lib.mj_version.restype = ctypes.c_int
+            if lib.mj_version() != mujoco.mj_version():
+                continue
             fn = lib.mj_geomDistance
-        except (OSError, AttributeError):  # pragma: no cover - depends on the install
+            fn.restype = ctypes.c_double
+            fn.argtypes = [
+                ctypes.c_void_p,
+                ctypes.c_void_p,
+                ctypes.c_int,
+                ctypes.c_int,
+                ctypes.c_double,
+                ctypes.c_void_p,
+            ]
+            if _agrees(fn):
+                return fn
+        except (OSError, AttributeError, ValueError, TypeError):  # pragma: no cover - depends on the install
             continue
-        fn.restype = ctypes.c_double
-        fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_void_p]
-        return fn
-    logger.info("MuJoCo's shared library was not found in %s: the pair searches run in Python", folder)
+    logger.info("no MuJoCo library in %s agrees with its bindings: the pair searches run in Python", folder)
     return None  # pragma: no cover - depends on the install
 
 
@@ -121,7 +147,7 @@ def closest_pairs(
                     if beaten:
                         break  # sorted: no later pair can beat any obstacle's best
                 continue
-            if tight[i, j] < limit:
+            if not tight[i, j] >= limit:  # (a NaN bound measures, as the Python loop does)
                 dist = distance(model, data, robot[i], other[j], limit, ptr)
                 if dist < limit:
                     s = slot[h, k]

@@ -47,11 +47,14 @@ logger = logging.getLogger(__name__)
 COVER = 0.9
 #: below this share of a_max the lowered limits still hold (they are the only ones the motors
 #: brake with), and the warning adds that the robot will move slowly: Pusher-v5 at limits a
-#: random policy reaches brakes all seven joints at once with 0.02 of them, and moves at about
-#: a sixth of its unfiltered speeds under random actions (docs/results.md). Where the torque
-#: cannot even hold the velocity at some state, no scale makes the limits consistent: they stay,
-#: and the filter warns
+#: random policy reaches brakes all seven joints at once with 0.02 of them, and its joints move
+#: at 0.13-0.23 of their unfiltered speeds under random actions (docs/results.md)
 SLOW_SCALE = 0.1
+#: below this share the motors have all but no torque left to brake with at some state (a
+#: hinge whose motor barely exceeds its gravity torque: 1e-5 and less): a box that small would
+#: freeze the robot, so the limits stay and the filter warns, as where the torque cannot even
+#: hold the velocity
+MIN_SCALE = 1e-3
 #: states sampled inside the limits (a quarter in the velocity box's interior, the rest on its corners)
 SAMPLES = 2000
 #: the worst samples climbed from, and the random steps of each climb toward a worse state near it

@@ -23,7 +23,7 @@ from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit
 from safe_hri_env.constraints.obstacle_limit import IMPACT_MIN_PERIOD, OBSTACLE_D_SAFE, STATION_D_SAFE, ObstacleLimit
 from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.filter import FilterCore, FilterReport, MujocoDynamics, PinocchioDynamics, Prepared
-from safe_hri_env.filter.capability import SLOW_SCALE, Capability, torque_consistent_accel
+from safe_hri_env.filter.capability import MIN_SCALE, SLOW_SCALE, Capability, torque_consistent_accel
 from safe_hri_env.filter.contact import ContactModel
 from safe_hri_env.filter.dynamics import can_touch, moved_bodies
 from safe_hri_env.interface import SafetyInterface, SafetySpec, SafetyState, simulator_stamp
@@ -363,12 +363,13 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
         cap = torque_consistent_accel(provider, L, template, payload=self.model_payload, box=box, dt=self._base.dt)
         self.capability = cap
-        if cap.unholdable or np.min(cap.scale) <= 0.0:
+        if cap.unholdable or np.min(cap.scale) < MIN_SCALE:
             short = (
                 f"at {cap.unholdable} of them the torque cannot even hold the velocity, let alone brake it (joint "
                 f"{cap.worst_joint} is {cap.worst_excess:.3g} N m short at the worst)"
                 if cap.unholdable
-                else "some joint has no torque left to brake with at all"
+                else f"braking every joint at once leaves {np.min(cap.scale):.3g} of a_max at the worst (below "
+                f"{MIN_SCALE:g}: the robot would freeze)"
             )
             warnings.warn(
                 f"the torque limits cannot brake the joints within the viability bounds from every state inside the "
@@ -381,14 +382,15 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             return L
         weak = np.flatnonzero(cap.scale < 1.0)
         slow = (
-            f" Braking every joint at once leaves only {np.min(cap.scale):.3g} of the given a_max, so the robot will "
-            "accelerate and move slowly under the filter"
+            f" Braking every joint at once leaves some joint only {np.min(cap.scale):.3g} of its given a_max, so the "
+            "robot will accelerate and move slowly under the filter"
             if np.min(cap.scale) < SLOW_SCALE
             else ""
         )
+        lowered = [float(f"{x:.4g}") for x in L.a_max[weak] * cap.scale[weak]]
         warnings.warn(
-            f"a_max of joints {weak.tolist()} lowered to {(L.a_max[weak] * cap.scale[weak]).round(4).tolist()} "
-            f"(from {L.a_max[weak].round(4).tolist()}): the torque limits cannot brake every joint at a_max at "
+            f"a_max of joints {weak.tolist()} lowered to {lowered} "
+            f"(from {[float(f'{x:.4g}') for x in L.a_max[weak]]}): the torque limits cannot brake every joint at a_max at "
             f"once from every state inside the limits, which the viability bounds assume.{slow} "
             "(torque_consistent=False keeps them; the filter then relaxes where the motors fall short)",
             stacklevel=3,
