@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
@@ -636,39 +636,23 @@ class Measurements:
         """`_closest_pairs` through the compiled search (`pair_search.closest_pairs`): the same
         pairs in the same order, to the bit."""
         sc = self.scene
-        (robot, other_ids, key_of, n_keys, holder_of, n_holders, region_of, n_regions, human_key), bodies, kinds, gs = (
-            self._search_layout(others)
-        )
+        layout, bodies, kinds, gs = self._search_layout(others)
+        robot, other_ids = layout[0], layout[1]
         m, d = sc.model, sc.data
         lower, tight, order = _search_bounds(
             d.geom_xpos, d.geom_xmat, m.geom_rbound, robot, other_ids, *self._segments, BOUND_SLACK
         )
         caps = np.full(len(robot), max_distance) if np.ndim(max_distance) == 0 else np.asarray(max_distance, float)
-        count, dist, e_i, e_j, ft = pair_search.closest_pairs(
-            pair_search.GEOM_DISTANCE,
-            sc.model._address,
-            sc.data._address,
-            robot,
-            other_ids,
-            key_of,
-            n_keys,
-            holder_of,
-            n_holders,
-            caps,
-            lower,
-            tight,
-            order,
-            region_of,
-            n_regions,
-            human_key,
-            REGION_RANGE,
+        search: Any = pair_search.closest_pairs  # a numba dispatcher: its signature is the function's
+        count, dist, e_i, e_j, ft = search(
+            pair_search.GEOM_DISTANCE, m._address, d._address, *layout, caps, lower, tight, order, REGION_RANGE
         )
         g1s = robot.tolist()
         # each pair's points are rows of this call's own array, as the loop's were copies
         p1, p2 = list(ft[:count, :3]), list(ft[:count, 3:])
         return [
-            Pair(d, g1s[i], gs[j], a, b, kinds[j], bodies[i])
-            for d, i, j, a, b in zip(dist[:count].tolist(), e_i[:count].tolist(), e_j[:count].tolist(), p1, p2)
+            Pair(x, g1s[i], gs[j], a, b, kinds[j], bodies[i])
+            for x, i, j, a, b in zip(dist[:count].tolist(), e_i[:count].tolist(), e_j[:count].tolist(), p1, p2)
         ]
 
     def _bounds(self, robot: np.ndarray, others: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -80,6 +80,16 @@ def _geom_distance():
 GEOM_DISTANCE = _geom_distance()
 
 
+@njit(cache=True, inline="always")
+def _keep(s, count, e_dist, e_i, e_j, e_ft, dist, i, j, fromto):  # pragma: no cover - compiled
+    """Record a pair in entry `s` (-1: a new entry, appended at `count`); (its entry, the count)."""
+    if s < 0:
+        s, count = count, count + 1
+    e_dist[s], e_i[s], e_j[s] = dist, i, j
+    e_ft[s] = fromto
+    return s, count
+
+
 @njit(cache=True)
 def closest_pairs(
     distance,
@@ -91,13 +101,13 @@ def closest_pairs(
     n_keys,
     holder_of,
     n_holders,
+    region_of,
+    n_regions,
+    human_key,
     caps,
     lower,
     tight,
     order,
-    region_of,
-    n_regions,
-    human_key,
     region_range,
 ):  # pragma: no cover - compiled
     """The loop of `Measurements._closest_pairs` and `_other_regions` in one call.
@@ -105,9 +115,10 @@ def closest_pairs(
     distance: `GEOM_DISTANCE`; model, data: the addresses of the bindings' mjModel and mjData;
     robot, other: geom ids; key_of[j]: the obstacle key other geom j is kept per (the human's
     geoms share one, `human_key`; -1 if none); holder_of[i]: the robot part robot geom i is kept
-    per; caps[i]: its distance cap; lower, tight: the bounding spheres' and the capsules'
-    bounds; order: each row's stable argsort of `lower`; region_of[j]: the body region of a
-    human geom (-1 for none, or not the human's); region_range: `REGION_RANGE`.
+    per; region_of[j]: the body region of a human geom (-1 for none, or not the human's) (these
+    are `Measurements._search_layout`'s); caps[i]: robot geom i's distance cap; lower, tight:
+    the bounding spheres' and the capsules' bounds; order: each row's stable argsort of
+    `lower`; region_range: `REGION_RANGE`.
 
     Returns (count, dist, robot index, other index, fromto): the pairs in the order the Python
     loop's dict first held their keys, main keys first, then the per-region ones."""
@@ -150,13 +161,7 @@ def closest_pairs(
             if not tight[i, j] >= limit:  # (a NaN bound measures, as the Python loop does)
                 dist = distance(model, data, robot[i], other[j], limit, ptr)
                 if dist < limit:
-                    s = slot[h, k]
-                    if s < 0:
-                        s = count
-                        slot[h, k] = s
-                        count += 1
-                    e_dist[s], e_i[s], e_j[s] = dist, i, j
-                    e_ft[s] = fromto
+                    slot[h, k], count = _keep(slot[h, k], count, e_dist, e_i, e_j, e_ft, dist, i, j, fromto)
                     limit = dist
             if not seen[k]:
                 seen[k] = True
@@ -187,12 +192,7 @@ def closest_pairs(
                 continue
             dist = distance(model, data, robot[i], other[j], limit, ptr)
             if dist < limit:
-                if s < 0:
-                    s = count
-                    region_slot[h, r] = s
-                    count += 1
-                e_dist[s], e_i[s], e_j[s] = dist, i, j
-                e_ft[s] = fromto
+                region_slot[h, r], count = _keep(s, count, e_dist, e_i, e_j, e_ft, dist, i, j, fromto)
     return count, e_dist, e_i, e_j, e_ft
 
 
