@@ -6,8 +6,9 @@ in the order of their lower bounds, keeps the distance to beat per obstacle, and
 which calls `mj_geomDistance` in MuJoCo's own shared library through ctypes, with the model
 and data pointers of the Python bindings. It makes the same calls in the same order with the
 same bounds, so its pairs and their order are those of the Python loop to the bit
-(tests/test_fast_paths.py -k compiled_pair_search). Where MuJoCo's library cannot be found
-next to its Python package, `GEOM_DISTANCE` is None and the Python loop runs.
+(tests/test_fast_paths.py -k compiled_pair_search). Where MuJoCo's library is not found next
+to its Python package, or does not agree with the bindings (`_geom_distance`), `GEOM_DISTANCE`
+is None and the Python loop runs.
 """
 
 from __future__ import annotations

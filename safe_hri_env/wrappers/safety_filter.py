@@ -387,10 +387,13 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             if np.min(cap.scale) < SLOW_SCALE
             else ""
         )
-        lowered = [float(f"{x:.4g}") for x in L.a_max[weak] * cap.scale[weak]]
+
+        def figures(a):
+            return [float(f"{x:.4g}") for x in a]
+
         warnings.warn(
-            f"a_max of joints {weak.tolist()} lowered to {lowered} "
-            f"(from {[float(f'{x:.4g}') for x in L.a_max[weak]]}): the torque limits cannot brake every joint at a_max at "
+            f"a_max of joints {weak.tolist()} lowered to {figures(L.a_max[weak] * cap.scale[weak])} "
+            f"(from {figures(L.a_max[weak])}): the torque limits cannot brake every joint at a_max at "
             f"once from every state inside the limits, which the viability bounds assume.{slow} "
             "(torque_consistent=False keeps them; the filter then relaxes where the motors fall short)",
             stacklevel=3,
