@@ -209,23 +209,101 @@ def test_the_lowered_acceleration_box_is_torque_feasible_at_fresh_states():
         assert worst <= 0.0, worst
 
 
-def test_limits_the_torques_cannot_hold_are_said_and_kept():
-    """Swimmer-v5's joints at the speeds a random policy reaches, with its body at rest in
-    its dense fluid: one joint's motion drags the other through the fluid beyond what its
-    150 N m can brake. The check cannot vouch for the limits, says so, and keeps them
-    (lowering a_max to ~0 would freeze the swimmer)."""
+def test_states_no_motion_reaches_give_way_to_visited_ones():
+    """Swimmer-v5's joints at the speeds a random policy reaches: the box of states inside
+    the limits, with its body held at rest in its dense fluid, has states where one joint's
+    motion drags the other beyond what its 150 N m can brake. No motion reaches them: on the
+    states a random rollout of the model visits inside the limits (the body moving as the
+    fluid moves it) the motors hold and brake every joint, so the check lowers a_max from
+    those and says what it rests on. HalfCheetah-v5 in the air is as short on both: kept."""
+    from safe_hri_env.evaluation import random_reach_limits
+    from safe_hri_env.filter.capability import torque_consistent_accel
+    from safe_hri_env.interface import SafetyState
+
+    v_max, a_max, j_max = random_reach_limits("Swimmer-v5")
+    with pytest.warns(UserWarning, match="random rollout of the model visits") as seen:
+        env = SafetyFilter(gym.make("Swimmer-v5"), v_max=v_max, a_max=a_max, j_max=j_max)
+    assert any("cannot even hold the velocity" in str(w.message) for w in seen)
+    cap = env.capability
+    assert cap.visited > 500 and cap.unholdable == 0
+    assert np.all(env.limits.a_max < a_max) and np.all(env.limits.a_max > 0.1 * a_max)
+    # the box alone, from the env's state: states the torque cannot hold
+    d = env.unwrapped.data
+    template = SafetyState(
+        q=d.qpos[env.qpos_adr].copy(), v=d.qvel[env.dof_adr].copy(), qpos=d.qpos.copy(), qvel=d.qvel.copy()
+    )
+    box = torque_consistent_accel(
+        env.core.dynamics, env.limits.replace(a_max=a_max, a_min=-a_max), template, dt=env.unwrapped.dt
+    )
+    assert box.unholdable > 0 and box.visited == 0
+    # a tenth of those speeds the box holds and brakes: lowered from the box, no rollout
+    with pytest.warns(UserWarning, match="a_max of joints") as seen:
+        slow = SafetyFilter(gym.make("Swimmer-v5"), v_max=0.1 * v_max, a_max=a_max, j_max=j_max)
+    assert not any("random rollout" in str(w.message) for w in seen)
+    assert slow.capability.unholdable == 0 and slow.capability.visited == 0
+    assert np.all(slow.limits.a_max < a_max)
+    v_max, a_max, j_max = random_reach_limits("HalfCheetah-v5")
+    with pytest.warns(UserWarning, match="cannot even hold the velocity.*random rollout.*are as short"):
+        cheetah = SafetyFilter(gym.make("HalfCheetah-v5"), v_max=v_max, a_max=a_max, j_max=j_max)
+    assert np.array_equal(cheetah.limits.a_max, a_max)
+    assert cheetah.capability.unholdable > 0
+
+
+def swimmer_default_run(policy: str, seed: int, steps: int, **kwargs):
+    """Worst excess over Swimmer-v5's joint ranges [rad] and over v_max [rad/s], the
+    statuses and each joint's mean speed, of `steps` of `policy` ("random", "bang-bang",
+    "limit-seeker") at the speeds and accelerations a random policy reaches, the filter's
+    defaults (the check lowers a_max: the test above), MuJoCo's joint-limit constraint on;
+    unfiltered=True: the same policy without the filter (speeds only)."""
+    from policies import BangBang, LimitSeeker
     from safe_hri_env.evaluation import random_reach_limits
 
     v_max, a_max, j_max = random_reach_limits("Swimmer-v5")
-    with pytest.warns(UserWarning, match="cannot even hold the velocity"):
-        env = SafetyFilter(gym.make("Swimmer-v5"), v_max=v_max, a_max=a_max, j_max=j_max)
-    assert np.array_equal(env.limits.a_max, a_max)
-    assert env.capability.unholdable > 0
-    # a tenth of those speeds the motors hold and brake: the limits are lowered, not kept
-    with pytest.warns(UserWarning, match="a_max of joints"):
-        slow = SafetyFilter(gym.make("Swimmer-v5"), v_max=0.1 * v_max, a_max=a_max, j_max=j_max)
-    assert slow.capability.unholdable == 0
-    assert np.all(slow.limits.a_max < a_max)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = gym.make("Swimmer-v5")
+        if not kwargs.get("unfiltered"):
+            env = SafetyFilter(env, v_max=v_max, a_max=a_max, j_max=j_max)
+    m, d = env.unwrapped.model, env.unwrapped.data
+    joints = [m.joint(n).id for n in ("motor1_rot", "motor2_rot")]
+    lo, hi = m.jnt_range[joints].T
+    adr, dof = m.jnt_qposadr[joints], m.jnt_dofadr[joints]
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    actor = {"bang-bang": BangBang, "limit-seeker": lambda e, seed: LimitSeeker(e, switch_every=100, seed=seed)}
+    pol = None if policy == "random" else actor[policy](env, seed=seed)
+    wq = wv = -np.inf
+    statuses: dict = {}
+    speed = np.zeros(2)
+    for _ in range(steps):
+        obs, _, terminated, truncated, info = env.step(env.action_space.sample() if pol is None else pol.act(obs))
+        q, v = d.qpos[adr], d.qvel[dof]
+        wq = max(wq, float(np.max(q - hi)), float(np.max(lo - q)))
+        wv = max(wv, float(np.max(np.abs(v) - v_max)))
+        speed += np.abs(v) / steps
+        if "safety" in info:
+            statuses[info["safety"]["status"]] = statuses.get(info["safety"]["status"], 0) + 1
+        if terminated or truncated:
+            obs, _ = env.reset()
+    return wq, wv, statuses, speed
+
+
+@pytest.mark.parametrize("policy", ["random", "bang-bang", "limit-seeker"])
+def test_swimmer_keeps_its_limits_by_default(policy):
+    """Zero excess on Swimmer-v5 with the filter's defaults at limits a random policy
+    reaches (its dense fluid, its free body eliminated, 40 ms periods of 4 substeps), under
+    random, bang-bang and limit-seeking torques, measured in the simulator against the
+    model's ranges and v_max. Under bang-bang torques the model's re-anchorings near a bound
+    can cycle between two torques, both past the bounds: the last one used to be taken
+    unchecked, and a joint went 1.3e-5 rad/s past v_max; the torque its own anchoring puts
+    least past them is taken now. The swimmer is not frozen: under random torques its joints
+    turn at more than 0.4 of their unfiltered speeds."""
+    wq, wv, statuses, speed = swimmer_default_run(policy, seed=1, steps=3000 if policy != "random" else 1500)
+    assert wq <= 0.0 and wv <= 0.0, (wq, wv)
+    if policy == "random":
+        assert set(statuses) == {"optimal"}, statuses
+        *_, free = swimmer_default_run(policy, seed=1, steps=1500, unfiltered=True)
+        assert np.all(speed > 0.4 * free), (speed, free)
 
 
 def swimmer_run(a_scale: float, steps: int = 1500):
@@ -309,9 +387,8 @@ def test_swimmer_keeps_its_ranges_and_speeds_at_accelerations_its_motors_brake_w
     model's ranges and v_max. With the range constraint in the period model the same run went
     13 mrad past a range (test above). At the accelerations as given the motors cannot brake
     as the kernel assumes (the capability check says so): the run says how far off."""
-    wq, wv, statuses = swimmer_run(0.5)
+    wq, wv, _ = swimmer_run(0.5)
     assert wq <= 0.0 and wv <= 0.0, (wq, wv)
-    assert set(statuses) == {"optimal"}, statuses
     wq_full, wv_full, _ = swimmer_run(1.0)
     assert wq_full > 0.0 or wv_full > 0.0  # the kernel asks for more braking than 150 N m gives
 

@@ -18,6 +18,14 @@ joint raised as far as the others allow (a linear programme). From the worst sam
 climb looks for worse states near them. What the samples cannot show
 (states between them, the unactuated dofs' own motion, contacts) is covered by `COVER`.
 
+The samples hold the dofs no actuator drives (a free body, a pendulum's pole) at the env's
+present state, which need not be a state any motion reaches: Swimmer-v5's head at rest in its
+dense fluid while its first joint turns at full speed drags the second joint with more torque
+than its motor has. Where the box has such states, `visited_states` gives the states a
+rollout of the model under random controls visits inside the limits, the unactuated dofs
+moving as the physics moves them, and the check can be run on those (`states=`): a scale that
+rests on the motions a random policy makes, not on every state of the box.
+
 Where a joint's jerk limit crosses its whole acceleration box within one period
 (`braking_only`: other MuJoCo envs at limits a random policy reaches, jerk 5 a_max / dt),
 the kernel never holds that joint on the side of its box away from braking: at its edges it
@@ -34,6 +42,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, replace
 
+import mujoco
 import numpy as np
 import qpsolvers
 
@@ -59,6 +68,9 @@ MIN_SCALE = 1e-3
 SAMPLES = 2000
 #: the worst samples climbed from, and the random steps of each climb toward a worse state near it
 REFINE, CLIMB = 8, 40
+#: control periods of the random rollout of `visited_states`, and the fewest of its states
+#: inside the limits the check rests on (a quarter of the box's samples)
+VISITED_PERIODS, MIN_VISITED = 2000, SAMPLES // 4
 
 
 @dataclass(frozen=True)
@@ -77,6 +89,9 @@ class Capability:
     unholdable: int
     worst_joint: int
     worst_excess: float
+    #: the states the scale rests on were visited by a random rollout (`visited_states`), not
+    #: sampled in the box: how many
+    visited: int = 0
 
 
 def _position_box(limits: JointLimits, template: SafetyState) -> tuple[np.ndarray, np.ndarray]:
@@ -113,6 +128,7 @@ def torque_consistent_accel(
     payload: bool = False,
     box=None,
     dt: float | None = None,
+    states: list[SafetyState] | None = None,
 ) -> Capability:
     """Per-joint scales of the acceleration limits that the torque limits deliver at the
     sampled states inside `limits` (module doc).
@@ -123,11 +139,19 @@ def torque_consistent_accel(
     box: the torque box [N m] at a state, (lo, hi) = box(state), where it moves with the state
     (servos: their bias shifts the control range); default: the limits' torque range; dt: the
     control period [s]: a joint whose jerk limit crosses its whole acceleration box within one
-    period needs its torque headroom on the braking side only (module doc); None: both sides."""
+    period needs its torque headroom on the braking side only (module doc); None: both sides;
+    states: the states to check instead of samples of the box (`visited_states`), with no climb
+    from the worst of them: a state near a visited one need not be one any motion reaches."""
     rng = np.random.default_rng(seed)
-    states = sample_states(limits, template, samples, rng)
-    if payload:
-        states += [grasped_state(s, template) for s in sample_states(limits, template, samples // 2, rng)]
+    given = states is not None
+    if states is None:
+        states = sample_states(limits, template, samples, rng)
+        if payload:
+            states += [grasped_state(s, template) for s in sample_states(limits, template, samples // 2, rng)]
+    else:
+        states = list(states)
+        if payload:
+            states += [grasped_state(s, template) for s in states[: len(states) // 2]]
     a = np.maximum(limits.a_max, -limits.a_min)  # the box's larger side, per joint
     one_sided = braking_only(limits, dt)
     rows, rhs = [], []
@@ -163,7 +187,8 @@ def torque_consistent_accel(
     # the box held): climb from the worst samples to the worst states near them
     q_lo, q_hi = _position_box(limits, template)
     evaluated = len(states)
-    finite = sorted((x for x in scored if np.isfinite(x[0])), key=lambda x: -x[0])[:REFINE]
+    # visited states are the evidence themselves: a climb away from them leaves it
+    finite = [] if given else sorted((x for x in scored if np.isfinite(x[0])), key=lambda x: -x[0])[:REFINE]
     for share, st in finite:
         for i in range(CLIMB):
             width = 0.1 * (1.0 - i / CLIMB) + 0.01
@@ -176,8 +201,9 @@ def torque_consistent_accel(
             if np.isfinite(got) and got > share:
                 share, st = got, trial
     k = a.shape[0]
+    seen = len(states) if given else 0
     if not rows:
-        return Capability(np.zeros(k), evaluated, unholdable, worst_joint, worst_excess)
+        return Capability(np.zeros(k), evaluated, unholdable, worst_joint, worst_excess, seen)
     G, h = np.vstack(rows), np.concatenate(rhs)
     with np.errstate(divide="ignore", invalid="ignore"):
         common = float(np.min(np.where(G.sum(axis=1) > 0, h / G.sum(axis=1), np.inf)))
@@ -194,7 +220,43 @@ def torque_consistent_accel(
             over = G @ scale - h
             if np.any(over > 0.0):
                 scale = np.full(k, common)
-    return Capability(scale, evaluated, unholdable, worst_joint, worst_excess)
+    return Capability(scale, evaluated, unholdable, worst_joint, worst_excess, seen)
+
+
+def visited_states(
+    dynamics, limits: JointLimits, template: SafetyState, periods: int = VISITED_PERIODS, seed: int = 0
+) -> list[SafetyState]:
+    """The states inside `limits` (positions in range, velocities in the box) that a rollout
+    of the model visits under random controls: from the template's state, `periods` control
+    periods of the provider's substeps, each holding controls drawn uniformly from the driven
+    actuators' control range (where an actuator has none: the limits' torques over its gear),
+    the model as it is (contacts, joint ranges). Its unactuated dofs move as the physics moves
+    them (module doc). dynamics: a `MujocoDynamics`."""
+    m = dynamics.model
+    d = mujoco.MjData(m)
+    if template.qpos is not None and template.qvel is not None:
+        d.qpos[:], d.qvel[:] = template.qpos, template.qvel
+    d.qpos[dynamics.qpos_adr], d.qvel[dynamics.dofs] = template.q, template.v
+    d.time = float(template.time)
+    acts = dynamics.actuators
+    gear = np.asarray(dynamics.gear, float)
+    t1, t2 = np.asarray(limits.tau_min, float) / gear, np.asarray(limits.tau_max, float) / gear
+    limited = m.actuator_ctrllimited[acts].astype(bool)
+    lo = np.where(limited, m.actuator_ctrlrange[acts, 0], np.minimum(t1, t2))
+    hi = np.where(limited, m.actuator_ctrlrange[acts, 1], np.maximum(t1, t2))
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(int(periods)):
+        d.ctrl[acts] = rng.uniform(lo, hi)
+        for _ in range(dynamics.substeps):
+            mujoco.mj_step(m, d)
+        q, v = d.qpos[dynamics.qpos_adr], d.qvel[dynamics.dofs]
+        inside = (q >= limits.q_min) & (q <= limits.q_max) & (v >= limits.v_min) & (v <= limits.v_max)
+        if np.all(inside) and np.all(np.isfinite(d.qvel)):
+            out.append(
+                SafetyState(q=q.copy(), v=v.copy(), time=float(template.time), qpos=d.qpos.copy(), qvel=d.qvel.copy())
+            )
+    return out
 
 
 def braking_only(limits: JointLimits, dt: float | None) -> np.ndarray:

@@ -1050,7 +1050,9 @@ class FilterCore:
         if not ((a >= step.hi - band).any() or (a <= step.lo + band).any()):
             return out
         base = step
-        for _ in range(getattr(self.dynamics, "reanchor_iterations", 1)):
+        iterations = getattr(self.dynamics, "reanchor_iterations", 1)
+        tried: list[tuple[float, Outcome]] = []  # each torque and how far past the bounds its own anchoring puts it
+        for i in range(iterations + (iterations > 1)):
             b, drift = reanchor(ctx.state, out.tau)
             if drift is None:
                 return out
@@ -1070,6 +1072,13 @@ class FilterCore:
                 (a >= lo - tol * (1 + np.abs(lo))).all() and (a <= hi + tol * (1 + np.abs(hi))).all()
             ):
                 return out
+            tried.append((float(np.max(np.maximum(lo - a, a - hi))), out))
+            if i == iterations:
+                # the last solve's torque, checked on its own anchoring, is past its bounds too:
+                # the anchorings cycle (a bias that moves with the torque at more than second
+                # order; Swimmer-v5 under bang-bang torques, a two-cycle). Keep the torque its
+                # own anchoring puts least past them
+                return min(tried, key=lambda x: x[0])[1]
             try:
                 tau, slack = self._solve_rows(step, raw, lo, hi)
             except NoSolutionFound:

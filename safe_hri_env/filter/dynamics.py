@@ -158,6 +158,10 @@ class MujocoDynamics:
         self._full = np.zeros((model.nv, model.nv))
         self._damping = model.dof_damping[self.dofs].copy()
         self._h, self._n, self._implicit = model.opt.timestep, int(substeps), implicit_damping(model)
+        #: physics steps per control period
+        self.substeps = self._n
+        #: per driven actuator, the torque one unit of its control gives (gear x gain)
+        self.gear = self._gear
         #: the dofs no actuator drives (a pendulum's pole, a swimmer's free body, a floating base)
         self.others = np.setdiff1d(np.arange(model.nv), self.dofs)
         self._other_damping = model.dof_damping[self.others].copy()

@@ -23,7 +23,14 @@ from safe_hri_env.constraints.kinetic_energy_limit import KineticEnergyLimit
 from safe_hri_env.constraints.obstacle_limit import IMPACT_MIN_PERIOD, OBSTACLE_D_SAFE, STATION_D_SAFE, ObstacleLimit
 from safe_hri_env.exceptions import InvalidActionError
 from safe_hri_env.filter import FilterCore, FilterReport, MujocoDynamics, PinocchioDynamics, Prepared
-from safe_hri_env.filter.capability import MIN_SCALE, SLOW_SCALE, Capability, torque_consistent_accel
+from safe_hri_env.filter.capability import (
+    MIN_SCALE,
+    MIN_VISITED,
+    SLOW_SCALE,
+    Capability,
+    torque_consistent_accel,
+    visited_states,
+)
 from safe_hri_env.filter.contact import ContactModel
 from safe_hri_env.filter.dynamics import can_touch, moved_bodies
 from safe_hri_env.interface import SafetyInterface, SafetySpec, SafetyState, simulator_stamp
@@ -363,6 +370,39 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
         cap = torque_consistent_accel(provider, L, template, payload=self.model_payload, box=box, dt=self._base.dt)
         self.capability = cap
+        basis, also = "", ""
+        if cap.unholdable and isinstance(provider, MujocoDynamics) and provider.others.size:
+            # the box's states hold the unactuated dofs at the env's present state: they may be
+            # states no motion reaches; what the torques do on the states a random rollout visits
+            # (`filter.capability`)
+            seen = visited_states(provider, L, template)
+            on_seen = (
+                torque_consistent_accel(
+                    provider, L, template, payload=self.model_payload, box=box, dt=self._base.dt, states=seen
+                )
+                if len(seen) >= MIN_VISITED
+                else None
+            )
+            if on_seen is not None and not on_seen.unholdable and np.min(on_seen.scale) >= MIN_SCALE:
+                basis = (
+                    f" The box of states inside the limits has {cap.unholdable} of {cap.samples} sampled states where "
+                    f"the torque cannot even hold the velocity (joint {cap.worst_joint} {cap.worst_excess:.3g} N m "
+                    "short), with the dofs no actuator drives held at the env's present state; the figures rest "
+                    f"instead on the {len(seen)} states a random rollout of the model visits inside the limits, so "
+                    "a policy that reaches others may still find states the motors cannot brake from"
+                )
+                cap = on_seen
+                self.capability = cap
+            elif on_seen is None:
+                also = f", and a random rollout of the model visits only {len(seen)} states inside the limits"
+            else:
+                also = (
+                    f", and of the {len(seen)} states a random rollout of the model visits inside the limits, "
+                    f"{on_seen.unholdable} are as short"
+                    if on_seen.unholdable
+                    else f", and on the {len(seen)} states a random rollout visits it leaves {np.min(on_seen.scale):.3g}"
+                    " of a_max"
+                )
         if cap.unholdable or np.min(cap.scale) < MIN_SCALE:
             short = (
                 f"at {cap.unholdable} of them the torque cannot even hold the velocity, let alone brake it (joint "
@@ -373,12 +413,18 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             )
             warnings.warn(
                 f"the torque limits cannot brake the joints within the viability bounds from every state inside the "
-                f"limits: of {cap.samples} sampled states, {short}. The limits are kept; the filter relaxes where the "
-                "motors fall short. Lower v_max (or a_max) for a guarantee",
+                f"limits: of {cap.samples} sampled states, {short}{also}. The limits are kept; the filter relaxes "
+                "where the motors fall short. Lower v_max (or a_max) for a guarantee",
                 stacklevel=3,
             )
             return L
         if np.all(cap.scale >= 1.0):
+            if basis:
+                warnings.warn(
+                    f"the torque limits brake every joint at a_max at once from the states checked, so the limits are "
+                    f"kept.{basis}",
+                    stacklevel=3,
+                )
             return L
         weak = np.flatnonzero(cap.scale < 1.0)
         slow = (
@@ -394,7 +440,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         warnings.warn(
             f"a_max of joints {weak.tolist()} lowered to {figures(L.a_max[weak] * cap.scale[weak])} "
             f"(from {figures(L.a_max[weak])}): the torque limits cannot brake every joint at a_max at "
-            f"once from every state inside the limits, which the viability bounds assume.{slow} "
+            f"once from every state inside the limits, which the viability bounds assume.{slow}{basis} "
             "(torque_consistent=False keeps them; the filter then relaxes where the motors fall short)",
             stacklevel=3,
         )
