@@ -6,7 +6,7 @@ hostile torques, per integrator and control period.
 Bang-bang (the motors' full torques, half of the bursts) and uniform bursts of 0.25 s through
 `SafetyFilter(env, simulation=IiwaSimulation(env.unwrapped), v_max=IIWA14_V_MAX, a_max=8,
 j_max=400)`, MuJoCo's joint-limit constraint off. Printed per integrator and substeps: the
-worst excess over the MJCF ranges and the published speeds, the largest period-mean
+worst excess over the MJCF ranges and the published speeds at every physics step, the largest period-mean
 acceleration / a_max, the filter's statuses. Table in docs/results.md.
 """
 
@@ -22,9 +22,26 @@ import numpy as np
 
 import safe_hri_env  # noqa: F401
 from safe_hri_env import SafetyFilter
+from safe_hri_env.envs import iiwa
 from safe_hri_env.envs.iiwa import IIWA14_V_MAX, IiwaSimulation
 
 A_MAX, J_MAX = 8.0, 400.0
+
+
+class _EveryPhysicsStep:
+    """`mujoco` as the env module sees it, with `mj_step(m, d, nstep)` taken one physics step at
+    a time and `measure(d)` called after each (the same physics as one call)."""
+
+    def __init__(self, measure):
+        self.measure = measure
+
+    def __getattr__(self, name):
+        return getattr(mujoco, name)
+
+    def mj_step(self, m, d, nstep: int = 1):
+        for _ in range(nstep):
+            mujoco.mj_step(m, d)
+            self.measure(d)
 
 
 def run(integrator: str, n: int, steps: int):
@@ -40,18 +57,25 @@ def run(integrator: str, n: int, steps: int):
     statuses: collections.Counter = collections.Counter()
     wq = wv = wa = 0.0
     action = np.zeros(7)
-    for k in range(steps):
-        if k % max(1, int(0.25 / T)) == 0:
-            action = rng.choice([-1.0, 1.0], 7) * tau if rng.random() < 0.5 else rng.uniform(-1, 1, 7) * tau
-        v0 = phys.data.qvel.copy()
-        _, _, terminated, truncated, info = filt.step(action)
-        q, v = phys.data.qpos, phys.data.qvel
-        wq = max(wq, float(np.max(q - q_hi)), float(np.max(q_lo - q)))
-        wv = max(wv, float(np.max(np.abs(v) - IIWA14_V_MAX)))
-        wa = max(wa, float(np.max(np.abs(v - v0) / T)) / A_MAX)
-        statuses[info["safety"]["status"]] += 1
-        if terminated or truncated:
-            filt.reset()
+
+    def measure(d):  # every physics step
+        nonlocal wq, wv
+        wq = max(wq, float(np.max(d.qpos - q_hi)), float(np.max(q_lo - d.qpos)))
+        wv = max(wv, float(np.max(np.abs(d.qvel) - IIWA14_V_MAX)))
+
+    iiwa.mujoco = _EveryPhysicsStep(measure)
+    try:
+        for k in range(steps):
+            if k % max(1, int(0.25 / T)) == 0:
+                action = rng.choice([-1.0, 1.0], 7) * tau if rng.random() < 0.5 else rng.uniform(-1, 1, 7) * tau
+            v0 = phys.data.qvel.copy()
+            _, _, terminated, truncated, info = filt.step(action)
+            wa = max(wa, float(np.max(np.abs(phys.data.qvel - v0) / T)) / A_MAX)
+            statuses[info["safety"]["status"]] += 1
+            if terminated or truncated:
+                filt.reset()
+    finally:
+        iiwa.mujoco = mujoco
     return wq, wv, wa, dict(statuses)
 
 

@@ -221,7 +221,7 @@ def test_states_no_motion_reaches_give_way_to_visited_ones():
     from safe_hri_env.interface import SafetyState
 
     v_max, a_max, j_max = random_reach_limits("Swimmer-v5")
-    with pytest.warns(UserWarning, match="random rollout of the model visits") as seen:
+    with pytest.warns(UserWarning, match="random rollouts of the model visit") as seen:
         env = SafetyFilter(gym.make("Swimmer-v5"), v_max=v_max, a_max=a_max, j_max=j_max)
     assert any("cannot even hold the velocity" in str(w.message) for w in seen)
     cap = env.capability
@@ -239,22 +239,38 @@ def test_states_no_motion_reaches_give_way_to_visited_ones():
     # a tenth of those speeds the box holds and brakes: lowered from the box, no rollout
     with pytest.warns(UserWarning, match="a_max of joints") as seen:
         slow = SafetyFilter(gym.make("Swimmer-v5"), v_max=0.1 * v_max, a_max=a_max, j_max=j_max)
-    assert not any("random rollout" in str(w.message) for w in seen)
+    assert not any("random rollouts" in str(w.message) for w in seen)
     assert slow.capability.unholdable == 0 and slow.capability.visited == 0
     assert np.all(slow.limits.a_max < a_max)
     v_max, a_max, j_max = random_reach_limits("HalfCheetah-v5")
-    with pytest.warns(UserWarning, match="cannot even hold the velocity.*random rollout.*are as short"):
+    with pytest.warns(UserWarning, match="cannot even hold the velocity.*random rollouts.*are short too"):
         cheetah = SafetyFilter(gym.make("HalfCheetah-v5"), v_max=v_max, a_max=a_max, j_max=j_max)
     assert np.array_equal(cheetah.limits.a_max, a_max)
-    assert cheetah.capability.unholdable > 0
+    assert cheetah.capability.unholdable > 0 and cheetah.capability.visited == 0
+
+
+def test_too_few_visited_states_keep_the_limits(monkeypatch):
+    """The fallback on visited states needs `MIN_VISITED` of them: with fewer, Swimmer-v5's
+    limits stay as given and the warning says how many there were."""
+    import safe_hri_env.wrappers.safety_filter as sf
+    from safe_hri_env.evaluation import random_reach_limits
+
+    monkeypatch.setattr(sf, "MIN_VISITED", 10**9)
+    v_max, a_max, j_max = random_reach_limits("Swimmer-v5")
+    with pytest.warns(UserWarning, match="cannot even hold the velocity.*visit only [0-9]+ states"):
+        env = SafetyFilter(gym.make("Swimmer-v5"), v_max=v_max, a_max=a_max, j_max=j_max)
+    assert np.array_equal(env.limits.a_max, a_max) and env.capability.visited == 0
 
 
 def swimmer_default_run(policy: str, seed: int, steps: int, **kwargs):
-    """Worst excess over Swimmer-v5's joint ranges [rad] and over v_max [rad/s], the
-    statuses and each joint's mean speed, of `steps` of `policy` ("random", "bang-bang",
-    "limit-seeker") at the speeds and accelerations a random policy reaches, the filter's
-    defaults (the check lowers a_max: the test above), MuJoCo's joint-limit constraint on;
-    unfiltered=True: the same policy without the filter (speeds only)."""
+    """Worst excess over Swimmer-v5's joint ranges [rad] and over v_max [rad/s] at the
+    control periods' ends and at every physics step ((q, v), (q, v)), the statuses and each
+    joint's mean speed, of `steps` of `policy` ("random",
+    "bang-bang", "limit-seeker") at the speeds and accelerations a random policy reaches, the
+    filter's defaults (the check lowers a_max: the test above), MuJoCo's joint-limit
+    constraint on; unfiltered=True: the same policy without the filter (speeds only)."""
+    import mujoco
+
     from policies import BangBang, LimitSeeker
     from safe_hri_env.evaluation import random_reach_limits
 
@@ -264,45 +280,66 @@ def swimmer_default_run(policy: str, seed: int, steps: int, **kwargs):
         env = gym.make("Swimmer-v5")
         if not kwargs.get("unfiltered"):
             env = SafetyFilter(env, v_max=v_max, a_max=a_max, j_max=j_max)
-    m, d = env.unwrapped.model, env.unwrapped.data
+    inner = env.unwrapped
+    m, d = inner.model, inner.data
     joints = [m.joint(n).id for n in ("motor1_rot", "motor2_rot")]
     lo, hi = m.jnt_range[joints].T
     adr, dof = m.jnt_qposadr[joints], m.jnt_dofadr[joints]
+    worst = [-np.inf, -np.inf]
+
+    def substeps(ctrl, n_frames):  # MujocoEnv's own, one physics step at a time, each measured
+        d.ctrl[:] = ctrl
+        for _ in range(n_frames):
+            mujoco.mj_step(m, d)
+            q, v = d.qpos[adr], d.qvel[dof]
+            worst[0] = max(worst[0], float(np.max(q - hi)), float(np.max(lo - q)))
+            worst[1] = max(worst[1], float(np.max(np.abs(v) - v_max)))
+        mujoco.mj_rnePostConstraint(m, d)
+
+    inner._step_mujoco_simulation = substeps
     obs, _ = env.reset(seed=seed)
     env.action_space.seed(seed)
     actor = {"bang-bang": BangBang, "limit-seeker": lambda e, seed: LimitSeeker(e, switch_every=100, seed=seed)}
     pol = None if policy == "random" else actor[policy](env, seed=seed)
-    wq = wv = -np.inf
     statuses: dict = {}
     speed = np.zeros(2)
+    ends = [-np.inf, -np.inf]
     for _ in range(steps):
         obs, _, terminated, truncated, info = env.step(env.action_space.sample() if pol is None else pol.act(obs))
         q, v = d.qpos[adr], d.qvel[dof]
-        wq = max(wq, float(np.max(q - hi)), float(np.max(lo - q)))
-        wv = max(wv, float(np.max(np.abs(v) - v_max)))
+        ends = [
+            max(ends[0], float(np.max(q - hi)), float(np.max(lo - q))),
+            max(ends[1], float(np.max(np.abs(v) - v_max))),
+        ]
         speed += np.abs(v) / steps
         if "safety" in info:
             statuses[info["safety"]["status"]] = statuses.get(info["safety"]["status"], 0) + 1
         if terminated or truncated:
             obs, _ = env.reset()
-    return wq, wv, statuses, speed
+    return tuple(ends), tuple(worst), statuses, speed
 
 
+@pytest.mark.parametrize("seed", [1, 2])
 @pytest.mark.parametrize("policy", ["random", "bang-bang", "limit-seeker"])
-def test_swimmer_keeps_its_limits_by_default(policy):
+def test_swimmer_keeps_its_limits_by_default(policy, seed):
     """Zero excess on Swimmer-v5 with the filter's defaults at limits a random policy
     reaches (its dense fluid, its free body eliminated, 40 ms periods of 4 substeps), under
     random, bang-bang and limit-seeking torques, measured in the simulator against the
-    model's ranges and v_max. Under bang-bang torques the model's re-anchorings near a bound
-    can cycle between two torques, both past the bounds: the last one used to be taken
-    unchecked, and a joint went 1.3e-5 rad/s past v_max; the torque its own anchoring puts
-    least past them is taken now. The swimmer is not frozen: under random torques its joints
-    turn at more than 0.4 of their unfiltered speeds."""
-    wq, wv, statuses, speed = swimmer_default_run(policy, seed=1, steps=3000 if policy != "random" else 1500)
-    assert wq <= 0.0 and wv <= 0.0, (wq, wv)
+    model's ranges and v_max: at every control period's end, and at every physics step under
+    random torques. Under the hostile ones a substep's velocity may dip past v_max by less
+    than the 1 mrad/s margin (measured: up to 0.6 mrad/s, at a joint on its speed limit while
+    the other, at rest on its position limit, brakes back into its range: the re-anchorings
+    of the period model do not settle there, docs/results.md); before the filter held the
+    substeps' excursions, 16 mrad/s. Before the re-anchorings' last torque was checked, a
+    period ended 1.3e-5 rad/s past v_max (bang-bang, seed 1). The swimmer is not frozen:
+    under random torques its joints turn at more than 0.4 of their unfiltered speeds."""
+    ends, inside, statuses, speed = swimmer_default_run(policy, seed=seed, steps=3000 if policy != "random" else 1500)
+    assert ends[0] <= 0.0 and ends[1] <= 0.0, ends
+    assert inside[0] <= 0.0, inside
+    assert inside[1] <= (0.0 if policy == "random" else 1e-3), inside
     if policy == "random":
         assert set(statuses) == {"optimal"}, statuses
-        *_, free = swimmer_default_run(policy, seed=1, steps=1500, unfiltered=True)
+        *_, free = swimmer_default_run(policy, seed=seed, steps=1500, unfiltered=True)
         assert np.all(speed > 0.4 * free), (speed, free)
 
 

@@ -68,9 +68,11 @@ MIN_SCALE = 1e-3
 SAMPLES = 2000
 #: the worst samples climbed from, and the random steps of each climb toward a worse state near it
 REFINE, CLIMB = 8, 40
-#: control periods of the random rollout of `visited_states`, and the fewest of its states
-#: inside the limits the check rests on (a quarter of the box's samples)
-VISITED_PERIODS, MIN_VISITED = 2000, SAMPLES // 4
+#: the random rollouts of `visited_states`, each from the env's state, their control periods
+#: each, and the fewest of their states inside the limits the check rests on: the scale of one
+#: rollout of 2000 periods moved with its seed by up to 0.04 on Swimmer-v5 (0.17-0.21), the
+#: scale where bang-bang torques begin to leave its speed limit by 0.23 (docs/design.md)
+VISITED_ROLLOUTS, VISITED_PERIODS, MIN_VISITED = 4, 2000, SAMPLES // 4
 
 
 @dataclass(frozen=True)
@@ -135,7 +137,7 @@ def torque_consistent_accel(
 
     dynamics: a provider of the filter (`MujocoDynamics`, `PinocchioDynamics`) giving the
     frozen period model (M, b) of a `SafetyState`; template: a state of the env, for what the
-    samples do not set (the unactuated dofs, time); payload: sample with the held object too;
+    samples do not set (the unactuated dofs, time); payload: sample with the held object too (box samples only);
     box: the torque box [N m] at a state, (lo, hi) = box(state), where it moves with the state
     (servos: their bias shifts the control range); default: the limits' torque range; dt: the
     control period [s]: a joint whose jerk limit crosses its whole acceleration box within one
@@ -148,10 +150,8 @@ def torque_consistent_accel(
         states = sample_states(limits, template, samples, rng)
         if payload:
             states += [grasped_state(s, template) for s in sample_states(limits, template, samples // 2, rng)]
-    else:
+    else:  # the rollout's own states (a MuJoCo model: the payload is in it as it is)
         states = list(states)
-        if payload:
-            states += [grasped_state(s, template) for s in states[: len(states) // 2]]
     a = np.maximum(limits.a_max, -limits.a_min)  # the box's larger side, per joint
     one_sided = braking_only(limits, dt)
     rows, rhs = [], []
@@ -224,38 +224,53 @@ def torque_consistent_accel(
 
 
 def visited_states(
-    dynamics, limits: JointLimits, template: SafetyState, periods: int = VISITED_PERIODS, seed: int = 0
+    dynamics,
+    limits: JointLimits,
+    template: SafetyState,
+    periods: int = VISITED_PERIODS,
+    rollouts: int = VISITED_ROLLOUTS,
+    seed: int = 0,
 ) -> list[SafetyState]:
-    """The states inside `limits` (positions in range, velocities in the box) that a rollout
-    of the model visits under random controls: from the template's state, `periods` control
-    periods of the provider's substeps, each holding controls drawn uniformly from the driven
-    actuators' control range (where an actuator has none: the limits' torques over its gear),
-    the model as it is (contacts, joint ranges). Its unactuated dofs move as the physics moves
-    them (module doc). dynamics: a `MujocoDynamics`."""
+    """The states inside `limits` (positions in range, velocities in the box) that rollouts of
+    the model visit under random controls: `rollouts` of them from the template's state, each
+    `periods` control periods of the provider's substeps, each period holding controls drawn
+    uniformly from the driven actuators' control range (an unbiased actuator with none: the
+    limits' torques over its gear), the model as it is (contacts, joint ranges). Their
+    unactuated dofs move as the physics moves them (module doc). Empty where some driven
+    actuator's control range is not known (no range, and biased or an infinite torque limit).
+    dynamics: a `MujocoDynamics`."""
     m = dynamics.model
-    d = mujoco.MjData(m)
-    if template.qpos is not None and template.qvel is not None:
-        d.qpos[:], d.qvel[:] = template.qpos, template.qvel
-    d.qpos[dynamics.qpos_adr], d.qvel[dynamics.dofs] = template.q, template.v
-    d.time = float(template.time)
     acts = dynamics.actuators
     gear = np.asarray(dynamics.gear, float)
-    t1, t2 = np.asarray(limits.tau_min, float) / gear, np.asarray(limits.tau_max, float) / gear
+    with np.errstate(invalid="ignore"):
+        t1, t2 = np.asarray(limits.tau_min, float) / gear, np.asarray(limits.tau_max, float) / gear
     limited = m.actuator_ctrllimited[acts].astype(bool)
     lo = np.where(limited, m.actuator_ctrlrange[acts, 0], np.minimum(t1, t2))
     hi = np.where(limited, m.actuator_ctrlrange[acts, 1], np.maximum(t1, t2))
+    biased = m.actuator_biastype[acts] != int(mujoco.mjtBias.mjBIAS_NONE)
+    if np.any(~limited & biased) or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        return []
+    d = mujoco.MjData(m)
     rng = np.random.default_rng(seed)
     out = []
-    for _ in range(int(periods)):
-        d.ctrl[acts] = rng.uniform(lo, hi)
-        for _ in range(dynamics.substeps):
-            mujoco.mj_step(m, d)
-        q, v = d.qpos[dynamics.qpos_adr], d.qvel[dynamics.dofs]
-        inside = (q >= limits.q_min) & (q <= limits.q_max) & (v >= limits.v_min) & (v <= limits.v_max)
-        if np.all(inside) and np.all(np.isfinite(d.qvel)):
-            out.append(
-                SafetyState(q=q.copy(), v=v.copy(), time=float(template.time), qpos=d.qpos.copy(), qvel=d.qvel.copy())
-            )
+    for _ in range(int(rollouts)):
+        mujoco.mj_resetData(m, d)
+        if template.qpos is not None and template.qvel is not None:
+            d.qpos[:], d.qvel[:] = template.qpos, template.qvel
+        d.qpos[dynamics.qpos_adr], d.qvel[dynamics.dofs] = template.q, template.v
+        d.time = float(template.time)
+        for _ in range(int(periods)):
+            d.ctrl[acts] = rng.uniform(lo, hi)
+            for _ in range(dynamics.substeps):
+                mujoco.mj_step(m, d)
+            q, v = d.qpos[dynamics.qpos_adr], d.qvel[dynamics.dofs]
+            inside = (q >= limits.q_min) & (q <= limits.q_max) & (v >= limits.v_min) & (v <= limits.v_max)
+            if np.all(inside) and np.all(np.isfinite(d.qvel)):
+                out.append(
+                    SafetyState(
+                        q=q.copy(), v=v.copy(), time=float(template.time), qpos=d.qpos.copy(), qvel=d.qvel.copy()
+                    )
+                )
     return out
 
 

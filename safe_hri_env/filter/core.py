@@ -196,6 +196,7 @@ class FilterCore:
             "retries": 0,
             "jerk_dropped": 0,
             "reanchored": 0,
+            "reanchor_unsettled": 0,
             "contact_modelled": 0,
             "contact_rejected": 0,
             "contact_checked": 0,
@@ -255,7 +256,7 @@ class FilterCore:
         lo, hi = self.viability.bounds(ctx)
         seen = getattr(self.dynamics, "excursion", None) if anchor else None
         if seen is not None:
-            excursion = self._remember(seen)
+            excursion = self._substeps_inside(self._remember(seen), state.v)
             lo, hi = self._inside_the_period(ctx, lo, hi, excursion, ctx.q_model, self.limits)
         # recovering joints and those out of their kernel set otherwise; the other joints keep
         # theirs, the period's excursion included (yielding: `free_lo`, below)
@@ -407,6 +408,32 @@ class FilterCore:
             above = np.maximum(above, EXCURSION_MEMORY * self._memory_before[1])
         self._excursion_memory = (below, above)
         return below, above
+
+    def _substeps_inside(self, excursion, v0):
+        """The excursion (below, above) widened so that the period's end velocity inside
+        [v_min - below, v_max - above] keeps every substep's velocity inside too, where the
+        dynamics gives the rollout's whole path (`excursion_path`: each substep end's deviation
+        from the straight line between the period's ends, per joint; `MujocoDynamics`). With
+        that deviation d_i held, substep i of n ends at ``v0 + (i/n) (v_end - v0) + d_i``:
+        ``<= v_max`` for every i is ``v_end <= v_max - max_i((v_max - v0)(1 - n/i) + d_i n/i)``.
+        The largest deviation alone (`_inside_the_period`) keeps the substeps inside where
+        the velocity rises toward its limit, not where it falls from next to it while a
+        substep's deviation lifts it (Swimmer-v5 under bang-bang torques: a reversal of its
+        first joint lifting the second, at rest in its speed limit, 0.6 mrad/s past it
+        within the period, none at its ends). Joints outside their speed limits keep the
+        excursion."""
+        path = getattr(self.dynamics, "excursion_path", None)
+        if path is None:
+            return excursion
+        below, above = excursion
+        L = self.limits
+        n = path.shape[0] - 1
+        share = np.arange(1, n + 1, dtype=float)[:, None] / n  # i / n, substeps 1..n
+        dev = path[1:] / share
+        up = ((L.v_max - v0) * (1.0 - 1.0 / share) + dev).max(axis=0)
+        down = ((L.v_min - v0) * (1.0 - 1.0 / share) + dev).min(axis=0)
+        inside = (v0 <= L.v_max) & (v0 >= L.v_min)
+        return np.where(inside, np.minimum(below, down), below), np.where(inside, np.maximum(above, up), above)
 
     def _inside_the_period(self, ctx: StepContext, lo, hi, excursion, q, limits: JointLimits):
         """Long periods: keep the period's end velocity as far inside its limits as the held
@@ -805,7 +832,11 @@ class FilterCore:
         """What `_decide` changes besides its result: the counts, the excursion memory, the
         dynamics' last rollout, the last QP."""
         dyn = self.dynamics
-        rollout = getattr(dyn, "excursion", None), getattr(dyn, "gravity_change", None)
+        rollout = (
+            getattr(dyn, "excursion", None),
+            getattr(dyn, "gravity_change", None),
+            getattr(dyn, "excursion_path", None),
+        )
         return dict(self.counts), self._excursion_memory, rollout, self.last_qp
 
     def _restore(self, kept: tuple) -> None:
@@ -814,6 +845,8 @@ class FilterCore:
             self.dynamics.excursion = kept[2][0]
         if hasattr(self.dynamics, "gravity_change"):
             self.dynamics.gravity_change = kept[2][1]
+        if hasattr(self.dynamics, "excursion_path"):
+            self.dynamics.excursion_path = kept[2][2]
 
     @staticmethod
     def _row_excess(step: Prepared, tau: np.ndarray) -> float:
@@ -1040,7 +1073,16 @@ class FilterCore:
         solve again under them. What is left depends on the torque at second order, so for the
         arm one correction suffices (docs/design.md); a model whose bias moves more with the
         torque (`MujocoDynamics` in a viscous fluid) asks for more
-        (`dynamics.reanchor_iterations`), each anchored on the last one's torque."""
+        (`dynamics.reanchor_iterations`), each anchored on the last one's torque, and its last
+        solution is checked on its own anchoring too. Where the iterations do not settle (the
+        last one still past its bounds, or no solution or a worse one for the person after
+        it), the torque kept is the one its own anchoring puts least past its bounds
+        (`counts["reanchor_unsettled"]`). On Swimmer-v5 under bang-bang torques they did not
+        settle at a joint at rest on its position limit: the drift of each anchoring, +-1e-5
+        rad, put the period's end on one side of the limit or the other, and so the bounds
+        on a free joint or on one braking back at a_max; taking the last solution unchecked,
+        an odd number of iterations left a joint 1.3e-5 rad/s past its speed limit
+        (docs/design.md, "Other MuJoCo envs")."""
         reanchor = getattr(self.dynamics, "reanchor", None)
         ctx = step.ctx
         if reanchor is None or ctx.drift is None or self._recovering.any() or step.accel_map is not None:
@@ -1052,6 +1094,14 @@ class FilterCore:
         base = step
         iterations = getattr(self.dynamics, "reanchor_iterations", 1)
         tried: list[tuple[float, Outcome]] = []  # each torque and how far past the bounds its own anchoring puts it
+
+        def least() -> Outcome:
+            """The torque tried that its own anchoring puts least past its bounds: `out` where
+            that is the last one (with one iteration, always), else a copy, so that the raw
+            torque is never taken for one passed through within its bounds."""
+            best = min(tried, key=lambda x: x[0])[1]
+            return out if best is out else dataclasses.replace(best)
+
         for i in range(iterations + (iterations > 1)):
             b, drift = reanchor(ctx.state, out.tau)
             if drift is None:
@@ -1061,7 +1111,8 @@ class FilterCore:
             lo, hi = viable_bounds_unchecked(q_end, ctx.state.v, ctx.a_prev, self.limits, ctx.dt, ctx.c)
             seen = getattr(self.dynamics, "excursion", None)  # of the rollout with `out`'s torque
             if seen is not None and base.excursion is not None:
-                lo, hi = self._inside_the_period(ctx, lo, hi, self._remember(seen), q_end, self.limits)
+                room = self._substeps_inside(self._remember(seen), ctx.state.v)
+                lo, hi = self._inside_the_period(ctx, lo, hi, room, q_end, self.limits)
             lo, hi = self._overrides(ctx, lo, hi, q_end)
             step = base
             if b is not None:
@@ -1073,19 +1124,18 @@ class FilterCore:
             ):
                 return out
             tried.append((float(np.max(np.maximum(lo - a, a - hi))), out))
-            if i == iterations:
-                # the last solve's torque, checked on its own anchoring, is past its bounds too:
-                # the anchorings cycle (a bias that moves with the torque at more than second
-                # order; Swimmer-v5 under bang-bang torques, a two-cycle). Keep the torque its
-                # own anchoring puts least past them
-                return min(tried, key=lambda x: x[0])[1]
+            if i == iterations:  # the last solution, checked on its own anchoring: past its bounds too
+                self.counts["reanchor_unsettled"] += 1
+                return least()
             try:
                 tau, slack = self._solve_rows(step, raw, lo, hi)
             except NoSolutionFound:
-                return out
+                self.counts["reanchor_unsettled"] += iterations > 1
+                return least()
             her = self._better_for_her(step, tau, out.tau)
             if her is False or (her is None and slack > out.slack + SLACK_TOL):
-                return out
+                self.counts["reanchor_unsettled"] += iterations > 1
+                return least()
             out = Outcome(tau, lo, hi, slack=slack)
         return out
 

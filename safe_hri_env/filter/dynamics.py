@@ -111,6 +111,13 @@ class MujocoDynamics:
     #: anchored on a rollout of MuJoCo itself (contacts off) when the period is not one Euler step
     supports_anchor = True
     drift: np.ndarray | None = None
+    #: how far the velocity at the substeps' ends of the last anchored rollout strays below and
+    #: above the straight line between the period's ends (below <= 0 <= above, per joint), for
+    #: the filter to keep every substep inside (`FilterCore._inside_the_period`); None: frozen
+    excursion: tuple[np.ndarray, np.ndarray] | None = None
+    #: that rollout's deviation from the straight line at each substep's end, (substeps + 1,
+    #: joints), for `FilterCore._substeps_inside`
+    excursion_path: np.ndarray | None = None
     #: re-anchorings per step near a viability bound (`FilterCore._reanchored`): the bias moves
     #: with the torque here at second order, which a viscous fluid makes large (Swimmer-v5:
     #: one left 2 relaxed steps and 1 mrad/s past a speed limit in 1500, three none)
@@ -195,7 +202,7 @@ class MujocoDynamics:
             M = 0.5 * (M + M.T)
             b0 = b0 - M_au @ X[:, -1]
         M_eff, b_eff = period_model(M, b0, self._damping, v, self._h, self._n, self._implicit)
-        self.drift = None
+        self.drift = self.excursion = self.excursion_path = None
         if tau_nom is None or not self._anchor:
             return M_eff, b_eff
         # anchored (arms that cannot touch anything): slope and offset from rollouts of MuJoCo
@@ -213,11 +220,13 @@ class MujocoDynamics:
         tau_nom = np.where(room, np.clip(tau_nom, lo + eps, hi - eps), tau_nom)
         eps = np.where(tau_nom + eps > hi, -eps, eps)
         a_nom, self.drift = self._rollout(state, tau_nom)
+        excursion, path = self._excursion, self._path
         J = np.empty((len(self.dofs), len(self.dofs)))
         for k in range(len(self.dofs)):
             t = tau_nom.copy()
             t[k] += eps[k]
             J[:, k] = (self._rollout(state, t)[0] - a_nom) / eps[k]
+        self.excursion, self.excursion_path = excursion, path  # the nominal rollout's
         M_eff = np.linalg.inv(J)
         self._M_eff = M_eff
         return M_eff, tau_nom - M_eff @ a_nom
@@ -228,6 +237,7 @@ class MujocoDynamics:
         if not self._anchor:
             return None, None
         a, drift = self._rollout(state, tau)
+        self.excursion, self.excursion_path = self._excursion, self._path
         return np.asarray(tau, float) - self._M_eff @ a, drift
 
     def _rollout(self, state: SafetyState, tau) -> tuple[np.ndarray, np.ndarray]:
@@ -251,14 +261,21 @@ class MujocoDynamics:
         m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         limited = m.jnt_limited[self._joints].copy()
         m.jnt_limited[self._joints] = 0
+        path = np.empty((self._n + 1, len(self.dofs)))  # the velocities at the substeps' ends
+        path[0] = state.v
         try:
-            for _ in range(self._n):
+            for i in range(self._n):
                 mujoco.mj_step(m, r)
+                path[i + 1] = r.qvel[self.dofs]
         finally:
             m.opt.disableflags = flags
             m.jnt_limited[self._joints] = limited
         q0, v0 = state.q, state.v
         T = self._n * self._h
+        line = v0 + np.linspace(0.0, 1.0, self._n + 1)[:, None] * (path[-1] - v0)
+        dev = path - line
+        self._path = dev
+        self._excursion = (np.minimum(dev.min(axis=0), 0.0), np.maximum(dev.max(axis=0), 0.0))
         a = (r.qvel[self.dofs] - v0) / T
         return a, r.qpos[self.qpos_adr] - q0 - T * v0 - self._c * T * T * a
 

@@ -79,7 +79,9 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             several physics steps (frame_skip > 1), where the period model leaves up to
             0.3 mrad (docs/results.md), when the integrator is not semi-implicit Euler (RK4,
             implicit: the period is anchored on a linearised rollout), or when an env's payload is modelled (placing it
-            presses it on a station: a contact outside the model), else 0.
+            presses it on a station: a contact outside the model), else 0; over several physics
+            steps at least ``a_max T^2 / 8`` per joint, what a joint reversing within the period
+            passes its end position by (T: the period).
         velocity_margin: shrink the velocity range by this much [rad/s] at both ends;
             "auto" as for position_margin.
         model_payload: add the env's held object to the filter's model while it is grasped
@@ -170,6 +172,7 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         # the period model is exact for one semi-implicit Euler step of the bare model only
         euler = int(base.model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_EULER)
         auto = PERIOD_MARGIN if int(base.frame_skip) > 1 or not euler or self.model_payload else 0.0
+        auto_position = isinstance(position_margin, str) and position_margin == "auto"
         position_margin, velocity_margin = (
             auto if isinstance(m, str) and m == "auto" else _margin(name, m)
             for name, m in (("position_margin", position_margin), ("velocity_margin", velocity_margin))
@@ -212,6 +215,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         self.capability: Capability | None = None
         if torque_consistent:
             self.limits = self._torque_consistent(provider)
+        if auto_position and int(base.frame_skip) > 1:
+            self.limits = _within_the_period(self.limits, float(base.dt), position_margin)
         # constant per env: the action box as torques (the motors also saturate the total torque)
         t1, t2 = self._box.low * self.gear, self._box.high * self.gear
         self.core = FilterCore(
@@ -373,8 +378,9 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         basis, also = "", ""
         if cap.unholdable and isinstance(provider, MujocoDynamics) and provider.others.size:
             # the box's states hold the unactuated dofs at the env's present state: they may be
-            # states no motion reaches; what the torques do on the states a random rollout visits
-            # (`filter.capability`)
+            # states no motion reaches; what the torques do on the states random rollouts visit
+            # (`filter.capability`). A narrow set (a robot that lies still at its ranges' ends)
+            # passes only if the torques hold there: the scale never rises above 1
             seen = visited_states(provider, L, template)
             on_seen = (
                 torque_consistent_accel(
@@ -388,19 +394,19 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
                     f" The box of states inside the limits has {cap.unholdable} of {cap.samples} sampled states where "
                     f"the torque cannot even hold the velocity (joint {cap.worst_joint} {cap.worst_excess:.3g} N m "
                     "short), with the dofs no actuator drives held at the env's present state; the figures rest "
-                    f"instead on the {len(seen)} states a random rollout of the model visits inside the limits, so "
+                    f"instead on the {len(seen)} states random rollouts of the model visit inside the limits, so "
                     "a policy that reaches others may still find states the motors cannot brake from"
                 )
                 cap = on_seen
                 self.capability = cap
             elif on_seen is None:
-                also = f", and a random rollout of the model visits only {len(seen)} states inside the limits"
+                also = f", and random rollouts of the model visit only {len(seen)} states inside the limits"
             else:
                 also = (
-                    f", and of the {len(seen)} states a random rollout of the model visits inside the limits, "
-                    f"{on_seen.unholdable} are as short"
+                    f", and of the {len(seen)} states random rollouts of the model visit inside the limits, "
+                    f"{on_seen.unholdable} are short too"
                     if on_seen.unholdable
-                    else f", and on the {len(seen)} states a random rollout visits it leaves {np.min(on_seen.scale):.3g}"
+                    else f", and on the {len(seen)} states random rollouts visit it leaves {np.min(on_seen.scale):.3g}"
                     " of a_max"
                 )
         if cap.unholdable or np.min(cap.scale) < MIN_SCALE:
@@ -422,7 +428,8 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             if basis:
                 warnings.warn(
                     f"the torque limits brake every joint at a_max at once from the states checked, so the limits are "
-                    f"kept.{basis}",
+                    f"kept.{basis}. The filter relaxes where the motors fall short; lower v_max (or a_max) for a "
+                    "guarantee",
                     stacklevel=3,
                 )
             return L
@@ -597,6 +604,23 @@ def _per_joint(name: str, value, n: int) -> np.ndarray | None:
     if not (np.all(np.isfinite(arr)) and np.all(arr > 0.0)):
         raise ValueError(f"{name} must be finite and > 0, got {value!r}")
     return np.broadcast_to(arr, (n,)).copy()
+
+
+def _within_the_period(limits: JointLimits, dt: float, margin: float) -> JointLimits:
+    """The position range shrunk further where the period is long for the acceleration box:
+    the kernel keeps the positions at the periods' ends inside, and within a period a joint
+    that reverses can pass its end position by up to ``a T^2 / 8`` (the state (q_max, v)
+    is in the period's kernel while braking at a over the next period ends back at q_max:
+    ``|v| <= a T / 2``, passing q_max by ``v^2 / (2 a)`` at the reversal). `margin`: what the
+    range was shrunk by already. Swimmer-v5 (40 ms, 8 rad/s^2): 1.6 mrad past its range at a
+    physics step with the 1 mrad default; the LWR4 at 100 Hz needs 6e-5 rad, inside that."""
+    reversal = np.maximum(limits.a_max, -limits.a_min) * dt * dt / 8.0
+    extra = np.maximum(reversal - margin, 0.0)
+    width = limits.q_max - limits.q_min
+    extra = np.where(np.isfinite(width), np.minimum(extra, 0.25 * width), extra)
+    if not np.any(extra > 0.0):
+        return limits
+    return limits.replace(q_min=limits.q_min + extra, q_max=limits.q_max - extra)
 
 
 def _margin(name: str, value) -> float:
