@@ -249,6 +249,36 @@ def test_states_no_motion_reaches_give_way_to_visited_ones():
     assert cheetah.capability.unholdable > 0 and cheetah.capability.visited == 0
 
 
+def test_the_margin_for_reversals_within_the_period_is_bounded_and_said():
+    """The default position margin grows to a T^2 / 8 per end where a joint turning within a
+    long period can pass its end position by more than 1 mrad, never on a joint without a
+    range (infinite accelerations included: it had made the range NaN), and at most by a
+    quarter of a range, with a warning that the guarantee does not hold then."""
+    from safe_hri_env.evaluation import random_reach_limits
+
+    v_max, a_max, j_max = random_reach_limits("Swimmer-v5")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = SafetyFilter(gym.make("Swimmer-v5"), v_max=v_max, a_max=a_max, j_max=j_max, torque_consistent=False)
+    m = env.unwrapped.model
+    hi = m.jnt_range[[m.joint(n).id for n in env.joint_names], 1]
+    T = env.unwrapped.dt
+    np.testing.assert_allclose(hi - env.limits.q_max, a_max * T * T / 8.0)  # 8.4 and 8.8 mrad here
+    with pytest.warns(UserWarning, match="more than a quarter of their range"):
+        fast = SafetyFilter(gym.make("Swimmer-v5"), v_max=v_max, a_max=1e4, j_max=1e6, torque_consistent=False)
+    margin = 1e-3  # the default's, taken first: a quarter of what it leaves
+    np.testing.assert_allclose(hi - fast.limits.q_max, margin + 0.25 * (2 * hi - 2 * margin))
+    v, a, j = random_reach_limits("Reacher-v5")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        given = SafetyFilter(gym.make("Reacher-v5"), v_max=v, a_max=a, j_max=j, torque_consistent=False).limits
+        unbounded = SafetyFilter(
+            gym.make("Reacher-v5"), limits=given.replace(a_max=np.full(2, np.inf), a_min=np.full(2, -np.inf))
+        )
+    assert unbounded.limits.q_min[0] == -np.inf and unbounded.limits.q_max[0] == np.inf
+    assert np.all(np.isfinite(unbounded.limits.q_min[1:]))
+
+
 def test_too_few_visited_states_keep_the_limits(monkeypatch):
     """The fallback on visited states needs `MIN_VISITED` of them: with fewer, Swimmer-v5's
     limits stay as given and the warning says how many there were."""
@@ -326,14 +356,15 @@ def test_swimmer_keeps_its_limits_by_default(policy, seed):
     reaches (its dense fluid, its free body eliminated, 40 ms periods of 4 substeps), under
     random, bang-bang and limit-seeking torques, measured in the simulator against the
     model's ranges and v_max: at every control period's end, and at every physics step under
-    random torques. Under the hostile ones a substep's velocity may dip past v_max by less
+    random torques (without the margin for a reversal within the period, seed 1 went 0.56
+    mrad past a range at step 2795). Under the hostile ones a substep's velocity may dip past v_max by less
     than the 1 mrad/s margin (measured: up to 0.6 mrad/s, at a joint on its speed limit while
     the other, at rest on its position limit, brakes back into its range: the re-anchorings
     of the period model do not settle there, docs/results.md); before the filter held the
     substeps' excursions, 16 mrad/s. Before the re-anchorings' last torque was checked, a
     period ended 1.3e-5 rad/s past v_max (bang-bang, seed 1). The swimmer is not frozen:
     under random torques its joints turn at more than 0.4 of their unfiltered speeds."""
-    ends, inside, statuses, speed = swimmer_default_run(policy, seed=seed, steps=3000 if policy != "random" else 1500)
+    ends, inside, statuses, speed = swimmer_default_run(policy, seed=seed, steps=3000)
     assert ends[0] <= 0.0 and ends[1] <= 0.0, ends
     assert inside[0] <= 0.0, inside
     assert inside[1] <= (0.0 if policy == "random" else 1e-3), inside

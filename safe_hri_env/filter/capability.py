@@ -230,15 +230,15 @@ def visited_states(
     periods: int = VISITED_PERIODS,
     rollouts: int = VISITED_ROLLOUTS,
     seed: int = 0,
-) -> list[SafetyState]:
+) -> list[SafetyState] | None:
     """The states inside `limits` (positions in range, velocities in the box) that rollouts of
     the model visit under random controls: `rollouts` of them from the template's state, each
     `periods` control periods of the provider's substeps, each period holding controls drawn
     uniformly from the driven actuators' control range (an unbiased actuator with none: the
     limits' torques over its gear), the model as it is (contacts, joint ranges). Their
-    unactuated dofs move as the physics moves them (module doc). Empty where some driven
-    actuator's control range is not known (no range, and biased or an infinite torque limit).
-    dynamics: a `MujocoDynamics`."""
+    unactuated dofs move as the physics moves them (module doc). None (no rollout run) where
+    some driven actuator's control range is not known (no range, and biased or an infinite
+    torque limit). dynamics: a `MujocoDynamics`."""
     m = dynamics.model
     acts = dynamics.actuators
     gear = np.asarray(dynamics.gear, float)
@@ -249,7 +249,7 @@ def visited_states(
     hi = np.where(limited, m.actuator_ctrlrange[acts, 1], np.maximum(t1, t2))
     biased = m.actuator_biastype[acts] != int(mujoco.mjtBias.mjBIAS_NONE)
     if np.any(~limited & biased) or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        return []
+        return None
     d = mujoco.MjData(m)
     rng = np.random.default_rng(seed)
     out = []

@@ -418,10 +418,12 @@ class FilterCore:
         ``<= v_max`` for every i is ``v_end <= v_max - max_i((v_max - v0)(1 - n/i) + d_i n/i)``.
         The largest deviation alone (`_inside_the_period`) keeps the substeps inside where
         the velocity rises toward its limit, not where it falls from next to it while a
-        substep's deviation lifts it (Swimmer-v5 under bang-bang torques: a reversal of its
-        first joint lifting the second, at rest in its speed limit, 0.6 mrad/s past it
-        within the period, none at its ends). Joints outside their speed limits keep the
-        excursion."""
+        substep's deviation lifts it (the second arm at 20 ms periods under hostile torques:
+        1.4 -> 0.12 mrad/s past its speed limits at a physics step; on Swimmer-v5 what is left
+        comes from re-anchorings that do not settle, and this changes it little). Joints
+        outside their speed limits, or without one, keep the excursion. The deviation is that
+        of the rollout's torque; another torque moves substep i by i/n of its effect on the
+        end only for undamped Euler."""
         path = getattr(self.dynamics, "excursion_path", None)
         if path is None:
             return excursion
@@ -430,10 +432,12 @@ class FilterCore:
         n = path.shape[0] - 1
         share = np.arange(1, n + 1, dtype=float)[:, None] / n  # i / n, substeps 1..n
         dev = path[1:] / share
-        up = ((L.v_max - v0) * (1.0 - 1.0 / share) + dev).max(axis=0)
-        down = ((L.v_min - v0) * (1.0 - 1.0 / share) + dev).min(axis=0)
-        inside = (v0 <= L.v_max) & (v0 >= L.v_min)
-        return np.where(inside, np.minimum(below, down), below), np.where(inside, np.maximum(above, up), above)
+        with np.errstate(invalid="ignore"):
+            up = ((L.v_max - v0) * (1.0 - 1.0 / share) + dev).max(axis=0)
+            down = ((L.v_min - v0) * (1.0 - 1.0 / share) + dev).min(axis=0)
+        up_ok = (v0 <= L.v_max) & (v0 >= L.v_min) & np.isfinite(L.v_max)
+        down_ok = (v0 <= L.v_max) & (v0 >= L.v_min) & np.isfinite(L.v_min)
+        return np.where(down_ok, np.minimum(below, down), below), np.where(up_ok, np.maximum(above, up), above)
 
     def _inside_the_period(self, ctx: StepContext, lo, hi, excursion, q, limits: JointLimits):
         """Long periods: keep the period's end velocity as far inside its limits as the held
@@ -1096,11 +1100,15 @@ class FilterCore:
         tried: list[tuple[float, Outcome]] = []  # each torque and how far past the bounds its own anchoring puts it
 
         def least() -> Outcome:
-            """The torque tried that its own anchoring puts least past its bounds: `out` where
-            that is the last one (with one iteration, always), else a copy, so that the raw
-            torque is never taken for one passed through within its bounds."""
+            """The torque tried that its own anchoring puts least past its bounds: with one
+            iteration `out` (the one tried); with more, the iterations did not settle
+            (`counts["reanchor_unsettled"]`), and a copy, so that a raw torque kept this way is
+            never reported as passed through within its bounds."""
             best = min(tried, key=lambda x: x[0])[1]
-            return out if best is out else dataclasses.replace(best)
+            if iterations == 1:
+                return out
+            self.counts["reanchor_unsettled"] += 1
+            return dataclasses.replace(best)
 
         for i in range(iterations + (iterations > 1)):
             b, drift = reanchor(ctx.state, out.tau)
@@ -1125,16 +1133,13 @@ class FilterCore:
                 return out
             tried.append((float(np.max(np.maximum(lo - a, a - hi))), out))
             if i == iterations:  # the last solution, checked on its own anchoring: past its bounds too
-                self.counts["reanchor_unsettled"] += 1
                 return least()
             try:
                 tau, slack = self._solve_rows(step, raw, lo, hi)
             except NoSolutionFound:
-                self.counts["reanchor_unsettled"] += iterations > 1
                 return least()
             her = self._better_for_her(step, tau, out.tau)
             if her is False or (her is None and slack > out.slack + SLACK_TOL):
-                self.counts["reanchor_unsettled"] += iterations > 1
                 return least()
             out = Outcome(tau, lo, hi, slack=slack)
         return out

@@ -34,7 +34,7 @@ from safe_hri_env.filter.capability import (
 from safe_hri_env.filter.contact import ContactModel
 from safe_hri_env.filter.dynamics import can_touch, moved_bodies
 from safe_hri_env.interface import SafetyInterface, SafetySpec, SafetyState, simulator_stamp
-from safe_hri_env.robot.limits import JointLimits
+from safe_hri_env.robot.limits import A_CAP, JointLimits
 from safe_hri_env.wrappers.adapter import MujocoAdapter, SimulationView
 
 logger = logging.getLogger(__name__)
@@ -80,8 +80,9 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             0.3 mrad (docs/results.md), when the integrator is not semi-implicit Euler (RK4,
             implicit: the period is anchored on a linearised rollout), or when an env's payload is modelled (placing it
             presses it on a station: a contact outside the model), else 0; over several physics
-            steps at least ``a_max T^2 / 8`` per joint, what a joint reversing within the period
-            passes its end position by (T: the period).
+            steps also, per end, up to ``a T^2 / 8`` (T: the period, a: the acceleration limit that
+            end brakes with, a quarter of the range at most, with a warning), what a joint
+            reversing within the period passes its end position by.
         velocity_margin: shrink the velocity range by this much [rad/s] at both ends;
             "auto" as for position_margin.
         model_payload: add the env's held object to the filter's model while it is grasped
@@ -382,11 +383,12 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
             # (`filter.capability`). A narrow set (a robot that lies still at its ranges' ends)
             # passes only if the torques hold there: the scale never rises above 1
             seen = visited_states(provider, L, template)
+            n_seen = 0 if seen is None else len(seen)
             on_seen = (
                 torque_consistent_accel(
                     provider, L, template, payload=self.model_payload, box=box, dt=self._base.dt, states=seen
                 )
-                if len(seen) >= MIN_VISITED
+                if n_seen >= MIN_VISITED
                 else None
             )
             if on_seen is not None and not on_seen.unholdable and np.min(on_seen.scale) >= MIN_SCALE:
@@ -394,19 +396,24 @@ class SafetyFilter(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
                     f" The box of states inside the limits has {cap.unholdable} of {cap.samples} sampled states where "
                     f"the torque cannot even hold the velocity (joint {cap.worst_joint} {cap.worst_excess:.3g} N m "
                     "short), with the dofs no actuator drives held at the env's present state; the figures rest "
-                    f"instead on the {len(seen)} states random rollouts of the model visit inside the limits, so "
+                    f"instead on the {n_seen} states random rollouts of the model visit inside the limits, so "
                     "a policy that reaches others may still find states the motors cannot brake from"
                 )
                 cap = on_seen
                 self.capability = cap
+            elif seen is None:
+                also = (
+                    ", and no rollout could look at the states the model's motion reaches (a driven actuator's "
+                    "control range is not known)"
+                )
             elif on_seen is None:
-                also = f", and random rollouts of the model visit only {len(seen)} states inside the limits"
+                also = f", and random rollouts of the model visit only {n_seen} states inside the limits"
             else:
                 also = (
-                    f", and of the {len(seen)} states random rollouts of the model visit inside the limits, "
+                    f", and of the {n_seen} states random rollouts of the model visit inside the limits, "
                     f"{on_seen.unholdable} are short too"
                     if on_seen.unholdable
-                    else f", and on the {len(seen)} states random rollouts visit it leaves {np.min(on_seen.scale):.3g}"
+                    else f", and on the {n_seen} states random rollouts visit it leaves {np.min(on_seen.scale):.3g}"
                     " of a_max"
                 )
         if cap.unholdable or np.min(cap.scale) < MIN_SCALE:
@@ -608,19 +615,44 @@ def _per_joint(name: str, value, n: int) -> np.ndarray | None:
 
 def _within_the_period(limits: JointLimits, dt: float, margin: float) -> JointLimits:
     """The position range shrunk further where the period is long for the acceleration box:
-    the kernel keeps the positions at the periods' ends inside, and within a period a joint
-    that reverses can pass its end position by up to ``a T^2 / 8`` (the state (q_max, v)
-    is in the period's kernel while braking at a over the next period ends back at q_max:
-    ``|v| <= a T / 2``, passing q_max by ``v^2 / (2 a)`` at the reversal). `margin`: what the
-    range was shrunk by already. Swimmer-v5 (40 ms, 8 rad/s^2): 1.6 mrad past its range at a
-    physics step with the 1 mrad default; the LWR4 at 100 Hz needs 6e-5 rad, inside that."""
-    reversal = np.maximum(limits.a_max, -limits.a_min) * dt * dt / 8.0
-    extra = np.maximum(reversal - margin, 0.0)
+    the kernel keeps the positions at the periods' ends inside, and a joint that turns within
+    a period passes its end position between them. With MuJoCo's semi-implicit Euler and n
+    substeps of h, braking at a from (q_max, v) with the speed v that brings the period's end
+    back to q_max (v = a h (n + 1) / 2), substep k ends ``a h^2 k (n - k) / 2`` past q_max: up to
+    ``a T^2 / 8`` (T = n h; exactly for even n). The upper end brakes with -a_min, the lower
+    with a_max. `margin`: what the range was shrunk by already. Swimmer-v5 (40 ms, 8 rad/s^2):
+    1.6 mrad of bound, and 0.56 mrad past its range at a physics step measured with the 1 mrad
+    margin; the LWR4 at 100 Hz needs 6e-5 rad, inside that. Joints without a range need none;
+    where the margin would take more than a quarter of a range, a quarter is taken and the
+    filter warns."""
+    T2 = dt * dt / 8.0
+    hi_extra = np.maximum(np.minimum(-np.asarray(limits.a_min, float), A_CAP) * T2 - margin, 0.0)
+    lo_extra = np.maximum(np.minimum(np.asarray(limits.a_max, float), A_CAP) * T2 - margin, 0.0)
     width = limits.q_max - limits.q_min
-    extra = np.where(np.isfinite(width), np.minimum(extra, 0.25 * width), extra)
-    if not np.any(extra > 0.0):
+    finite = np.isfinite(width)
+    hi_extra, lo_extra = np.where(finite, hi_extra, 0.0), np.where(finite, lo_extra, 0.0)
+    if not (np.any(hi_extra > 0.0) or np.any(lo_extra > 0.0)):
         return limits
-    return limits.replace(q_min=limits.q_min + extra, q_max=limits.q_max - extra)
+    cap = np.where(finite, 0.25 * width, 0.0)
+    capped = np.flatnonzero((hi_extra > cap) | (lo_extra > cap))
+    if capped.size:
+        warnings.warn(
+            f"joints {capped.tolist()} can pass their position limits within a control period of {dt:g} s by more than "
+            "a quarter of their range at their acceleration limits (a_max T^2 / 8); the range is shrunk by a quarter "
+            "only, so a reversal within the period may leave it. Lower a_max or shorten the period for a guarantee",
+            stacklevel=3,
+        )
+    hi_extra, lo_extra = np.minimum(hi_extra, cap), np.minimum(lo_extra, cap)
+    grown = np.flatnonzero((hi_extra > 0.0) | (lo_extra > 0.0))
+    logger.info(
+        "position range of joints %s shrunk by a further %s / %s rad at the lower / upper end: a reversal within a "
+        "%g s period passes the period's end position by up to a_max T^2 / 8",
+        grown.tolist(),
+        np.round(lo_extra[grown], 5).tolist(),
+        np.round(hi_extra[grown], 5).tolist(),
+        dt,
+    )
+    return limits.replace(q_min=limits.q_min + lo_extra, q_max=limits.q_max - hi_extra)
 
 
 def _margin(name: str, value) -> float:
