@@ -218,6 +218,7 @@ class FilterCore:
         self._contact_last = False  # the last step was certified on the contact model
         self._anchor_a0: np.ndarray | None = None
         self._excursion_memory: tuple[np.ndarray, np.ndarray] | None = None  # `_remember`
+        self._shares: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # `_substeps_inside`: i / n, 1 - n / i
         self._memory_before: tuple[np.ndarray, np.ndarray] | None = None
         n = limits.n
         self._no_rows: tuple = (np.zeros((0, n)), np.zeros(0), np.zeros(0, bool), [], np.zeros(0))
@@ -430,11 +431,15 @@ class FilterCore:
         below, above = excursion
         L = self.limits
         n = path.shape[0] - 1
-        share = np.arange(1, n + 1, dtype=float)[:, None] / n  # i / n, substeps 1..n
+        shares = self._shares.get(n)
+        if shares is None:  # per substep 1..n: i / n and 1 - n / i
+            share = np.arange(1, n + 1, dtype=float)[:, None] / n
+            shares = self._shares[n] = (share, 1.0 - 1.0 / share)
+        share, rest = shares
         dev = path[1:] / share
         with np.errstate(invalid="ignore"):
-            up = ((L.v_max - v0) * (1.0 - 1.0 / share) + dev).max(axis=0)
-            down = ((L.v_min - v0) * (1.0 - 1.0 / share) + dev).min(axis=0)
+            up = ((L.v_max - v0) * rest + dev).max(axis=0)
+            down = ((L.v_min - v0) * rest + dev).min(axis=0)
         up_ok = (v0 <= L.v_max) & (v0 >= L.v_min) & np.isfinite(L.v_max)
         down_ok = (v0 <= L.v_max) & (v0 >= L.v_min) & np.isfinite(L.v_min)
         return np.where(down_ok, np.minimum(below, down), below), np.where(up_ok, np.maximum(above, up), above)

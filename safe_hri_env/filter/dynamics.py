@@ -167,6 +167,7 @@ class MujocoDynamics:
         self._h, self._n, self._implicit = model.opt.timestep, int(substeps), implicit_damping(model)
         #: physics steps per control period
         self.substeps = self._n
+        self._fractions = np.linspace(0.0, 1.0, self._n + 1)[:, None]  # of the period, at each substep's end
         #: per driven actuator, the torque one unit of its control gives (gear x gain)
         self.gear = self._gear
         #: the dofs no actuator drives (a pendulum's pole, a swimmer's free body, a floating base)
@@ -220,13 +221,12 @@ class MujocoDynamics:
         tau_nom = np.where(room, np.clip(tau_nom, lo + eps, hi - eps), tau_nom)
         eps = np.where(tau_nom + eps > hi, -eps, eps)
         a_nom, self.drift = self._rollout(state, tau_nom)
-        excursion, path = self._excursion, self._path
         J = np.empty((len(self.dofs), len(self.dofs)))
         for k in range(len(self.dofs)):
             t = tau_nom.copy()
             t[k] += eps[k]
-            J[:, k] = (self._rollout(state, t)[0] - a_nom) / eps[k]
-        self.excursion, self.excursion_path = excursion, path  # the nominal rollout's
+            J[:, k] = (self._rollout(state, t, record=False)[0] - a_nom) / eps[k]
+        self.excursion, self.excursion_path = self._excursion, self._path  # the nominal rollout's
         M_eff = np.linalg.inv(J)
         self._M_eff = M_eff
         return M_eff, tau_nom - M_eff @ a_nom
@@ -240,14 +240,15 @@ class MujocoDynamics:
         self.excursion, self.excursion_path = self._excursion, self._path
         return np.asarray(tau, float) - self._M_eff @ a, drift
 
-    def _rollout(self, state: SafetyState, tau) -> tuple[np.ndarray, np.ndarray]:
+    def _rollout(self, state: SafetyState, tau, record: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(mean acceleration, position drift) of the actuated dofs over one period of MuJoCo
         steps with the controls giving `tau` held, contacts off, and the actuated joints' range
         constraint off: the filter keeps them inside their ranges, so in a period it certifies
         that constraint never pushes. A model that kept it would count the range's own push as
         braking: a joint driven at the range ends the period with the bound's mean acceleration,
         mrad into the soft range (Swimmer-v5 at half the accelerations a random policy reaches:
-        13 mrad past its range in 1500 random steps, none without it)."""
+        13 mrad past its range in 1500 random steps, none without it). `record`: keep the
+        velocity at each substep's end (`_excursion`, `_path`); the slope's rollouts need not."""
         m, r = self.model, self._roll
         src = self.data  # holds the state (set in __call__)
         r.qpos[:], r.qvel[:], r.time = src.qpos, src.qvel, 0.0
@@ -261,21 +262,24 @@ class MujocoDynamics:
         m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         limited = m.jnt_limited[self._joints].copy()
         m.jnt_limited[self._joints] = 0
-        path = np.empty((self._n + 1, len(self.dofs)))  # the velocities at the substeps' ends
-        path[0] = state.v
+        q0, v0 = state.q, state.v
+        path = np.empty((self._n + 1, len(self.dofs))) if record else None  # the substeps' end velocities
         try:
-            for i in range(self._n):
-                mujoco.mj_step(m, r)
-                path[i + 1] = r.qvel[self.dofs]
+            if path is None:
+                mujoco.mj_step(m, r, nstep=self._n)
+            else:
+                path[0] = v0
+                for i in range(self._n):
+                    mujoco.mj_step(m, r)
+                    path[i + 1] = r.qvel[self.dofs]
         finally:
             m.opt.disableflags = flags
             m.jnt_limited[self._joints] = limited
-        q0, v0 = state.q, state.v
         T = self._n * self._h
-        line = v0 + np.linspace(0.0, 1.0, self._n + 1)[:, None] * (path[-1] - v0)
-        dev = path - line
-        self._path = dev
-        self._excursion = (np.minimum(dev.min(axis=0), 0.0), np.maximum(dev.max(axis=0), 0.0))
+        if path is not None:
+            dev = path - (v0 + self._fractions * (path[-1] - v0))
+            self._path = dev
+            self._excursion = (np.minimum(dev.min(axis=0), 0.0), np.maximum(dev.max(axis=0), 0.0))
         a = (r.qvel[self.dofs] - v0) / T
         return a, r.qpos[self.qpos_adr] - q0 - T * v0 - self._c * T * T * a
 
