@@ -18,11 +18,10 @@ import sys
 import warnings
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 
 from safe_hri_env import SafetyFilter
-from safe_hri_env.evaluation import random_reach_limits
+from safe_hri_env.evaluation import every_physics_step, random_reach_limits
 
 ENVS = [
     "Reacher-v5",
@@ -43,8 +42,7 @@ def filtered_run(name: str, steps: int = 1500, torque_consistent="auto"):
     steps recovering from an outside start, and the a_max in force over the given."""
     v_max, a_max, j_max = random_reach_limits(name)
     env = SafetyFilter(gym.make(name), v_max=v_max, a_max=a_max, j_max=j_max, torque_consistent=torque_consistent)
-    inner = env.unwrapped
-    m, d = inner.model, inner.data
+    m, d = env.unwrapped.model, env.unwrapped.data
     jids = [m.joint(j).id for j in env.joint_names]
     rng = np.array([m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf) for j in jids], float)
     L = env.limits
@@ -59,37 +57,33 @@ def filtered_run(name: str, steps: int = 1500, torque_consistent="auto"):
 
     in_period = [0.0, 0.0]
 
-    def substeps(ctrl, n_frames):  # MujocoEnv's own stepping, one physics step at a time
-        d.ctrl[:] = ctrl
-        for _ in range(n_frames):
-            mujoco.mj_step(m, d)
-            eq, ev = excess()
-            in_period[0], in_period[1] = max(in_period[0], eq), max(in_period[1], ev)
-        mujoco.mj_rnePostConstraint(m, d)
+    def measure():  # after every physics step
+        eq, ev = excess()
+        in_period[0], in_period[1] = max(in_period[0], eq), max(in_period[1], ev)
 
-    inner._step_mujoco_simulation = substeps
-    env.reset(seed=1)
-    env.action_space.seed(1)
-    wq = wv = sq = sv = 0.0
-    statuses: dict = {}
-    recovering, skipped = not inside(), 0
-    for _ in range(steps):
-        in_period[:] = [-np.inf, -np.inf]
-        _, _, terminated, truncated, info = env.step(env.action_space.sample())
-        # an episode that starts outside the limits (Pusher-v5 starts two joints past their
-        # ranges) is measured from the step it is back inside them
-        recovering = recovering and not inside()
-        if recovering:
-            skipped += 1
-        else:
-            eq, ev = excess()
-            wq, wv = max(wq, eq), max(wv, ev)
-            sq, sv = max(sq, in_period[0]), max(sv, in_period[1])
-        s = info["safety"]["status"]
-        statuses[s] = statuses.get(s, 0) + 1
-        if terminated or truncated:
-            env.reset()
-            recovering = not inside()
+    with every_physics_step(env, measure):
+        env.reset(seed=1)
+        env.action_space.seed(1)
+        wq = wv = sq = sv = 0.0
+        statuses: dict = {}
+        recovering, skipped = not inside(), 0
+        for _ in range(steps):
+            in_period[:] = [-np.inf, -np.inf]
+            _, _, terminated, truncated, info = env.step(env.action_space.sample())
+            # an episode that starts outside the limits (Pusher-v5 starts two joints past their
+            # ranges) is measured from the step it is back inside them
+            recovering = recovering and not inside()
+            if recovering:
+                skipped += 1
+            else:
+                eq, ev = excess()
+                wq, wv = max(wq, eq), max(wv, ev)
+                sq, sv = max(sq, in_period[0]), max(sv, in_period[1])
+            s = info["safety"]["status"]
+            statuses[s] = statuses.get(s, 0) + 1
+            if terminated or truncated:
+                env.reset()
+                recovering = not inside()
     anchored = bool(getattr(env.core.dynamics, "_anchor", False))
     scale = float(np.min(env.limits.a_max / a_max))  # the acceleration limits in force / given
     return wq, wv, sq, sv, float(np.mean(v_max)), statuses, anchored, skipped, scale

@@ -22,26 +22,10 @@ import numpy as np
 
 import safe_hri_env  # noqa: F401
 from safe_hri_env import SafetyFilter
-from safe_hri_env.envs import iiwa
 from safe_hri_env.envs.iiwa import IIWA14_V_MAX, IiwaSimulation
+from safe_hri_env.evaluation import every_physics_step
 
 A_MAX, J_MAX = 8.0, 400.0
-
-
-class _EveryPhysicsStep:
-    """`mujoco` as the env module sees it, with `mj_step(m, d, nstep)` taken one physics step at
-    a time and `measure(d)` called after each (the same physics as one call)."""
-
-    def __init__(self, measure):
-        self.measure = measure
-
-    def __getattr__(self, name):
-        return getattr(mujoco, name)
-
-    def mj_step(self, m, d, nstep: int = 1):
-        for _ in range(nstep):
-            mujoco.mj_step(m, d)
-            self.measure(d)
 
 
 def run(integrator: str, n: int, steps: int):
@@ -58,13 +42,13 @@ def run(integrator: str, n: int, steps: int):
     wq = wv = wa = 0.0
     action = np.zeros(7)
 
-    def measure(d):  # every physics step
+    def measure():  # after every physics step
         nonlocal wq, wv
+        d = phys.data
         wq = max(wq, float(np.max(d.qpos - q_hi)), float(np.max(q_lo - d.qpos)))
         wv = max(wv, float(np.max(np.abs(d.qvel) - IIWA14_V_MAX)))
 
-    iiwa.mujoco = _EveryPhysicsStep(measure)
-    try:
+    with every_physics_step(env, measure):
         for k in range(steps):
             if k % max(1, int(0.25 / T)) == 0:
                 action = rng.choice([-1.0, 1.0], 7) * tau if rng.random() < 0.5 else rng.uniform(-1, 1, 7) * tau
@@ -74,8 +58,6 @@ def run(integrator: str, n: int, steps: int):
             statuses[info["safety"]["status"]] += 1
             if terminated or truncated:
                 filt.reset()
-    finally:
-        iiwa.mujoco = mujoco
     return wq, wv, wa, dict(statuses)
 
 

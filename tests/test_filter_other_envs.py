@@ -299,10 +299,8 @@ def swimmer_default_run(policy: str, seed: int, steps: int, **kwargs):
     "bang-bang", "limit-seeker") at the speeds and accelerations a random policy reaches, the
     filter's defaults (the check lowers a_max: the test above), MuJoCo's joint-limit
     constraint on; unfiltered=True: the same policy without the filter (speeds only)."""
-    import mujoco
-
     from policies import BangBang, LimitSeeker
-    from safe_hri_env.evaluation import random_reach_limits
+    from safe_hri_env.evaluation import every_physics_step, random_reach_limits
 
     v_max, a_max, j_max = random_reach_limits("Swimmer-v5")
     with warnings.catch_warnings():
@@ -310,23 +308,17 @@ def swimmer_default_run(policy: str, seed: int, steps: int, **kwargs):
         env = gym.make("Swimmer-v5")
         if not kwargs.get("unfiltered"):
             env = SafetyFilter(env, v_max=v_max, a_max=a_max, j_max=j_max)
-    inner = env.unwrapped
-    m, d = inner.model, inner.data
+    m, d = env.unwrapped.model, env.unwrapped.data
     joints = [m.joint(n).id for n in ("motor1_rot", "motor2_rot")]
     lo, hi = m.jnt_range[joints].T
     adr, dof = m.jnt_qposadr[joints], m.jnt_dofadr[joints]
     worst = [-np.inf, -np.inf]
 
-    def substeps(ctrl, n_frames):  # MujocoEnv's own, one physics step at a time, each measured
-        d.ctrl[:] = ctrl
-        for _ in range(n_frames):
-            mujoco.mj_step(m, d)
-            q, v = d.qpos[adr], d.qvel[dof]
-            worst[0] = max(worst[0], float(np.max(q - hi)), float(np.max(lo - q)))
-            worst[1] = max(worst[1], float(np.max(np.abs(v) - v_max)))
-        mujoco.mj_rnePostConstraint(m, d)
+    def measure():  # after every physics step
+        q, v = d.qpos[adr], d.qvel[dof]
+        worst[0] = max(worst[0], float(np.max(q - hi)), float(np.max(lo - q)))
+        worst[1] = max(worst[1], float(np.max(np.abs(v) - v_max)))
 
-    inner._step_mujoco_simulation = substeps
     obs, _ = env.reset(seed=seed)
     env.action_space.seed(seed)
     actor = {"bang-bang": BangBang, "limit-seeker": lambda e, seed: LimitSeeker(e, switch_every=100, seed=seed)}
@@ -334,18 +326,19 @@ def swimmer_default_run(policy: str, seed: int, steps: int, **kwargs):
     statuses: dict = {}
     speed = np.zeros(2)
     ends = [-np.inf, -np.inf]
-    for _ in range(steps):
-        obs, _, terminated, truncated, info = env.step(env.action_space.sample() if pol is None else pol.act(obs))
-        q, v = d.qpos[adr], d.qvel[dof]
-        ends = [
-            max(ends[0], float(np.max(q - hi)), float(np.max(lo - q))),
-            max(ends[1], float(np.max(np.abs(v) - v_max))),
-        ]
-        speed += np.abs(v) / steps
-        if "safety" in info:
-            statuses[info["safety"]["status"]] = statuses.get(info["safety"]["status"], 0) + 1
-        if terminated or truncated:
-            obs, _ = env.reset()
+    with every_physics_step(env, measure):
+        for _ in range(steps):
+            obs, _, terminated, truncated, info = env.step(env.action_space.sample() if pol is None else pol.act(obs))
+            q, v = d.qpos[adr], d.qvel[dof]
+            ends = [
+                max(ends[0], float(np.max(q - hi)), float(np.max(lo - q))),
+                max(ends[1], float(np.max(np.abs(v) - v_max))),
+            ]
+            speed += np.abs(v) / steps
+            if "safety" in info:
+                statuses[info["safety"]["status"]] = statuses.get(info["safety"]["status"], 0) + 1
+            if terminated or truncated:
+                obs, _ = env.reset()
     return tuple(ends), tuple(worst), statuses, speed
 
 

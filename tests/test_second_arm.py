@@ -12,6 +12,7 @@ from gymnasium.utils.env_checker import check_env
 import safe_hri_env  # noqa: F401
 from safe_hri_env import SafetyFilter
 from safe_hri_env.envs.iiwa import IIWA14_V_MAX, IiwaSimulation
+from safe_hri_env.evaluation import every_physics_step
 from safe_hri_env.wrappers import Simulation
 
 A_MAX, J_MAX = 8.0, 400.0
@@ -25,14 +26,12 @@ def filtered(**kwargs):
 @pytest.mark.parametrize(
     "integrator, n_sub_steps", [("euler", 1), ("euler", 5), ("implicitfast", 1), ("implicitfast", 5), ("rk4", 5)]
 )
-def test_hostile_torques_never_take_the_second_arm_past_its_limits(integrator, n_sub_steps, monkeypatch):
+def test_hostile_torques_never_take_the_second_arm_past_its_limits(integrator, n_sub_steps):
     """Bang-bang and uniform bursts of the full motor torques (320 N m on the shoulder) for
     2000 control periods: no joint past its range or its speed at any physics step, the
     period's mean acceleration within a_max (to the model's 0.1 %), no fallback. The arm's
     damping and armature, the integrator and the substeps are MuJoCo's own (one Euler step is
     the frozen model; the others are anchored on its rollout)."""
-    from safe_hri_env.envs import iiwa
-
     env = filtered(n_sub_steps=n_sub_steps, integrator=integrator)
     phys = env.unwrapped.physics
     phys.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
@@ -43,26 +42,21 @@ def test_hostile_torques_never_take_the_second_arm_past_its_limits(integrator, n
     env.reset(seed=0)
     worst = {"q": 0.0, "v": 0.0, "a": 0.0}
 
-    class EveryPhysicsStep:  # `mujoco` as the env's module sees it: its substeps one by one, measured
-        def __getattr__(self, name):
-            return getattr(mujoco, name)
+    def measure():  # after every physics step
+        d = phys.data
+        worst["q"] = max(worst["q"], float(np.max(d.qpos - q_hi)), float(np.max(q_lo - d.qpos)))
+        worst["v"] = max(worst["v"], float(np.max(np.abs(d.qvel) - IIWA14_V_MAX)))
 
-        def mj_step(self, m, d, nstep=1):
-            for _ in range(nstep):
-                mujoco.mj_step(m, d)
-                worst["q"] = max(worst["q"], float(np.max(d.qpos - q_hi)), float(np.max(q_lo - d.qpos)))
-                worst["v"] = max(worst["v"], float(np.max(np.abs(d.qvel) - IIWA14_V_MAX)))
-
-    monkeypatch.setattr(iiwa, "mujoco", EveryPhysicsStep())
-    for k in range(2000):
-        if k % int(0.25 / T) == 0:
-            action = rng.choice([-1.0, 1.0], 7) * tau if rng.random() < 0.5 else rng.uniform(-1, 1, 7) * tau
-        v0 = phys.data.qvel.copy()
-        _, _, terminated, truncated, info = env.step(action)
-        worst["a"] = max(worst["a"], float(np.max(np.abs(phys.data.qvel - v0) / T)) / A_MAX)
-        assert info["safety"]["status"] != "fallback"
-        if terminated or truncated:
-            env.reset()
+    with every_physics_step(env, measure):
+        for k in range(2000):
+            if k % int(0.25 / T) == 0:
+                action = rng.choice([-1.0, 1.0], 7) * tau if rng.random() < 0.5 else rng.uniform(-1, 1, 7) * tau
+            v0 = phys.data.qvel.copy()
+            _, _, terminated, truncated, info = env.step(action)
+            worst["a"] = max(worst["a"], float(np.max(np.abs(phys.data.qvel - v0) / T)) / A_MAX)
+            assert info["safety"]["status"] != "fallback"
+            if terminated or truncated:
+                env.reset()
     assert worst["q"] <= 1e-9 and worst["v"] <= 1e-9, worst  # the QP's tolerance: 1e-14 measured
     # the anchored slope's error (forward differences; 5e-5 of a_max measured at bang-bang switches)
     assert worst["a"] <= 1.001, worst

@@ -86,12 +86,18 @@ class IiwaReachEnv(gym.Env):
         return self._obs(), {}
 
     def step(self, action):
-        m, d = self.physics.model, self.physics.data
-        d.ctrl[:] = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
-        mujoco.mj_step(m, d, nstep=self.n_sub_steps)
+        ctrl = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
+        self._step_mujoco_simulation(ctrl, self.n_sub_steps)
         obs = self._obs()
         distance = float(np.linalg.norm(obs[14:]))
         return obs, -distance, False, False, {"distance": distance}
+
+    def _step_mujoco_simulation(self, ctrl, n_frames: int) -> None:
+        """The control held for `n_frames` physics steps (the name and signature of Gymnasium's
+        `MujocoEnv`, so `evaluation.every_physics_step` measures this env too)."""
+        m, d = self.physics.model, self.physics.data
+        d.ctrl[:] = ctrl
+        mujoco.mj_step(m, d, nstep=n_frames)
 
 
 class IiwaSimulation:

@@ -5,6 +5,7 @@ from safe_hri_env.evaluation.recorder import SERIES, Rollout, measured_task_ener
 from safe_hri_env.evaluation.runs import (
     HumanContactOnsets,
     contact_induced,
+    every_physics_step,
     prediction_errors,
     random_reach_limits,
     run,
@@ -18,6 +19,7 @@ __all__ = [
     "Rollout",
     "contact_induced",
     "evaluate",
+    "every_physics_step",
     "format_table",
     "make_eval_env",
     "measured_task_energy",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import gymnasium as gym
@@ -74,6 +76,28 @@ def summarize(series: dict, placements: int, counts: dict | None, obstacle: str 
     if counts:
         out.update({f"filter_{k}": v for k, v in counts.items()})
     return out
+
+
+@contextmanager
+def every_physics_step(env, measure: Callable[[], None]) -> Iterator[None]:
+    """Within the block, `env` (a Gymnasium `MujocoEnv`, or any env that steps its physics
+    through `_step_mujoco_simulation(ctrl, n_frames)`, as `SafeHRI-IiwaReach-v0` does) takes
+    its physics steps one at a time and calls `measure()` after each: the limits measured
+    inside the control period, not only at its end. The same physics (``mj_step`` n times is
+    ``mj_step(nstep=n)``)."""
+    inner = env.unwrapped
+    step = inner._step_mujoco_simulation
+
+    def one_at_a_time(ctrl, n_frames):
+        for _ in range(int(n_frames)):
+            step(ctrl, 1)
+            measure()
+
+    inner._step_mujoco_simulation = one_at_a_time
+    try:
+        yield
+    finally:
+        del inner._step_mujoco_simulation  # the class's own again
 
 
 def random_reach_limits(env_id: str, steps: int = 1500, seed: int = 0):

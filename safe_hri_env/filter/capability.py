@@ -261,8 +261,7 @@ def visited_states(
         d.time = float(template.time)
         for _ in range(int(periods)):
             d.ctrl[acts] = rng.uniform(lo, hi)
-            for _ in range(dynamics.substeps):
-                mujoco.mj_step(m, d)
+            mujoco.mj_step(m, d, nstep=dynamics.substeps)
             q, v = d.qpos[dynamics.qpos_adr], d.qvel[dynamics.dofs]
             inside = (q >= limits.q_min) & (q <= limits.q_max) & (v >= limits.v_min) & (v <= limits.v_max)
             if np.all(inside) and np.all(np.isfinite(d.qvel)):

@@ -139,12 +139,13 @@ class MujocoDynamics:
         self.actuators = np.arange(model.nu) if actuators is None else np.asarray(actuators, dtype=int)
         self.data = mujoco.MjData(model)
         self._roll = mujoco.MjData(model)
-        self._gear = np.ones(len(dofs)) if gear is None else np.asarray(gear, float)
+        #: per driven actuator, the torque one unit of its control gives (gear x gain)
+        self.gear = np.ones(len(dofs)) if gear is None else np.asarray(gear, float)
         self._c = float(c)
         acts = self.actuators
-        # the control range as the action's part of the torque (gear x gain: `_gear`)
-        hi = np.where(model.actuator_ctrllimited[acts], model.actuator_ctrlrange[acts, 1], np.inf) * self._gear
-        lo = np.where(model.actuator_ctrllimited[acts], model.actuator_ctrlrange[acts, 0], -np.inf) * self._gear
+        # the control range as the action's part of the torque (gear x gain: `gear`)
+        hi = np.where(model.actuator_ctrllimited[acts], model.actuator_ctrlrange[acts, 1], np.inf) * self.gear
+        lo = np.where(model.actuator_ctrllimited[acts], model.actuator_ctrlrange[acts, 0], -np.inf) * self.gear
         self._tau_hi, self._tau_lo = np.maximum(hi, lo), np.minimum(hi, lo)
         # where MuJoCo clamps the actuator force: the joint torque range x the transmission gear
         tg = model.actuator_gear[acts, 0]
@@ -168,8 +169,6 @@ class MujocoDynamics:
         #: physics steps per control period
         self.substeps = self._n
         self._fractions = np.linspace(0.0, 1.0, self._n + 1)[:, None]  # of the period, at each substep's end
-        #: per driven actuator, the torque one unit of its control gives (gear x gain)
-        self.gear = self._gear
         #: the dofs no actuator drives (a pendulum's pole, a swimmer's free body, a floating base)
         self.others = np.setdiff1d(np.arange(model.nv), self.dofs)
         self._other_damping = model.dof_damping[self.others].copy()
@@ -257,7 +256,7 @@ class MujocoDynamics:
         r.ctrl[:] = 0.0
         # the action's part of the torque (servos and affine actuators add their bias themselves)
         own = np.asarray(tau, float) if state.bias_offset is None else np.asarray(tau, float) - state.bias_offset
-        r.ctrl[self.actuators] = own / self._gear
+        r.ctrl[self.actuators] = own / self.gear
         flags = m.opt.disableflags
         m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         limited = m.jnt_limited[self._joints].copy()
