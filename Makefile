@@ -10,7 +10,7 @@ $(STAMP): pyproject.toml constraints.txt
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	# CPU build of torch from the local wheel, before stable-baselines3 pulls a CUDA one
-	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q torch==2.13.0 -c constraints.txt
 	# the versions the docs' figures were measured with (constraints.txt)
 	$(PY) -m pip install -q -e ".[rl,rllib,dev]" -c constraints.txt
 	touch $(STAMP)
