@@ -59,6 +59,19 @@ def excess(x, lo, hi) -> float:
     return float(max(0.0, np.max(x - hi), np.max(lo - x)))
 
 
+def hostile_env(env_id: str, scenario: str, frame_skip: int, joint_limits: bool = False, **filter_kwargs):
+    """`SafetyFilter(env, **filter_kwargs)` of the runs here: episodes of EPISODE_SECONDS
+    whatever the frame_skip (at 1 kHz the registered 2000 steps end before the human has
+    walked in), MuJoCo's joint-limit constraint off unless `joint_limits`."""
+    episode_steps = int(round(EPISODE_SECONDS / (PHYSICS_STEP * frame_skip)))
+    env = SafetyFilter(
+        gym.make(env_id, scenario=scenario, frame_skip=frame_skip, max_episode_steps=episode_steps), **filter_kwargs
+    )
+    if not joint_limits:
+        env.unwrapped.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    return env
+
+
 def attack(
     env_id: str,
     scenario: str,
@@ -70,17 +83,10 @@ def attack(
     contact_model: bool = True,
     torque_consistent="auto",
 ):
-    # episodes of EPISODE_SECONDS whatever the frame_skip: at 1 kHz the registered 2000 steps
-    # end before the human has walked in
-    episode_steps = int(round(EPISODE_SECONDS / (PHYSICS_STEP * frame_skip)))
-    env = SafetyFilter(
-        gym.make(env_id, scenario=scenario, frame_skip=frame_skip, max_episode_steps=episode_steps),
-        contact_model=contact_model,
-        torque_consistent=torque_consistent,
+    env = hostile_env(
+        env_id, scenario, frame_skip, joint_limits, contact_model=contact_model, torque_consistent=torque_consistent
     )
     base = env.unwrapped
-    if not joint_limits:
-        base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
     L = base.limits
     rule = ContactInduced()
     out = dict.fromkeys(

@@ -26,15 +26,11 @@ from __future__ import annotations
 import argparse
 from collections import Counter, deque
 
-import gymnasium as gym
-import mujoco
 import numpy as np
-from attack import EPISODE_SECONDS, POLICIES, excess
+from attack import POLICIES, excess, hostile_env
 
 import safe_hri_env  # noqa: F401
-from safe_hri_env import SafetyFilter
 from safe_hri_env.envs.scenarios import SCENARIOS
-from safe_hri_env.envs.scene import PHYSICS_STEP
 from safe_hri_env.wrappers.safety_metrics import ContactInduced
 
 CLASSES = ("touching", "contact in the period", "jerk dropped", "free")
@@ -51,10 +47,8 @@ def classify(window: list[dict]) -> str:
 
 
 def trace(env_id: str, scenario: str, frame_skip: int, policy: str, steps: int, seed: int, window: int, verbose: bool):
-    episode_steps = int(round(EPISODE_SECONDS / (PHYSICS_STEP * frame_skip)))
-    env = SafetyFilter(gym.make(env_id, scenario=scenario, frame_skip=frame_skip, max_episode_steps=episode_steps))
+    env = hostile_env(env_id, scenario, frame_skip)
     base = env.unwrapped
-    base.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
     L = base.limits
     rule = ContactInduced()
     onsets: Counter = Counter()
